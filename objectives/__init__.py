@@ -1,0 +1,1 @@
+"""Objectives for CMFBO: synthetic multi-fidelity functions and PyBullet/PPO character tasks."""

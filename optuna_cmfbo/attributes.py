@@ -1,0 +1,35 @@
+"""Names of the trial attributes shared by samplers and objectives (see docs/attributes.md).
+
+This module has no dependencies so that objectives can import it without importing the samplers.
+"""
+
+from __future__ import annotations
+
+# Written by the objective.
+COST = "cost"
+CHECKPOINT = "checkpoint"
+WARM_STARTED_FROM = "warm_started_from"
+FIDELITY_MODE = "fidelity_mode"
+
+# Written by the sampler (user attributes, shown by optuna-dashboard).
+Z = "cmfbo_z"
+Z_PATH = "cmfbo_z_path"
+SIGMA = "cmfbo_sigma"
+ACQUISITION = "cmfbo_acquisition"
+PHASE = "cmfbo_phase"
+WARM_START_TRIAL = "warm_start_trial"
+WARM_START_CHECKPOINT = "warm_start_checkpoint"
+
+__all__ = [
+    "ACQUISITION",
+    "CHECKPOINT",
+    "COST",
+    "FIDELITY_MODE",
+    "PHASE",
+    "SIGMA",
+    "WARM_STARTED_FROM",
+    "WARM_START_CHECKPOINT",
+    "WARM_START_TRIAL",
+    "Z",
+    "Z_PATH",
+]

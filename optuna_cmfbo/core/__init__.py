@@ -1,0 +1,1 @@
+"""Numerical core of CMFBO: GP surrogate, acquisition functions, fidelity rules. Imports no Optuna."""
