@@ -1,0 +1,150 @@
+"""Where a trial's policy checkpoint goes, and the warm-start hand-off with the sampler.
+
+Layout: one folder per study next to the storage,
+
+* ``sqlite:///path/cmfbo.db``           -> ``path/cmfbo_checkpoints/<study>/trial_<n>.pt``
+* a journal file ``path/log.jsonl``     -> ``path/log_checkpoints/<study>/trial_<n>.pt``
+* an explicit ``checkpoint_dir``        -> ``checkpoint_dir/<study>/trial_<n>.pt``
+* any other storage (in-memory, a database server) -> a per-process temporary folder, with a
+  warning: pass ``checkpoint_dir`` (a shared file system) when workers on several machines share
+  the study.
+
+A plain folder (rather than an ``optuna.artifacts`` store) keeps the ``checkpoint`` user attribute
+a path that ``cmfbo render`` and ``PPOTrainer.load`` open directly. Paths are stored absolute.
+
+Warm starts (policy transfer, paper 3.4): the sampler writes ``warm_start_trial`` and
+``warm_start_checkpoint`` while the objective runs its first ``suggest`` call
+(docs/attributes.md). :func:`warm_start_source` reads them after ``suggest_float("z", ...)``;
+the objective loads the file and calls :func:`record_warm_start`, which writes
+``warm_started_from``. A named checkpoint that no longer exists is skipped with a warning and the
+trial trains from scratch (and records no ``warm_started_from``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+import tempfile
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import optuna
+
+from optuna_cmfbo import attributes
+
+__all__ = [
+    "WarmStartSource",
+    "checkpoint_path",
+    "record_checkpoint",
+    "record_warm_start",
+    "storage_checkpoint_root",
+    "warm_start_source",
+]
+
+_logger = logging.getLogger(__name__)
+_temp_root: Path | None = None
+
+
+@dataclass(frozen=True)
+class WarmStartSource:
+    """The finished trial the sampler named as a warm-start source, and its checkpoint."""
+
+    trial_number: int
+    checkpoint: Path
+
+
+def _storage_url(study: optuna.Study) -> str | None:
+    # NOTE: Optuna exposes no public accessor for a study's storage URL; read it best effort
+    # (RDBStorage.url, possibly behind the _CachedStorage wrapper). None when unknown.
+    storage = getattr(study, "_storage", None)
+    backend = getattr(storage, "_backend", storage)
+    url = getattr(backend, "url", None)
+    return url if isinstance(url, str) else None
+
+
+def _journal_path(study: optuna.Study) -> str | None:
+    # NOTE: JournalStorage(JournalFileBackend(path)) keeps the path in a private attribute.
+    obj = getattr(study, "_storage", None)
+    for _ in range(3):
+        path = getattr(obj, "_file_path", None)
+        if isinstance(path, str):
+            return path
+        obj = getattr(obj, "_backend", None)
+    return None
+
+
+def storage_checkpoint_root(storage_url: str) -> Path | None:
+    """``<db folder>/<db stem>_checkpoints`` for a SQLite URL; ``None`` for other URLs."""
+    match = re.fullmatch(r"sqlite:///(.+)", storage_url)
+    if match is None or match.group(1) in ("", ":memory:"):
+        return None
+    db = Path(match.group(1).split("?", 1)[0]).resolve()
+    return db.parent / f"{db.stem}_checkpoints"
+
+
+def _default_root(study: optuna.Study) -> Path:
+    global _temp_root
+    url = _storage_url(study)
+    root = storage_checkpoint_root(url) if url is not None else None
+    if root is not None:
+        return root
+    journal = _journal_path(study)
+    if journal is not None:
+        path = Path(journal).resolve()
+        return path.parent / f"{path.stem}_checkpoints"
+    if _temp_root is None:
+        _temp_root = Path(tempfile.mkdtemp(prefix="cmfbo-checkpoints-"))
+        warnings.warn(
+            f"the study's storage has no file next to which to keep checkpoints; writing them "
+            f"to the temporary folder {_temp_root} (pass checkpoint_dir to keep them)",
+            stacklevel=3,
+        )
+    return _temp_root
+
+
+def _safe_name(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name) or "study"
+
+
+def checkpoint_path(
+    trial: optuna.Trial, checkpoint_dir: str | os.PathLike[str] | None = None
+) -> Path:
+    """Absolute path where ``trial`` saves its checkpoint; the parent folder is created."""
+    root = Path(checkpoint_dir).resolve() if checkpoint_dir is not None else None
+    if root is None:
+        root = _default_root(trial.study)
+    folder = root / _safe_name(trial.study.study_name)
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder / f"trial_{trial.number}.pt"
+
+
+def record_checkpoint(trial: optuna.Trial, path: str | os.PathLike[str]) -> None:
+    """Write the ``checkpoint`` user attribute (the sampler's warm-start candidates)."""
+    trial.set_user_attr(attributes.CHECKPOINT, str(Path(path).resolve()))
+
+
+def warm_start_source(trial: optuna.Trial) -> WarmStartSource | None:
+    """The warm-start source the sampler named for ``trial``, if any and if its file exists.
+
+    Call it after ``trial.suggest_float("z", ...)``: the sampler writes the attributes then.
+    """
+    attrs = trial.user_attrs
+    number = attrs.get(attributes.WARM_START_TRIAL)
+    path = attrs.get(attributes.WARM_START_CHECKPOINT)
+    if number is None or path is None:
+        return None
+    if not Path(path).is_file():
+        warnings.warn(
+            f"warm-start checkpoint {path!r} of trial {number} not found; training from scratch",
+            stacklevel=2,
+        )
+        return None
+    _logger.debug("trial %d warm-starts from trial %s (%s)", trial.number, number, path)
+    return WarmStartSource(trial_number=int(number), checkpoint=Path(path))
+
+
+def record_warm_start(trial: optuna.Trial, source: WarmStartSource) -> None:
+    """Write ``warm_started_from``: the trial whose checkpoint was actually loaded."""
+    trial.set_user_attr(attributes.WARM_STARTED_FROM, source.trial_number)

@@ -1,0 +1,277 @@
+"""Budget presets for the PyBullet objectives: ``smoke``, ``study`` and ``paper`` (SPEC 4.3).
+
+A preset scales the *budgets* of an objective, never its formulas: sample counts, samples per PPO
+iteration, parallel environments, the patience and threshold that end training, the evaluation
+horizon, the scale ``C`` of the sample-efficiency factor, the iteration fidelity ``N(z)`` and the
+study's total cost budget ``N_total``. The formulas (kp(z) = 200 - 200 z, T(z) = 30 + 570 z,
+N(z) = a + b z, f(x, z) of SPEC 4.1 / 4.2) are fixed in the objective modules.
+
+* ``smoke``: a whole study of a few trials in well under a minute (tests, CI). It exercises every
+  code path; nothing is learned.
+* ``study``: a complete CMFBO study in 10-30 minutes on 2 CPU cores (the README's main job).
+  Every number is the paper's scaled down by about two orders of magnitude.
+* ``paper``: the paper's settings (Yang & Yin 2021, section 4), for a cluster.
+
+Where each number comes from (paper = Yang & Yin 2021; DeepMimic = the agent and argument files
+pybullet ships, ``pybullet_data/data/agents/ct_agent_humanoid_ppo.txt``):
+
+=========================== ==================================== =================================
+setting                     paper preset                          source
+=========================== ==================================== =================================
+samples per iteration       4096                                  paper 4.1; DeepMimic BatchSize
+parallel environments       10                                    paper 4.1
+morphology minibatch        256                                   paper 4.1
+N_total                     1e8 (morphology), 5e7 (DeepMimic)     paper 4.1.3, 4.2.3
+patience                    500 iterations                        paper 4.2.2 (reused for 4.1)
+C                           1e7 walk, 2e7 backflip                paper 4.2.2
+N(z) = a + b z iterations   500+1500z, 500+6500z, 500+11500z      paper 4.1.3, 4.2.3
+per-trial sample cap        N(1) iterations x samples/iteration   paper 4.1.3 ("most training
+                                                                  finishes within 2000 iterations")
+evaluation horizon          500 steps (morphology), T(z)          paper 4.1.2, 4.2.2
+networks                    3 x 128 (morphology), 1024-512        paper 4.1.1; DeepMimic
+                            (DeepMimic)                           ``fc_2layers_1024units``
+=========================== ==================================== =================================
+
+The normalised-return threshold (mean reward per step, in [0, 1] for the DeepMimic reward whose
+weights sum to 1) that ends DeepMimic training is "pre-defined in original DeepMimic" according to
+the paper, but neither DeepMimic's released argument files nor pybullet's port define one. It is
+therefore a per-skill setting of each preset, chosen here (see :data:`DEEPMIMIC_THRESHOLDS`): a
+per-step imitation reward of 0.8 for the cyclic skills (walk, run) and 0.7 for the acrobatic
+skills (backflip, cartwheel), whose flight phases keep the pose and end-effector terms lower even
+for a good imitation. These are our judgement, not a published value; override them with
+``dataclasses.replace(preset, threshold=...)``. The smaller presets lower the threshold in
+proportion to what their budgets can reach. The morphology task has no threshold in the paper
+(training ends on patience or the sample cap), so its presets use ``threshold=None``.
+
+Run and cartwheel are used in the paper only to test hyperparameter transfer; their ``C`` and
+``N(z)`` are not given, so they reuse walk's (run, a cyclic skill) and backflip's (cartwheel, an
+acrobatic one).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = [
+    "DEEPMIMIC_SKILLS",
+    "DEEPMIMIC_THRESHOLDS",
+    "PRESET_NAMES",
+    "DeepMimicPreset",
+    "MorphologyPreset",
+    "deepmimic_preset",
+    "morphology_preset",
+]
+
+PRESET_NAMES: tuple[str, ...] = ("smoke", "study", "paper")
+DEEPMIMIC_SKILLS: tuple[str, ...] = ("walk", "backflip", "run", "cartwheel")
+
+# Per-skill normalised-return threshold at the paper's scale (see the module docstring).
+DEEPMIMIC_THRESHOLDS: dict[str, float] = {
+    "walk": 0.8,
+    "run": 0.8,
+    "backflip": 0.7,
+    "cartwheel": 0.7,
+}
+
+# Paper values per skill: C (paper 4.2.2) and N(z) = a + b z iterations (paper 4.2.3).
+_PAPER_C: dict[str, float] = {"walk": 1e7, "run": 1e7, "backflip": 2e7, "cartwheel": 2e7}
+_PAPER_ITERATIONS: dict[str, tuple[int, int]] = {
+    "walk": (500, 6500),
+    "run": (500, 6500),
+    "backflip": (500, 11500),
+    "cartwheel": (500, 11500),
+}
+
+
+@dataclass(frozen=True)
+class _TrainingBudget:
+    """Budgets shared by both objectives."""
+
+    name: str
+    #: Total cost budget of a study, in simulation samples (``CostBudget(n_total)``).
+    n_total: float
+    #: Random start-up trials of the sampler before the surrogate is used.
+    n_startup_trials: int
+    #: PPO samples per iteration (``PPOConfig.samples_per_iteration``).
+    samples_per_iteration: int
+    #: Parallel environments and rollout worker processes.
+    num_envs: int
+    num_workers: int
+    #: Hidden layer sizes of actor and critic.
+    hidden_sizes: tuple[int, ...]
+    #: Per-trial cap on training samples in ``fidelity_mode="curriculum"``.
+    max_samples: int
+    #: Training ends after this many iterations without improvement of the normalised return.
+    patience: int
+    #: Training ends when the normalised return reaches this (``None``: no threshold).
+    threshold: float | None
+    #: ``fidelity_mode="iterations"``: N(z) = iterations_base + iterations_slope * z iterations.
+    iterations_base: int
+    iterations_slope: int
+    #: Evaluation episodes averaged for f(x, z) (deterministic policy).
+    eval_episodes: int
+
+    def iterations(self, z: float) -> int:
+        """Training iterations N(z) = a + b z of the iteration fidelity (SPEC section 3)."""
+        if not 0.0 <= z <= 1.0:
+            raise ValueError(f"z must be in [0, 1], got z={z!r}")
+        return int(round(self.iterations_base + self.iterations_slope * z))
+
+
+@dataclass(frozen=True)
+class MorphologyPreset(_TrainingBudget):
+    """Budgets of the morphology objective (SPEC 4.1)."""
+
+    #: PPO minibatch size and epochs per iteration (paper 4.1.1: minibatch 256).
+    minibatch_size: int = 256
+    policy_updates: int = 10
+    #: Evaluation episode length T of f(x, z) = sum_t r_t / T (paper 4.1.2: 500 steps).
+    episode_steps: int = 500
+
+
+@dataclass(frozen=True)
+class DeepMimicPreset(_TrainingBudget):
+    """Budgets of the DeepMimic objective for one skill (SPEC 4.2)."""
+
+    skill: str = "walk"
+    #: Scale C of the sample-efficiency factor exp(-N_sample / C) (paper eq. of 4.2.2).
+    c: float = 1e7
+    #: Maximum episode length T(z) = 30 + 570 z is fixed; this scales it for the cheap presets:
+    #: T'(z) = round(horizon_scale * T(z)), at least 2 steps.
+    horizon_scale: float = 1.0
+
+
+def _check_name(preset: str) -> None:
+    if preset not in PRESET_NAMES:
+        raise ValueError(f"unknown preset={preset!r}; known presets: {', '.join(PRESET_NAMES)}")
+
+
+def morphology_preset(preset: str) -> MorphologyPreset:
+    """The morphology budgets of ``preset`` (one of :data:`PRESET_NAMES`)."""
+    _check_name(preset)
+    if preset == "paper":
+        return MorphologyPreset(
+            name="paper",
+            n_total=1e8,
+            n_startup_trials=5,
+            samples_per_iteration=4096,
+            num_envs=10,
+            num_workers=10,
+            hidden_sizes=(128, 128, 128),
+            max_samples=2000 * 4096,
+            patience=500,
+            threshold=None,
+            iterations_base=500,
+            iterations_slope=1500,
+            eval_episodes=3,
+            minibatch_size=256,
+            policy_updates=10,
+            episode_steps=500,
+        )
+    if preset == "study":
+        # About 1/50 of the paper's iterations, half the batch: a trial is 1-2 minutes of CPU.
+        return MorphologyPreset(
+            name="study",
+            n_total=1.5e6,
+            n_startup_trials=3,
+            samples_per_iteration=2048,
+            num_envs=4,
+            num_workers=2,
+            hidden_sizes=(128, 128, 128),
+            max_samples=40 * 2048,
+            patience=10,
+            threshold=None,
+            iterations_base=10,
+            iterations_slope=30,
+            eval_episodes=1,
+            minibatch_size=256,
+            policy_updates=10,
+            episode_steps=500,
+        )
+    return MorphologyPreset(
+        name="smoke",
+        n_total=600.0,
+        n_startup_trials=1,
+        samples_per_iteration=64,
+        num_envs=2,
+        num_workers=1,
+        hidden_sizes=(16, 16),
+        max_samples=2 * 64,
+        patience=1,
+        threshold=None,
+        iterations_base=1,
+        iterations_slope=1,
+        eval_episodes=1,
+        minibatch_size=32,
+        policy_updates=1,
+        episode_steps=20,
+    )
+
+
+def deepmimic_preset(preset: str, skill: str = "walk") -> DeepMimicPreset:
+    """The DeepMimic budgets of ``preset`` for ``skill`` (one of :data:`DEEPMIMIC_SKILLS`)."""
+    _check_name(preset)
+    if skill not in DEEPMIMIC_SKILLS:
+        raise ValueError(f"unknown skill={skill!r}; known skills: {', '.join(DEEPMIMIC_SKILLS)}")
+    base, slope = _PAPER_ITERATIONS[skill]
+    threshold = DEEPMIMIC_THRESHOLDS[skill]
+    if preset == "paper":
+        return DeepMimicPreset(
+            name="paper",
+            skill=skill,
+            n_total=5e7,
+            n_startup_trials=5,
+            samples_per_iteration=4096,
+            num_envs=10,
+            num_workers=10,
+            hidden_sizes=(1024, 512),
+            max_samples=(base + slope) * 4096,
+            patience=500,
+            threshold=threshold,
+            iterations_base=base,
+            iterations_slope=slope,
+            eval_episodes=3,
+            c=_PAPER_C[skill],
+            horizon_scale=1.0,
+        )
+    if preset == "study":
+        # Iterations scaled by 1/200 and batches by 1/2: the paper's cap / C ratio is kept.
+        iters = (max(base // 200, 2), max(slope // 200, 2))
+        samples = 2048
+        scale = (iters[0] + iters[1]) * samples / ((base + slope) * 4096)
+        return DeepMimicPreset(
+            name="study",
+            skill=skill,
+            n_total=1.0e6,
+            n_startup_trials=3,
+            samples_per_iteration=samples,
+            num_envs=4,
+            num_workers=2,
+            hidden_sizes=(256, 256),
+            max_samples=(iters[0] + iters[1]) * samples,
+            patience=10,
+            threshold=round(0.6 * threshold, 3),
+            iterations_base=iters[0],
+            iterations_slope=iters[1],
+            eval_episodes=1,
+            c=_PAPER_C[skill] * scale,
+            horizon_scale=1.0,
+        )
+    return DeepMimicPreset(
+        name="smoke",
+        skill=skill,
+        n_total=400.0,
+        n_startup_trials=1,
+        samples_per_iteration=64,
+        num_envs=2,
+        num_workers=1,
+        hidden_sizes=(16, 16),
+        max_samples=2 * 64,
+        patience=1,
+        threshold=round(0.6 * threshold, 3),
+        iterations_base=1,
+        iterations_slope=1,
+        eval_episodes=1,
+        c=_PAPER_C[skill] * 2 * 64 / ((base + slope) * 4096),
+        horizon_scale=0.05,
+    )
