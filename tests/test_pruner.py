@@ -1,0 +1,170 @@
+"""Tests for optuna_cmfbo.pruner: percentile pruning among trials at the same fidelity."""
+
+from __future__ import annotations
+
+import math
+
+import optuna
+import pytest
+from optuna.distributions import BaseDistribution, FloatDistribution
+from optuna.trial import create_trial
+
+from optuna_cmfbo.pruner import FidelityAwarePruner, normalized_fidelity
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+Z = FloatDistribution(0.0, 2.0)  # any range: normalised to [0, 1]
+X = FloatDistribution(0.0, 1.0)
+
+
+def _add(study: optuna.Study, z: float | None, curve: list[float]) -> None:
+    params: dict[str, float] = {"x": 0.5}
+    dists: dict[str, BaseDistribution] = {"x": X}
+    if z is not None:
+        params["z"], dists["z"] = z, Z
+    study.add_trial(
+        create_trial(
+            params=params,
+            distributions=dists,
+            value=curve[-1],
+            intermediate_values=dict(enumerate(curve)),
+        )
+    )
+
+
+def _running(study: optuna.Study, z: float | None, curve: list[float]) -> optuna.Trial:
+    trial = study.ask({"x": X})
+    if z is not None:  # the fidelity a sampler would have chosen
+        study._storage.set_trial_param(trial._trial_id, "z", z, Z)
+        trial._cached_frozen_trial.params["z"] = z
+        trial._cached_frozen_trial.distributions["z"] = Z
+    for step, value in enumerate(curve):
+        trial.report(value, step)
+    return trial
+
+
+def _mixed_fidelity_study(pruner: optuna.pruners.BasePruner) -> optuna.Study:
+    """Easy tasks (z=0) score about 10, the original task (z=2) about 1."""
+    study = optuna.create_study(direction="maximize", pruner=pruner)
+    for level in (9.0, 10.0, 11.0, 10.5):
+        _add(study, 0.0, [level - 1, level])
+    for level in (0.8, 1.0, 1.2):
+        _add(study, 2.0, [level - 0.5, level])
+    return study
+
+
+def test_median_pruner_is_fooled_by_the_fidelity_shift_but_this_one_is_not() -> None:
+    curve = [0.6, 1.1]  # a good trial at z_max (above the z_max median of 1.0 at step 1)
+    median = _mixed_fidelity_study(optuna.pruners.MedianPruner(n_startup_trials=1))
+    assert _running(median, 2.0, curve).should_prune()  # compared with the easy tasks
+
+    aware = _mixed_fidelity_study(FidelityAwarePruner(n_startup_trials=1))
+    assert not _running(aware, 2.0, curve).should_prune()
+
+
+def test_prunes_a_trial_worse_than_its_peers_at_the_same_fidelity() -> None:
+    study = _mixed_fidelity_study(FidelityAwarePruner(n_startup_trials=1))
+    assert _running(study, 2.0, [0.1, 0.2]).should_prune()
+    assert _running(study, 0.0, [5.0, 6.0]).should_prune()
+    assert not _running(study, 0.0, [10.0, 10.9]).should_prune()
+
+
+def test_tolerance_chooses_the_peers() -> None:
+    study = _mixed_fidelity_study(FidelityAwarePruner(n_startup_trials=1))
+    # z = 1.98 of [0, 2] is 0.99 normalised: within the default tolerance 0.05 of z_max.
+    near = _running(study, 1.98, [0.1, 0.2])
+    assert near.should_prune()
+    strict = FidelityAwarePruner(n_startup_trials=1, fidelity_tolerance=0.0)
+    assert strict.peers(study, study._storage.get_trial(near._trial_id)) == []
+
+
+def test_startup_warmup_and_min_trials() -> None:
+    bad = [0.1, 0.2, 0.3]
+    assert not _running(
+        _mixed_fidelity_study(FidelityAwarePruner(n_startup_trials=4)), 2.0, bad
+    ).should_prune()  # only 3 peers at z_max
+    assert not _running(
+        _mixed_fidelity_study(FidelityAwarePruner(n_startup_trials=1, n_warmup_steps=5)), 2.0, bad
+    ).should_prune()
+    assert not _running(
+        _mixed_fidelity_study(FidelityAwarePruner(n_startup_trials=1, n_min_trials=4)), 2.0, bad
+    ).should_prune()  # no peer reported step 2 anyway
+
+
+def test_interval_steps_checks_only_on_the_grid() -> None:
+    pruner = FidelityAwarePruner(n_startup_trials=1, interval_steps=2)
+    study = _mixed_fidelity_study(pruner)
+    assert not _running(study, 2.0, [0.1, 0.2]).should_prune()  # step 1 is off the grid
+    assert _running(study, 2.0, [0.1]).should_prune()  # step 0 is on it
+
+
+def test_minimize_direction() -> None:
+    study = optuna.create_study(
+        direction="minimize", pruner=FidelityAwarePruner(n_startup_trials=1)
+    )
+    for level in (1.0, 2.0, 3.0):
+        _add(study, 2.0, [level])
+    assert _running(study, 2.0, [2.5]).should_prune()
+    assert not _running(study, 2.0, [1.5]).should_prune()
+
+
+def test_trials_without_fidelity_compare_among_themselves() -> None:
+    study = optuna.create_study(
+        direction="maximize", pruner=FidelityAwarePruner(n_startup_trials=1)
+    )
+    for level in (1.0, 2.0, 3.0):
+        _add(study, None, [level])
+    _add(study, 1.0, [100.0])  # a fidelity trial is no peer of a trial without one
+    assert _running(study, None, [1.5]).should_prune()
+    assert not _running(study, None, [2.5]).should_prune()
+
+
+def test_all_nan_reports_are_pruned() -> None:
+    study = _mixed_fidelity_study(FidelityAwarePruner(n_startup_trials=1))
+    assert _running(study, 2.0, [math.nan]).should_prune()
+
+
+def test_inside_optimize_with_a_shifting_objective() -> None:
+    pruner = FidelityAwarePruner(n_startup_trials=2, percentile=50.0)
+    study = optuna.create_study(
+        direction="maximize", pruner=pruner, sampler=optuna.samplers.RandomSampler(seed=3)
+    )
+
+    def objective(trial: optuna.Trial) -> float:
+        z = trial.suggest_float("z", 0.0, 1.0, step=1.0)  # two fidelities, values 10x apart
+        x = trial.suggest_float("x", 0.0, 1.0)
+        for step in range(3):
+            value = (10.0 if z == 0.0 else 1.0) * x * (step + 1)
+            trial.report(value, step)
+            if trial.should_prune():
+                raise optuna.TrialPruned()
+        return value
+
+    study.optimize(objective, n_trials=30)
+    pruned = [t for t in study.trials if t.state == optuna.trial.TrialState.PRUNED]
+    assert pruned, "a median pruner should prune some trials"
+    complete_hard = [t for t in study.trials if t.state.name == "COMPLETE" and t.params["z"] == 1.0]
+    assert complete_hard, "trials at the hard fidelity must not all be pruned by the easy ones"
+
+
+def test_normalized_fidelity_uses_each_trials_distribution() -> None:
+    trial = create_trial(params={"z": 1.5}, distributions={"z": Z}, value=0.0)
+    assert normalized_fidelity(trial, "z") == pytest.approx(0.75)
+    assert normalized_fidelity(trial, "level") is None
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"percentile": 101.0},
+        {"n_startup_trials": -1},
+        {"n_warmup_steps": -1},
+        {"interval_steps": 0},
+        {"n_min_trials": 0},
+        {"fidelity_tolerance": -0.1},
+    ],
+)
+def test_bad_arguments(kwargs: dict[str, float]) -> None:
+    name = next(iter(kwargs))
+    with pytest.raises(ValueError, match=name):
+        FidelityAwarePruner(**kwargs)  # type: ignore[arg-type]
