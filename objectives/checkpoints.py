@@ -22,13 +22,16 @@ trial trains from scratch (and records no ``warm_started_from``).
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import re
 import tempfile
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import optuna
 
@@ -37,10 +40,13 @@ from optuna_cmfbo import attributes
 __all__ = [
     "WarmStartSource",
     "checkpoint_path",
+    "metadata_path",
+    "read_metadata",
     "record_checkpoint",
     "record_warm_start",
     "storage_checkpoint_root",
     "warm_start_source",
+    "write_metadata",
 ]
 
 _logger = logging.getLogger(__name__)
@@ -148,3 +154,34 @@ def warm_start_source(trial: optuna.Trial) -> WarmStartSource | None:
 def record_warm_start(trial: optuna.Trial, source: WarmStartSource) -> None:
     """Write ``warm_started_from``: the trial whose checkpoint was actually loaded."""
     trial.set_user_attr(attributes.WARM_STARTED_FROM, source.trial_number)
+
+
+def metadata_path(checkpoint: str | os.PathLike[str]) -> Path:
+    """The JSON file beside a checkpoint that says how to rebuild its environment."""
+    return Path(checkpoint).with_suffix(".json")
+
+
+def write_metadata(checkpoint: str | os.PathLike[str], metadata: Mapping[str, Any]) -> Path:
+    """Write ``metadata`` (JSON-serialisable) beside ``checkpoint``; returns its path.
+
+    The objectives record which objective, skill or morphology, difficulty z and preset the
+    checkpoint was trained for, so ``cmfbo render CHECKPOINT`` can rebuild the environment.
+    """
+    path = metadata_path(checkpoint)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(dict(metadata), indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def read_metadata(checkpoint: str | os.PathLike[str]) -> dict[str, Any]:
+    """The metadata written by :func:`write_metadata`; ``ValueError`` when there is none."""
+    path = metadata_path(checkpoint)
+    if not path.is_file():
+        raise ValueError(
+            f"no metadata file {str(path)!r} beside checkpoint={str(checkpoint)!r}: it was not "
+            "written by a cmfbo objective or command"
+        )
+    data = json.loads(path.read_text())
+    if not isinstance(data, dict):
+        raise ValueError(f"metadata file {str(path)!r} must hold a JSON object")
+    return data

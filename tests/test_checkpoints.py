@@ -67,3 +67,12 @@ def test_missing_warm_start_file_warns_and_trains_from_scratch(tmp_path: Path) -
     trial.set_user_attr(attributes.WARM_START_CHECKPOINT, str(tmp_path / "gone.pt"))
     with pytest.warns(UserWarning, match="not found"):
         assert checkpoints.warm_start_source(trial) is None
+
+
+def test_metadata_round_trip_and_missing_metadata(tmp_path: Path) -> None:
+    ckpt = tmp_path / "s" / "trial_2.pt"
+    meta = {"objective": "deepmimic", "skill": "walk", "z": 0.25}
+    assert checkpoints.write_metadata(ckpt, meta) == tmp_path / "s" / "trial_2.json"
+    assert checkpoints.read_metadata(ckpt) == meta
+    with pytest.raises(ValueError, match="no metadata"):
+        checkpoints.read_metadata(tmp_path / "other.pt")

@@ -1,0 +1,63 @@
+"""Tests for objectives.render: rollouts to PNG strips and animated GIFs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from objectives import render
+
+
+class _Env:
+    """A 1-D toy env whose frame colour encodes the step count; it terminates at step 7."""
+
+    def __init__(self) -> None:
+        self.t = 0
+
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        self.t = 0
+        return np.zeros(1, dtype=np.float32), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self.t += 1
+        return np.full(1, self.t, np.float32), float(action[0]), self.t >= 7, False, {}
+
+    def render(self) -> np.ndarray:
+        return np.full((4, 6, 3), 10 * self.t, dtype=np.uint8)
+
+
+def test_record_rollout_stops_at_termination_and_keeps_frames() -> None:
+    rollout = render.record_rollout(_Env(), lambda obs: np.ones(1), max_steps=100, frame_every=3)
+    assert rollout.rewards == [1.0] * 7 and rollout.fell
+    assert [int(f[0, 0, 0]) for f in rollout.frames] == [0, 30, 60, 70]
+
+
+def test_strip_places_evenly_spaced_frames_side_by_side(tmp_path: Path) -> None:
+    frames = [np.full((4, 6, 3), i, dtype=np.uint8) for i in range(10)]
+    path = render.save_strip(frames, tmp_path / "s.png", count=4, columns=2)
+    image = np.asarray(Image.open(path))
+    assert image.shape == (8, 12, 3)
+    assert [image[0, 0, 0], image[0, 6, 0], image[4, 0, 0], image[4, 6, 0]] == [0, 3, 6, 9]
+
+
+def test_gif_holds_every_frame(tmp_path: Path) -> None:
+    frames = [np.full((4, 6, 3), 40 * i, dtype=np.uint8) for i in range(5)]
+    path = render.save_frames(frames, tmp_path / "a.gif", fps=10)
+    with Image.open(path) as gif:
+        assert gif.n_frames == 5
+        assert gif.info["duration"] == 100
+
+
+def test_bad_arguments_raise_value_error(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="path"):
+        render.save_frames([np.zeros((2, 2, 3), np.uint8)], tmp_path / "x.mp4")
+    with pytest.raises(ValueError, match="frames"):
+        render.save_strip([], tmp_path / "x.png")
+    with pytest.raises(ValueError, match="max_steps=0"):
+        render.record_rollout(_Env(), lambda obs: obs, max_steps=0)
+    with pytest.raises(ValueError, match="shape"):
+        render._frame(np.zeros((4, 4)))
