@@ -50,7 +50,10 @@ acrobatic one).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 __all__ = [
     "DEEPMIMIC_SKILLS",
@@ -58,6 +61,7 @@ __all__ = [
     "PRESET_NAMES",
     "DeepMimicPreset",
     "MorphologyPreset",
+    "StopRule",
     "deepmimic_preset",
     "morphology_preset",
 ]
@@ -275,3 +279,54 @@ def deepmimic_preset(preset: str, skill: str = "walk") -> DeepMimicPreset:
         c=_PAPER_C[skill] * 2 * 64 / ((base + slope) * 4096),
         horizon_scale=0.05,
     )
+
+
+class StopRule:
+    """When PPO training of one trial ends (SPEC 4.2), as a ``PPOTrainer.train`` callback.
+
+    Training ends when
+
+    * the normalised return (``IterationStats.mean_step_reward``, mean reward per step) reaches
+      ``threshold`` while the curriculum is at its target difficulty (``at_target()``), or
+    * it has not improved for ``patience`` iterations at the same curriculum stage (``stage()``,
+      e.g. the current kp or episode length: a change of stage changes the reward scale, so the
+      best value and the counter restart with it).
+
+    ``PPOTrainer.train``'s own ``max_samples`` is the third end, the preset's sample cap.
+    ``reason`` tells which ended the run (``"threshold"``, ``"patience"`` or ``None``).
+    """
+
+    def __init__(
+        self,
+        *,
+        patience: int,
+        threshold: float | None,
+        stage: Callable[[], object] | None = None,
+        at_target: Callable[[], bool] | None = None,
+    ) -> None:
+        if patience < 1:
+            raise ValueError(f"patience must be >= 1, got patience={patience!r}")
+        self.patience = patience
+        self.threshold = threshold
+        self._stage = stage
+        self._at_target = at_target
+        self._current: object = None
+        self._best = -math.inf
+        self._since_best = 0
+        self.reason: str | None = None
+
+    def __call__(self, stats: Any) -> bool:
+        value = float(stats.mean_step_reward)
+        stage = self._stage() if self._stage is not None else None
+        if stage != self._current:
+            self._current, self._best, self._since_best = stage, -math.inf, 0
+        if value > self._best:
+            self._best, self._since_best = value, 0
+        else:
+            self._since_best += 1
+        at_target = self._at_target() if self._at_target is not None else True
+        if self.threshold is not None and at_target and value >= self.threshold:
+            self.reason = "threshold"
+        elif self._since_best >= self.patience:
+            self.reason = "patience"
+        return self.reason is not None

@@ -70,3 +70,28 @@ def test_unknown_names_raise_value_error_listing_known_ones() -> None:
         presets.deepmimic_preset("study", "moonwalk")
     with pytest.raises(ValueError, match="z=1.5"):
         presets.morphology_preset("study").iterations(1.5)
+
+
+class _Stats:
+    def __init__(self, value: float) -> None:
+        self.mean_step_reward = value
+
+
+def test_stop_rule_ends_on_patience_and_restarts_with_each_stage() -> None:
+    stage = [0]
+    rule = presets.StopRule(patience=2, threshold=None, stage=lambda: stage[0])
+    assert not rule(_Stats(0.5)) and not rule(_Stats(0.4))  # one iteration without improvement
+    stage[0] = 1  # the curriculum moved on: the counter restarts
+    assert not rule(_Stats(0.1)) and not rule(_Stats(0.1))
+    assert rule(_Stats(0.05)) and rule.reason == "patience"
+
+
+def test_stop_rule_threshold_counts_only_at_the_target_difficulty() -> None:
+    at_target = [False]
+    rule = presets.StopRule(patience=100, threshold=0.6, at_target=lambda: at_target[0])
+    assert not rule(_Stats(0.9))
+    at_target[0] = True
+    assert not rule(_Stats(0.5))
+    assert rule(_Stats(0.6)) and rule.reason == "threshold"
+    with pytest.raises(ValueError, match="patience=0"):
+        presets.StopRule(patience=0, threshold=None)
