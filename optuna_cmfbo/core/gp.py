@@ -1,0 +1,565 @@
+"""Gaussian-process surrogate on (x, z) with the product SE kernel of CMFBO (paper eq. 7).
+
+Hyperparameters (ARD length scales on x, one length scale on z, signal variance, noise) are
+fitted by maximum marginal likelihood with GPy, warm-started from the previous fit so that a
+refit after one new observation is a few L-BFGS iterations. The posterior itself (paper eq. 2)
+is computed here in numpy from the Cholesky factor of K + noise I, vectorised over many query
+points, with analytic gradients with respect to x for the acquisition optimiser.
+
+Outputs are standardised for fitting, y_s = (y - mean(y)) / std(y); hyperparameters `variance`
+and `noise` are in those standardised units; predictions are returned in objective units.
+
+Notations:
+    n: number of training rows; m: number of query points; d: dimension of x; p: pending points.
+    X (n, d) training x in [0,1]^d; z (n,) training fidelities in [0,1]; y (n,) objective values.
+    Xq (m, d) query x; zq (m,) query fidelities (a float broadcasts).
+    L (n, n) lower Cholesky factor of K + noise I; alpha (n,) = (K + noise I)^-1 y_s.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import warnings
+from dataclasses import dataclass
+
+import GPy
+import numpy as np
+from scipy.linalg import solve_triangular
+
+from optuna_cmfbo.core.kernel import fidelity_kernel, kernel_correlation, scaled_sqdist
+
+_logger = logging.getLogger(__name__)
+
+# Smallest posterior variance (standardised units) used to take a square root.
+_MIN_VARIANCE = 1e-12
+# L-BFGS-B stopping factors (scipy's factr: relative tolerance factr * 2.2e-16 on the
+# marginal likelihood). A warm start only needs to follow the optimum as one point is added:
+# the loose tolerance halves its iterations and changes the log-likelihood by ~1e-3.
+_COLD_FACTR = 1e7
+_WARM_FACTR = 1e10
+
+
+@dataclass(frozen=True)
+class GPHyperparameters:
+    """Kernel and noise hyperparameters of a FidelityGP.
+
+    lengthscales_x: (d,) ARD length scales on x (inputs scaled to [0,1]).
+    lengthscale_z: length scale on z; inf when the GP has no fidelity dimension.
+    variance: signal variance s^2, in standardised output units.
+    noise: observation-noise variance, in standardised output units.
+    """
+
+    lengthscales_x: np.ndarray
+    lengthscale_z: float
+    variance: float
+    noise: float
+
+
+@dataclass(frozen=True)
+class _Posterior:
+    """Quantities of the posterior that depend only on the training data and hyperparameters."""
+
+    X: np.ndarray  # (n, d)
+    z: np.ndarray | None  # (n,)
+    X_scaled: np.ndarray  # (n, d) X / lengthscales_x
+    sq_norms: np.ndarray  # (n,) squared row norms of X_scaled
+    y_s: np.ndarray  # (n,) standardised targets (pending points at their believed mean)
+    L: np.ndarray  # (n, n)
+    alpha: np.ndarray  # (n,)
+
+
+class FidelityGP:
+    """GP on (x, z), product SE kernel with ARD on x and one length scale on z (paper eq. 7).
+
+    Hyperparameters fitted with GPy (max marginal likelihood); y standardised for fitting;
+    predictions returned in objective units. Posterior computed in numpy (Cholesky) so that
+    prediction is vectorised and gradients analytic.
+
+    Args:
+        dim_x: dimension d of x.
+        has_fidelity: False for a single-fidelity GP (SE kernel on x; z arguments ignored).
+        seed: seed of the RNG drawing random restarts of the hyperparameter fit.
+        warm_start: start each fit from the previous hyperparameters.
+        max_iters: L-BFGS iterations of a cold fit (the first one, or every one without warm
+            start).
+        num_restarts: extra random restarts of a cold fit; the best likelihood is kept.
+        min_noise: lower bound of the noise variance (standardised units).
+        warm_max_iters: L-BFGS iterations of a warm-started fit.
+        cold_refit_every: every this many fits, a warm fit is also compared with a fit from the
+            default start and the better likelihood kept, so that a warm start cannot stay in a
+            poor local optimum forever; 0 disables it.
+        lengthscale_bounds: bounds of every length scale (x and z), in scaled input units.
+        variance_bounds: bounds of the signal variance (standardised units).
+        max_noise: upper bound of the noise variance (standardised units).
+    """
+
+    def __init__(
+        self,
+        dim_x: int,
+        *,
+        has_fidelity: bool = True,
+        seed: int | None = None,
+        warm_start: bool = True,
+        max_iters: int = 200,
+        num_restarts: int = 0,
+        min_noise: float = 1e-6,
+        warm_max_iters: int = 50,
+        cold_refit_every: int = 25,
+        lengthscale_bounds: tuple[float, float] = (0.05, 20.0),
+        variance_bounds: tuple[float, float] = (0.05, 20.0),
+        max_noise: float = 1.0,
+    ) -> None:
+        if dim_x < 1:
+            raise ValueError(f"dim_x must be >= 1, got dim_x={dim_x!r}")
+        if max_iters < 1:
+            raise ValueError(f"max_iters must be >= 1, got max_iters={max_iters!r}")
+        if warm_max_iters < 1:
+            raise ValueError(f"warm_max_iters must be >= 1, got warm_max_iters={warm_max_iters!r}")
+        if num_restarts < 0:
+            raise ValueError(f"num_restarts must be >= 0, got num_restarts={num_restarts!r}")
+        if cold_refit_every < 0:
+            raise ValueError(
+                f"cold_refit_every must be >= 0, got cold_refit_every={cold_refit_every!r}"
+            )
+        if not 0 < min_noise < max_noise:
+            raise ValueError(
+                f"need 0 < min_noise < max_noise, got min_noise={min_noise!r}, "
+                f"max_noise={max_noise!r}"
+            )
+        for name, (lo, hi) in (
+            ("lengthscale_bounds", lengthscale_bounds),
+            ("variance_bounds", variance_bounds),
+        ):
+            if not 0 < lo < hi:
+                raise ValueError(f"{name} must satisfy 0 < low < high, got {name}={(lo, hi)!r}")
+        self._dim_x = int(dim_x)
+        self._has_fidelity = bool(has_fidelity)
+        self._rng = np.random.default_rng(seed)
+        self._warm_start = bool(warm_start)
+        self._max_iters = int(max_iters)
+        self._warm_max_iters = int(warm_max_iters)
+        self._num_restarts = int(num_restarts)
+        self._cold_refit_every = int(cold_refit_every)
+        self._min_noise = float(min_noise)
+        self._max_noise = float(max_noise)
+        self._ls_bounds = (float(lengthscale_bounds[0]), float(lengthscale_bounds[1]))
+        self._var_bounds = (float(variance_bounds[0]), float(variance_bounds[1]))
+
+        self._hp = self._default_hyperparameters()
+        self._hp_fitted = False  # True once a fit or set_hyperparameters gave self._hp
+        self._model: GPy.models.GPRegression | None = None
+        self._n_fits = 0
+        self._post: _Posterior | None = None
+        self._y_mean = 0.0
+        self._y_scale = 1.0
+        self._y_range = 0.0
+        self._n_obs = 0
+        self._n_pending = 0
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def dim_x(self) -> int:
+        """Dimension d of x."""
+        return self._dim_x
+
+    @property
+    def has_fidelity(self) -> bool:
+        """Whether the kernel has a fidelity factor."""
+        return self._has_fidelity
+
+    @property
+    def hyperparameters(self) -> GPHyperparameters:
+        """The current hyperparameters (fitted, set, or the default start before any fit)."""
+        return self._hp
+
+    @property
+    def n_observations(self) -> int:
+        """Number of observations given to the last fit() (pending points not counted)."""
+        return self._n_obs
+
+    @property
+    def n_pending(self) -> int:
+        """Number of pending points conditioned on by with_pending()."""
+        return self._n_pending
+
+    @property
+    def y_range(self) -> float:
+        """max(y) - min(y) of the training data, objective units (0 before a fit)."""
+        return self._y_range
+
+    @property
+    def y_mean(self) -> float:
+        """Mean used to standardise y (objective units)."""
+        return self._y_mean
+
+    @property
+    def y_scale(self) -> float:
+        """Standard deviation used to standardise y (objective units)."""
+        return self._y_scale
+
+    @property
+    def X_train(self) -> np.ndarray:
+        """(n, d) x of the rows the posterior is conditioned on (pending included)."""
+        return self._require_posterior().X.copy()
+
+    @property
+    def z_train(self) -> np.ndarray | None:
+        """(n,) z of the rows the posterior is conditioned on; None without fidelity."""
+        z = self._require_posterior().z
+        return None if z is None else z.copy()
+
+    # ------------------------------------------------------------------ fitting
+    def set_hyperparameters(self, hyperparameters: GPHyperparameters) -> None:
+        """Use fixed hyperparameters: the next fit(..., optimize=False) uses them as they are,
+        the next fit() starts from them. Recomputes the posterior if there is training data."""
+        self._hp = self._validated(hyperparameters)
+        self._hp_fitted = True
+        if self._post is not None:
+            self._post = self._make_posterior(self._post.X, self._post.z, self._post.y_s)
+
+    def fit(
+        self, X: np.ndarray, z: np.ndarray | None, y: np.ndarray, *, optimize: bool = True
+    ) -> None:
+        """Condition on the data (X (n,d), z (n,), y (n,)) after refitting the hyperparameters.
+
+        With optimize=False the current hyperparameters are kept (see set_hyperparameters).
+        The refit is warm-started from the previous hyperparameters when warm_start is True.
+        """
+        X, z, y = self._check_data(X, z, y)
+        n = y.size
+        self._y_mean = float(np.mean(y))
+        scale = float(np.std(y))
+        self._y_scale = scale if np.isfinite(scale) and scale > 0 else 1.0
+        self._y_range = float(np.max(y) - np.min(y))
+        y_s = (y - self._y_mean) / self._y_scale
+        if optimize and n >= 2:
+            self._optimize_hyperparameters(X, z, y_s)
+        self._post = self._make_posterior(X, z, y_s)
+        self._n_obs = n
+        self._n_pending = 0
+
+    def _optimize_hyperparameters(
+        self, X: np.ndarray, z: np.ndarray | None, y_s: np.ndarray
+    ) -> None:
+        inputs = X if z is None else np.column_stack([X, z])
+        Y = y_s[:, None]
+        cold = not (self._warm_start and self._hp_fitted)
+        self._n_fits += 1
+        if self._model is None:
+            self._model = self._build_model(inputs, Y)
+        starts: list[GPHyperparameters] = []
+        if cold:
+            starts.append(self._hp if self._hp_fitted else self._default_hyperparameters())
+            starts.extend(self._random_hyperparameters() for _ in range(self._num_restarts))
+            iters = self._max_iters
+        else:
+            starts.append(self._hp)
+            if self._cold_refit_every and self._n_fits % self._cold_refit_every == 0:
+                starts.append(self._default_hyperparameters())
+            iters = self._warm_max_iters
+        best: tuple[float, GPHyperparameters] | None = None
+        for i, start in enumerate(starts):
+            self._push_to_model(start, inputs if i == 0 else None, Y if i == 0 else None)
+            warm_run = not cold and i == 0
+            log_lik = self._run_optimizer(
+                iters if warm_run or cold else self._max_iters,
+                _WARM_FACTR if warm_run else _COLD_FACTR,
+            )
+            if log_lik is not None and (best is None or log_lik > best[0]):
+                best = (log_lik, self._pull_from_model())
+        if best is None:
+            warnings.warn(
+                "GP hyperparameter fit failed; keeping the previous hyperparameters",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return
+        self._hp = best[1]
+        self._hp_fitted = True
+        _logger.debug("fitted GP hyperparameters %s (log-lik %.4g)", self._hp, best[0])
+
+    def _build_model(self, inputs: np.ndarray, Y: np.ndarray) -> GPy.models.GPRegression:
+        d = self._dim_x
+        kx = GPy.kern.RBF(d, ARD=True, active_dims=list(range(d)), name="kx")
+        kx.lengthscale.constrain_bounded(*self._ls_bounds, warning=False)
+        kx.variance.constrain_bounded(*self._var_bounds, warning=False)
+        kernel: GPy.kern.Kern = kx
+        if self._has_fidelity:
+            kz = GPy.kern.RBF(1, active_dims=[d], name="kz")
+            kz.lengthscale.constrain_bounded(*self._ls_bounds, warning=False)
+            kz.variance.fix(1.0, warning=False)  # the signal variance lives on kx only
+            kernel = kx * kz
+        model = GPy.models.GPRegression(inputs, Y, kernel)
+        model.likelihood.variance.constrain_bounded(self._min_noise, self._max_noise, warning=False)
+        return model
+
+    def _kernel_parts(self) -> tuple[GPy.kern.Kern, GPy.kern.Kern | None]:
+        assert self._model is not None
+        kern = self._model.kern
+        if self._has_fidelity:
+            return kern.kx, kern.kz
+        return kern, None
+
+    def _push_to_model(
+        self, hp: GPHyperparameters, inputs: np.ndarray | None, Y: np.ndarray | None
+    ) -> None:
+        """Write data and hyperparameters (clipped strictly inside their bounds) into GPy."""
+        assert self._model is not None
+        if inputs is not None and Y is not None:
+            self._model.set_XY(inputs, Y)
+        # NOTE: GPy's flat parameter order is kx.variance, kx.lengthscale (d), [kz.variance,
+        # kz.lengthscale,] noise. Setting all at once (model[:] = ...) is one model update;
+        # single-parameter assignments inside update_model(False) are silently lost.
+        values = [
+            _inside(np.array([hp.variance]), self._var_bounds),
+            _inside(hp.lengthscales_x, self._ls_bounds),
+        ]
+        if self._has_fidelity:
+            values += [np.ones(1), _inside(np.array([hp.lengthscale_z]), self._ls_bounds)]
+        values.append(_inside(np.array([hp.noise]), (self._min_noise, self._max_noise)))
+        self._model[:] = np.concatenate(values)
+
+    def _pull_from_model(self) -> GPHyperparameters:
+        assert self._model is not None
+        kx, kz = self._kernel_parts()
+        return GPHyperparameters(
+            lengthscales_x=np.array(kx.lengthscale.values, dtype=float).reshape(-1),
+            lengthscale_z=float(kz.lengthscale.values[0]) if kz is not None else np.inf,
+            variance=float(kx.variance.values[0]),
+            noise=float(self._model.likelihood.variance.values[0]),
+        )
+
+    def _run_optimizer(self, iters: int, factr: float) -> float | None:
+        """Run GPy's L-BFGS-B from the model's current state; log-likelihood, None on failure."""
+        assert self._model is not None
+        try:
+            with warnings.catch_warnings(), np.errstate(all="ignore"):
+                warnings.simplefilter("ignore", RuntimeWarning)
+                self._model.optimize(
+                    optimizer="lbfgsb", max_iters=iters, messages=False, bfgs_factor=factr
+                )
+            log_lik = float(self._model.log_likelihood())
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as err:
+            _logger.debug("GPy optimisation failed: %s", err)
+            return None
+        return log_lik if np.isfinite(log_lik) else None
+
+    def _default_hyperparameters(self) -> GPHyperparameters:
+        return GPHyperparameters(
+            lengthscales_x=np.full(self._dim_x, 0.5),
+            lengthscale_z=0.5 if self._has_fidelity else np.inf,
+            variance=1.0,
+            noise=0.1,
+        )
+
+    def _random_hyperparameters(self) -> GPHyperparameters:
+        def log_uniform(lo: float, hi: float, size: int | None = None) -> np.ndarray:
+            return np.exp(self._rng.uniform(np.log(lo), np.log(hi), size=size))
+
+        return GPHyperparameters(
+            lengthscales_x=log_uniform(0.1, 2.0, self._dim_x),
+            lengthscale_z=float(log_uniform(0.1, 2.0)) if self._has_fidelity else np.inf,
+            variance=float(log_uniform(0.3, 3.0)),
+            noise=float(log_uniform(max(self._min_noise, 1e-4), min(self._max_noise, 0.3))),
+        )
+
+    def _validated(self, hp: GPHyperparameters) -> GPHyperparameters:
+        ls_x = np.asarray(hp.lengthscales_x, dtype=float).reshape(-1)
+        if ls_x.shape != (self._dim_x,) or not np.all(ls_x > 0):
+            raise ValueError(
+                f"lengthscales_x must be {self._dim_x} positive values, got "
+                f"lengthscales_x={hp.lengthscales_x!r}"
+            )
+        ls_z = float(hp.lengthscale_z) if self._has_fidelity else np.inf
+        if self._has_fidelity and not (np.isfinite(ls_z) and ls_z > 0):
+            raise ValueError(f"lengthscale_z must be > 0, got lengthscale_z={hp.lengthscale_z!r}")
+        if not hp.variance > 0:
+            raise ValueError(f"variance must be > 0, got variance={hp.variance!r}")
+        if not hp.noise > 0:
+            raise ValueError(f"noise must be > 0, got noise={hp.noise!r}")
+        return GPHyperparameters(ls_x.copy(), ls_z, float(hp.variance), float(hp.noise))
+
+    def _check_data(
+        self, X: np.ndarray, z: np.ndarray | None, y: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        X = np.asarray(X, dtype=float)
+        y = np.asarray(y, dtype=float).reshape(-1)
+        if X.ndim != 2 or X.shape[1] != self._dim_x:
+            raise ValueError(f"X must have shape (n, {self._dim_x}), got X.shape={X.shape}")
+        if y.size < 1 or y.size != X.shape[0]:
+            raise ValueError(
+                f"y must have shape ({X.shape[0]},) with n >= 1, got y.shape={y.shape}"
+            )
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(y))):
+            raise ValueError("X and y must be finite, got non-finite values")
+        z_arr = self._check_z(z, X.shape[0], "z")
+        return X, z_arr, y
+
+    def _check_z(self, z: np.ndarray | float | None, m: int, name: str) -> np.ndarray | None:
+        if not self._has_fidelity:
+            return None
+        if z is None:
+            raise ValueError(f"{name} is required by a GP with a fidelity, got {name}=None")
+        z_arr = np.asarray(z, dtype=float).reshape(-1)
+        if z_arr.size == 1:
+            z_arr = np.full(m, float(z_arr[0]))
+        if z_arr.shape != (m,) or not np.all(np.isfinite(z_arr)):
+            raise ValueError(f"{name} must be a finite float or shape ({m},), got {name}={z!r}")
+        return z_arr
+
+    # ------------------------------------------------------------------ posterior
+    def _make_posterior(self, X: np.ndarray, z: np.ndarray | None, y_s: np.ndarray) -> _Posterior:
+        hp = self._hp
+        X_scaled = X / hp.lengthscales_x
+        sq_norms = (X_scaled**2).sum(1)
+        K = hp.variance * np.exp(-0.5 * scaled_sqdist(X, X, hp.lengthscales_x))
+        if z is not None:
+            K *= fidelity_kernel(z, z, hp.lengthscale_z)
+        K[np.diag_indices_from(K)] += hp.noise
+        L = _robust_cholesky(K)
+        alpha = solve_triangular(L.T, solve_triangular(L, y_s, lower=True), lower=False)
+        z_copy = None if z is None else z.copy()
+        return _Posterior(X.copy(), z_copy, X_scaled, sq_norms, y_s.copy(), L, alpha)
+
+    def _require_posterior(self) -> _Posterior:
+        if self._post is None:
+            raise RuntimeError("the GP has no data: call fit() first")
+        return self._post
+
+    def _cross_kx(self, Xq: np.ndarray) -> np.ndarray:
+        """exp(-0.5 |(x_i - xq_j)/l|^2), shape (n, m)."""
+        post = self._require_posterior()
+        Xq_s = Xq / self._hp.lengthscales_x
+        sq = post.sq_norms[:, None] + (Xq_s**2).sum(1)[None, :] - 2.0 * (post.X_scaled @ Xq_s.T)
+        return np.exp(-0.5 * np.maximum(sq, 0.0))
+
+    def _check_query(self, Xq: np.ndarray) -> np.ndarray:
+        Xq = np.asarray(Xq, dtype=float)
+        if Xq.ndim == 1:
+            Xq = Xq[None, :]
+        if Xq.ndim != 2 or Xq.shape[1] != self._dim_x:
+            raise ValueError(f"X must have shape (m, {self._dim_x}), got X.shape={Xq.shape}")
+        return Xq
+
+    def mean_and_std(
+        self,
+        Xq: np.ndarray,
+        z_mean: np.ndarray | float | None,
+        z_std: np.ndarray | float | None,
+        *,
+        with_grad: bool = False,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Posterior mean at (x, z_mean) and std at (x, z_std), sharing the x kernel.
+
+        This is what the acquisition of paper eq. 8 needs (mean at z_t, std at z_max).
+        Returns mean (m,), std (m,) in objective units and, with with_grad, their gradients
+        with respect to x, dmean_dX (m, d) and dstd_dX (m, d); else None for both.
+        """
+        Xq = self._check_query(Xq)
+        m = Xq.shape[0]
+        post = self._require_posterior()
+        hp = self._hp
+        kx = hp.variance * self._cross_kx(Xq)  # (n, m)
+        zm = self._check_z(z_mean, m, "z_mean")
+        zs = self._check_z(z_std, m, "z_std")
+        if post.z is None or zm is None or zs is None:
+            k_mean = kx
+            k_std = kx
+        else:
+            k_mean = kx * fidelity_kernel(post.z, zm, hp.lengthscale_z)
+            same = np.array_equal(zm, zs)
+            k_std = k_mean if same else kx * fidelity_kernel(post.z, zs, hp.lengthscale_z)
+        mean_s = k_mean.T @ post.alpha
+        v = solve_triangular(post.L, k_std, lower=True)  # (n, m)
+        var_s = np.maximum(hp.variance - np.einsum("ij,ij->j", v, v), _MIN_VARIANCE)
+        std_s = np.sqrt(var_s)
+        mean = self._y_mean + self._y_scale * mean_s
+        std = self._y_scale * std_s
+        if not with_grad:
+            return mean, std, None, None
+        inv_l2 = 1.0 / hp.lengthscales_x**2
+        # d k_i / d x = -k_i (x - X_i) / l^2, contracted with weights w_i (no (n, m, d) tensor).
+        w_mean = post.alpha[:, None] * k_mean
+        dmean_s = -(Xq * w_mean.sum(0)[:, None] - w_mean.T @ post.X) * inv_l2
+        u = solve_triangular(post.L.T, v, lower=False)  # (K + noise I)^-1 k_std
+        w_std = u * k_std
+        dvar_s = 2.0 * (Xq * w_std.sum(0)[:, None] - w_std.T @ post.X) * inv_l2
+        dstd_s = dvar_s / (2.0 * std_s[:, None])
+        return mean, std, self._y_scale * dmean_s, self._y_scale * dstd_s
+
+    def predict(self, X: np.ndarray, z: np.ndarray | float | None) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean (m,) and std (m,) of the latent f (noise-free), objective units."""
+        mean, std, _, _ = self.mean_and_std(X, z, z)
+        return mean, std
+
+    def predict_with_grad(
+        self, X: np.ndarray, z: np.ndarray | float | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """predict() plus dmean_dX (m, d) and dstd_dX (m, d)."""
+        mean, std, dmean, dstd = self.mean_and_std(X, z, z, with_grad=True)
+        assert dmean is not None and dstd is not None
+        return mean, std, dmean, dstd
+
+    def correlation(
+        self,
+        X1: np.ndarray,
+        z1: np.ndarray | float | None,
+        X2: np.ndarray,
+        z2: np.ndarray | float | None,
+    ) -> np.ndarray:
+        """Normalised kernel k(p, p') / s^2 with the fitted length scales, shape (n1, n2)."""
+        X1 = self._check_query(X1)
+        X2 = self._check_query(X2)
+        za = self._check_z(z1, X1.shape[0], "z1")
+        zb = self._check_z(z2, X2.shape[0], "z2")
+        hp = self._hp
+        return kernel_correlation(X1, za, X2, zb, hp.lengthscales_x, hp.lengthscale_z)
+
+    def with_pending(self, X_pend: np.ndarray, z_pend: np.ndarray | float | None) -> FidelityGP:
+        """Kriging believer: a copy conditioned on pending points at their posterior mean.
+
+        Hyperparameters and the y standardisation are unchanged, so the mean is unchanged and
+        the std shrinks around the pending points: another worker then proposes elsewhere.
+        """
+        post = self._require_posterior()
+        X_pend = self._check_query(X_pend)
+        p = X_pend.shape[0]
+        z_p = self._check_z(z_pend, p, "z_pend")
+        new = copy.copy(self)
+        new._model = None  # the copy never refits into this GP's GPy model
+        if p == 0:
+            return new
+        mean, _ = self.predict(X_pend, z_p)
+        y_s = np.concatenate([post.y_s, (mean - self._y_mean) / self._y_scale])
+        X = np.vstack([post.X, X_pend])
+        z = None if post.z is None or z_p is None else np.concatenate([post.z, z_p])
+        new._post = new._make_posterior(X, z, y_s)
+        new._n_pending = self._n_pending + p
+        return new
+
+    def log_marginal_likelihood(self) -> float:
+        """log p(y_s | X, z, hyperparameters) of the current posterior (standardised units)."""
+        post = self._require_posterior()
+        n = post.y_s.size
+        log_det_half = np.log(np.diag(post.L)).sum()
+        return float(-0.5 * post.y_s @ post.alpha - log_det_half - 0.5 * n * np.log(2 * np.pi))
+
+
+def _inside(values: np.ndarray, bounds: tuple[float, float]) -> np.ndarray:
+    """Clip values strictly inside (low, high), where GPy's logistic transform is finite."""
+    lo, hi = bounds
+    span = hi - lo
+    return np.clip(np.asarray(values, dtype=float), lo + 1e-9 * span, hi - 1e-9 * span)
+
+
+def _robust_cholesky(K: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of K, adding growing jitter to the diagonal if K is not PD."""
+    jitter = 0.0
+    scale = float(np.mean(np.diag(K))) if K.size else 1.0
+    for _ in range(6):
+        try:
+            return np.linalg.cholesky(K + jitter * np.eye(K.shape[0]))
+        except np.linalg.LinAlgError:
+            jitter = scale * 1e-10 if jitter == 0.0 else jitter * 100.0
+    raise np.linalg.LinAlgError("kernel matrix is not positive definite even with jitter")

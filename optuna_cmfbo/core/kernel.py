@@ -1,0 +1,102 @@
+"""Squared-exponential kernels on scaled inputs, and the product kernel of CMFBO (paper eq. 7).
+
+The surrogate of CMFBO models f(x, z) with the factorised kernel
+
+    k((x, z), (x', z')) = s^2 * k_SE(x, x') * k_SE(z, z')                      (paper eq. 7)
+    k_SE(a, b)          = exp(-0.5 * sum_j ((a_j - b_j) / l_j)^2)              (paper eq. 3)
+
+with ARD length scales l_x on x and one length scale l_z on the fidelity z. The signal variance
+s^2 is carried once, by the product. All inputs are already scaled: x in [0,1]^d, z in [0,1].
+
+Notations:
+    n, m: numbers of points in the first and second argument.
+    k:    number of columns of a generic SE input; d: dimension of x.
+    A (n, k), B (m, k): generic SE inputs;  X1 (n, d), X2 (m, d): points x;  z1 (n,), z2 (m,).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _check_lengthscales(lengthscales: np.ndarray, k: int) -> np.ndarray:
+    ls = np.asarray(lengthscales, dtype=float).reshape(-1)
+    if ls.shape != (k,):
+        raise ValueError(f"lengthscales must have shape ({k},), got lengthscales.shape={ls.shape}")
+    if not np.all(ls > 0):
+        raise ValueError(f"lengthscales must be > 0, got lengthscales={ls!r}")
+    return ls
+
+
+def scaled_sqdist(A: np.ndarray, B: np.ndarray, lengthscales: np.ndarray) -> np.ndarray:
+    """Squared distance sum_j ((a_j - b_j) / l_j)^2 between the rows of A (n, k) and B (m, k).
+
+    Returns an (n, m) array, clipped at 0 against round-off.
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.atleast_2d(np.asarray(B, dtype=float))
+    if A.shape[1] != B.shape[1]:
+        raise ValueError(f"A and B must have the same columns, got {A.shape} and {B.shape}")
+    ls = _check_lengthscales(lengthscales, A.shape[1])
+    As = A / ls
+    Bs = B / ls
+    sq = (As**2).sum(1)[:, None] + (Bs**2).sum(1)[None, :] - 2.0 * (As @ Bs.T)
+    return np.maximum(sq, 0.0)
+
+
+def se_kernel(
+    A: np.ndarray, B: np.ndarray, lengthscales: np.ndarray, variance: float = 1.0
+) -> np.ndarray:
+    """SE kernel variance * exp(-0.5 * sum_j ((a_j - b_j) / l_j)^2) (paper eq. 3), shape (n, m)."""
+    if not variance > 0:
+        raise ValueError(f"variance must be > 0, got variance={variance!r}")
+    return variance * np.exp(-0.5 * scaled_sqdist(A, B, lengthscales))
+
+
+def fidelity_kernel(z1: np.ndarray, z2: np.ndarray, lengthscale_z: float) -> np.ndarray:
+    """Normalised SE kernel on the fidelity, exp(-0.5 ((z - z') / l_z)^2), shape (n, m).
+
+    An infinite length scale gives a kernel of ones (no fidelity dimension).
+    """
+    z1 = np.asarray(z1, dtype=float).reshape(-1)
+    z2 = np.asarray(z2, dtype=float).reshape(-1)
+    if not lengthscale_z > 0:
+        raise ValueError(f"lengthscale_z must be > 0, got lengthscale_z={lengthscale_z!r}")
+    if np.isinf(lengthscale_z):
+        return np.ones((z1.size, z2.size))
+    diff = (z1[:, None] - z2[None, :]) / lengthscale_z
+    return np.exp(-0.5 * diff**2)
+
+
+def product_kernel(
+    X1: np.ndarray,
+    z1: np.ndarray | None,
+    X2: np.ndarray,
+    z2: np.ndarray | None,
+    ls_x: np.ndarray,
+    ls_z: float,
+    variance: float,
+) -> np.ndarray:
+    """k((x,z),(x',z')) = variance * k_SE(x,x') * k_SE(z,z') (paper eq. 7), shape (n, m).
+
+    With z1 or z2 None (or ls_z infinite or nan) the fidelity factor is 1: SE kernel on x only.
+    """
+    kx = se_kernel(X1, X2, ls_x, variance)
+    if z1 is None or z2 is None or not np.isfinite(ls_z):
+        return kx
+    return kx * fidelity_kernel(z1, z2, ls_z)
+
+
+def kernel_correlation(
+    X1: np.ndarray,
+    z1: np.ndarray | None,
+    X2: np.ndarray,
+    z2: np.ndarray | None,
+    ls_x: np.ndarray,
+    ls_z: float,
+) -> np.ndarray:
+    """The product kernel normalised so that k(p, p) = 1, shape (n, m), values in (0, 1].
+
+    Used to pick the policy-transfer source (paper 3.4) and for BOCA's information gap xi.
+    """
+    return product_kernel(X1, z1, X2, z2, ls_x, ls_z, 1.0)

@@ -1,0 +1,218 @@
+"""Tests of optuna_cmfbo.core.gp: posterior against closed forms, gradients, GPy fitting."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters
+from optuna_cmfbo.core.kernel import product_kernel
+
+HP = GPHyperparameters(np.array([0.3, 0.6]), 0.4, 1.5, 0.01)
+
+
+def _fixed_gp(
+    X: np.ndarray, z: np.ndarray, y: np.ndarray, hp: GPHyperparameters = HP
+) -> FidelityGP:
+    gp = FidelityGP(X.shape[1], seed=0)
+    gp.set_hyperparameters(hp)
+    gp.fit(X, z, y, optimize=False)
+    return gp
+
+
+def _closed_form(
+    X: np.ndarray,
+    z: np.ndarray,
+    y: np.ndarray,
+    Xq: np.ndarray,
+    zq: np.ndarray,
+    hp: GPHyperparameters,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Paper eq. 2 with the explicit inverse, on standardised y, mapped back."""
+    y_mean, y_scale = y.mean(), y.std()
+    y_s = (y - y_mean) / y_scale
+    K = product_kernel(X, z, X, z, hp.lengthscales_x, hp.lengthscale_z, hp.variance)
+    K_inv = np.linalg.inv(K + hp.noise * np.eye(len(y)))
+    k_star = product_kernel(X, z, Xq, zq, hp.lengthscales_x, hp.lengthscale_z, hp.variance)
+    mean = y_mean + y_scale * (k_star.T @ K_inv @ y_s)
+    var = hp.variance - np.einsum("im,ij,jm->m", k_star, K_inv, k_star)
+    return mean, y_scale * np.sqrt(var)
+
+
+def test_one_point_posterior_by_hand() -> None:
+    # One observation: y_s = 0, so mean = y everywhere; var = s2 - k^2 / (s2 + noise).
+    gp = FidelityGP(1, has_fidelity=False)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.5]), np.inf, 1.0, 0.25))
+    gp.fit(np.array([[0.2]]), None, np.array([3.0]), optimize=False)
+    mean, std = gp.predict(np.array([[0.2], [0.7]]), None)
+    np.testing.assert_allclose(mean, [3.0, 3.0])
+    k_far = np.exp(-0.5 * (0.5 / 0.5) ** 2)
+    expected_std = np.sqrt([1.0 - 1.0 / 1.25, 1.0 - k_far**2 / 1.25])  # y_scale = 1 for n = 1
+    np.testing.assert_allclose(std, expected_std)
+
+
+def test_three_point_posterior_matches_closed_form() -> None:
+    X = np.array([[0.1, 0.2], [0.5, 0.9], [0.8, 0.4]])
+    z = np.array([0.0, 0.5, 1.0])
+    y = np.array([1.0, -2.0, 4.0])
+    gp = _fixed_gp(X, z, y)
+    rng = np.random.default_rng(0)
+    Xq, zq = rng.random((7, 2)), rng.random(7)
+    mean, std = gp.predict(Xq, zq)
+    mean_cf, std_cf = _closed_form(X, z, y, Xq, zq, HP)
+    np.testing.assert_allclose(mean, mean_cf, rtol=1e-8)
+    np.testing.assert_allclose(std, std_cf, rtol=1e-7)
+    assert gp.y_range == pytest.approx(6.0)
+    assert gp.n_observations == 3
+
+
+def test_mean_and_std_at_different_fidelities() -> None:
+    X = np.array([[0.1, 0.2], [0.5, 0.9], [0.8, 0.4]])
+    z = np.array([0.0, 0.0, 0.2])
+    y = np.array([1.0, -2.0, 4.0])
+    gp = _fixed_gp(X, z, y)
+    Xq = np.array([[0.3, 0.3], [0.6, 0.7]])
+    mean, std, _, _ = gp.mean_and_std(Xq, 0.0, 1.0)
+    np.testing.assert_allclose(mean, gp.predict(Xq, 0.0)[0])
+    np.testing.assert_allclose(std, gp.predict(Xq, 1.0)[1])
+    # Data at low z say little about z = 1: the std there is larger.
+    assert np.all(gp.predict(Xq, 1.0)[1] > gp.predict(Xq, 0.0)[1])
+
+
+@pytest.mark.parametrize(("z_mean", "z_std"), [(0.3, 0.3), (0.0, 1.0)])
+def test_gradients_match_finite_differences(z_mean: float, z_std: float) -> None:
+    rng = np.random.default_rng(1)
+    X, z, y = rng.random((6, 2)), rng.random(6), rng.standard_normal(6)
+    gp = _fixed_gp(X, z, y)
+    Xq = rng.random((4, 2))
+    _, _, dmean, dstd = gp.mean_and_std(Xq, z_mean, z_std, with_grad=True)
+    assert dmean is not None and dstd is not None
+    h = 1e-6
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = h
+        mp, sp, _, _ = gp.mean_and_std(Xq + e, z_mean, z_std)
+        mm, sm, _, _ = gp.mean_and_std(Xq - e, z_mean, z_std)
+        np.testing.assert_allclose(dmean[:, j], (mp - mm) / (2 * h), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(dstd[:, j], (sp - sm) / (2 * h), rtol=1e-5, atol=1e-7)
+
+
+def test_predict_with_grad_consistent_with_predict() -> None:
+    rng = np.random.default_rng(2)
+    X, z, y = rng.random((5, 2)), rng.random(5), rng.standard_normal(5)
+    gp = _fixed_gp(X, z, y)
+    Xq, zq = rng.random((3, 2)), rng.random(3)
+    mean, std, dmean, dstd = gp.predict_with_grad(Xq, zq)
+    np.testing.assert_allclose(mean, gp.predict(Xq, zq)[0])
+    np.testing.assert_allclose(std, gp.predict(Xq, zq)[1])
+    assert dmean.shape == dstd.shape == (3, 2)
+
+
+def _smooth_data(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # Depends strongly on x0, not at all on x1; mildly on z.
+    rng = np.random.default_rng(seed)
+    X, z = rng.random((n, 2)), rng.random(n)
+    y = 10.0 * np.sin(4.0 * X[:, 0]) + 2.0 * z + 0.05 * rng.standard_normal(n)
+    return X, z, y
+
+
+def test_fit_learns_relevance_and_matches_gpy_prediction() -> None:
+    X, z, y = _smooth_data(30, 0)
+    gp = FidelityGP(2, seed=0, min_noise=1e-4)
+    gp.fit(X, z, y)
+    hp = gp.hyperparameters
+    assert hp.lengthscales_x[0] < hp.lengthscales_x[1]
+    assert hp.noise >= 1e-4
+    assert np.all((hp.lengthscales_x >= 0.05) & (hp.lengthscales_x <= 20.0))
+    # The numpy posterior equals GPy's, mapped back to objective units.
+    assert gp._model is not None
+    Xq, zq = np.random.default_rng(1).random((5, 2)), np.linspace(0, 1, 5)
+    mean, std = gp.predict(Xq, zq)
+    gm, gv = gp._model.predict_noiseless(np.column_stack([Xq, zq]))
+    np.testing.assert_allclose(mean, gp.y_mean + gp.y_scale * gm[:, 0], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(std, gp.y_scale * np.sqrt(gv[:, 0]), rtol=1e-4, atol=1e-6)
+    # Predictions are in objective units: near the data, close to the data.
+    assert np.max(np.abs(gp.predict(X, z)[0] - y)) < 0.5
+
+
+def test_fit_is_warm_started_from_previous_hyperparameters() -> None:
+    X, z, y = _smooth_data(20, 1)
+    warm = FidelityGP(2, seed=0, warm_max_iters=1, cold_refit_every=0)
+    warm.fit(X, z, y)
+    first = warm.hyperparameters
+    warm.fit(X, z, y)  # one iteration from the optimum stays there
+    np.testing.assert_allclose(warm.hyperparameters.lengthscales_x, first.lengthscales_x, rtol=1e-2)
+
+    cold = FidelityGP(2, seed=0, warm_start=False, max_iters=200)
+    cold.fit(X, z, y)
+    np.testing.assert_allclose(cold.hyperparameters.lengthscales_x, first.lengthscales_x, rtol=1e-2)
+    cold_short = FidelityGP(2, seed=0, warm_start=False, max_iters=2)
+    cold_short.fit(X, z, y)
+    cold_short.fit(X, z, y)  # starts again from the default, so it is still far away
+    assert not np.allclose(
+        cold_short.hyperparameters.lengthscales_x, first.lengthscales_x, rtol=0.1
+    )
+
+
+def test_single_fidelity_gp() -> None:
+    rng = np.random.default_rng(3)
+    X = rng.random((15, 2))
+    y = np.cos(3 * X[:, 0])
+    gp = FidelityGP(2, has_fidelity=False, seed=0)
+    gp.fit(X, None, y)
+    assert np.isinf(gp.hyperparameters.lengthscale_z)
+    mean, std = gp.predict(X, None)
+    assert mean.shape == std.shape == (15,)
+    assert np.max(np.abs(mean - y)) < 0.1
+
+
+def test_with_pending_shrinks_std_at_pending_point() -> None:
+    X = np.array([[0.1, 0.1], [0.9, 0.9]])
+    z = np.array([0.0, 1.0])
+    y = np.array([0.0, 1.0])
+    gp = _fixed_gp(X, z, y)
+    x_p = np.array([[0.5, 0.2]])
+    mean0, std0 = gp.predict(x_p, 1.0)
+    believer = gp.with_pending(x_p, np.array([1.0]))
+    mean1, std1 = believer.predict(x_p, 1.0)
+    assert std1[0] < 0.5 * std0[0]
+    np.testing.assert_allclose(mean1, mean0, atol=1e-8)
+    assert believer.hyperparameters == gp.hyperparameters
+    assert believer.n_pending == 1 and believer.n_observations == 2
+    np.testing.assert_allclose(gp.predict(x_p, 1.0)[1], std0)  # original unchanged
+
+
+def test_set_hyperparameters_recomputes_posterior() -> None:
+    X = np.array([[0.1, 0.1], [0.9, 0.9]])
+    z = np.array([0.0, 1.0])
+    y = np.array([0.0, 1.0])
+    gp = _fixed_gp(X, z, y)
+    std_before = gp.predict(np.array([[0.5, 0.5]]), 0.5)[1]
+    gp.set_hyperparameters(GPHyperparameters(np.array([3.0, 3.0]), 3.0, 1.5, 0.01))
+    std_after = gp.predict(np.array([[0.5, 0.5]]), 0.5)[1]
+    assert std_after[0] < std_before[0]  # longer length scales: the data explain the middle
+
+
+def test_correlation_is_one_on_the_diagonal() -> None:
+    gp = FidelityGP(2)
+    gp.set_hyperparameters(HP)
+    X = np.array([[0.1, 0.1], [0.9, 0.9]])
+    C = gp.correlation(X, np.array([0.2, 0.3]), X, np.array([0.2, 0.3]))
+    np.testing.assert_allclose(np.diag(C), 1.0)
+    assert C[0, 1] < 1.0
+
+
+def test_bad_arguments_raise() -> None:
+    with pytest.raises(ValueError, match="dim_x"):
+        FidelityGP(0)
+    gp = FidelityGP(2)
+    with pytest.raises(ValueError, match="X"):
+        gp.fit(np.zeros((3, 3)), np.zeros(3), np.zeros(3))
+    with pytest.raises(ValueError, match="z"):
+        gp.fit(np.zeros((3, 2)), None, np.zeros(3))
+    with pytest.raises(ValueError, match="y"):
+        gp.fit(np.zeros((3, 2)), np.zeros(3), np.zeros(2))
+    with pytest.raises(ValueError, match="noise"):
+        gp.set_hyperparameters(GPHyperparameters(np.ones(2), 1.0, 1.0, 0.0))
+    with pytest.raises(RuntimeError):
+        gp.predict(np.zeros((1, 2)), 0.0)
