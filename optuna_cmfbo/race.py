@@ -1,0 +1,783 @@
+"""``cmfbo race``: optimizers against each other on a synthetic multi-fidelity function.
+
+Each (sampler, seed) pair is one real Optuna study (in memory, or on ``--storage``) of a function
+from :mod:`objectives.synthetic`, stopped by :class:`optuna_cmfbo.callbacks.CostBudget` at the same
+budget for every sampler. The runs go to a process pool (one process per core by default) and a
+tqdm bar counts the finished runs.
+
+Samplers: ``cmfbo`` (:class:`CMFBOSampler`), ``boca`` (:class:`BOCASampler`), ``gp-ucb``
+(:class:`GPUCBSampler`, which queries z_max by construction) and Optuna's ``tpe``, ``gp``
+(GPSampler) and ``random``, which are single-fidelity: ``PartialFixedSampler`` fixes their z at
+z_max. Only values observed at z_max count as "best" (paper Algorithm 2: the answer is never a
+low-fidelity value); the cost is the sum over all trials, whatever their fidelity.
+
+Units: costs are in multiples of ``cost(z_max)``, the price of one full-fidelity evaluation, so a
+budget of 30 buys 30 evaluations at z_max; regret = optimal_value - best value at z_max, in the
+function's own units.
+
+Outputs (``write_outputs``): ``race_<function>.md`` (the tables), ``race_<function>.csv`` (the same
+figures, one per row), ``race_<function>_trials.csv`` (every trial of every run) and
+``race_<function>.png`` (best value and regret at z_max against cumulative cost: median and
+interquartile band over seeds, one line per sampler).
+
+Notations: n trials in a run; ``cum_cost`` (n,) cumulative cost after each trial; ``best`` (n,) best
+z_max value so far (NaN before the first z_max trial).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import logging
+import math
+import os
+import time
+import traceback
+import warnings
+from collections.abc import Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import optuna
+
+__all__ = [
+    "SAMPLERS",
+    "RaceConfig",
+    "RaceResult",
+    "RunResult",
+    "SamplerSummary",
+    "format_markdown",
+    "make_sampler",
+    "plot_race",
+    "register",
+    "run_one",
+    "run_race",
+    "summarize",
+    "write_outputs",
+]
+
+_logger = logging.getLogger(__name__)
+
+SAMPLERS = ("cmfbo", "boca", "gp-ucb", "tpe", "gp", "random")
+"""Sampler names, in the order runs are submitted (the slow ones first) and tables list them."""
+
+_OURS = {"cmfbo": "CMFBOSampler", "boca": "BOCASampler", "gp-ucb": "GPUCBSampler"}
+_LABELS = {
+    "cmfbo": "CMFBO",
+    "boca": "BOCA",
+    "gp-ucb": "GP-UCB",
+    "tpe": "TPE (z = z_max)",
+    "gp": "Optuna GPSampler (z = z_max)",
+    "random": "random (z = z_max)",
+}
+_COLOURS = {
+    "cmfbo": "tab:red",
+    "boca": "tab:blue",
+    "gp-ucb": "tab:green",
+    "tpe": "tab:purple",
+    "gp": "tab:orange",
+    "random": "tab:gray",
+}
+_Z_NAME = "z"
+_Z_MAX = 1.0
+_Z_TOL = 1e-9
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@dataclass(frozen=True)
+class RaceConfig:
+    """What one race runs.
+
+    Attributes:
+        function: a name in ``objectives.synthetic.FUNCTIONS``.
+        samplers: names from ``SAMPLERS``.
+        seeds: the seeds; each sampler runs once per seed (the objective's noise uses it too).
+        budget: cost per run, in multiples of cost(z_max).
+        targets: regrets (function units) the table reports the cost to reach; empty: the
+            function's ``default_targets``.
+        costs: costs (multiples of cost(z_max)) at which the table reports the best z_max value;
+            empty: budget/4, budget/2 and budget.
+        noise: std of the observation noise (0: noise-free).
+        storage: an Optuna storage URL, or None for in-memory studies. A study named
+            ``race-<function>-<sampler>-seed<seed>`` that exists already is resumed.
+        jobs: worker processes (1: run in this process).
+    """
+
+    function: str
+    samplers: tuple[str, ...] = SAMPLERS
+    seeds: tuple[int, ...] = tuple(range(10))
+    budget: float = 30.0
+    targets: tuple[float, ...] = ()
+    costs: tuple[float, ...] = ()
+    noise: float = 0.0
+    storage: str | None = None
+    jobs: int = 1
+
+    def __post_init__(self) -> None:
+        from objectives.synthetic import FUNCTIONS
+
+        if self.function not in FUNCTIONS:
+            raise ValueError(
+                f"function must be one of {sorted(FUNCTIONS)}, got function={self.function!r}"
+            )
+        unknown = [s for s in self.samplers if s not in SAMPLERS]
+        if not self.samplers or unknown:
+            raise ValueError(f"samplers must be among {SAMPLERS}, got samplers={self.samplers!r}")
+        if len(set(self.samplers)) != len(self.samplers):
+            raise ValueError(f"samplers must not repeat, got samplers={self.samplers!r}")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:
+            raise ValueError(f"seeds must be distinct ints >= 0, got seeds={self.seeds!r}")
+        if not (math.isfinite(self.budget) and self.budget > 0):
+            raise ValueError(f"budget must be a finite number > 0, got budget={self.budget!r}")
+        if any(not (math.isfinite(t) and t > 0) for t in self.targets):
+            raise ValueError(f"targets must be finite and > 0, got targets={self.targets!r}")
+        if any(not (0 < c <= self.budget) for c in self.costs):
+            raise ValueError(f"costs must lie in (0, budget], got costs={self.costs!r}")
+        if not (math.isfinite(self.noise) and self.noise >= 0):
+            raise ValueError(f"noise must be a finite number >= 0, got noise={self.noise!r}")
+        if self.jobs < 1:
+            raise ValueError(f"jobs must be >= 1, got jobs={self.jobs!r}")
+
+    @property
+    def regret_targets(self) -> tuple[float, ...]:
+        """``targets``, or the function's defaults."""
+        if self.targets:
+            return tuple(sorted(self.targets, reverse=True))
+        from objectives.synthetic import FUNCTIONS
+
+        return FUNCTIONS[self.function].default_targets
+
+    @property
+    def cost_points(self) -> tuple[float, ...]:
+        """``costs``, or budget/4, budget/2, budget."""
+        if self.costs:
+            return tuple(sorted(self.costs))
+        return (self.budget / 4, self.budget / 2, self.budget)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One finished study: its trials in order (arrays of shape (n,)) and how long it took.
+
+    ``cost`` is in multiples of cost(z_max); ``value`` is NaN for a trial that did not complete.
+    """
+
+    sampler: str
+    seed: int
+    z: np.ndarray
+    value: np.ndarray
+    cost: np.ndarray
+    wall_seconds: float
+
+    @property
+    def n_trials(self) -> int:
+        return int(self.z.shape[0])
+
+    @property
+    def cum_cost(self) -> np.ndarray:
+        """(n,) cumulative cost after each trial."""
+        return np.cumsum(self.cost)
+
+    @property
+    def at_z_max(self) -> np.ndarray:
+        """(n,) bool: trials evaluated at z_max that returned a value."""
+        return (np.abs(self.z - _Z_MAX) <= _Z_TOL) & np.isfinite(self.value)
+
+    @property
+    def best(self) -> np.ndarray:
+        """(n,) best value at z_max so far; NaN before the first z_max trial."""
+        observed = np.where(self.at_z_max, self.value, -np.inf)
+        running = np.maximum.accumulate(observed) if observed.size else observed
+        return np.where(np.isfinite(running), running, np.nan)
+
+    def cost_to_reach(self, threshold: float) -> float:
+        """Cumulative cost when the best z_max value first reached ``threshold`` (inf: never)."""
+        hits = np.nonzero(self.best >= threshold)[0]
+        return float(self.cum_cost[hits[0]]) if hits.size else math.inf
+
+    def best_at_cost(self, cost: float) -> float:
+        """Best z_max value among the trials finished within ``cost`` (NaN: none at z_max)."""
+        within = self.cum_cost <= cost + 1e-9
+        if not np.any(within & self.at_z_max):
+            return math.nan
+        return float(np.max(self.value[within & self.at_z_max]))
+
+
+@dataclass
+class RaceResult:
+    """All runs of a race, and the runs that raised (``failed``: (sampler, seed, traceback))."""
+
+    config: RaceConfig
+    optimal_value: float
+    runs: list[RunResult]
+    failed: list[tuple[str, int, str]] = field(default_factory=list)
+
+    def runs_of(self, sampler: str) -> list[RunResult]:
+        return sorted((r for r in self.runs if r.sampler == sampler), key=lambda r: r.seed)
+
+
+def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
+    """The sampler called ``name`` (see ``SAMPLERS``), seeded with ``seed``.
+
+    Optuna's samplers are single-fidelity: they are wrapped in ``PartialFixedSampler`` with
+    z = z_max. The project's samplers are imported here, by name, so that this module stays light.
+    """
+    import optuna
+
+    if name in _OURS:
+        import optuna_cmfbo
+
+        cls = getattr(optuna_cmfbo, _OURS[name], None)
+        if cls is None:
+            raise ImportError(f"optuna_cmfbo does not export {_OURS[name]} (sampler {name!r})")
+        sampler: optuna.samplers.BaseSampler = cls(seed=seed)
+        return sampler
+    base: optuna.samplers.BaseSampler
+    if name == "tpe":
+        base = optuna.samplers.TPESampler(seed=seed)
+    elif name == "gp":
+        base = optuna.samplers.GPSampler(seed=seed)
+    elif name == "random":
+        base = optuna.samplers.RandomSampler(seed=seed)
+    else:
+        raise ValueError(f"sampler must be one of {SAMPLERS}, got sampler={name!r}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.samplers.PartialFixedSampler({_Z_NAME: _Z_MAX}, base)
+
+
+def run_one(
+    function: str,
+    sampler: str,
+    seed: int,
+    budget: float,
+    *,
+    noise: float = 0.0,
+    storage: str | None = None,
+) -> RunResult:
+    """One study of ``function`` with ``sampler``, stopped once it has spent ``budget``.
+
+    ``budget`` is in multiples of cost(z_max). Returns every trial of the study (a resumed study's
+    earlier trials included).
+    """
+    import optuna
+    from optuna.trial import TrialState
+
+    from objectives.synthetic import get_function
+    from optuna_cmfbo.attributes import COST
+    from optuna_cmfbo.callbacks import CostBudget
+
+    fn = get_function(function)
+    unit = float(fn.cost(_Z_MAX)[0])
+    max_cost = budget * unit
+    # Safety net against a sampler that never spends: no run needs more trials than this.
+    max_trials = int(math.ceil(max_cost / float(fn.cost(0.0)[0]))) + 1
+    callback = CostBudget(max_cost)
+    verbosity = optuna.logging.get_verbosity()
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        study = optuna.create_study(
+            direction="maximize",
+            sampler=make_sampler(sampler, seed),
+            storage=storage,
+            study_name=f"race-{function}-{sampler}-seed{seed}",
+            load_if_exists=True,
+        )
+        start = time.perf_counter()
+        if not callback.exhausted(study):
+            study.optimize(
+                fn.make_objective(noise=noise, seed=seed),
+                n_trials=max_trials,
+                callbacks=[callback],
+            )
+    finally:
+        optuna.logging.set_verbosity(verbosity)
+    wall = time.perf_counter() - start
+    finished = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+    trials = sorted(study.get_trials(deepcopy=False, states=finished), key=lambda t: t.number)
+    z = np.array([float(t.params.get(_Z_NAME, math.nan)) for t in trials])
+    value = np.array(
+        [
+            t.value if t.state == TrialState.COMPLETE and t.value is not None else math.nan
+            for t in trials
+        ],
+        dtype=float,
+    )
+    cost = np.array([float(t.user_attrs.get(COST, 0.0)) / unit for t in trials])
+    _logger.debug("%s seed %d: %d trials in %.1f s", sampler, seed, len(trials), wall)
+    return RunResult(sampler=sampler, seed=seed, z=z, value=value, cost=cost, wall_seconds=wall)
+
+
+def _run_task(task: tuple[str, str, int, float, float, str | None]) -> RunResult:
+    function, sampler, seed, budget, noise, storage = task
+    return run_one(function, sampler, seed, budget, noise=noise, storage=storage)
+
+
+def _init_worker() -> None:
+    logging.basicConfig(level=logging.WARNING)
+
+
+@contextlib.contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Make worker processes use one BLAS/OpenMP thread each (the pool already fills the cores).
+
+    The variables must be in the environment when a child starts (its numpy reads them at
+    import), so they are set in this process for the pool's lifetime and restored afterwards.
+    """
+    saved = {name: os.environ.get(name) for name in _THREAD_VARS}
+    for name in _THREAD_VARS:
+        os.environ.setdefault(name, "1")
+    try:
+        yield
+    finally:
+        for name, old in saved.items():
+            if old is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = old
+
+
+def run_race(config: RaceConfig, *, progress: bool = True) -> RaceResult:
+    """Run every (sampler, seed) of ``config``; a tqdm bar (to stderr) counts finished runs.
+
+    A run that raises is logged and listed in ``RaceResult.failed``; the others go on.
+    """
+    import multiprocessing
+
+    from tqdm.auto import tqdm
+
+    from objectives.synthetic import get_function
+
+    fn = get_function(config.function)
+    order = [s for s in SAMPLERS if s in config.samplers]
+    tasks = [
+        (config.function, s, seed, config.budget, config.noise, config.storage)
+        for seed in config.seeds
+        for s in order
+    ]
+    result = RaceResult(config=config, optimal_value=fn.optimal_value, runs=[])
+    _logger.info(
+        "race on %s: %d samplers x %d seeds, budget %g x cost(z_max), %d process(es)",
+        config.function,
+        len(order),
+        len(config.seeds),
+        config.budget,
+        config.jobs,
+    )
+    bar = tqdm(total=len(tasks), desc=f"race {config.function}", unit="run", disable=not progress)
+
+    def finish(
+        task: tuple[str, str, int, float, float, str | None],
+        run: RunResult | None,
+        error: str | None,
+    ) -> None:
+        if run is not None:
+            result.runs.append(run)
+            bar.set_postfix_str(f"{run.sampler} seed {run.seed}: {run.n_trials} trials")
+        else:
+            result.failed.append((task[1], task[2], error or ""))
+            _logger.error("%s seed %d failed:\n%s", task[1], task[2], error)
+        bar.update(1)
+
+    try:
+        if config.jobs == 1:
+            for task in tasks:
+                try:
+                    finish(task, _run_task(task), None)
+                except Exception:
+                    finish(task, None, traceback.format_exc())
+        else:
+            context = multiprocessing.get_context("spawn")
+            with (
+                _single_threaded_children(),
+                ProcessPoolExecutor(
+                    max_workers=config.jobs, mp_context=context, initializer=_init_worker
+                ) as pool,
+            ):
+                futures: dict[Future[RunResult], tuple[str, str, int, float, float, str | None]]
+                futures = {pool.submit(_run_task, task): task for task in tasks}
+                for future in as_completed(futures):
+                    try:
+                        finish(futures[future], future.result(), None)
+                    except Exception:
+                        finish(futures[future], None, traceback.format_exc())
+    finally:
+        bar.close()
+    return result
+
+
+# ---------------------------------------------------------------------------------------------
+# Summaries
+
+
+def _quantile(values: Sequence[float] | np.ndarray, q: float) -> float:
+    """Linear-interpolation quantile that keeps +-inf (a run that never reached a target)."""
+    v = np.sort(np.asarray(values, dtype=float))
+    if v.size == 0:
+        return math.nan
+    pos = q * (v.size - 1)
+    lo, hi = int(math.floor(pos)), int(math.ceil(pos))
+    frac = pos - lo
+    if frac == 0.0 or not math.isfinite(v[lo]):
+        return float(v[lo])
+    if not math.isfinite(v[hi]):
+        return float(v[hi])
+    return float(v[lo] + frac * (v[hi] - v[lo]))
+
+
+@dataclass(frozen=True)
+class Quartiles:
+    """25th, 50th and 75th percentiles over seeds, and how many runs have a finite figure."""
+
+    q25: float
+    median: float
+    q75: float
+    n_finite: int
+    n_runs: int
+
+    @classmethod
+    def of(cls, values: Sequence[float] | np.ndarray) -> Quartiles:
+        arr = np.asarray(values, dtype=float)
+        return cls(
+            q25=_quantile(arr, 0.25),
+            median=_quantile(arr, 0.5),
+            q75=_quantile(arr, 0.75),
+            n_finite=int(np.sum(np.isfinite(arr))),
+            n_runs=int(arr.size),
+        )
+
+
+@dataclass(frozen=True)
+class SamplerSummary:
+    """Per sampler: cost to reach each regret target and best z_max value at each cost.
+
+    ``cost_to_target[t]``: quartiles of the cost until regret <= t (inf for a run that never got
+    there). ``best_at_cost[c]``: quartiles of the best z_max value within cost c (-inf for a run
+    with no z_max value by then).
+    """
+
+    sampler: str
+    n_runs: int
+    median_trials: float
+    z_max_share: float
+    median_wall_seconds: float
+    cost_to_target: dict[float, Quartiles]
+    best_at_cost: dict[float, Quartiles]
+
+
+def summarize(result: RaceResult) -> list[SamplerSummary]:
+    """One ``SamplerSummary`` per sampler that has runs, in ``SAMPLERS`` order."""
+    summaries = []
+    for sampler in SAMPLERS:
+        runs = result.runs_of(sampler)
+        if not runs:
+            continue
+        to_target = {
+            t: Quartiles.of([r.cost_to_reach(result.optimal_value - t) for r in runs])
+            for t in result.config.regret_targets
+        }
+        at_cost = {
+            c: Quartiles.of([np.nan_to_num(r.best_at_cost(c), nan=-np.inf) for r in runs])
+            for c in result.config.cost_points
+        }
+        n_trials = [r.n_trials for r in runs]
+        share = sum(int(np.sum(r.at_z_max)) for r in runs) / max(1, sum(n_trials))
+        summaries.append(
+            SamplerSummary(
+                sampler=sampler,
+                n_runs=len(runs),
+                median_trials=float(np.median(n_trials)),
+                z_max_share=share,
+                median_wall_seconds=float(np.median([r.wall_seconds for r in runs])),
+                cost_to_target=to_target,
+                best_at_cost=at_cost,
+            )
+        )
+    return summaries
+
+
+def _fmt(x: float) -> str:
+    if math.isnan(x):
+        return "n/a"
+    if x == math.inf:
+        return "never"
+    if x == -math.inf:
+        return "none"
+    return f"{x:.3g}"
+
+
+def _fmt_quartiles(q: Quartiles, *, reached: bool) -> str:
+    text = f"{_fmt(q.median)} [{_fmt(q.q25)}, {_fmt(q.q75)}]"
+    return f"{text} ({q.n_finite}/{q.n_runs})" if reached else text
+
+
+def ratio_table(
+    summaries: Sequence[SamplerSummary], reference: str = "cmfbo"
+) -> dict[str, dict[float, float]]:
+    """Median cost to each target of ``reference`` divided by each other sampler's median."""
+    by_name = {s.sampler: s for s in summaries}
+    if reference not in by_name:
+        return {}
+    ref = by_name[reference]
+    ratios: dict[str, dict[float, float]] = {}
+    for s in summaries:
+        if s.sampler == reference:
+            continue
+        ratios[s.sampler] = {}
+        for t, q in ref.cost_to_target.items():
+            mine, theirs = q.median, s.cost_to_target[t].median
+            if math.isinf(mine) and math.isinf(theirs):
+                ratios[s.sampler][t] = math.nan
+            elif math.isinf(theirs):
+                ratios[s.sampler][t] = 0.0
+            else:
+                ratios[s.sampler][t] = mine / theirs
+    return ratios
+
+
+def format_markdown(result: RaceResult, summaries: Sequence[SamplerSummary] | None = None) -> str:
+    """The race's tables as markdown."""
+    summaries = list(summaries) if summaries is not None else summarize(result)
+    cfg = result.config
+    lines = [
+        f"### Race on `{cfg.function}`",
+        "",
+        f"optimal value at z_max {result.optimal_value:.6g}; budget {cfg.budget:g} x cost(z_max) "
+        f"per run; {len(cfg.seeds)} seeds ({min(cfg.seeds)}..{max(cfg.seeds)}); noise std "
+        f"{cfg.noise:g}. Costs in multiples of cost(z_max); median [25%, 75%] over seeds; "
+        '(k/n): runs that reached the target within the budget ("never": the median run did not).',
+        "",
+    ]
+    target_cols = [f"cost to regret <= {t:g}" for t in cfg.regret_targets]
+    cost_cols = [f"best at cost {c:g}" for c in cfg.cost_points]
+    header = ["sampler", "trials", "z_max share", *target_cols, *cost_cols, "s / run"]
+    lines.append("| " + " | ".join(header) + " |")
+    lines.append("|" + "---|" * len(header))
+    for s in summaries:
+        row = [
+            _LABELS[s.sampler],
+            f"{s.median_trials:.0f}",
+            f"{100 * s.z_max_share:.0f}%",
+            *(_fmt_quartiles(s.cost_to_target[t], reached=True) for t in cfg.regret_targets),
+            *(_fmt_quartiles(s.best_at_cost[c], reached=False) for c in cfg.cost_points),
+            f"{s.median_wall_seconds:.1f}",
+        ]
+        lines.append("| " + " | ".join(row) + " |")
+    ratios = ratio_table(summaries)
+    if ratios:
+        lines += [
+            "",
+            "Median cost to the target of CMFBO divided by that of each other sampler "
+            "(< 1: CMFBO cheaper; 0: only CMFBO reached it; n/a: neither did):",
+            "",
+            "| vs | " + " | ".join(f"regret <= {t:g}" for t in cfg.regret_targets) + " |",
+            "|" + "---|" * (len(cfg.regret_targets) + 1),
+        ]
+        for name, per_target in ratios.items():
+            cells = [_fmt(per_target[t]) for t in cfg.regret_targets]
+            lines.append(f"| {_LABELS[name]} | " + " | ".join(cells) + " |")
+    if result.failed:
+        lines += [
+            "",
+            "Failed runs: " + ", ".join(f"{s} seed {seed}" for s, seed, _ in result.failed),
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def _write_summary_csv(path: Path, result: RaceResult, summaries: Sequence[SamplerSummary]) -> None:
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(
+            ["sampler", "metric", "level", "q25", "median", "q75", "n_finite", "n_runs"]
+        )
+        for s in summaries:
+            for metric, table in (
+                ("cost_to_regret", s.cost_to_target),
+                ("best_value_at_cost", s.best_at_cost),
+            ):
+                for level, q in table.items():
+                    writer.writerow(
+                        [s.sampler, metric, level, q.q25, q.median, q.q75, q.n_finite, q.n_runs]
+                    )
+
+
+def _write_trials_csv(path: Path, result: RaceResult) -> None:
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(
+            ["sampler", "seed", "trial", "z", "value", "cost", "cum_cost", "best_z_max"]
+        )
+        for sampler in SAMPLERS:
+            for run in result.runs_of(sampler):
+                for i in range(run.n_trials):
+                    writer.writerow(
+                        [
+                            sampler,
+                            run.seed,
+                            i,
+                            run.z[i],
+                            run.value[i],
+                            run.cost[i],
+                            run.cum_cost[i],
+                            run.best[i],
+                        ]
+                    )
+
+
+def curve_quartiles(runs: Sequence[RunResult], grid: np.ndarray) -> np.ndarray:
+    """(3, g) 25/50/75% over runs of the best z_max value within each cost of ``grid`` (g,).
+
+    A run with no z_max value yet counts as -inf, so a quantile is -inf until enough runs have one.
+    """
+    curves = np.array(
+        [[np.nan_to_num(r.best_at_cost(float(c)), nan=-np.inf) for c in grid] for r in runs]
+    )  # (runs, g)
+    return np.array(
+        [[_quantile(curves[:, j], q) for j in range(grid.size)] for q in (0.25, 0.5, 0.75)]
+    )
+
+
+def plot_race(result: RaceResult, path: Path, *, n_grid: int = 300) -> None:
+    """PNG: best z_max value (left) and its regret (right, log) against cumulative cost."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    cfg = result.config
+    grid = np.linspace(0.0, cfg.budget, n_grid)
+    fig = Figure(figsize=(11, 4.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_value, ax_regret = fig.subplots(1, 2)
+    floor = 1e-4 * max(cfg.regret_targets)
+    for sampler in SAMPLERS:
+        runs = result.runs_of(sampler)
+        if not runs:
+            continue
+        q25, med, q75 = curve_quartiles(runs, grid)
+        colour, label = _COLOURS[sampler], f"{_LABELS[sampler]} ({len(runs)})"
+        shown = np.isfinite(med)
+        band = np.isfinite(q25) & np.isfinite(q75)
+        ax_value.plot(grid[shown], med[shown], color=colour, label=label, lw=1.8)
+        ax_value.fill_between(grid, q25, q75, where=band, color=colour, alpha=0.18, lw=0)
+        regret = [np.maximum(result.optimal_value - q, floor) for q in (q25, med, q75)]
+        ax_regret.plot(grid[shown], regret[1][shown], color=colour, label=label, lw=1.8)
+        ax_regret.fill_between(
+            grid, regret[2], regret[0], where=band, color=colour, alpha=0.18, lw=0
+        )
+    ax_value.axhline(result.optimal_value, color="k", ls="--", lw=0.8, label="optimum")
+    for t in cfg.regret_targets:
+        ax_regret.axhline(t, color="k", ls=":", lw=0.8)
+    ax_regret.set_yscale("log")
+    ax_value.set_ylabel("best value at z_max")
+    ax_regret.set_ylabel("regret of the best value at z_max")
+    for ax in (ax_value, ax_regret):
+        ax.set_xlabel("cumulative cost (multiples of cost(z_max))")
+        ax.set_xlim(0.0, cfg.budget)
+        ax.grid(alpha=0.3)
+    ax_value.legend(loc="lower right", fontsize=8)
+    fig.suptitle(
+        f"{cfg.function}: median and interquartile band over {len(cfg.seeds)} seeds "
+        "(dotted: regret targets)",
+        fontsize=10,
+    )
+    fig.savefig(path, dpi=120)
+
+
+def write_outputs(result: RaceResult, out: Path) -> dict[str, Path]:
+    """Write the markdown, CSV tables and the PNG into folder ``out``; return their paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"race_{result.config.function}"
+    paths = {
+        "markdown": out / f"{stem}.md",
+        "csv": out / f"{stem}.csv",
+        "trials": out / f"{stem}_trials.csv",
+        "plot": out / f"{stem}.png",
+    }
+    summaries = summarize(result)
+    paths["markdown"].write_text(format_markdown(result, summaries))
+    _write_summary_csv(paths["csv"], result, summaries)
+    _write_trials_csv(paths["trials"], result)
+    plot_race(result, paths["plot"])
+    _logger.info("race outputs written to %s", out)
+    return paths
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(part.strip() for part in text.split(",") if part.strip())
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``race`` subcommand to the ``cmfbo`` parser."""
+    from objectives.synthetic import FUNCTIONS
+
+    parser = subparsers.add_parser(
+        "race",
+        help="race CMFBO, BOCA, GP-UCB, TPE, GPSampler and random search on a synthetic function",
+        description=(__doc__ or "").split("\n\n")[0],
+    )
+    parser.add_argument("--function", default="curriculum", choices=sorted(FUNCTIONS))
+    parser.add_argument(
+        "--samplers", type=_names, default=SAMPLERS, help=f"comma-separated, from {SAMPLERS}"
+    )
+    parser.add_argument("--seeds", type=int, default=10, help="number of seeds per sampler")
+    parser.add_argument("--first-seed", type=int, default=0, help="seeds are first..first+n-1")
+    parser.add_argument(
+        "--budget", type=float, default=30.0, help="cost per run, in multiples of cost(z_max)"
+    )
+    parser.add_argument(
+        "--targets", type=_floats, default=(), help="regret targets (default: the function's)"
+    )
+    parser.add_argument(
+        "--costs", type=_floats, default=(), help="costs at which to report the best z_max value"
+    )
+    parser.add_argument("--noise", type=float, default=0.0, help="observation noise std")
+    parser.add_argument("--storage", default=None, help="Optuna storage URL (default: in memory)")
+    parser.add_argument("--out", type=Path, default=Path("race-out"), help="output folder")
+    parser.add_argument(
+        "--jobs", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    if args.seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got seeds={args.seeds!r}")
+    config = RaceConfig(
+        function=args.function,
+        samplers=tuple(args.samplers),
+        seeds=tuple(range(args.first_seed, args.first_seed + args.seeds)),
+        budget=args.budget,
+        targets=tuple(args.targets),
+        costs=tuple(args.costs),
+        noise=args.noise,
+        storage=args.storage,
+        jobs=args.jobs,
+    )
+    start = time.perf_counter()
+    result = run_race(config, progress=not args.no_progress)
+    paths = write_outputs(result, args.out)
+    print(format_markdown(result))
+    print(
+        f"race took {time.perf_counter() - start:.0f} s; wrote "
+        + ", ".join(map(str, paths.values()))
+    )
+    return 1 if result.failed else 0

@@ -1,0 +1,188 @@
+"""Tests for optuna_cmfbo/race.py: a tiny real race through the command, and its bookkeeping."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import optuna_cmfbo
+from objectives.synthetic import get_function
+from optuna_cmfbo import race
+from optuna_cmfbo.race import RaceConfig, RaceResult, RunResult, _quantile
+
+# The race's multi-fidelity sampler when it exists, so that the tiny race has low-fidelity trials.
+_HAS_CMFBO = hasattr(optuna_cmfbo, "CMFBOSampler")
+TINY_SAMPLERS = ("cmfbo", "random") if _HAS_CMFBO else ("tpe", "random")
+
+
+def _parse(argv: list[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    race.register(parser.add_subparsers(dest="command"))
+    return parser.parse_args(argv)
+
+
+@pytest.fixture(scope="module")
+def tiny_race(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """2 samplers x 2 seeds at a budget of 4 full evaluations, two worker processes."""
+    out = tmp_path_factory.mktemp("race")
+    args = _parse(
+        [
+            "race",
+            "--function", "misleading",
+            "--samplers", ",".join(TINY_SAMPLERS),
+            "--seeds", "2",
+            "--budget", "4",
+            "--targets", "0.5,0.1",
+            "--costs", "2,4",
+            "--jobs", "2",
+            "--out", str(out),
+            "--no-progress",
+        ]
+    )  # fmt: skip
+    assert args.func(args) == 0
+    return out
+
+
+def _trials(out: Path) -> dict[tuple[str, int], list[dict[str, str]]]:
+    runs: dict[tuple[str, int], list[dict[str, str]]] = {}
+    with (out / "race_misleading_trials.csv").open() as handle:
+        for row in csv.DictReader(handle):
+            runs.setdefault((row["sampler"], int(row["seed"])), []).append(row)
+    return runs
+
+
+def test_tiny_race_writes_every_output(tiny_race: Path) -> None:
+    names = {p.name for p in tiny_race.iterdir()}
+    assert {
+        "race_misleading.md",
+        "race_misleading.csv",
+        "race_misleading_trials.csv",
+        "race_misleading.png",
+    } <= names
+    png = (tiny_race / "race_misleading.png").read_bytes()
+    assert png.startswith(b"\x89PNG") and len(png) > 10_000
+    markdown = (tiny_race / "race_misleading.md").read_text()
+    for sampler in TINY_SAMPLERS:
+        assert race._LABELS[sampler] in markdown
+    assert "cost to regret <= 0.5" in markdown and "best at cost 4" in markdown
+    assert set(_trials(tiny_race)) == {(s, seed) for s in TINY_SAMPLERS for seed in (0, 1)}
+
+
+def test_tiny_race_spends_the_budget_and_counts_only_z_max(tiny_race: Path) -> None:
+    fn = get_function("misleading")
+    for (sampler, _seed), rows in _trials(tiny_race).items():
+        z = np.array([float(r["z"]) for r in rows])
+        cost = np.array([float(r["cost"]) for r in rows])
+        value = np.array([float(r["value"]) for r in rows])
+        np.testing.assert_allclose(cost, fn.cost(z) / fn.cost(1.0))  # cost of every trial
+        cum = np.cumsum(cost)
+        np.testing.assert_allclose([float(r["cum_cost"]) for r in rows], cum)
+        assert cum[-1] >= 4.0 - 1e-9 and cum[-2] < 4.0  # stopped by the budget, not before
+        if sampler != "cmfbo":
+            assert np.all(z == 1.0)  # single-fidelity samplers evaluate at z_max
+        best = np.array([float(r["best_z_max"]) for r in rows])
+        at_max = z == 1.0
+        expected = np.maximum.accumulate(np.where(at_max, value, -np.inf))
+        expected[~np.isfinite(expected)] = np.nan
+        np.testing.assert_allclose(best, expected)
+        assert np.all(best[np.isfinite(best)] <= fn.optimal_value + 1e-12)
+
+
+def test_tiny_race_table_agrees_with_the_trials(tiny_race: Path) -> None:
+    fn = get_function("misleading")
+    trials = _trials(tiny_race)
+    with (tiny_race / "race_misleading.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == len(TINY_SAMPLERS) * 4  # (2 targets + 2 costs) per sampler
+    for row in rows:
+        per_seed = []
+        for seed in (0, 1):
+            runs = trials[(row["sampler"], seed)]
+            cum = np.array([float(r["cum_cost"]) for r in runs])
+            best = np.array([float(r["best_z_max"]) for r in runs])
+            level = float(row["level"])
+            if row["metric"] == "cost_to_regret":
+                hit = np.nonzero(best >= fn.optimal_value - level)[0]
+                per_seed.append(cum[hit[0]] if hit.size else math.inf)
+            else:
+                seen = best[cum <= level + 1e-9]
+                seen = seen[np.isfinite(seen)]
+                per_seed.append(seen.max() if seen.size else -math.inf)
+        assert float(row["median"]) == pytest.approx(float(np.mean(per_seed)))
+        assert int(row["n_finite"]) == int(np.sum(np.isfinite(per_seed)))
+        assert float(row["q25"]) <= float(row["median"]) <= float(row["q75"])
+
+
+def _run(z: list[float], value: list[float], cost: list[float]) -> RunResult:
+    return RunResult(
+        sampler="cmfbo",
+        seed=0,
+        z=np.array(z),
+        value=np.array(value),
+        cost=np.array(cost),
+        wall_seconds=0.0,
+    )
+
+
+def test_best_ignores_low_fidelity_values_and_failed_trials() -> None:
+    run = _run([0.0, 1.0, 0.5, 1.0, 1.0], [9.0, 0.2, 9.0, math.nan, 0.7], [0.1, 1, 0.3, 1, 1])
+    np.testing.assert_allclose(run.best, [np.nan, 0.2, 0.2, 0.2, 0.7])
+    np.testing.assert_allclose(run.cum_cost, [0.1, 1.1, 1.4, 2.4, 3.4])
+    assert run.cost_to_reach(0.5) == pytest.approx(3.4)
+    assert run.cost_to_reach(0.1) == pytest.approx(1.1)
+    assert run.cost_to_reach(1.0) == math.inf
+    assert math.isnan(run.best_at_cost(1.0))
+    assert run.best_at_cost(2.5) == pytest.approx(0.2)
+
+
+def test_summary_counts_unreached_targets_as_never() -> None:
+    config = RaceConfig(function="misleading", samplers=("cmfbo",), seeds=(0, 1, 2), budget=3.0,
+                        targets=(0.5,), costs=(3.0,))  # fmt: skip
+    runs = [
+        _run([1.0], [0.6], [1.0]),
+        _run([1.0, 1.0], [0.1, 0.55], [1.0, 1.0]),
+        _run([0.0, 1.0], [0.9, 0.2], [0.5, 1.0]),
+    ]
+    result = RaceResult(config=config, optimal_value=1.0, runs=runs)
+    (summary,) = race.summarize(result)
+    quartiles = summary.cost_to_target[0.5]
+    assert (quartiles.q25, quartiles.median, quartiles.q75) == (1.5, 2.0, math.inf)
+    assert quartiles.n_finite == 2
+    assert summary.best_at_cost[3.0].median == pytest.approx(0.55)
+    assert "never" in race.format_markdown(result)
+
+
+def test_quantile_keeps_infinities() -> None:
+    assert _quantile([1.0, 3.0], 0.5) == 2.0
+    assert _quantile([1.0, math.inf], 0.5) == math.inf
+    assert _quantile([math.inf, math.inf, 2.0], 0.25) == math.inf
+    assert _quantile([-math.inf, 2.0, 4.0], 0.25) == -math.inf
+    assert _quantile([-math.inf, 2.0, 4.0], 0.75) == 3.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"function": "nope"}, "function='nope'"),
+        ({"samplers": ("cmfbo", "bogus")}, "samplers="),
+        ({"seeds": ()}, r"seeds=\(\)"),
+        ({"budget": 0.0}, "budget=0.0"),
+        ({"targets": (-1.0,)}, "targets="),
+        ({"costs": (50.0,)}, "costs="),
+        ({"jobs": 0}, "jobs=0"),
+    ],
+)
+def test_bad_config_raises_value_error(kwargs: dict[str, object], match: str) -> None:
+    arguments: dict[str, object] = {"function": "curriculum", **kwargs}
+    with pytest.raises(ValueError, match=match):
+        RaceConfig(**arguments)  # type: ignore[arg-type]
+
+
+def test_unknown_sampler_name_raises() -> None:
+    with pytest.raises(ValueError, match="sampler='bogus'"):
+        race.make_sampler("bogus", 0)
