@@ -1,0 +1,166 @@
+"""Per-trial sampler overhead: CMFBOSampler against Optuna's GPSampler, in the same run.
+
+Issue 2's figures: at 100 finished trials in 7 dimensions plus z, CMFBO's overhead is no more than
+GPSampler's; at 200 finished trials in 12 dimensions plus z, it is under 2 s.
+
+Each case pre-fills a fresh study with ``n`` finished trials of the curriculum-shaped function of
+``objectives.synthetic`` (x uniform in [0, 1]^d, z uniform in [0, 1], each with its ``cost``) by
+``study.add_trials``, then times ``--asks`` trials: ``study.ask()`` plus the objective's
+``suggest_float`` calls (where the sampler does its work), and ``study.tell`` (its
+``after_trial``). The objective's own evaluation is not timed. GPSampler sees z as one more
+parameter. The first timed trial is reported apart: it fits the surrogate from scratch, the later
+ones may warm-start from it. One untimed trial per sampler on a tiny study first pays for the lazy
+imports (torch for GPSampler, GPy for CMFBO).
+
+Usage::
+
+    python benchmarks/sampler_overhead.py                     # the issue's three cases
+    python benchmarks/sampler_overhead.py --cases gp:200:12 --asks 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import optuna
+from optuna.distributions import BaseDistribution, FloatDistribution
+
+from objectives.synthetic import Curriculum
+from optuna_cmfbo.attributes import COST
+
+DEFAULT_CASES = "cmfbo:100:7,gp:100:7,cmfbo:200:12"
+
+
+@dataclass(frozen=True)
+class Case:
+    sampler: str
+    n_trials: int
+    dim: int
+
+
+@dataclass(frozen=True)
+class Timing:
+    case: Case
+    first: float
+    rest: list[float]
+
+
+def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
+    if name == "cmfbo":
+        from optuna_cmfbo import CMFBOSampler
+
+        sampler: optuna.samplers.BaseSampler = CMFBOSampler(seed=seed)
+        return sampler
+    if name == "gp":
+        return optuna.samplers.GPSampler(seed=seed)
+    raise ValueError(f"sampler must be 'cmfbo' or 'gp', got sampler={name!r}")
+
+
+def prefilled_study(case: Case, seed: int) -> tuple[optuna.Study, Curriculum]:
+    fn = Curriculum(dim=case.dim)
+    rng = np.random.default_rng(seed)
+    X = rng.random((case.n_trials, case.dim))
+    z = rng.random(case.n_trials)
+    values = fn.value(X, z)
+    costs = fn.cost(z)
+    distributions: dict[str, BaseDistribution] = {"z": FloatDistribution(0.0, 1.0)}
+    distributions |= {name: FloatDistribution(0.0, 1.0) for name in fn.param_names}
+    trials = [
+        optuna.trial.create_trial(
+            params={"z": float(z[i]), **dict(zip(fn.param_names, map(float, X[i]), strict=True))},
+            distributions=distributions,
+            value=float(values[i]),
+            user_attrs={COST: float(costs[i])},
+        )
+        for i in range(case.n_trials)
+    ]
+    study = optuna.create_study(direction="maximize", sampler=make_sampler(case.sampler, seed))
+    study.add_trials(trials)
+    return study, fn
+
+
+def warm_up(sampler: str) -> None:
+    """One trial on a tiny study, so that lazy imports (torch, GPy) are not timed."""
+    study, fn = prefilled_study(Case(sampler=sampler, n_trials=5, dim=2), seed=12345)
+    study.optimize(fn.make_objective(), n_trials=1)
+
+
+def time_case(case: Case, asks: int, seed: int) -> Timing:
+    study, fn = prefilled_study(case, seed)
+    overheads = []
+    for _ in range(asks):
+        start = time.perf_counter()
+        trial = study.ask()
+        z = trial.suggest_float("z", 0.0, 1.0)
+        x = np.array([trial.suggest_float(name, 0.0, 1.0) for name in fn.param_names])
+        asked = time.perf_counter()
+        value = float(fn.value(x[None, :], z)[0])  # the objective: not timed
+        trial.set_user_attr(COST, float(fn.cost(z)[0]))
+        told = time.perf_counter()
+        study.tell(trial, value)
+        overheads.append((asked - start) + (time.perf_counter() - told))
+    return Timing(case=case, first=overheads[0], rest=overheads[1:])
+
+
+def parse_cases(text: str) -> list[Case]:
+    cases = []
+    for part in text.split(","):
+        try:
+            sampler, n, dim = part.split(":")
+            cases.append(Case(sampler=sampler, n_trials=int(n), dim=int(dim)))
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"cases must look like 'cmfbo:100:7,gp:100:7', got {part!r}"
+            ) from None
+    return cases
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--cases",
+        type=parse_cases,
+        default=parse_cases(DEFAULT_CASES),
+        help=f"sampler:finished_trials:dims,... (default {DEFAULT_CASES})",
+    )
+    parser.add_argument("--asks", type=int, default=6, help="timed trials per case (>= 2)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    if args.asks < 2:
+        raise SystemExit(f"--asks must be >= 2, got {args.asks}")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+
+    for name in dict.fromkeys(case.sampler for case in args.cases):
+        warm_up(name)
+    load_before = os.getloadavg()
+    timings = [time_case(case, args.asks, args.seed) for case in args.cases]
+    load_after = os.getloadavg()
+
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
+        f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} (1 min)"
+    )
+    print(f"optuna {optuna.__version__}; {args.asks} timed trials per case (ask + suggests + tell)")
+    print()
+    print(
+        "| sampler | finished trials | dims | first trial (s) | median of the rest (s) "
+        "| max of the rest (s) |"
+    )
+    print("|---|---|---|---|---|---|")
+    for t in timings:
+        print(
+            f"| {t.case.sampler} | {t.case.n_trials} | {t.case.dim} + z | {t.first:.3f} "
+            f"| {statistics.median(t.rest):.3f} | {max(t.rest):.3f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
