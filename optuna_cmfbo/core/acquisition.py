@@ -1,0 +1,149 @@
+"""UCB acquisition of CMFBO (paper eq. 8) and its maximisation by multi-start L-BFGS-B.
+
+    a(x; z_t) = mu(x, z_t) + sqrt(beta_t) * sigma(x, z_max)                    (paper eq. 8)
+    beta_t    = 0.2 * d * log(2 t)                    (paper, after eq. 8; Kandasamy et al. 2017)
+
+With z_mean = z_std = z_max this is GP-UCB (Srinivas et al. 2010). The maximiser pre-screens
+random candidates with one vectorised evaluation, then runs L-BFGS-B (scipy) with analytic
+gradients from the best candidates. All starts are optimised in one L-BFGS-B call on their
+concatenation: the objective is a sum of independent terms, so its optimum is every start's local
+optimum, and one call costs one Python round trip per iteration instead of one per start.
+
+Notations:
+    m: number of points evaluated; d: dimension of x; k: number of L-BFGS-B starts.
+    X (m, d) points in [0,1]^d; values (m,); grads (m, d).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+from scipy.optimize import minimize
+
+from optuna_cmfbo.core.gp import FidelityGP
+
+
+class Acquisition(Protocol):
+    """An acquisition function on [0,1]^d, vectorised over rows."""
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        """Values (m,) at X (m, d)."""
+        ...
+
+    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values (m,) and gradients (m, d) at X (m, d)."""
+        ...
+
+
+def ucb_beta(t: int, dim: int) -> float:
+    """beta_t = 0.2 * d * log(2 t) (paper, after eq. 8); t >= 1 is the iteration index."""
+    if t < 1:
+        raise ValueError(f"t must be >= 1, got t={t!r}")
+    if dim < 1:
+        raise ValueError(f"dim must be >= 1, got dim={dim!r}")
+    return 0.2 * dim * float(np.log(2.0 * t))
+
+
+class UCB:
+    """a(x) = mu(x, z_mean) + sqrt(beta) * sigma(x, z_std) (paper eq. 8), objective units."""
+
+    def __init__(
+        self, gp: FidelityGP, z_mean: float | None, beta: float, z_std: float | None = 1.0
+    ) -> None:
+        if not beta >= 0:
+            raise ValueError(f"beta must be >= 0, got beta={beta!r}")
+        self.gp = gp
+        self.z_mean = z_mean
+        self.z_std = z_std
+        self.sqrt_beta = float(np.sqrt(beta))
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        mean, std, _, _ = self.gp.mean_and_std(X, self.z_mean, self.z_std)
+        return mean + self.sqrt_beta * std
+
+    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mean, std, dmean, dstd = self.gp.mean_and_std(X, self.z_mean, self.z_std, with_grad=True)
+        assert dmean is not None and dstd is not None
+        return mean + self.sqrt_beta * std, dmean + self.sqrt_beta * dstd
+
+
+def ucb(
+    gp: FidelityGP, X: np.ndarray, z_mean: float | None, beta: float, z_std: float | None = 1.0
+) -> np.ndarray:
+    """a(x; z_t) = mu(x, z_t) + sqrt(beta) * sigma(x, z_max) at X (m, d) (paper eq. 8), (m,).
+
+    For GP-UCB use z_mean = z_std = 1 (z_max); for a GP without fidelity pass None.
+    """
+    return UCB(gp, z_mean, beta, z_std)(X)
+
+
+def maximize(
+    acquisition: Acquisition,
+    starts: np.ndarray,
+    *,
+    bounds: np.ndarray | None = None,
+    max_iters: int = 100,
+) -> tuple[np.ndarray, float]:
+    """Multi-start L-BFGS-B with analytic gradients from starts (k, d) within bounds (d, 2).
+
+    bounds defaults to [0,1]^d. Returns the best local optimum x (d,) and its value.
+    """
+    starts = np.atleast_2d(np.asarray(starts, dtype=float))
+    k, d = starts.shape
+    if k < 1:
+        raise ValueError(f"starts must have at least one row, got starts.shape={starts.shape}")
+    if max_iters < 1:
+        raise ValueError(f"max_iters must be >= 1, got max_iters={max_iters!r}")
+    box = np.tile([0.0, 1.0], (d, 1)) if bounds is None else np.asarray(bounds, dtype=float)
+    if box.shape != (d, 2) or not np.all(box[:, 0] <= box[:, 1]):
+        raise ValueError(f"bounds must have shape ({d}, 2) with low <= high, got bounds={bounds!r}")
+    x0 = np.clip(starts, box[:, 0], box[:, 1])
+
+    def negative_sum(flat: np.ndarray) -> tuple[float, np.ndarray]:
+        values, grads = acquisition.value_and_grad(flat.reshape(k, d))
+        return -float(values.sum()), -grads.reshape(-1)
+
+    result = minimize(
+        negative_sum,
+        x0.reshape(-1),
+        jac=True,
+        method="L-BFGS-B",
+        bounds=np.tile(box, (k, 1)),
+        options={"maxiter": max_iters},
+    )
+    candidates = np.vstack([np.clip(result.x.reshape(k, d), box[:, 0], box[:, 1]), x0])
+    values = acquisition(candidates)
+    best = int(np.argmax(values))
+    return candidates[best].copy(), float(values[best])
+
+
+def optimize_acquisition(
+    acquisition: Acquisition,
+    *,
+    dim: int,
+    rng: np.random.Generator,
+    n_starts: int = 10,
+    n_candidates: int = 2000,
+    extra_candidates: np.ndarray | None = None,
+    max_iters: int = 100,
+) -> tuple[np.ndarray, float]:
+    """argmax of the acquisition on [0,1]^dim: random pre-screen, then multi-start L-BFGS-B.
+
+    The n_starts best of n_candidates uniform points (plus extra_candidates (p, dim), e.g. the
+    observed x) start maximize(). Returns x (dim,) and its value.
+    """
+    if n_starts < 1:
+        raise ValueError(f"n_starts must be >= 1, got n_starts={n_starts!r}")
+    if n_candidates < 0:
+        raise ValueError(f"n_candidates must be >= 0, got n_candidates={n_candidates!r}")
+    pool = [rng.random((n_candidates, dim))]
+    if extra_candidates is not None and len(extra_candidates) > 0:
+        pool.append(np.clip(np.asarray(extra_candidates, dtype=float).reshape(-1, dim), 0, 1))
+    candidates = np.vstack(pool)
+    if candidates.shape[0] == 0:
+        candidates = rng.random((1, dim))
+    values = acquisition(candidates)
+    n_best = min(n_starts, candidates.shape[0])
+    top = np.argpartition(-values, n_best - 1)[:n_best]
+    return maximize(acquisition, candidates[top], max_iters=max_iters)

@@ -1,0 +1,130 @@
+"""Tests of optuna_cmfbo.core.acquisition: UCB (paper eq. 8), beta_t, L-BFGS-B maximisation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optuna_cmfbo.core.acquisition import (
+    UCB,
+    maximize,
+    optimize_acquisition,
+    ucb,
+    ucb_beta,
+)
+from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters
+
+
+def _gp() -> FidelityGP:
+    rng = np.random.default_rng(0)
+    X, z = rng.random((8, 2)), rng.random(8)
+    y = -np.sum((X - 0.6) ** 2, axis=1) + 0.1 * z
+    gp = FidelityGP(2)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.4, 0.4]), 0.5, 1.0, 1e-4))
+    gp.fit(X, z, y, optimize=False)
+    return gp
+
+
+class _Quadratic:
+    """a(x) = -sum((x - c)^2), maximum at c (clipped to the box)."""
+
+    def __init__(self, centre: np.ndarray) -> None:
+        self.centre = centre
+        self.n_grad_calls = 0
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        return -np.sum((X - self.centre) ** 2, axis=1)
+
+    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.n_grad_calls += 1
+        return self(X), -2.0 * (X - self.centre)
+
+
+class _TwoPeaks:
+    """Peaks of height 1 at 0.2 and 2 at 0.8 (1-d), narrow enough to have two basins."""
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        return self.value_and_grad(X)[0]
+
+    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        g1 = np.exp(-((X[:, 0] - 0.2) ** 2) / 0.005)
+        g2 = 2.0 * np.exp(-((X[:, 0] - 0.8) ** 2) / 0.005)
+        grad = g1 * (-2 * (X[:, 0] - 0.2) / 0.005) + g2 * (-2 * (X[:, 0] - 0.8) / 0.005)
+        return g1 + g2, grad[:, None]
+
+
+def test_ucb_beta_formula() -> None:
+    assert ucb_beta(1, 3) == pytest.approx(0.2 * 3 * np.log(2))
+    assert ucb_beta(50, 7) == pytest.approx(0.2 * 7 * np.log(100))
+    with pytest.raises(ValueError, match="t"):
+        ucb_beta(0, 3)
+    with pytest.raises(ValueError, match="dim"):
+        ucb_beta(1, 0)
+
+
+def test_ucb_is_mean_at_z_t_plus_std_at_z_max() -> None:
+    gp = _gp()
+    X = np.random.default_rng(1).random((5, 2))
+    beta = 2.5
+    mean_low, _ = gp.predict(X, 0.2)
+    _, std_max = gp.predict(X, 1.0)
+    np.testing.assert_allclose(ucb(gp, X, 0.2, beta, 1.0), mean_low + np.sqrt(beta) * std_max)
+    # GP-UCB: both at z_max.
+    mean_max, _ = gp.predict(X, 1.0)
+    np.testing.assert_allclose(ucb(gp, X, 1.0, beta), mean_max + np.sqrt(beta) * std_max)
+
+
+def test_ucb_gradient_matches_finite_differences() -> None:
+    gp = _gp()
+    acq = UCB(gp, 0.3, 1.7, 1.0)
+    X = np.random.default_rng(2).random((3, 2))
+    _, grad = acq.value_and_grad(X)
+    h = 1e-6
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = h
+        np.testing.assert_allclose(grad[:, j], (acq(X + e) - acq(X - e)) / (2 * h), rtol=1e-5)
+
+
+def test_maximize_finds_interior_and_boundary_optima() -> None:
+    x, value = maximize(_Quadratic(np.array([0.3, 0.7])), np.array([[0.9, 0.1], [0.5, 0.5]]))
+    np.testing.assert_allclose(x, [0.3, 0.7], atol=1e-5)
+    assert value == pytest.approx(0.0, abs=1e-9)
+    x, _ = maximize(_Quadratic(np.array([1.5, -0.2])), np.array([[0.5, 0.5]]))
+    np.testing.assert_allclose(x, [1.0, 0.0])
+
+
+def test_maximize_returns_best_of_local_optima() -> None:
+    two_peaks = _TwoPeaks()
+    x, value = maximize(two_peaks, np.array([[0.15], [0.85]]))
+    assert x[0] == pytest.approx(0.8, abs=1e-4)
+    assert value == pytest.approx(2.0, rel=1e-6)
+    x_local, _ = maximize(two_peaks, np.array([[0.15]]))
+    assert x_local[0] == pytest.approx(0.2, abs=1e-4)  # a single start stays in its basin
+
+
+def test_maximize_validates_arguments() -> None:
+    with pytest.raises(ValueError, match="bounds"):
+        maximize(_Quadratic(np.zeros(2)), np.zeros((1, 2)), bounds=np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="max_iters"):
+        maximize(_Quadratic(np.zeros(2)), np.zeros((1, 2)), max_iters=0)
+
+
+def test_optimize_acquisition_prescreens_then_refines() -> None:
+    rng = np.random.default_rng(3)
+    x, value = optimize_acquisition(_TwoPeaks(), dim=1, rng=rng, n_starts=5, n_candidates=200)
+    assert x[0] == pytest.approx(0.8, abs=1e-4)
+    assert value == pytest.approx(2.0, rel=1e-6)
+
+
+def test_optimize_acquisition_on_gp_mean_finds_peak() -> None:
+    # beta = 0: the acquisition is the posterior mean, peaked near x = 0.6.
+    x_grid = np.linspace(0, 1, 11)
+    X = np.array([[a, b] for a in x_grid for b in x_grid])
+    y = -np.sum((X - 0.6) ** 2, axis=1)
+    gp = FidelityGP(2, has_fidelity=False)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.5, 0.5]), np.inf, 1.0, 1e-6))
+    gp.fit(X, None, y, optimize=False)
+    acq = UCB(gp, None, 0.0, None)
+    x, _ = optimize_acquisition(acq, dim=2, rng=np.random.default_rng(4), n_candidates=100)
+    np.testing.assert_allclose(x, [0.6, 0.6], atol=0.02)

@@ -1,0 +1,129 @@
+"""Tests of paper Algorithm 1 (optuna_cmfbo.core.progressive) on hand-made posteriors.
+
+The GP has fixed hyperparameters and data on a dense x grid at chosen fidelities only, so the
+posterior std is tiny at those fidelities and large above them: where z must stop is known.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from optuna_cmfbo.core.acquisition import Acquisition, maximize
+from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters
+from optuna_cmfbo.core.progressive import (
+    ProgressiveResult,
+    epsilon_in_objective_units,
+    progressive_acquisition,
+)
+
+L_Z = 0.25
+
+
+def _gp_with_data_at(fidelities: list[float], l_z: float = L_Z) -> FidelityGP:
+    x_grid = np.linspace(0.0, 1.0, 21)
+    X = np.concatenate([x_grid for _ in fidelities])[:, None]
+    z = np.repeat(fidelities, x_grid.size)
+    y = np.sin(2 * np.pi * X[:, 0]) * (1.0 + 0.2 * z)
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.2]), l_z, 1.0, 1e-6))
+    gp.fit(X, z, y, optimize=False)
+    return gp
+
+
+def _run(gp: FidelityGP, epsilon: float, **kwargs: Any) -> ProgressiveResult:
+    return progressive_acquisition(
+        gp, t=10, epsilon=epsilon, rng=np.random.default_rng(0), n_candidates=200, **kwargs
+    )
+
+
+def _assert_rule_holds(gp: FidelityGP, result: ProgressiveResult, epsilon: float) -> None:
+    """Every visited step but the last had sigma < epsilon; the last has sigma >= epsilon or
+    is z_max."""
+    sigmas = [
+        float(gp.predict(x[None], z)[1][0])
+        for x, z in zip(result.x_path, result.z_path, strict=True)
+    ]
+    assert all(s < epsilon for s in sigmas[:-1])
+    assert sigmas[-1] >= epsilon or result.z_path[-1] == 1.0
+    assert result.sigma == pytest.approx(sigmas[-1])
+    assert result.z == result.z_path[-1]
+    np.testing.assert_array_equal(result.x, result.x_path[-1])
+
+
+def test_z_stops_at_first_fidelity_with_large_std() -> None:
+    gp = _gp_with_data_at([0.0, 0.25])
+    epsilon = 0.1 * gp.y_range
+    result = _run(gp, epsilon)
+    assert result.z_path == pytest.approx([0.0, 0.25, 0.5])  # default alpha = l_z
+    assert result.sigma >= epsilon
+    _assert_rule_holds(gp, result, epsilon)
+
+
+def test_z_stays_at_z_min_when_low_fidelity_is_unknown() -> None:
+    gp = _gp_with_data_at([0.75, 1.0])
+    result = _run(gp, 0.1 * gp.y_range)
+    assert result.z_path == [0.0]
+    assert result.z == 0.0
+
+
+def test_z_stops_at_z_max_with_capped_last_step() -> None:
+    gp = _gp_with_data_at([0.0, 0.4, 0.8, 1.0], l_z=0.3)
+    epsilon = 0.1 * gp.y_range
+    result = _run(gp, epsilon, alpha=0.4)
+    assert result.z_path == pytest.approx([0.0, 0.4, 0.8, 1.0])
+    assert np.diff(result.z_path)[:-1] == pytest.approx([0.4, 0.4])
+    assert result.z == 1.0
+    assert result.sigma < epsilon  # stopped by z_max, not by the std
+    _assert_rule_holds(gp, result, epsilon)
+
+
+def test_raised_steps_start_from_previous_x() -> None:
+    gp = _gp_with_data_at([0.0, 0.25, 0.5])
+    starts: list[np.ndarray] = []
+
+    def recording_local(acquisition: Acquisition, x0: np.ndarray) -> tuple[np.ndarray, float]:
+        starts.append(x0.copy())
+        return maximize(acquisition, x0[None, :])
+
+    result = _run(gp, 0.1 * gp.y_range, local_optimizer=recording_local)
+    assert result.z_path == pytest.approx([0.0, 0.25, 0.5, 0.75])
+    assert len(starts) == len(result.z_path) - 1
+    for start, previous_x in zip(starts, result.x_path[:-1], strict=True):
+        np.testing.assert_array_equal(start, previous_x)
+
+
+def test_raised_step_is_local() -> None:
+    # The acquisition at z_min is bimodal in x; the raised steps refine the chosen mode only.
+    gp = _gp_with_data_at([0.0, 0.25])
+    result = _run(gp, 0.1 * gp.y_range, beta=0.0)
+    x0 = result.x_path[0][0]
+    assert x0 == pytest.approx(0.25, abs=0.05)  # argmax of sin(2 pi x)
+    assert all(abs(x[0] - x0) < 0.1 for x in result.x_path)
+
+
+def test_epsilon_infinite_goes_to_z_max() -> None:
+    gp = _gp_with_data_at([0.0])
+    result = _run(gp, np.inf)
+    assert result.z_path == pytest.approx([0.0, 0.25, 0.5, 0.75, 1.0])
+
+
+def test_epsilon_in_objective_units() -> None:
+    assert epsilon_in_objective_units(0.02, 50.0) == pytest.approx(1.0)
+    assert epsilon_in_objective_units(0.02, 0.0) == 0.0
+    with pytest.raises(ValueError, match="epsilon"):
+        epsilon_in_objective_units(-1.0, 1.0)
+
+
+def test_bad_arguments_raise() -> None:
+    gp = _gp_with_data_at([0.0])
+    with pytest.raises(ValueError, match="epsilon"):
+        _run(gp, 0.0)
+    with pytest.raises(ValueError, match="alpha"):
+        _run(gp, 1.0, alpha=0.0)
+    single = FidelityGP(1, has_fidelity=False)
+    single.fit(np.zeros((2, 1)), None, np.array([0.0, 1.0]), optimize=False)
+    with pytest.raises(ValueError, match="has_fidelity"):
+        _run(single, 1.0)
