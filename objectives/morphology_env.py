@@ -380,17 +380,17 @@ def stable_pd(
     q_target: np.ndarray | float = 0.0,
     qdot_target: np.ndarray | float = 0.0,
 ) -> np.ndarray:
-    """Stable PD (Tan et al. 2011; SPEC 4.1) with an implicit rigid-body estimate of qddot.
+    """Stable PD (Tan et al. 2011; SPEC 4.1) with an implicit estimate of qddot.
 
-    ``tau = -kp (q + qdot dt - q_target) - kd (qdot - qdot_target) - kd qddot dt``, where
-    ``qddot = tau_pd / (inertia + kd dt)`` is the acceleration the PD term alone would give a
-    rigid body of that (diagonal) ``inertia`` after one step (Tan's implicit solve with the mass
-    matrix replaced by the whole character's composite inertia, other forces neglected) and
-    ``tau_pd = -kp (q + qdot dt - q_target) - kd (qdot - qdot_target)``.
-    All arrays have the same shape (n,).
+    ``tau = -kp (q + qdot dt - q_target) - kd (qdot - qdot_target) - kd qddot dt`` where
+    ``qddot = (inertia + kd dt I)^-1 tau_pd`` and
+    ``tau_pd = -kp (q + qdot dt - q_target) - kd (qdot - qdot_target)``: Tan's implicit solve
+    ``(M + Kd dt) qddot = tau_pd`` restricted to the controlled coordinates, with other
+    generalised forces (gravity, contacts, joint torques, Coriolis) neglected. ``inertia`` is
+    the (n, n) effective inertia of those coordinates; ``q``, ``qdot`` and the result are (n,).
     """
     tau_pd = -kp * (q + qdot * dt - q_target) - kd * (qdot - qdot_target)
-    qddot = tau_pd / (inertia + kd * dt)
+    qddot = np.linalg.solve(inertia + kd * dt * np.eye(len(tau_pd)), tau_pd)
     return np.asarray(tau_pd - kd * qddot * dt, dtype=float)
 
 
@@ -622,8 +622,12 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self._stand_ankle = self._stand_z - 2.0 * self.geometry.radius("foot")
         self._init_q = np.array([_INIT_POSE.get(n, 0.0) for n in JOINT_NAMES])
         self._set_pose(self._init_q, np.zeros(len(JOINT_NAMES)))
-        self.total_mass, self.assist_inertia = self._composite_inertia()
-        self._assist_inertia = tuple(float(v) for v in self.assist_inertia)
+        self.total_mass = sum(
+            pb.getDynamicsInfo(self.robot, link, physicsClientId=c)[0]
+            for link in range(-1, pb.getNumJoints(self.robot, physicsClientId=c))
+        )
+        self._movable = sorted(self.joint_indices)  # PyBullet's DOF order after the base's six
+        self._assist_gain: tuple[tuple[float, ...], ...] = ((0.0,) * 3,) * 3
         self._state_id = pb.saveState(physicsClientId=c)
 
     def _set_pose(self, q: np.ndarray, qdot: np.ndarray) -> None:
@@ -634,32 +638,6 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
         pb.resetBaseVelocity(self.robot, [0, 0, 0], [0, 0, 0], physicsClientId=c)
         for j, qj, vj in zip(self.joint_indices, q, qdot, strict=True):
             pb.resetJointState(self.robot, j, float(qj), float(vj), physicsClientId=c)
-
-    def _composite_inertia(self) -> tuple[float, np.ndarray]:
-        """Total mass and the assistance's effective inertia [I_xx, I_yy about the COM, mass]."""
-        c = self._client
-        masses, coms, inertias = [], [], []
-        for link in [-1, *range(pb.getNumJoints(self.robot, physicsClientId=c))]:
-            dyn = pb.getDynamicsInfo(self.robot, link, physicsClientId=c)
-            if dyn[0] <= 0.0:
-                continue
-            if link == -1:
-                pos, orn = pb.getBasePositionAndOrientation(self.robot, physicsClientId=c)
-            else:
-                state = pb.getLinkState(self.robot, link, physicsClientId=c)
-                pos, orn = state[0], state[1]
-            rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
-            masses.append(dyn[0])
-            coms.append(pos)
-            inertias.append(rot @ np.diag(dyn[2]) @ rot.T)
-        m = np.array(masses)
-        r = np.array(coms)
-        com = (m[:, None] * r).sum(0) / m.sum()
-        d = r - com
-        inertia = sum(inertias) + sum(
-            mi * (di @ di * np.eye(3) - np.outer(di, di)) for mi, di in zip(m, d, strict=True)
-        )
-        return float(m.sum()), np.array([inertia[0, 0], inertia[1, 1], m.sum()])
 
     # ----- curriculum -------------------------------------------------------------------------
 
@@ -698,6 +676,8 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got action={action!r}")
         torques = (a * JOINT_GEARS).tolist()
+        if self.kp > 0.0:
+            self._update_assist_gain()
         for _ in range(SUBSTEPS):
             pb.setJointMotorControlArray(
                 self.robot,
@@ -772,18 +752,47 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ----- assistance -------------------------------------------------------------------------
 
+    def assist_inertia(self) -> np.ndarray:
+        """Effective inertia (3, 3) of the assisted coordinates (tilt_x, tilt_y, y) right now.
+
+        The operational-space inertia ``((M^-1)_SS)^-1`` of the pelvis's world-frame angular
+        velocity about x and y and its lateral velocity, from PyBullet's mass matrix M (base
+        DOFs: angular then linear velocity, pelvis frame): the inertia the pelvis presents when
+        the joints move freely, between the pelvis's own inertia and the whole body's.
+        """
+        c = self._client
+        q = [s[0] for s in pb.getJointStates(self.robot, self._movable, physicsClientId=c)]
+        mass = np.array(pb.calculateMassMatrix(self.robot, q, physicsClientId=c))
+        _, orn = pb.getBasePositionAndOrientation(self.robot, physicsClientId=c)
+        rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        base = np.linalg.inv(mass)[:6, :6]  # mobility of the base DOFs, pelvis frame
+        to_world = np.zeros((6, 6))
+        to_world[:3, :3] = to_world[3:, 3:] = rot
+        mobility = (to_world @ base @ to_world.T)[np.ix_([0, 1, 4], [0, 1, 4])]
+        return np.asarray(np.linalg.inv(mobility))
+
     def assist_wrench(self) -> np.ndarray:
-        """SPD assistance for the current state: [torque_x, torque_y (N m), force_y (N)], world."""
+        """SPD assistance for the current state: [torque_x, torque_y (N m), force_y (N)], world.
+
+        ``stable_pd(q, qdot, kp, kd=kp, dt=1/PHYSICS_HZ, inertia=assist_inertia())`` with
+        ``q = (tilt_x, tilt_y, y)``: the rotation vector taking world up to the pelvis's up axis
+        (target upright) and the lateral position (target 0); ``qdot = (omega_x, omega_y, v_y)``.
+        """
+        self._update_assist_gain()
         _, wrench = self._assist_wrench()
         return np.array(wrench)
 
-    def _assist_wrench(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """Pelvis position and SPD wrench; plain floats (this runs at every physics step).
+    def _update_assist_gain(self) -> None:
+        """SPD as a gain on the PD term: ``tau = L (L + kd dt I)^-1 tau_pd`` (see stable_pd).
 
-        Generalised coordinates: q = (tilt_x, tilt_y, y), the rotation vector taking world up to
-        the pelvis's up axis and the lateral position; qdot = (omega_x, omega_y, v_y), world.
-        Same formula as :func:`stable_pd` with kd = kp and dt = 1 / PHYSICS_HZ.
+        Recomputed once per policy step (the inertia changes slowly) and used by the substeps.
         """
+        inertia = self.assist_inertia()
+        gain = inertia @ np.linalg.inv(inertia + self.kp / PHYSICS_HZ * np.eye(3))
+        self._assist_gain = tuple(tuple(float(v) for v in row) for row in gain)
+
+    def _assist_wrench(self) -> tuple[Sequence[float], tuple[float, float, float]]:
+        """Pelvis position and SPD wrench, in plain floats (this runs at every physics step)."""
         c = self._client
         pos, orn = pb.getBasePositionAndOrientation(self.robot, physicsClientId=c)
         vel, ang = pb.getBaseVelocity(self.robot, physicsClientId=c)
@@ -793,16 +802,11 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
         scale = math.atan2(sin_tilt, up_z) / sin_tilt if sin_tilt > 1e-12 else 1.0
         kp = kd = self.kp
         dt = 1.0 / PHYSICS_HZ
-        wrench = []
-        for q, qdot, inertia in zip(
-            (-up_y * scale, up_x * scale, pos[1]),
-            (ang[0], ang[1], vel[1]),
-            self._assist_inertia,
-            strict=True,
-        ):
-            tau_pd = -kp * (q + qdot * dt) - kd * qdot
-            qddot = tau_pd / (inertia + kd * dt)
-            wrench.append(tau_pd - kd * qddot * dt)
+        q = (-up_y * scale, up_x * scale, pos[1])
+        qdot = (ang[0], ang[1], vel[1])
+        pd = [-kp * (qi + vi * dt) - kd * vi for qi, vi in zip(q, qdot, strict=True)]
+        g = self._assist_gain
+        wrench = [g[i][0] * pd[0] + g[i][1] * pd[1] + g[i][2] * pd[2] for i in range(3)]
         return pos, (wrench[0], wrench[1], wrench[2])
 
     def _apply_assist(self) -> None:
