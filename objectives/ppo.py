@@ -720,7 +720,7 @@ class PPOTrainer:
                 if b_obs_mirror is not None and self.mirror is not None:
                     m_loss = mirror_symmetry_loss(mean, self.actor(b_obs_mirror[idx]), self.mirror)
                     actor_loss = actor_loss + cfg.mirror_weight * m_loss
-                    sums["mirror_loss"] += float(m_loss)
+                    sums["mirror_loss"] += float(m_loss.detach())
                 self.actor_optimizer.zero_grad(set_to_none=True)
                 actor_loss.backward()
                 nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.max_grad_norm)
