@@ -59,6 +59,8 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
+from objectives.vec_env import MirrorSpec
+
 _logger = logging.getLogger(__name__)
 
 # --------------------------------------------------------------------------------------------
@@ -311,20 +313,6 @@ OBS_NAMES: tuple[str, ...] = (
 # --------------------------------------------------------------------------------------------
 # Mirror symmetry (sagittal plane y = 0)
 # --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class MirrorSpec:
-    """Mirror maps (same fields as objectives.ppo.MirrorSpec, see docs/rl_api contract).
-
-    ``mirrored_obs = obs[..., obs_perm] * obs_sign``;
-    ``mirrored_act = act[..., act_perm] * act_sign``.
-    """
-
-    obs_perm: np.ndarray  # (obs_dim,) int
-    obs_sign: np.ndarray  # (obs_dim,) float
-    act_perm: np.ndarray  # (act_dim,) int
-    act_sign: np.ndarray  # (act_dim,) float
 
 
 def _mirror_of(name: str) -> str:
