@@ -58,15 +58,20 @@ from typing import Any
 __all__ = [
     "DEEPMIMIC_SKILLS",
     "DEEPMIMIC_THRESHOLDS",
+    "FIDELITY_MODES",
     "PRESET_NAMES",
     "DeepMimicPreset",
     "MorphologyPreset",
     "StopRule",
+    "check_fidelity_mode",
     "deepmimic_preset",
     "morphology_preset",
 ]
 
 PRESET_NAMES: tuple[str, ...] = ("smoke", "study", "paper")
+#: What the fidelity parameter z means: the curriculum difficulty (CMFBO) or training
+#: iterations N(z) at full difficulty (the BOCA baseline, SPEC section 3).
+FIDELITY_MODES: tuple[str, ...] = ("curriculum", "iterations")
 DEEPMIMIC_SKILLS: tuple[str, ...] = ("walk", "backflip", "run", "cartwheel")
 
 # Per-skill normalised-return threshold at the paper's scale (see the module docstring).
@@ -98,7 +103,7 @@ class _TrainingBudget:
     n_startup_trials: int
     #: PPO samples per iteration (``PPOConfig.samples_per_iteration``).
     samples_per_iteration: int
-    #: Parallel environments and rollout worker processes.
+    #: Parallel environments and rollout worker processes (0: step them in the parent process).
     num_envs: int
     num_workers: int
     #: Hidden layer sizes of actor and critic.
@@ -140,9 +145,14 @@ class DeepMimicPreset(_TrainingBudget):
     skill: str = "walk"
     #: Scale C of the sample-efficiency factor exp(-N_sample / C) (paper eq. of 4.2.2).
     c: float = 1e7
-    #: Maximum episode length T(z) = 30 + 570 z is fixed; this scales it for the cheap presets:
-    #: T'(z) = round(horizon_scale * T(z)), at least 2 steps.
-    horizon_scale: float = 1.0
+
+
+def check_fidelity_mode(fidelity_mode: str) -> None:
+    """``ValueError`` unless ``fidelity_mode`` is one of :data:`FIDELITY_MODES`."""
+    if fidelity_mode not in FIDELITY_MODES:
+        raise ValueError(
+            f"unknown fidelity_mode={fidelity_mode!r}; known: {', '.join(FIDELITY_MODES)}"
+        )
 
 
 def _check_name(preset: str) -> None:
@@ -198,7 +208,7 @@ def morphology_preset(preset: str) -> MorphologyPreset:
         n_startup_trials=1,
         samples_per_iteration=64,
         num_envs=2,
-        num_workers=1,
+        num_workers=0,
         hidden_sizes=(16, 16),
         max_samples=2 * 64,
         patience=1,
@@ -236,7 +246,6 @@ def deepmimic_preset(preset: str, skill: str = "walk") -> DeepMimicPreset:
             iterations_slope=slope,
             eval_episodes=3,
             c=_PAPER_C[skill],
-            horizon_scale=1.0,
         )
     if preset == "study":
         # Iterations scaled by 1/200 and batches by 1/2: the paper's cap / C ratio is kept.
@@ -259,7 +268,6 @@ def deepmimic_preset(preset: str, skill: str = "walk") -> DeepMimicPreset:
             iterations_slope=iters[1],
             eval_episodes=1,
             c=_PAPER_C[skill] * scale,
-            horizon_scale=1.0,
         )
     return DeepMimicPreset(
         name="smoke",
@@ -268,7 +276,7 @@ def deepmimic_preset(preset: str, skill: str = "walk") -> DeepMimicPreset:
         n_startup_trials=1,
         samples_per_iteration=64,
         num_envs=2,
-        num_workers=1,
+        num_workers=0,
         hidden_sizes=(16, 16),
         max_samples=2 * 64,
         patience=1,
@@ -277,7 +285,6 @@ def deepmimic_preset(preset: str, skill: str = "walk") -> DeepMimicPreset:
         iterations_slope=1,
         eval_episodes=1,
         c=_PAPER_C[skill] * 2 * 64 / ((base + slope) * 4096),
-        horizon_scale=0.05,
     )
 
 

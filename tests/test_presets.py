@@ -14,7 +14,7 @@ def test_morphology_presets_are_consistent(name: str) -> None:
     p = presets.morphology_preset(name)
     assert p.name == name
     assert p.max_samples >= p.samples_per_iteration > 0
-    assert p.num_envs >= p.num_workers >= 1
+    assert p.num_envs >= p.num_workers >= 0
     assert p.n_total > p.max_samples  # a study holds several trials
     assert p.iterations(0.0) == p.iterations_base
     assert p.iterations(1.0) == p.iterations_base + p.iterations_slope
