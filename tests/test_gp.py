@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters
+from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters, limit_blas_threads
 from optuna_cmfbo.core.kernel import product_kernel
 
 HP = GPHyperparameters(np.array([0.3, 0.6]), 0.4, 1.5, 0.01)
@@ -216,3 +216,17 @@ def test_bad_arguments_raise() -> None:
         gp.set_hyperparameters(GPHyperparameters(np.ones(2), 1.0, 1.0, 0.0))
     with pytest.raises(RuntimeError):
         gp.predict(np.zeros((1, 2)), 0.0)
+
+
+def test_blas_thread_limit() -> None:
+    with pytest.raises(ValueError, match="blas_threads"):
+        FidelityGP(2, blas_threads=0)
+    try:
+        from threadpoolctl import threadpool_info
+    except ImportError:  # without threadpoolctl the limit is documented to do nothing
+        with limit_blas_threads(1):
+            pass
+        return
+    with limit_blas_threads(1):
+        inside = [info["num_threads"] for info in threadpool_info() if info["user_api"] == "blas"]
+    assert inside and all(n == 1 for n in inside)

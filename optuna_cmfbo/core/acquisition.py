@@ -16,7 +16,8 @@ Notations:
 
 from __future__ import annotations
 
-from typing import Protocol
+import contextlib
+from typing import Any, Protocol
 
 import numpy as np
 from scipy.optimize import minimize
@@ -34,6 +35,12 @@ class Acquisition(Protocol):
     def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Values (m,) and gradients (m, d) at X (m, d)."""
         ...
+
+
+def _blas_limit(acquisition: Acquisition) -> contextlib.AbstractContextManager[Any]:
+    """The BLAS thread limit of the acquisition's GP, if it has one."""
+    gp = getattr(acquisition, "gp", None)
+    return gp.blas_limit() if isinstance(gp, FidelityGP) else contextlib.nullcontext()
 
 
 def ucb_beta(t: int, dim: int) -> float:
@@ -104,16 +111,17 @@ def maximize(
         values, grads = acquisition.value_and_grad(flat.reshape(k, d))
         return -float(values.sum()), -grads.reshape(-1)
 
-    result = minimize(
-        negative_sum,
-        x0.reshape(-1),
-        jac=True,
-        method="L-BFGS-B",
-        bounds=np.tile(box, (k, 1)),
-        options={"maxiter": max_iters},
-    )
-    candidates = np.vstack([np.clip(result.x.reshape(k, d), box[:, 0], box[:, 1]), x0])
-    values = acquisition(candidates)
+    with _blas_limit(acquisition):
+        result = minimize(
+            negative_sum,
+            x0.reshape(-1),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=np.tile(box, (k, 1)),
+            options={"maxiter": max_iters},
+        )
+        candidates = np.vstack([np.clip(result.x.reshape(k, d), box[:, 0], box[:, 1]), x0])
+        values = acquisition(candidates)
     best = int(np.argmax(values))
     return candidates[best].copy(), float(values[best])
 
@@ -143,7 +151,8 @@ def optimize_acquisition(
     candidates = np.vstack(pool)
     if candidates.shape[0] == 0:
         candidates = rng.random((1, dim))
-    values = acquisition(candidates)
+    with _blas_limit(acquisition):
+        values = acquisition(candidates)
     n_best = min(n_starts, candidates.shape[0])
     top = np.argpartition(-values, n_best - 1)[:n_best]
     return maximize(acquisition, candidates[top], max_iters=max_iters)

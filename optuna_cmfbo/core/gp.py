@@ -18,10 +18,12 @@ Notations:
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import logging
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import GPy
 import numpy as np
@@ -38,6 +40,31 @@ _MIN_VARIANCE = 1e-12
 # the loose tolerance halves its iterations and changes the log-likelihood by ~1e-3.
 _COLD_FACTR = 1e7
 _WARM_FACTR = 1e10
+
+_blas_controller: Any = None  # threadpoolctl.ThreadpoolController, created on first use
+
+
+def limit_blas_threads(n_threads: int | None) -> contextlib.AbstractContextManager[Any]:
+    """Context limiting BLAS (OpenBLAS/MKL) to n_threads while it is open; None: no limit.
+
+    NOTE: the matrices here are small (n <= a few hundred), where BLAS threads buy nothing,
+    but on a shared machine a multi-threaded BLAS that waits for busy cores made a GP refit
+    ten times slower (measured with benchmarks/core_speed.py under load 2-4 on 2 cores).
+    Needs threadpoolctl; without it this does nothing.
+    """
+    global _blas_controller
+    if n_threads is None:
+        return contextlib.nullcontext()
+    if _blas_controller is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:
+            _blas_controller = False
+        else:
+            _blas_controller = ThreadpoolController()
+    if _blas_controller is False:
+        return contextlib.nullcontext()
+    return _blas_controller.limit(limits=n_threads, user_api="blas")
 
 
 @dataclass(frozen=True)
@@ -92,6 +119,8 @@ class FidelityGP:
         lengthscale_bounds: bounds of every length scale (x and z), in scaled input units.
         variance_bounds: bounds of the signal variance (standardised units).
         max_noise: upper bound of the noise variance (standardised units).
+        blas_threads: BLAS threads while fitting and optimising acquisitions on this GP
+            (see limit_blas_threads); None leaves the BLAS threading as it is.
     """
 
     def __init__(
@@ -109,6 +138,7 @@ class FidelityGP:
         lengthscale_bounds: tuple[float, float] = (0.05, 20.0),
         variance_bounds: tuple[float, float] = (0.05, 20.0),
         max_noise: float = 1.0,
+        blas_threads: int | None = 1,
     ) -> None:
         if dim_x < 1:
             raise ValueError(f"dim_x must be >= 1, got dim_x={dim_x!r}")
@@ -133,6 +163,11 @@ class FidelityGP:
         ):
             if not 0 < lo < hi:
                 raise ValueError(f"{name} must satisfy 0 < low < high, got {name}={(lo, hi)!r}")
+        if blas_threads is not None and blas_threads < 1:
+            raise ValueError(
+                f"blas_threads must be >= 1 or None, got blas_threads={blas_threads!r}"
+            )
+        self._blas_threads = blas_threads
         self._dim_x = int(dim_x)
         self._has_fidelity = bool(has_fidelity)
         self._rng = np.random.default_rng(seed)
@@ -209,6 +244,10 @@ class FidelityGP:
         z = self._require_posterior().z
         return None if z is None else z.copy()
 
+    def blas_limit(self) -> contextlib.AbstractContextManager[Any]:
+        """Context applying this GP's blas_threads limit (used around hot loops)."""
+        return limit_blas_threads(self._blas_threads)
+
     # ------------------------------------------------------------------ fitting
     def set_hyperparameters(self, hyperparameters: GPHyperparameters) -> None:
         """Use fixed hyperparameters: the next fit(..., optimize=False) uses them as they are,
@@ -233,9 +272,10 @@ class FidelityGP:
         self._y_scale = scale if np.isfinite(scale) and scale > 0 else 1.0
         self._y_range = float(np.max(y) - np.min(y))
         y_s = (y - self._y_mean) / self._y_scale
-        if optimize and n >= 2:
-            self._optimize_hyperparameters(X, z, y_s)
-        self._post = self._make_posterior(X, z, y_s)
+        with self.blas_limit():
+            if optimize and n >= 2:
+                self._optimize_hyperparameters(X, z, y_s)
+            self._post = self._make_posterior(X, z, y_s)
         self._n_obs = n
         self._n_pending = 0
 

@@ -114,26 +114,27 @@ def progressive_acquisition(
     beta_t = ucb_beta(t, gp.dim_x) if beta is None else beta
     local = _default_local_optimizer(max_iters) if local_optimizer is None else local_optimizer
 
-    z = float(z_min)
-    x, value = optimize_acquisition(
-        UCB(gp, z, beta_t, z_max),
-        dim=gp.dim_x,
-        rng=rng,
-        n_starts=n_starts,
-        n_candidates=n_candidates,
-        extra_candidates=gp.X_train,
-        max_iters=max_iters,
-    )
-    sigma = float(gp.predict(x[None, :], z)[1][0])
-    z_path, x_path = [z], [x]
-    while z < z_max and sigma < epsilon:
-        z = min(z + step, z_max)
-        if z_max - z <= _Z_TOLERANCE:
-            z = float(z_max)
-        x, value = local(UCB(gp, z, beta_t, z_max), x.copy())
+    with gp.blas_limit():
+        z = float(z_min)
+        x, value = optimize_acquisition(
+            UCB(gp, z, beta_t, z_max),
+            dim=gp.dim_x,
+            rng=rng,
+            n_starts=n_starts,
+            n_candidates=n_candidates,
+            extra_candidates=gp.X_train,
+            max_iters=max_iters,
+        )
         sigma = float(gp.predict(x[None, :], z)[1][0])
-        z_path.append(z)
-        x_path.append(x)
+        z_path, x_path = [z], [x]
+        while z < z_max and sigma < epsilon:
+            z = min(z + step, z_max)
+            if z_max - z <= _Z_TOLERANCE:
+                z = float(z_max)
+            x, value = local(UCB(gp, z, beta_t, z_max), x.copy())
+            sigma = float(gp.predict(x[None, :], z)[1][0])
+            z_path.append(z)
+            x_path.append(x)
     return ProgressiveResult(
         x=x, z=z, z_path=z_path, sigma=sigma, acquisition=float(value), x_path=x_path
     )
