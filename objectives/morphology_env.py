@@ -748,16 +748,19 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
         DOFs: angular then linear velocity, pelvis frame): the inertia the pelvis presents when
         the joints move freely, between the pelvis's own inertia and the whole body's.
         """
+        return np.asarray(np.linalg.inv(self._assist_mobility()))
+
+    def _assist_mobility(self) -> np.ndarray:
+        """``(M^-1)_SS`` (3, 3): inverse mass matrix on (omega_x, omega_y, v_y), world frame."""
         c = self._client
         q = [s[0] for s in pb.getJointStates(self.robot, self._movable, physicsClientId=c)]
         mass = np.array(pb.calculateMassMatrix(self.robot, q, physicsClientId=c))
         _, orn = pb.getBasePositionAndOrientation(self.robot, physicsClientId=c)
         rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
-        base = np.linalg.inv(mass)[:6, :6]  # mobility of the base DOFs, pelvis frame
-        to_world = np.zeros((6, 6))
-        to_world[:3, :3] = to_world[3:, 3:] = rot
-        mobility = (to_world @ base @ to_world.T)[np.ix_([0, 1, 4], [0, 1, 4])]
-        return np.asarray(np.linalg.inv(mobility))
+        base = np.linalg.inv(mass)[:6, :6]  # base DOFs (angular, linear), pelvis frame
+        select = np.zeros((3, 6))  # world (omega_x, omega_y, v_y) from the base DOFs
+        select[0, :3], select[1, :3], select[2, 3:] = rot[0], rot[1], rot[1]
+        return np.asarray(select @ base @ select.T)
 
     def assist_wrench(self) -> np.ndarray:
         """SPD assistance for the current state: [torque_x, torque_y (N m), force_y (N)], world.
@@ -771,12 +774,13 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.array(wrench)
 
     def _update_assist_gain(self) -> None:
-        """SPD as a gain on the PD term: ``tau = L (L + kd dt I)^-1 tau_pd`` (see stable_pd).
+        """SPD as a gain on the PD term (see stable_pd, with L = assist_inertia())::
+
+            tau = L (L + kd dt I)^-1 tau_pd = (I + kd dt L^-1)^-1 tau_pd
 
         Recomputed once per policy step (the inertia changes slowly) and used by the substeps.
         """
-        inertia = self.assist_inertia()
-        gain = inertia @ np.linalg.inv(inertia + self.kp / PHYSICS_HZ * np.eye(3))
+        gain = np.linalg.inv(np.eye(3) + self.kp / PHYSICS_HZ * self._assist_mobility())
         self._assist_gain = tuple(tuple(float(v) for v in row) for row in gain)
 
     def _assist_wrench(self) -> tuple[Sequence[float], tuple[float, float, float]]:
