@@ -28,7 +28,7 @@ def _closed_form(
     zq: np.ndarray,
     hp: GPHyperparameters,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Paper eq. 2 with the explicit inverse, on standardised y, mapped back."""
+    """The GP posterior of paper 3.1 with the explicit inverse, on standardised y, mapped back."""
     y_mean, y_scale = y.mean(), y.std()
     y_s = (y - y_mean) / y_scale
     K = product_kernel(X, z, X, z, hp.lengthscales_x, hp.lengthscale_z, hp.variance)

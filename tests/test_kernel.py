@@ -1,4 +1,4 @@
-"""Tests of optuna_cmfbo.core.kernel against direct formulas (paper eqs. 3 and 7)."""
+"""Tests of optuna_cmfbo.core.kernel against direct formulas (paper 3.1 and eq. 7)."""
 
 from __future__ import annotations
 

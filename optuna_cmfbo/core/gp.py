@@ -2,9 +2,10 @@
 
 Hyperparameters (ARD length scales on x, one length scale on z, signal variance, noise) are
 fitted by maximum marginal likelihood with GPy, warm-started from the previous fit so that a
-refit after one new observation is a few L-BFGS iterations. The posterior itself (paper eq. 2)
-is computed here in numpy from the Cholesky factor of K + noise I, vectorised over many query
-points, with analytic gradients with respect to x for the acquisition optimiser.
+refit after one new observation is a few L-BFGS iterations. The posterior itself (the GP
+equations of paper section 3.1) is computed here in numpy from the Cholesky factor of
+K + noise I, vectorised over many query points, with analytic gradients with respect to x for
+the acquisition optimiser.
 
 Outputs are standardised for fitting, y_s = (y - mean(y)) / std(y); hyperparameters `variance`
 and `noise` are in those standardised units; predictions are returned in objective units.
@@ -358,7 +359,9 @@ class FidelityGP:
         if self._has_fidelity:
             values += [np.ones(1), _inside(np.array([hp.lengthscale_z]), self._ls_bounds)]
         values.append(_inside(np.array([hp.noise]), (self._min_noise, self._max_noise)))
-        self._model[:] = np.concatenate(values)
+        flat = np.concatenate(values)
+        if not np.array_equal(flat, self._model.param_array):  # a warm start usually matches
+            self._model[:] = flat
 
     def _pull_from_model(self) -> GPHyperparameters:
         assert self._model is not None

@@ -3,7 +3,7 @@
 The surrogate of CMFBO models f(x, z) with the factorised kernel
 
     k((x, z), (x', z')) = s^2 * k_SE(x, x') * k_SE(z, z')                      (paper eq. 7)
-    k_SE(a, b)          = exp(-0.5 * sum_j ((a_j - b_j) / l_j)^2)              (paper eq. 3)
+    k_SE(a, b)          = exp(-0.5 * sum_j ((a_j - b_j) / l_j)^2)              (paper 3.1, SE)
 
 with ARD length scales l_x on x and one length scale l_z on the fidelity z. The signal variance
 s^2 is carried once, by the product. All inputs are already scaled: x in [0,1]^d, z in [0,1].
@@ -47,7 +47,7 @@ def scaled_sqdist(A: np.ndarray, B: np.ndarray, lengthscales: np.ndarray) -> np.
 def se_kernel(
     A: np.ndarray, B: np.ndarray, lengthscales: np.ndarray, variance: float = 1.0
 ) -> np.ndarray:
-    """SE kernel variance * exp(-0.5 * sum_j ((a_j - b_j) / l_j)^2) (paper eq. 3), shape (n, m)."""
+    """SE kernel variance * exp(-0.5 * sum_j ((a_j - b_j) / l_j)^2) (paper 3.1), shape (n, m)."""
     if not variance > 0:
         raise ValueError(f"variance must be > 0, got variance={variance!r}")
     return variance * np.exp(-0.5 * scaled_sqdist(A, B, lengthscales))
