@@ -512,6 +512,12 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}"
 
 
+def _fmt_ratio(x: float) -> str:
+    if math.isnan(x):
+        return "n/a"
+    return "inf" if math.isinf(x) else f"{x:.2f}"
+
+
 def _fmt_quartiles(q: Quartiles, *, reached: bool) -> str:
     text = f"{_fmt(q.median)} [{_fmt(q.q25)}, {_fmt(q.q75)}]"
     return f"{text} ({q.n_finite}/{q.n_runs})" if reached else text
@@ -574,13 +580,14 @@ def format_markdown(result: RaceResult, summaries: Sequence[SamplerSummary] | No
         lines += [
             "",
             "Median cost to the target of CMFBO divided by that of each other sampler "
-            "(< 1: CMFBO cheaper; 0: only CMFBO reached it; n/a: neither did):",
+            "(< 1: CMFBO cheaper; 0: only CMFBO's median run reached it; inf: only the other's "
+            "did; n/a: neither did):",
             "",
             "| vs | " + " | ".join(f"regret <= {t:g}" for t in cfg.regret_targets) + " |",
             "|" + "---|" * (len(cfg.regret_targets) + 1),
         ]
         for name, per_target in ratios.items():
-            cells = [_fmt(per_target[t]) for t in cfg.regret_targets]
+            cells = [_fmt_ratio(per_target[t]) for t in cfg.regret_targets]
             lines.append(f"| {_LABELS[name]} | " + " | ".join(cells) + " |")
     if result.failed:
         lines += [

@@ -186,3 +186,18 @@ def test_bad_config_raises_value_error(kwargs: dict[str, object], match: str) ->
 def test_unknown_sampler_name_raises() -> None:
     with pytest.raises(ValueError, match="sampler='bogus'"):
         race.make_sampler("bogus", 0)
+
+
+def test_ratio_table_divides_cmfbo_median_by_each_other_sampler() -> None:
+    config = RaceConfig(function="misleading", samplers=("cmfbo", "gp-ucb", "boca"), seeds=(0,),
+                        budget=9.0, targets=(0.5, 0.1), costs=(9.0,))  # fmt: skip
+    runs = [
+        _run([0.0, 1.0], [0.9, 0.95], [1.0, 1.0]),  # reaches both targets at cost 2
+        _run([1.0] * 6, [0.1] * 5 + [0.6], [1.0] * 6),  # regret 0.4 at cost 6 only
+        _run([1.0], [0.0], [1.0]),  # reaches nothing
+    ]
+    for run, name in zip(runs, ("cmfbo", "gp-ucb", "boca"), strict=True):
+        object.__setattr__(run, "sampler", name)
+    ratios = race.ratio_table(race.summarize(RaceResult(config, 1.0, runs)))
+    assert ratios["gp-ucb"] == {0.5: pytest.approx(2 / 6), 0.1: 0.0}
+    assert ratios["boca"] == {0.5: 0.0, 0.1: 0.0}
