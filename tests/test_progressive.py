@@ -104,6 +104,11 @@ def test_raised_step_is_local() -> None:
     assert all(abs(x[0] - x0) < 0.1 for x in result.x_path)
 
 
+def test_epsilon_zero_stays_at_z_min() -> None:
+    gp = _gp_with_data_at([0.0, 0.25, 0.5, 0.75, 1.0])
+    assert _run(gp, 0.0).z_path == [0.0]
+
+
 def test_epsilon_infinite_goes_to_z_max() -> None:
     gp = _gp_with_data_at([0.0])
     result = _run(gp, np.inf)
@@ -120,7 +125,7 @@ def test_epsilon_in_objective_units() -> None:
 def test_bad_arguments_raise() -> None:
     gp = _gp_with_data_at([0.0])
     with pytest.raises(ValueError, match="epsilon"):
-        _run(gp, 0.0)
+        _run(gp, -1.0)
     with pytest.raises(ValueError, match="alpha"):
         _run(gp, 1.0, alpha=0.0)
     single = FidelityGP(1, has_fidelity=False)

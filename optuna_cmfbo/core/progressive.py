@@ -104,8 +104,8 @@ def progressive_acquisition(
         raise ValueError(
             "progressive_acquisition needs a GP with a fidelity, got has_fidelity=False"
         )
-    if not epsilon > 0:
-        raise ValueError(f"epsilon must be > 0, got epsilon={epsilon!r}")
+    if not epsilon >= 0:  # 0 (nothing observed spans a range yet): z stays at z_min
+        raise ValueError(f"epsilon must be >= 0, got epsilon={epsilon!r}")
     if not z_min <= z_max:
         raise ValueError(f"need z_min <= z_max, got z_min={z_min!r}, z_max={z_max!r}")
     step = gp.hyperparameters.lengthscale_z if alpha is None else alpha
