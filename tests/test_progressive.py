@@ -104,6 +104,27 @@ def test_raised_step_is_local() -> None:
     assert all(abs(x[0] - x0) < 0.1 for x in result.x_path)
 
 
+def test_projection_is_applied_before_the_std_test() -> None:
+    # Data only on the grid x = k/10 at z = 0 and 0.25, with a short x length scale: between
+    # grid points sigma is large, on them tiny. Projected onto the grid, z rises like above.
+    x_grid = np.linspace(0.0, 1.0, 11)
+    X = np.concatenate([x_grid, x_grid])[:, None]
+    z = np.repeat([0.0, 0.25], x_grid.size)
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.04]), L_Z, 1.0, 1e-6))
+    gp.fit(X, z, np.sin(2 * np.pi * X[:, 0]), optimize=False)
+    epsilon = 0.05 * gp.y_range
+
+    def to_grid(x: np.ndarray) -> np.ndarray:
+        return np.round(x * 10.0) / 10.0
+
+    result = _run(gp, epsilon, project=to_grid)
+    assert result.z_path == pytest.approx([0.0, 0.25, 0.5])
+    for x in result.x_path:
+        np.testing.assert_allclose(x, to_grid(x))
+    _assert_rule_holds(gp, result, epsilon)
+
+
 def test_epsilon_zero_stays_at_z_min() -> None:
     gp = _gp_with_data_at([0.0, 0.25, 0.5, 0.75, 1.0])
     assert _run(gp, 0.0).z_path == [0.0]

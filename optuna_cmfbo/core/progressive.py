@@ -28,6 +28,9 @@ from optuna_cmfbo.core.gp import FidelityGP
 LocalOptimizer = Callable[[Acquisition, np.ndarray], tuple[np.ndarray, float]]
 """(acquisition, x0 (d,)) -> (x (d,), value): the local maximiser of a raised step."""
 
+Projection = Callable[[np.ndarray], np.ndarray]
+"""x (d,) -> the nearest x (d,) the sampler can evaluate (integer, stepped, one-hot columns)."""
+
 # Steps closer than this to z_max count as z_max (guards z_min + k * alpha round-off).
 _Z_TOLERANCE = 1e-12
 
@@ -70,6 +73,15 @@ def _default_local_optimizer(max_iters: int) -> LocalOptimizer:
     return local
 
 
+def _projected(
+    x: np.ndarray, value: float, acquisition: Acquisition, project: Projection | None
+) -> tuple[np.ndarray, float]:
+    if project is None:
+        return x, value
+    x_p = np.asarray(project(x), dtype=float).reshape(x.shape)
+    return x_p, float(acquisition(x_p[None, :])[0])
+
+
 def progressive_acquisition(
     gp: FidelityGP,
     *,
@@ -84,6 +96,7 @@ def progressive_acquisition(
     beta: float | None = None,
     max_iters: int = 100,
     local_optimizer: LocalOptimizer | None = None,
+    project: Projection | None = None,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -99,6 +112,13 @@ def progressive_acquisition(
         max_iters: L-BFGS-B iterations of each maximisation.
         local_optimizer: the maximiser of raised steps, called with the previous x_t as start;
             defaults to L-BFGS-B from that single start.
+        project: maps each argmax onto the points that can be evaluated (discrete columns)
+            before sigma(x_t, z_t) is compared with epsilon and before the next raised step
+            starts from it; the acquisition value is then taken at the projected point.
+
+    NOTE: without a projection on a space with discrete columns, the continuous argmax lies
+    between grid points, where sigma stays above epsilon however often the grid point itself
+    was observed, so z would never rise.
     """
     if not gp.has_fidelity:
         raise ValueError(
@@ -116,8 +136,9 @@ def progressive_acquisition(
 
     with gp.blas_limit():
         z = float(z_min)
+        acquisition = UCB(gp, z, beta_t, z_max)
         x, value = optimize_acquisition(
-            UCB(gp, z, beta_t, z_max),
+            acquisition,
             dim=gp.dim_x,
             rng=rng,
             n_starts=n_starts,
@@ -125,13 +146,16 @@ def progressive_acquisition(
             extra_candidates=gp.X_train,
             max_iters=max_iters,
         )
+        x, value = _projected(x, value, acquisition, project)
         sigma = float(gp.predict(x[None, :], z)[1][0])
         z_path, x_path = [z], [x]
         while z < z_max and sigma < epsilon:
             z = min(z + step, z_max)
             if z_max - z <= _Z_TOLERANCE:
                 z = float(z_max)
-            x, value = local(UCB(gp, z, beta_t, z_max), x.copy())
+            acquisition = UCB(gp, z, beta_t, z_max)
+            x, value = local(acquisition, x.copy())
+            x, value = _projected(x, value, acquisition, project)
             sigma = float(gp.predict(x[None, :], z)[1][0])
             z_path.append(z)
             x_path.append(x)
