@@ -1,0 +1,577 @@
+"""The Optuna glue shared by the three GP samplers (CMFBO, GP-UCB, BOCA).
+
+What lives here and not in :mod:`optuna_cmfbo.core`: which trials count as observations, the
+sign of the objective, the startup phase, pending points of other workers, writing the trial
+attributes of docs/attributes.md, and policy-transfer bookkeeping. A subclass only decides the
+next query ``(x, z)`` from a fitted :class:`~optuna_cmfbo.core.gp.FidelityGP` (``_propose``).
+
+Observations. COMPLETE trials that have every parameter of the relative search space and a
+finite value. FAIL trials (including objectives that returned NaN, which Optuna records as FAIL)
+and COMPLETE trials with an infinite value are left out with one logged warning per trial;
+PRUNED trials are left out (their intermediate values are not the objective at their z) with a
+DEBUG log. Internally every objective is maximised: ``y = value`` for ``direction="maximize"``,
+``y = -value`` for minimize.
+
+Parallel workers. Each proposal is saved in the trial's system attributes before the objective
+receives it; a RUNNING trial of another worker is a pending point (its saved proposal merged with
+the parameters it has already set), and the GP is conditioned on it by kriging believer
+(``FidelityGP.with_pending``) so that another worker does not get the same proposal.
+
+Notations:
+    n: observations, p: pending points, d: columns of x (``SearchSpace.dim``).
+    X (n, d), z (n,) in [0, 1], y (n,) sign-adjusted objective values.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+import optuna
+from optuna.distributions import BaseDistribution, FloatDistribution
+from optuna.samplers import BaseSampler, RandomSampler
+from optuna.search_space import intersection_search_space
+from optuna.study import StudyDirection
+from optuna.trial import FrozenTrial, TrialState
+
+from optuna_cmfbo import attributes as attrs
+from optuna_cmfbo.core.acquisition import UCB, maximize, optimize_acquisition, ucb_beta
+from optuna_cmfbo.core.gp import FidelityGP
+from optuna_cmfbo.core.transfer import select_source
+from optuna_cmfbo.search_space import SearchSpace, validate_fidelity_distribution
+
+__all__ = [
+    "FidelityGPSampler",
+    "Observations",
+    "Proposal",
+    "collect_observations",
+    "progressive_with_projection",
+    "relative_search_space",
+    "ucb_at_z_max",
+]
+
+Projection = Callable[[np.ndarray], np.ndarray]
+"""x (d,) -> the representable x it decodes to (``SearchSpace.snap_x``), shape (d,)."""
+
+_logger = logging.getLogger(__name__)
+
+# System attribute holding a trial's proposed parameters (JSON, external representation), so
+# that other workers see them as a pending point before the objective has suggested them.
+PROPOSAL_KEY = "cmfbo:proposal"
+# System attribute: how many observations the GP behind a proposal was fitted on.
+N_OBSERVATIONS_KEY = "cmfbo:n_observations"
+# RDBStorage limits a system attribute value to 2045 characters (as Optuna's GPSampler notes).
+_MAX_ATTR_LENGTH = 2045
+_Z_MIN_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """The next query chosen by a sampler, in the unit cube.
+
+    x: (d,) in [0, 1]; z: normalised fidelity, None for a single-fidelity space; z_path: the
+    fidelities visited (Algorithm 1), sigma: posterior std at (x, z) and acquisition: its value,
+    both in (sign-adjusted) objective units.
+    """
+
+    x: np.ndarray
+    z: float | None
+    z_path: list[float]
+    sigma: float
+    acquisition: float
+
+
+@dataclass
+class Observations:
+    """The trials a GP is fitted on and their encoding (see the module docstring)."""
+
+    trials: list[FrozenTrial]
+    X: np.ndarray  # (n, d)
+    z: np.ndarray | None  # (n,)
+    y: np.ndarray  # (n,), larger is better
+    left_out: dict[int, str] = field(default_factory=dict)  # trial number -> reason
+
+    def __len__(self) -> int:
+        return len(self.trials)
+
+
+def relative_search_space(
+    study: optuna.Study, fidelity_param: str | None
+) -> dict[str, BaseDistribution]:
+    """Intersection of the distributions of the COMPLETE trials, without single-valued ones.
+
+    The intersection contains only distributions the objective actually asked for, so a relative
+    value is never discarded by Optuna for lying outside the distribution (SPEC section 5).
+
+    Raises:
+        ValueError: if the fidelity parameter has an empty range (``low == high``).
+    """
+    trials = study._get_trials(deepcopy=False, states=(TrialState.COMPLETE,), use_cache=True)
+    space: dict[str, BaseDistribution] = {}
+    for name, dist in intersection_search_space(trials).items():
+        if name == fidelity_param:
+            validate_fidelity_distribution(name, dist)
+        if not dist.single():
+            space[name] = dist
+    return space
+
+
+def _contains(space: SearchSpace, params: dict[str, Any], names: Sequence[str]) -> bool:
+    distributions = {b.name: b.distribution for b in space.blocks}
+    for name in names:
+        if name not in params:
+            return False
+        dist = distributions.get(name)
+        if dist is not None and not dist._contains(dist.to_internal_repr(params[name])):
+            return False
+    return True
+
+
+def collect_observations(
+    study: optuna.Study, space: SearchSpace, names: Sequence[str]
+) -> Observations:
+    """Encode the COMPLETE trials with a finite value and every parameter in ``names``."""
+    sign = -1.0 if study.direction == StudyDirection.MINIMIZE else 1.0
+    used: list[FrozenTrial] = []
+    left_out: dict[int, str] = {}
+    for trial in study._get_trials(deepcopy=False, use_cache=False):
+        if trial.state == TrialState.FAIL:
+            left_out[trial.number] = "failed (an exception, or a NaN value)"
+        elif trial.state == TrialState.PRUNED:
+            left_out[trial.number] = "pruned"
+        elif trial.state == TrialState.COMPLETE:
+            value = trial.value
+            if value is None or not math.isfinite(value):
+                left_out[trial.number] = f"non-finite value {value!r}"
+            elif _contains(space, trial.params, names):
+                used.append(trial)
+    X, z = space.encode([t.params for t in used])
+    y = np.array([sign * float(t.values[0]) for t in used], dtype=float)
+    return Observations(used, X, z, y, left_out)
+
+
+def _set_user_attr(study: optuna.Study, trial: FrozenTrial, key: str, value: Any) -> None:
+    """Write a user attribute to the storage and into the (live) FrozenTrial's dict."""
+    study._storage.set_trial_user_attr(trial._trial_id, key, value)
+    trial.user_attrs[key] = value
+
+
+def _save_proposal(study: optuna.Study, trial: FrozenTrial, params: dict[str, Any]) -> None:
+    text = json.dumps(params)
+    for i in range(0, len(text), _MAX_ATTR_LENGTH):
+        study._storage.set_trial_system_attr(
+            trial._trial_id,
+            f"{PROPOSAL_KEY}:{i // _MAX_ATTR_LENGTH}",
+            text[i : i + _MAX_ATTR_LENGTH],
+        )
+
+
+def _load_proposal(trial: FrozenTrial) -> dict[str, Any]:
+    """A running trial's known parameters: its saved proposal updated by what it has set."""
+    chunks = []
+    i = 0
+    while (chunk := trial.system_attrs.get(f"{PROPOSAL_KEY}:{i}")) is not None:
+        chunks.append(chunk)
+        i += 1
+    params: dict[str, Any] = json.loads("".join(chunks)) if chunks else {}
+    params.update(trial.params)
+    return params
+
+
+class FidelityGPSampler(BaseSampler):
+    """Base class of the GP samplers over (x, z); see the module docstring.
+
+    Subclasses set ``_phase_name`` (the ``cmfbo_phase`` attribute), ``_startup_z`` (normalised
+    fidelity of the random startup trials) and implement ``_propose``.
+    """
+
+    _phase_name: ClassVar[str] = "gp"
+    _startup_z: ClassVar[float] = 0.0
+
+    def __init__(
+        self,
+        *,
+        fidelity_param: str = "z",
+        n_startup_trials: int = 5,
+        transfer: bool = False,
+        seed: int | None = None,
+        n_starts: int = 10,
+        n_candidates: int = 2000,
+    ) -> None:
+        if not isinstance(fidelity_param, str) or not fidelity_param:
+            raise ValueError(
+                f"fidelity_param must be a non-empty string, got fidelity_param={fidelity_param!r}"
+            )
+        if n_startup_trials < 0:
+            raise ValueError(
+                f"n_startup_trials must be >= 0, got n_startup_trials={n_startup_trials!r}"
+            )
+        if n_starts < 1:
+            raise ValueError(f"n_starts must be >= 1, got n_starts={n_starts!r}")
+        if n_candidates < 1:
+            raise ValueError(f"n_candidates must be >= 1, got n_candidates={n_candidates!r}")
+        self._fidelity_param = fidelity_param
+        self._n_startup_trials = int(n_startup_trials)
+        self._transfer = bool(transfer)
+        self._n_starts = int(n_starts)
+        self._n_candidates = int(n_candidates)
+        self._rng = np.random.default_rng(seed)
+        self._random_sampler = RandomSampler(seed=seed)
+        self._lock = threading.RLock()
+        self._gp: FidelityGP | None = None
+        self._gp_signature: tuple[Any, ...] | None = None
+        self._gp_data_key: tuple[Any, ...] | None = None
+        self._warned: set[int] = set()
+        self._warned_independent: set[str] = set()
+        self._last_observations: list[int] = []
+
+    # ------------------------------------------------------------------ public helpers
+    @property
+    def fidelity_param(self) -> str:
+        """Name of the fidelity parameter."""
+        return self._fidelity_param
+
+    @property
+    def last_observed_trials(self) -> list[int]:
+        """Numbers of the trials the last GP proposal was fitted on (diagnostics, tests)."""
+        return list(self._last_observations)
+
+    def reseed_rng(self) -> None:
+        with self._lock:
+            self._rng = np.random.default_rng()
+            self._random_sampler.reseed_rng()
+
+    # ------------------------------------------------------------------ BaseSampler API
+    def infer_relative_search_space(
+        self, study: optuna.Study, trial: FrozenTrial
+    ) -> dict[str, BaseDistribution]:
+        if study._is_multi_objective():
+            return {}
+        return relative_search_space(study, self._fidelity_param)
+
+    def sample_relative(
+        self,
+        study: optuna.Study,
+        trial: FrozenTrial,
+        search_space: dict[str, BaseDistribution],
+    ) -> dict[str, Any]:
+        self._check_single_objective(study)
+        if not search_space:
+            return {}
+        with self._lock:
+            space = SearchSpace(search_space, fidelity_param=self._fidelity_param)
+            names = list(search_space)
+            obs = collect_observations(study, space, names)
+            self._warn_left_out(obs)
+            if len(obs) < max(1, self._n_startup_trials):
+                return {}  # startup: sample_independent draws x at random, z at _startup_z
+            gp = self._fit(space, obs)
+            gp_pending = self._condition_on_pending(study, trial, space, names, gp)
+            t = len(obs) + 1
+            proposal = self._propose(study, gp_pending, space, obs, t)
+            params = space.decode(proposal.x[: space.dim], proposal.z)
+            self._last_observations = [tr.number for tr in obs.trials]
+            self._record(study, trial, space, obs, gp, proposal, params)
+        return params
+
+    def sample_independent(
+        self,
+        study: optuna.Study,
+        trial: FrozenTrial,
+        param_name: str,
+        param_distribution: BaseDistribution,
+    ) -> Any:
+        self._check_single_objective(study)
+        in_startup = self._n_complete(study) < max(1, self._n_startup_trials)
+        if in_startup and attrs.PHASE not in trial.user_attrs:
+            _set_user_attr(study, trial, attrs.PHASE, "startup")
+        elif not in_startup:
+            self._warn_independent(trial, param_name)
+        if param_name != self._fidelity_param:
+            return self._random_sampler.sample_independent(
+                study, trial, param_name, param_distribution
+            )
+        validate_fidelity_distribution(param_name, param_distribution)
+        space = SearchSpace({param_name: param_distribution}, fidelity_param=param_name)
+        value = space.decode_fidelity(self._startup_z)
+        if attrs.Z not in trial.user_attrs:
+            z = float(space.encode_fidelity(value))
+            _set_user_attr(study, trial, attrs.Z, z)
+            _set_user_attr(study, trial, attrs.Z_PATH, [z])
+        return value
+
+    def before_trial(self, study: optuna.Study, trial: FrozenTrial) -> None:
+        self._random_sampler.before_trial(study, trial)
+
+    def after_trial(
+        self,
+        study: optuna.Study,
+        trial: FrozenTrial,
+        state: TrialState,
+        values: Sequence[float] | None,
+    ) -> None:
+        self._random_sampler.after_trial(study, trial, state, values)
+
+    # ------------------------------------------------------------------ subclass hook
+    def _propose(
+        self,
+        study: optuna.Study,
+        gp: FidelityGP,
+        space: SearchSpace,
+        obs: Observations,
+        t: int,
+    ) -> Proposal:
+        """The next query from the GP (conditioned on pending points); t = iteration index."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ internals
+    def _check_single_objective(self, study: optuna.Study) -> None:
+        if study._is_multi_objective():
+            raise ValueError(
+                f"{type(self).__name__} supports single-objective studies only, got "
+                f"directions={[d.name for d in study.directions]}"
+            )
+
+    def _n_complete(self, study: optuna.Study) -> int:
+        trials = study._get_trials(deepcopy=False, states=(TrialState.COMPLETE,), use_cache=True)
+        return sum(1 for t in trials if t.value is not None and math.isfinite(t.value))
+
+    def _warn_left_out(self, obs: Observations) -> None:
+        for number, reason in obs.left_out.items():
+            if number in self._warned:
+                continue
+            self._warned.add(number)
+            if reason == "pruned":
+                _logger.debug("trial %d was pruned; it is left out of the GP", number)
+            else:
+                _logger.warning("trial %d is left out of the GP: %s", number, reason)
+
+    def _warn_independent(self, trial: FrozenTrial, param_name: str) -> None:
+        if param_name in self._warned_independent:
+            return
+        self._warned_independent.add(param_name)
+        what = (
+            f"the fidelity parameter {param_name!r} is set to its startup value"
+            if param_name == self._fidelity_param
+            else f"parameter {param_name!r} is sampled at random"
+        )
+        _logger.warning(
+            "trial %d: %s by %s because it is not in the relative search space (its "
+            "distribution changed between trials or it is conditional)",
+            trial.number,
+            what,
+            type(self).__name__,
+        )
+
+    def _fit(self, space: SearchSpace, obs: Observations) -> FidelityGP:
+        """Fit (or reuse) the GP; warm-started while the search space stays the same."""
+        signature = (
+            tuple((b.name, repr(b.distribution)) for b in space.blocks),
+            space.fidelity_param,
+        )
+        data_key = (signature, tuple(t.number for t in obs.trials), tuple(obs.y.tolist()))
+        if self._gp is not None and data_key == self._gp_data_key:
+            return self._gp
+        if self._gp is None or signature != self._gp_signature:
+            self._gp = FidelityGP(
+                _gp_dim(space),
+                has_fidelity=space.has_fidelity,
+                seed=int(self._rng.integers(2**31 - 1)),
+            )
+            self._gp_signature = signature
+        self._gp.fit(_gp_X(space, obs.X), obs.z, obs.y)
+        self._gp_data_key = data_key
+        return self._gp
+
+    def _condition_on_pending(
+        self,
+        study: optuna.Study,
+        trial: FrozenTrial,
+        space: SearchSpace,
+        names: Sequence[str],
+        gp: FidelityGP,
+    ) -> FidelityGP:
+        running = study._get_trials(deepcopy=False, states=(TrialState.RUNNING,), use_cache=False)
+        pending = []
+        for other in running:
+            if other.number == trial.number:
+                continue
+            params = _load_proposal(other)
+            if _contains(space, params, names):
+                pending.append(params)
+        if not pending:
+            return gp
+        X_p, z_p = space.encode(pending)
+        return gp.with_pending(_gp_X(space, X_p), z_p)
+
+    def _record(
+        self,
+        study: optuna.Study,
+        trial: FrozenTrial,
+        space: SearchSpace,
+        obs: Observations,
+        gp: FidelityGP,
+        proposal: Proposal,
+        params: dict[str, Any],
+    ) -> None:
+        """Write the attributes of docs/attributes.md and share the proposal with other workers."""
+        _save_proposal(study, trial, params)
+        study._storage.set_trial_system_attr(trial._trial_id, N_OBSERVATIONS_KEY, len(obs))
+        if space.has_fidelity:
+            assert space.fidelity_param is not None
+            z = space.encode_fidelity(params[space.fidelity_param])
+            _set_user_attr(study, trial, attrs.Z, float(z))
+            _set_user_attr(study, trial, attrs.Z_PATH, [float(v) for v in proposal.z_path])
+        _set_user_attr(study, trial, attrs.SIGMA, float(proposal.sigma))
+        _set_user_attr(study, trial, attrs.ACQUISITION, float(proposal.acquisition))
+        _set_user_attr(study, trial, attrs.PHASE, self._phase_name)
+        if self._transfer and space.has_fidelity:
+            self._record_transfer(study, trial, space, obs, gp, params)
+
+    def _record_transfer(
+        self,
+        study: optuna.Study,
+        trial: FrozenTrial,
+        space: SearchSpace,
+        obs: Observations,
+        gp: FidelityGP,
+        params: dict[str, Any],
+    ) -> None:
+        """Policy transfer (paper 3.4): name the most correlated trial that left a checkpoint."""
+        assert space.fidelity_param is not None and obs.z is not None
+        z = space.encode_fidelity(params[space.fidelity_param])
+        if z <= _Z_MIN_TOL:
+            return
+        eligible = np.array(
+            [isinstance(t.user_attrs.get(attrs.CHECKPOINT), str) for t in obs.trials], dtype=bool
+        )
+        if not eligible.any():
+            return
+        x = _gp_X(space, space.encode_x(params)[None, :])[0]
+        index = select_source(gp, x, z, _gp_X(space, obs.X), obs.z, eligible)
+        if index is None:
+            return
+        source = obs.trials[index]
+        _set_user_attr(study, trial, attrs.WARM_START_TRIAL, int(source.number))
+        _set_user_attr(
+            study, trial, attrs.WARM_START_CHECKPOINT, source.user_attrs[attrs.CHECKPOINT]
+        )
+
+
+def ucb_at_z_max(
+    gp: FidelityGP,
+    t: int,
+    n_starts: int,
+    n_candidates: int,
+    rng: np.random.Generator,
+    project: Projection | None = None,
+) -> Proposal:
+    """GP-UCB (Srinivas et al. 2010): argmax mu(x, z_max) + sqrt(beta_t) sigma(x, z_max).
+
+    beta_t = 0.2 d log(2t) as in paper eq. 8. Multi-start L-BFGS-B from the best of
+    ``n_candidates`` random points and the training x; the argmax is then projected onto
+    representable values (``project``) and sigma / the acquisition are read there. The query is
+    at z_max (z = 1), or has no z for a GP without fidelity.
+    """
+    z = 1.0 if gp.has_fidelity else None
+    acquisition = UCB(gp, z, ucb_beta(t, gp.dim_x), z)
+    x, value = optimize_acquisition(
+        acquisition,
+        dim=gp.dim_x,
+        rng=rng,
+        n_starts=n_starts,
+        n_candidates=n_candidates,
+        extra_candidates=gp.X_train,
+    )
+    if project is not None:
+        x = project(x)
+        value = float(acquisition(x[None, :])[0])
+    sigma = float(gp.predict(x[None, :], z)[1][0])
+    return Proposal(x=x, z=z, z_path=[] if z is None else [z], sigma=sigma, acquisition=value)
+
+
+def progressive_with_projection(
+    gp: FidelityGP,
+    project: Projection,
+    *,
+    t: int,
+    epsilon: float,
+    alpha: float | None,
+    n_starts: int,
+    n_candidates: int,
+    rng: np.random.Generator,
+) -> Proposal:
+    """Paper Algorithm 1 on a space with discrete columns (ints, steps, categorical one-hot).
+
+    The same loop as :func:`optuna_cmfbo.core.progressive.progressive_acquisition`, built from
+    core's UCB and L-BFGS-B maximisers, except that every argmax is projected onto the values
+    the sampler can actually evaluate before sigma(x_t, z_t) is compared with epsilon and before
+    it starts the next raised step.
+
+    NOTE: at the continuous argmax, which lies between grid points, sigma stays above epsilon
+    however often the grid point itself was observed, so z would never rise. Replace this by
+    core's function once it accepts a projection (requested in the H2 report).
+    """
+    step = gp.hyperparameters.lengthscale_z if alpha is None else alpha
+    beta = ucb_beta(t, gp.dim_x)
+    z = 0.0
+    acquisition = UCB(gp, z, beta, 1.0)
+    x, _ = optimize_acquisition(
+        acquisition,
+        dim=gp.dim_x,
+        rng=rng,
+        n_starts=n_starts,
+        n_candidates=n_candidates,
+        extra_candidates=gp.X_train,
+    )
+    x = project(x)
+    value = float(acquisition(x[None, :])[0])
+    sigma = float(gp.predict(x[None, :], z)[1][0])
+    z_path = [z]
+    while z < 1.0 and sigma < epsilon:
+        z = min(z + step, 1.0)
+        if 1.0 - z <= 1e-12:
+            z = 1.0
+        acquisition = UCB(gp, z, beta, 1.0)
+        x_local, _ = maximize(acquisition, x[None, :])
+        x = project(x_local)
+        value = float(acquisition(x[None, :])[0])
+        sigma = float(gp.predict(x[None, :], z)[1][0])
+        z_path.append(z)
+    return Proposal(x=x, z=z, z_path=z_path, sigma=sigma, acquisition=value)
+
+
+def has_discrete_columns(space: SearchSpace) -> bool:
+    """Whether some column of x can only take grid values (int, stepped float, categorical)."""
+    for block in space.blocks:
+        if block.width == 0:
+            continue
+        dist = block.distribution
+        if not isinstance(dist, FloatDistribution) or dist.step is not None:
+            return True
+    return False
+
+
+def projection(space: SearchSpace) -> Projection:
+    """x (GP columns) -> the representable x it decodes to (the dummy column stays as it is)."""
+    if space.dim == 0:
+        return lambda x: np.asarray(x, dtype=float)
+    return space.snap_x
+
+
+def _gp_dim(space: SearchSpace) -> int:
+    """GP input dimension: a space with no x column gets one constant dummy column."""
+    return max(space.dim, 1)
+
+
+def _gp_X(space: SearchSpace, X: np.ndarray) -> np.ndarray:
+    """X (n, d) as the GP sees it: (n, 1) zeros when the space has no x column."""
+    if space.dim == 0:
+        return np.zeros((X.shape[0], 1))
+    return X

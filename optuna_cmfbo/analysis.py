@@ -1,0 +1,151 @@
+"""Reading a finished CMFBO study: the answer at full difficulty and the sensitivity report.
+
+* :func:`best_trial`: the answer of paper Algorithm 2 is the best value observed at z_max (the
+  original task), never a low-fidelity value, whatever ``study.best_trial`` says.
+* :func:`fitted_lengthscales` / :func:`sensitivity_report`: the paper reads hyperparameter
+  sensitivity off the GP's fitted ARD length scales (SPEC section 2, "Sensitivity"): a short
+  length scale means f changes quickly along that parameter, i.e. the parameter matters.
+
+Length scales are in the units of the samplers' unit-cube encoding
+(:mod:`optuna_cmfbo.search_space`): a fraction of the parameter's range, on the log scale for log
+distributions, so they compare across parameters of different units.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import optuna
+from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
+from optuna.study import StudyDirection
+from optuna.trial import FrozenTrial, TrialState
+
+from optuna_cmfbo._gp_sampler import _gp_dim, _gp_X, collect_observations, relative_search_space
+from optuna_cmfbo.core.gp import FidelityGP
+from optuna_cmfbo.search_space import SearchSpace
+
+__all__ = ["best_trial", "fitted_lengthscales", "full_fidelity_trials", "sensitivity_report"]
+
+
+def _at_full_fidelity(trial: FrozenTrial, fidelity_param: str, tolerance: float) -> bool:
+    if fidelity_param not in trial.params:
+        return True  # a trial that never asked for a fidelity ran the original task
+    dist = trial.distributions[fidelity_param]
+    if not isinstance(dist, (FloatDistribution, IntDistribution)):
+        return False
+    high = float(dist.high)
+    return float(trial.params[fidelity_param]) >= high - tolerance * max(1.0, abs(high))
+
+
+def full_fidelity_trials(
+    study: optuna.Study, *, fidelity_param: str = "z", tolerance: float = 1e-9
+) -> list[FrozenTrial]:
+    """COMPLETE trials with a finite value at z_max (the fidelity parameter at its ``high``).
+
+    A trial without the fidelity parameter counts as full fidelity (single-fidelity studies).
+    ``tolerance`` is relative to ``max(1, |high|)``.
+    """
+    if tolerance < 0:
+        raise ValueError(f"tolerance must be >= 0, got tolerance={tolerance!r}")
+    return [
+        t
+        for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+        if t.value is not None
+        and math.isfinite(t.value)
+        and _at_full_fidelity(t, fidelity_param, tolerance)
+    ]
+
+
+def best_trial(
+    study: optuna.Study, *, fidelity_param: str = "z", tolerance: float = 1e-9
+) -> FrozenTrial:
+    """The best COMPLETE trial at full difficulty z_max (paper Algorithm 2's answer).
+
+    Raises:
+        ValueError: for a multi-objective study, or when no COMPLETE trial has run at z_max yet.
+    """
+    if study._is_multi_objective():
+        raise ValueError(
+            f"best_trial needs a single-objective study, got "
+            f"directions={[d.name for d in study.directions]}"
+        )
+    trials = full_fidelity_trials(study, fidelity_param=fidelity_param, tolerance=tolerance)
+    if not trials:
+        n_complete = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+        raise ValueError(
+            f"no COMPLETE trial at full difficulty (fidelity parameter {fidelity_param!r} at its "
+            f"upper bound) in study {study.study_name!r} yet ({n_complete} COMPLETE trials at "
+            f"lower fidelities): run the study longer, or pass fidelity_param if the fidelity "
+            f"has another name"
+        )
+    values = np.array([t.value for t in trials], dtype=float)
+    index = int(
+        np.argmax(values) if study.direction == StudyDirection.MAXIMIZE else np.argmin(values)
+    )
+    return trials[index]
+
+
+def fitted_lengthscales(
+    study: optuna.Study, *, fidelity_param: str = "z", seed: int | None = 0, num_restarts: int = 2
+) -> dict[str, float]:
+    """Fit the CMFBO GP on the study's observations; parameter -> fitted length scale.
+
+    The GP is the samplers' (product SE kernel, paper eq. 7) on the relative search space of the
+    study, fitted by maximum likelihood with ``num_restarts`` extra random restarts. The result
+    is sorted from the shortest length scale (most sensitive parameter) to the longest; the
+    fidelity parameter, if any, is included with its l_z. A categorical parameter (one-hot
+    columns) reports the shortest length scale of its columns. Single-valued parameters have no
+    length scale and are left out.
+
+    Raises:
+        ValueError: if fewer than 2 usable observations exist.
+    """
+    space_dists = relative_search_space(study, fidelity_param)
+    space = SearchSpace(space_dists, fidelity_param=fidelity_param)
+    obs = collect_observations(study, space, list(space_dists))
+    if len(obs) < 2:
+        raise ValueError(
+            f"fitted_lengthscales needs at least 2 COMPLETE trials with finite values, got "
+            f"{len(obs)} in study {study.study_name!r}"
+        )
+    gp = FidelityGP(
+        _gp_dim(space), has_fidelity=space.has_fidelity, seed=seed, num_restarts=num_restarts
+    )
+    gp.fit(_gp_X(space, obs.X), obs.z, obs.y)
+    hp = gp.hyperparameters
+    scales: dict[str, float] = {}
+    for block in space.blocks:
+        if block.width == 0:
+            continue
+        columns = hp.lengthscales_x[block.start : block.start + block.width]
+        scales[block.name] = float(np.min(columns))
+    if space.has_fidelity:
+        assert space.fidelity_param is not None
+        scales[space.fidelity_param] = float(hp.lengthscale_z)
+    return dict(sorted(scales.items(), key=lambda item: item[1]))
+
+
+def sensitivity_report(
+    study: optuna.Study, *, fidelity_param: str = "z", seed: int | None = 0
+) -> str:
+    """A plain-text table of :func:`fitted_lengthscales`, most sensitive parameter first."""
+    scales = fitted_lengthscales(study, fidelity_param=fidelity_param, seed=seed)
+    space = relative_search_space(study, fidelity_param)
+    width = max(len("parameter"), *(len(name) for name in scales))
+    lines = [
+        f"{'parameter':<{width}}  length scale  encoding",
+        f"{'-' * width}  ------------  --------",
+    ]
+    for name, scale in scales.items():
+        dist = space[name]
+        if name == fidelity_param:
+            encoding = "fidelity z"
+        elif isinstance(dist, CategoricalDistribution):
+            encoding = "one-hot"
+        elif isinstance(dist, (FloatDistribution, IntDistribution)) and dist.log:
+            encoding = "log"
+        else:
+            encoding = "linear"
+        lines.append(f"{name:<{width}}  {scale:12.4g}  {encoding}")
+    return "\n".join(lines)

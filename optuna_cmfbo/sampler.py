@@ -1,0 +1,152 @@
+"""CMFBOSampler: Curriculum-based Multi-Fidelity Bayesian Optimization as an Optuna sampler.
+
+The sampler of SPEC section 2 / paper section 3: a GP on (x, z) with the product SE kernel
+(paper eq. 7), refit on every new observation, and the progressive acquisition of paper
+Algorithm 1 with the UCB variant of eq. 8. The objective declares the fidelity with
+``trial.suggest_float("z", low, high)``; the sampler decides its value from the first trial on
+(the startup trials at ``low``, then Algorithm 1) and names, for a query above z_min, the trial
+to warm-start from (policy transfer, paper 3.4). Everything Optuna-specific is in
+:mod:`optuna_cmfbo._gp_sampler`; the numerics in :mod:`optuna_cmfbo.core`. Usage and every
+argument: docs/sampler.md.
+"""
+
+from __future__ import annotations
+
+import math
+
+import optuna
+
+from optuna_cmfbo._gp_sampler import (
+    FidelityGPSampler,
+    Observations,
+    Proposal,
+    has_discrete_columns,
+    progressive_with_projection,
+    projection,
+    ucb_at_z_max,
+)
+from optuna_cmfbo.core.gp import FidelityGP
+from optuna_cmfbo.core.progressive import epsilon_in_objective_units, progressive_acquisition
+from optuna_cmfbo.search_space import SearchSpace
+
+__all__ = ["CMFBOSampler"]
+
+
+class CMFBOSampler(FidelityGPSampler):
+    """Curriculum-based multi-fidelity BO (paper Algorithms 1 and 2) for Optuna studies.
+
+    Each trial after the startup phase: fit the GP on the COMPLETE trials, condition it on the
+    RUNNING trials of other workers (pending points), then
+
+    * z <- z_min; x <- argmax_x a(x; z) by multi-start L-BFGS-B, with
+      a(x; z) = mu(x, z) + sqrt(beta_t) sigma(x, z_max), beta_t = 0.2 d log(2t) (paper eq. 8);
+    * while z < z_max and sigma(x, z) < epsilon: z <- min(z + alpha, z_max) and x <- argmax
+      a(x; z) by L-BFGS-B from the previous x (paper Algorithm 1).
+
+    A study without the fidelity parameter runs as single-fidelity GP-UCB (every query at z_max).
+
+    Args:
+        fidelity_param: name of the parameter the objective suggests as its fidelity (any float
+            or int range; ``low`` is z_min, ``high`` is z_max, the original task).
+        epsilon: std threshold of Algorithm 1 in the paper's units, where objectives are
+            normalised returns in [0, 1] (paper: 0.02). The sampler compares sigma with
+            ``epsilon * (max(y) - min(y))`` over the observations, so objectives of any scale
+            behave as a [0, 1] objective would; ``epsilon`` itself when all values are equal.
+        alpha: step of z in normalised units (z_max - z_min = 1); ``None`` uses the fitted length
+            scale l_z (the paper's choice), re-read at every trial.
+        n_startup_trials: random trials at z_min before the GP is used (default 5).
+        transfer: write ``warm_start_trial`` / ``warm_start_checkpoint`` for queries above z_min
+            (paper 3.4); ``False`` is the paper's "w/o transfer" ablation.
+        seed: seed of the sampler's RNG (random startup, L-BFGS starts, GP restarts).
+        n_starts: L-BFGS-B starts of the search at z_min (and of single-fidelity GP-UCB).
+        n_candidates: random points scored to pick those starts.
+
+    Raises:
+        ValueError: ``epsilon <= 0``, ``alpha <= 0``, or a bad value of a base argument.
+    """
+
+    _phase_name = "cmfbo"
+    _startup_z = 0.0
+
+    def __init__(
+        self,
+        *,
+        fidelity_param: str = "z",
+        epsilon: float = 0.02,
+        alpha: float | None = None,
+        n_startup_trials: int = 5,
+        transfer: bool = True,
+        seed: int | None = None,
+        n_starts: int = 10,
+        n_candidates: int = 2000,
+    ) -> None:
+        if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
+            raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
+        if alpha is not None and not (
+            isinstance(alpha, (int, float)) and math.isfinite(alpha) and alpha > 0
+        ):
+            raise ValueError(f"alpha must be None or a finite number > 0, got alpha={alpha!r}")
+        super().__init__(
+            fidelity_param=fidelity_param,
+            n_startup_trials=n_startup_trials,
+            transfer=transfer,
+            seed=seed,
+            n_starts=n_starts,
+            n_candidates=n_candidates,
+        )
+        self._epsilon = float(epsilon)
+        self._alpha = None if alpha is None else float(alpha)
+
+    def scaled_epsilon(self, gp: FidelityGP) -> float:
+        """epsilon in objective units: ``epsilon * y_range`` (``epsilon`` if ``y_range == 0``).
+
+        NOTE: the paper's 0.02 is for returns normalised to [0, 1] (SPEC section 2); scaling by
+        the observed max(y) - min(y) makes the rule unit-free. While all values are equal the
+        range says nothing about the scale, and ``epsilon`` is used as it is.
+        """
+        y_range = gp.y_range
+        if y_range > 0 and math.isfinite(y_range):
+            return epsilon_in_objective_units(self._epsilon, y_range)
+        return self._epsilon
+
+    def _propose(
+        self,
+        study: optuna.Study,
+        gp: FidelityGP,
+        space: SearchSpace,
+        obs: Observations,
+        t: int,
+    ) -> Proposal:
+        project = projection(space)
+        if not space.has_fidelity:
+            return ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, self._rng, project)
+        epsilon = self.scaled_epsilon(gp)
+        if has_discrete_columns(space):
+            return progressive_with_projection(
+                gp,
+                project,
+                t=t,
+                epsilon=epsilon,
+                alpha=self._alpha,
+                n_starts=self._n_starts,
+                n_candidates=self._n_candidates,
+                rng=self._rng,
+            )
+        result = progressive_acquisition(
+            gp,
+            t=t,
+            epsilon=epsilon,
+            alpha=self._alpha,
+            z_min=0.0,
+            z_max=1.0,
+            n_starts=self._n_starts,
+            n_candidates=self._n_candidates,
+            rng=self._rng,
+        )
+        return Proposal(
+            x=result.x,
+            z=float(result.z),
+            z_path=[float(v) for v in result.z_path],
+            sigma=float(result.sigma),
+            acquisition=float(result.acquisition),
+        )

@@ -1,0 +1,415 @@
+"""Tests for optuna_cmfbo.sampler (CMFBOSampler) and the shared glue in optuna_cmfbo._gp_sampler."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import optuna
+import pytest
+from optuna.samplers import BaseSampler
+from optuna.testing.pytest_samplers import (
+    BasicSamplerTestCase,
+    RelativeSamplerTestCase,
+    SingleOnlySamplerTestCase,
+)
+from optuna.trial import TrialState
+
+from optuna_cmfbo import attributes as attrs
+from optuna_cmfbo._gp_sampler import N_OBSERVATIONS_KEY
+from optuna_cmfbo.sampler import CMFBOSampler
+from optuna_cmfbo.search_space import SearchSpace
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+ROOT = Path(__file__).resolve().parents[1]
+FAST: dict[str, Any] = {"n_starts": 2, "n_candidates": 128}
+
+
+def _sampler(**kwargs: Any) -> CMFBOSampler:
+    options: dict[str, Any] = {"seed": 0, "n_startup_trials": 3, **FAST}
+    options.update(kwargs)
+    return CMFBOSampler(**options)
+
+
+def curriculum(trial: optuna.Trial) -> float:
+    """A tiny curriculum-shaped function: the optimum in x moves and sharpens as z grows."""
+    z = trial.suggest_float("z", 0.0, 1.0)
+    x = trial.suggest_float("x", 0.0, 1.0)
+    y = trial.suggest_float("y", 0.0, 1.0)
+    return -((x - 0.3 - 0.2 * (1 - z)) ** 2) * (1 + 3 * z) - (y - 0.6) ** 2 + 0.1 * z
+
+
+# ---------------------------------------------------------------- Optuna's contract tests
+def _contract_sampler() -> BaseSampler:
+    return CMFBOSampler(seed=0, n_startup_trials=1, **FAST)
+
+
+class TestCMFBOBasic(BasicSamplerTestCase):
+    @pytest.fixture
+    def sampler(self) -> Callable[[], BaseSampler]:
+        return _contract_sampler
+
+
+class TestCMFBORelative(RelativeSamplerTestCase):
+    @pytest.fixture
+    def sampler(self) -> Callable[[], BaseSampler]:
+        return _contract_sampler
+
+
+class TestCMFBOSingleOnly(SingleOnlySamplerTestCase):
+    @pytest.fixture
+    def sampler(self) -> Callable[[], BaseSampler]:
+        return _contract_sampler
+
+
+# ---------------------------------------------------------------- the fidelity
+def test_sampler_decides_z_from_the_first_trial_and_attributes_are_visible() -> None:
+    seen: list[dict[str, Any]] = []
+
+    def objective(trial: optuna.Trial) -> float:
+        level = trial.suggest_float("level", 10.0, 30.0)  # any range: z_min = 10
+        seen.append(dict(trial.user_attrs))  # what the objective sees right after suggesting z
+        x = trial.suggest_float("x", -1.0, 1.0)
+        return -(x**2) - 0.01 * (level - 30.0) ** 2
+
+    study = optuna.create_study(
+        direction="maximize", sampler=_sampler(fidelity_param="level", transfer=False)
+    )
+    study.optimize(objective, n_trials=8)
+    trials = study.trials
+    assert [t.params["level"] for t in trials[:3]] == [10.0, 10.0, 10.0]  # startup at z_min
+    for trial, attrs_seen in zip(trials, seen, strict=True):
+        expected_z = (trial.params["level"] - 10.0) / 20.0
+        assert attrs_seen[attrs.Z] == pytest.approx(expected_z)
+        assert trial.user_attrs[attrs.Z] == pytest.approx(expected_z)  # stored too
+        assert trial.user_attrs[attrs.Z_PATH][0] == 0.0
+        assert trial.user_attrs[attrs.Z_PATH][-1] == pytest.approx(expected_z)
+    assert all(s[attrs.PHASE] == "startup" for s in seen[:3])
+    for attrs_seen in seen[3:]:
+        assert attrs_seen[attrs.PHASE] == "cmfbo"
+        assert attrs_seen[attrs.SIGMA] >= 0.0 and math.isfinite(attrs_seen[attrs.ACQUISITION])
+        assert np.all(np.diff(attrs_seen[attrs.Z_PATH]) > 0)  # z only rises
+
+
+def test_epsilon_decides_how_far_z_rises() -> None:
+    # sigma < epsilon * range always holds for a huge epsilon: every GP query climbs to z_max
+    # in steps of alpha; with a tiny epsilon z never leaves z_min (paper Algorithm 1).
+    study = optuna.create_study(direction="maximize", sampler=_sampler(epsilon=50.0, alpha=0.4))
+    study.optimize(curriculum, n_trials=6)
+    for trial in study.trials[3:]:
+        assert trial.params["z"] == 1.0
+        assert trial.user_attrs[attrs.Z_PATH] == pytest.approx([0.0, 0.4, 0.8, 1.0])
+    study = optuna.create_study(direction="maximize", sampler=_sampler(epsilon=1e-9))
+    study.optimize(curriculum, n_trials=6)
+    assert all(t.params["z"] == 0.0 for t in study.trials)
+
+
+def test_alpha_none_steps_by_the_fitted_length_scale() -> None:
+    sampler = _sampler(epsilon=50.0)
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    study.optimize(curriculum, n_trials=5)
+    assert sampler._gp is not None
+    l_z = sampler._gp.hyperparameters.lengthscale_z
+    path = study.trials[-1].user_attrs[attrs.Z_PATH]
+    assert path[1] == pytest.approx(min(l_z, 1.0))
+
+
+def test_no_fidelity_parameter_runs_as_single_fidelity_gp_ucb() -> None:
+    def objective(trial: optuna.Trial) -> float:
+        return -((trial.suggest_float("x", 0.0, 1.0) - 0.7) ** 2)
+
+    study = optuna.create_study(direction="maximize", sampler=_sampler())
+    study.optimize(objective, n_trials=10)
+    assert all(t.state == TrialState.COMPLETE for t in study.trials)
+    assert study.trials[-1].user_attrs[attrs.PHASE] == "cmfbo"
+    assert all(attrs.Z not in t.user_attrs for t in study.trials)
+    assert study.best_params["x"] == pytest.approx(0.7, abs=0.1)
+
+
+def test_only_the_fidelity_parameter() -> None:
+    def objective(trial: optuna.Trial) -> float:
+        return trial.suggest_float("z", 0.0, 1.0)
+
+    study = optuna.create_study(direction="maximize", sampler=_sampler())
+    study.optimize(objective, n_trials=6)
+    assert all(t.state == TrialState.COMPLETE for t in study.trials)
+    assert all(0.0 <= t.params["z"] <= 1.0 for t in study.trials)
+
+
+def test_epsilon_is_relative_to_the_observed_range_of_y() -> None:
+    """Scaling and shifting the objective leaves the sequence of queries unchanged."""
+
+    def scaled(trial: optuna.Trial) -> float:
+        return 1000.0 * curriculum(trial) - 50.0
+
+    z_sequences = []
+    for objective in (curriculum, scaled):
+        sampler = _sampler(alpha=0.5, epsilon=0.1)
+        study = optuna.create_study(direction="maximize", sampler=sampler)
+        study.optimize(objective, n_trials=8)
+        z_sequences.append([t.params["z"] for t in study.trials])
+    assert z_sequences[0] == pytest.approx(z_sequences[1], abs=1e-6)
+    assert max(z_sequences[0][3:]) > 0.0 and min(z_sequences[0][3:]) < 1.0  # a non-trivial path
+
+
+def test_mixed_parameter_types_keep_z_moving() -> None:
+    def objective(trial: optuna.Trial) -> float:
+        z = trial.suggest_float("z", 0.0, 1.0)
+        n = trial.suggest_int("n", 1, 8)
+        b = trial.suggest_int("b", 32, 1024, log=True)
+        c = trial.suggest_categorical("c", ["tanh", "relu"])
+        return -0.01 * (n - 3) ** 2 - (math.log2(b) - 7) ** 2 / 25 + (c == "tanh") * 0.1 + 0.1 * z
+
+    study = optuna.create_study(direction="maximize", sampler=_sampler())
+    study.optimize(objective, n_trials=12)
+    assert max(t.params["z"] for t in study.trials) > 0.0, "z never left z_min"
+    for trial in study.trials:
+        assert isinstance(trial.params["n"], int) and isinstance(trial.params["b"], int)
+        assert trial.params["c"] in ("tanh", "relu")
+
+
+# ---------------------------------------------------------------- failed, NaN, pruned
+def test_nan_failed_and_pruned_trials_are_left_out_with_a_warning(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    def objective(trial: optuna.Trial) -> float:
+        value = curriculum(trial)
+        if trial.number == 3:
+            return float("nan")
+        if trial.number == 4:
+            return float("inf")
+        if trial.number == 5:
+            raise optuna.TrialPruned()
+        if trial.number == 6:
+            raise RuntimeError("simulation exploded")
+        return value
+
+    sampler = _sampler()
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    with caplog.at_level(logging.WARNING, logger="optuna_cmfbo._gp_sampler"):
+        study.optimize(objective, n_trials=9, catch=(RuntimeError,))
+    states = [t.state for t in study.trials]
+    assert states[3] == TrialState.FAIL and states[6] == TrialState.FAIL
+    assert states[5] == TrialState.PRUNED and states[4] == TrialState.COMPLETE
+    assert "trial 3 is left out of the GP" in caplog.text
+    assert "trial 4 is left out of the GP: non-finite value inf" in caplog.text
+    assert "trial 6 is left out of the GP" in caplog.text
+    assert sampler.last_observed_trials == [0, 1, 2, 7]
+    assert study.trials[8].system_attrs[N_OBSERVATIONS_KEY] == 4
+
+
+# ---------------------------------------------------------------- policy transfer
+def _with_checkpoint(trial: optuna.Trial) -> float:
+    value = curriculum(trial)
+    if trial.number % 2 == 0:
+        trial.set_user_attr(attrs.CHECKPOINT, f"ckpt/{trial.number}.pt")
+    return value
+
+
+def test_transfer_names_the_most_correlated_trial_with_a_checkpoint() -> None:
+    sampler = _sampler(epsilon=50.0, alpha=0.5)  # every GP query climbs to z_max
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    study.optimize(_with_checkpoint, n_trials=7)
+    for trial in study.trials[:3]:  # startup, at z_min: no warm start
+        assert trial.params["z"] == 0.0 and attrs.WARM_START_TRIAL not in trial.user_attrs
+    for trial in study.trials[3:]:
+        source = study.trials[trial.user_attrs[attrs.WARM_START_TRIAL]]
+        assert source.number < trial.number and source.state == TrialState.COMPLETE
+        assert trial.user_attrs[attrs.WARM_START_CHECKPOINT] == source.user_attrs[attrs.CHECKPOINT]
+
+    # The last source is the eligible trial of highest kernel correlation under the GP that
+    # proposed the last trial (paper 3.4).
+    gp, last = sampler._gp, study.trials[-1]
+    assert gp is not None
+    space = SearchSpace(
+        {"x": last.distributions["x"], "y": last.distributions["y"]}, fidelity_param=None
+    )
+    eligible = [t for t in study.trials[:-1] if attrs.CHECKPOINT in t.user_attrs]
+    X_e, _ = space.encode([t.params for t in eligible])
+    corr = gp.correlation(
+        space.encode_x(last.params)[None, :],
+        last.params["z"],
+        X_e,
+        np.array([t.params["z"] for t in eligible]),
+    )[0]
+    assert last.user_attrs[attrs.WARM_START_TRIAL] == eligible[int(np.argmax(corr))].number
+
+
+def test_transfer_false_writes_no_warm_start() -> None:
+    sampler = _sampler(epsilon=50.0, alpha=0.5, transfer=False)
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    study.optimize(_with_checkpoint, n_trials=6)
+    assert max(t.params["z"] for t in study.trials) > 0.0
+    assert all(attrs.WARM_START_TRIAL not in t.user_attrs for t in study.trials)
+    assert all(attrs.WARM_START_CHECKPOINT not in t.user_attrs for t in study.trials)
+
+
+# ---------------------------------------------------------------- reproducibility
+def _params_sequence(sampler: BaseSampler, n_trials: int = 6) -> list[dict[str, Any]]:
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    study.optimize(curriculum, n_trials=n_trials)
+    return [t.params for t in study.trials]
+
+
+def test_same_seed_same_sequence_and_reseed_changes_it() -> None:
+    first = _params_sequence(_sampler(seed=7))
+    assert _params_sequence(_sampler(seed=7)) == first
+    assert _params_sequence(_sampler(seed=8)) != first
+    reseeded = _sampler(seed=7)
+    reseeded.reseed_rng()
+    assert _params_sequence(reseeded) != first
+
+
+# ---------------------------------------------------------------- parallel workers
+def test_two_workers_on_one_sqlite_study_get_different_proposals(tmp_path: Path) -> None:
+    storage = f"sqlite:///{tmp_path / 'workers.db'}"
+    seeding = optuna.create_study(storage=storage, study_name="w", direction="maximize")
+    seeding.sampler = _sampler(seed=1)
+    seeding.optimize(curriculum, n_trials=4)
+
+    # Two workers with identical samplers (same seed): only the pending point separates them.
+    worker_a = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+    worker_b = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+    trial_a = worker_a.ask()
+    x_a = trial_a.suggest_float("x", 0.0, 1.0)  # runs sample_relative: z, x and y are proposed
+    trial_b = worker_b.ask()
+    x_b = trial_b.suggest_float("x", 0.0, 1.0)
+    proposal_a = (trial_a.suggest_float("z", 0.0, 1.0), x_a, trial_a.suggest_float("y", 0.0, 1.0))
+    proposal_b = (trial_b.suggest_float("z", 0.0, 1.0), x_b, trial_b.suggest_float("y", 0.0, 1.0))
+    assert proposal_a != pytest.approx(proposal_b, abs=1e-3)
+
+    # Without the RUNNING trial a the same sampler proposes what worker a got.
+    worker_a.tell(trial_a, state=TrialState.FAIL)
+    worker_b.tell(trial_b, state=TrialState.FAIL)
+    control = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+    trial_c = control.ask()
+    x_c = trial_c.suggest_float("x", 0.0, 1.0)
+    assert x_c == pytest.approx(x_a, abs=1e-9)
+
+
+# ---------------------------------------------------------------- crash and resume
+_CHILD = textwrap.dedent(
+    """
+    import json, sys, time
+    import optuna
+    from optuna_cmfbo.sampler import CMFBOSampler
+    sys.path.insert(0, {tests!r})
+    from test_sampler import curriculum
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    log = open({log!r}, "a")
+
+    def objective(trial):
+        value = curriculum(trial)
+        if trial.number == {hang}:
+            time.sleep(120)  # killed here, mid-trial
+        return value
+
+    def record(study, trial):
+        log.write(json.dumps([trial.number, trial.value]) + "\\n")
+        log.flush()
+
+    study = optuna.create_study(storage={storage!r}, study_name="crash", direction="maximize",
+                                load_if_exists=True,
+                                sampler=CMFBOSampler(seed=0, n_startup_trials=3, n_starts=2,
+                                                     n_candidates=128))
+    study.optimize(objective, n_trials=100, callbacks=[record])
+    """
+)
+
+
+def test_killed_sqlite_study_resumes_with_every_finished_trial(tmp_path: Path) -> None:
+    storage = f"sqlite:///{tmp_path / 'crash.db'}"
+    log = tmp_path / "finished.jsonl"
+    hang = 6
+    code = _CHILD.format(tests=str(ROOT / "tests"), log=str(log), hang=hang, storage=storage)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
+    child = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            if log.exists() and len(log.read_text().splitlines()) >= hang:
+                break
+            if child.poll() is not None:
+                raise AssertionError(child.stderr.read().decode() if child.stderr else "died")
+            time.sleep(0.1)
+        time.sleep(0.5)  # trial `hang` is running now
+        child.send_signal(signal.SIGKILL)
+        child.wait(timeout=10)
+    finally:
+        if child.poll() is None:
+            child.kill()
+        if child.stderr is not None:
+            child.stderr.close()
+
+    finished = {n: v for n, v in (json.loads(line) for line in log.read_text().splitlines())}
+    assert len(finished) == hang
+    sampler = _sampler(seed=0)
+    study = optuna.load_study(storage=storage, study_name="crash", sampler=sampler)
+    stored = {t.number: t.value for t in study.trials if t.state == TrialState.COMPLETE}
+    assert stored == finished  # no finished trial lost
+    assert study.trials[hang].state == TrialState.RUNNING  # the killed one
+
+    study.optimize(curriculum, n_trials=1)
+    assert sampler.last_observed_trials == sorted(finished)  # the proposal used all of them
+    new = study.trials[-1]
+    assert new.state == TrialState.COMPLETE and new.system_attrs[N_OBSERVATIONS_KEY] == hang
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize("epsilon", [0.0, -0.1, float("nan"), float("inf")])
+def test_bad_epsilon(epsilon: float) -> None:
+    with pytest.raises(ValueError, match="epsilon"):
+        CMFBOSampler(epsilon=epsilon)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"alpha": 0.0}, "alpha"),
+        ({"alpha": -1.0}, "alpha"),
+        ({"n_startup_trials": -1}, "n_startup_trials"),
+        ({"n_starts": 0}, "n_starts"),
+        ({"n_candidates": 0}, "n_candidates"),
+        ({"fidelity_param": ""}, "fidelity_param"),
+    ],
+)
+def test_bad_arguments(kwargs: dict[str, Any], name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        CMFBOSampler(**kwargs)
+
+
+def test_empty_fidelity_range_is_a_clear_error() -> None:
+    def objective(trial: optuna.Trial) -> float:
+        trial.suggest_float("z", 1.0, 1.0)
+        return trial.suggest_float("x", 0.0, 1.0)
+
+    study = optuna.create_study(sampler=_sampler())
+    with pytest.raises(ValueError, match="non-empty range low < high.*z"):
+        study.optimize(objective, n_trials=3)
+    assert study.trials[0].state == TrialState.COMPLETE  # nothing lost
+
+
+def test_categorical_fidelity_is_a_clear_error() -> None:
+    def objective(trial: optuna.Trial) -> float:
+        trial.suggest_categorical("z", [0.0, 1.0])
+        return trial.suggest_float("x", 0.0, 1.0)
+
+    study = optuna.create_study(sampler=_sampler())
+    with pytest.raises(ValueError, match="fidelity parameter must be a float or int"):
+        study.optimize(objective, n_trials=2)
