@@ -330,7 +330,9 @@ class MotionClip:
         self._rot = np.concatenate([self.root_rot[:, None], self.sph_rot], axis=1)
         dot = np.sum(self._rot[:-1] * self._rot[1:], axis=-1)
         self._theta = np.arccos(np.clip(dot, -1.0, 1.0))
-        self._sin_theta = np.sin(self._theta)
+        sin_theta = np.sin(self._theta)
+        self._small = (sin_theta < 1e-9).astype(float)  # ~equal key frames: linear weights
+        self._inv_sin = np.where(self._small > 0, 0.0, 1.0 / np.maximum(sin_theta, 1e-9))
 
     def phase(self, t: float) -> float:
         """Clip phase in [0, 1) at time ``t`` (seconds)."""
@@ -343,11 +345,9 @@ class MotionClip:
         local = t - cycle * self.cycle_time
         i = min(int(local / self.frame_duration), self.num_frames - 2)
         f = min(max((local - i * self.frame_duration) / self.frame_duration, 0.0), 1.0)
-        theta, sin_theta = self._theta[i], self._sin_theta[i]  # (1 + S,)
-        small = sin_theta < 1e-9
-        safe = np.where(small, 1.0, sin_theta)
-        wa = np.where(small, 1.0 - f, np.sin((1.0 - f) * theta) / safe)
-        wb = np.where(small, f, np.sin(f * theta) / safe)
+        theta, inv_sin, small = self._theta[i], self._inv_sin[i], self._small[i]  # (1 + S,)
+        wa = np.sin((1.0 - f) * theta) * inv_sin + (1.0 - f) * small
+        wb = np.sin(f * theta) * inv_sin + f * small
         rot = wa[:, None] * self._rot[i] + wb[:, None] * self._rot[i + 1]  # slerp, (1 + S, 4)
         rot /= np.sqrt(np.sum(rot * rot, axis=1, keepdims=True))
         pos = self.root_pos[i] + f * (self.root_pos[i + 1] - self.root_pos[i])
@@ -515,6 +515,7 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         self.random_start = bool(random_start)
         self.render_width = int(render_width)
         self.render_height = int(render_height)
+        self.camera_yaw = 0.0  # degrees about the vertical: 0 looks at the side of a walk along x
         self.mirror = None  # no mirror symmetry for DeepMimic (optional in the contract)
         self.clip = MotionClip(motion_file)
         self.fall_links = frozenset(fall_links)
@@ -676,6 +677,21 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         rev = target[_REV_ACTION].tolist()
         return [quats[k] if s else [rev[k]] for s, k in _JOINT_SLOTS]
 
+    @staticmethod
+    def pose_action(state: KinematicState) -> np.ndarray:
+        """The normalised action (36,) whose PD targets are the joint rotations of ``state``
+        (e.g. the reference pose: a PD-tracking baseline). Targets outside the action range
+        are clipped to it."""
+        rotvec = quat_to_rotvec(state.sph_rot)  # (S, 3)
+        angle = np.linalg.norm(rotvec, axis=1)
+        axis = np.where(angle[:, None] > 1e-12, rotvec / np.maximum(angle, 1e-12)[:, None], 0.0)
+        axis[angle <= 1e-12] = [1.0, 0.0, 0.0]
+        target = np.empty(ACTION_DIM)
+        # Any positive multiple of the axis gives the same rotation: 0.5 keeps it in range.
+        target[_SPH_ACTION] = np.concatenate([angle[:, None], 0.5 * axis], axis=1).ravel()
+        target[_REV_ACTION] = state.rev_angle
+        return np.clip((target - _ACTION_MEAN) / _ACTION_STD, -1.0, 1.0)
+
     # -- gymnasium API ----------------------------------------------------------------
 
     def set_curriculum(self, **params: float) -> None:
@@ -751,9 +767,9 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         c = self._sim
         pos, _ = c.getBasePositionAndOrientation(self._body)
         view = c.computeViewMatrixFromYawPitchRoll(
-            cameraTargetPosition=[pos[0], 0.8, pos[2]],
-            distance=3.0,
-            yaw=0.0,
+            cameraTargetPosition=[pos[0], 0.7, pos[2]],
+            distance=2.5,
+            yaw=self.camera_yaw,
             pitch=-10.0,
             roll=0.0,
             upAxisIndex=1,
@@ -797,25 +813,37 @@ def _imitation_reward(
         ``{"pose", "velocity", "end_effector", "root", "reward"}``: terms and weighted sum,
         all in [0, 1].
     """
-    root_angle = float(quat_angle(sim.root_rot, ref.root_rot))
-    root_ang_vel_err = float(np.sum((sim.root_ang_vel - ref.root_ang_vel) ** 2))
+    # Squared errors, vectorised over joints (einsum "ij,ij->i": row-wise dot products).
+    root_dot = abs(float(sim.root_rot @ ref.root_rot))
+    root_angle_sq = (2.0 * math.acos(min(root_dot, 1.0))) ** 2
+    sph_dot = np.abs(np.einsum("ij,ij->i", sim.sph_rot, ref.sph_rot))
+    sph_angle_sq = (2.0 * np.arccos(np.minimum(sph_dot, 1.0))) ** 2  # (S,)
+    d_rev = sim.rev_angle - ref.rev_angle
+    d_ang = sim.root_ang_vel - ref.root_ang_vel
+    root_ang_vel_sq = float(d_ang @ d_ang)
+    d_sph_vel = sim.sph_vel - ref.sph_vel
+    d_rev_vel = sim.rev_vel - ref.rev_vel
+    d_ends = sim_ends - ref_ends
+    d_pos = sim.root_pos - ref.root_pos
+    d_lin = sim.root_lin_vel - ref.root_lin_vel
+
     pose_err = (
-        _ROOT_WEIGHT * root_angle**2
-        + float(_SPH_WEIGHT @ quat_angle(sim.sph_rot, ref.sph_rot) ** 2)
-        + float(_REV_WEIGHT @ (sim.rev_angle - ref.rev_angle) ** 2)
+        _ROOT_WEIGHT * root_angle_sq
+        + float(_SPH_WEIGHT @ sph_angle_sq)
+        + float(_REV_WEIGHT @ (d_rev * d_rev))
     )
     vel_err = (
-        _ROOT_WEIGHT * root_ang_vel_err
-        + float(_SPH_WEIGHT @ np.sum((sim.sph_vel - ref.sph_vel) ** 2, axis=1))
-        + float(_REV_WEIGHT @ (sim.rev_vel - ref.rev_vel) ** 2)
+        _ROOT_WEIGHT * root_ang_vel_sq
+        + float(_SPH_WEIGHT @ np.einsum("ij,ij->i", d_sph_vel, d_sph_vel))
+        + float(_REV_WEIGHT @ (d_rev_vel * d_rev_vel))
     )
-    end_err = float(np.mean(np.sum((sim_ends - ref_ends) ** 2, axis=1)))
+    end_err = float(np.einsum("ij,ij->", d_ends, d_ends)) / len(d_ends)
     wp, wr, wv, ww = _ROOT_ERR_WEIGHTS
     root_err = (
-        wp * float(np.sum((sim.root_pos - ref.root_pos) ** 2))
-        + wr * root_angle**2
-        + wv * float(np.sum((sim.root_lin_vel - ref.root_lin_vel) ** 2))
-        + ww * root_ang_vel_err
+        wp * float(d_pos @ d_pos)
+        + wr * root_angle_sq
+        + wv * float(d_lin @ d_lin)
+        + ww * root_ang_vel_sq
     )
     terms = {
         "pose": math.exp(-REWARD_SCALES["pose"] * pose_err),
