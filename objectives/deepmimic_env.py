@@ -636,6 +636,10 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         sim_ends = self._link_states()[_END_EFFECTOR_ROWS, 0:3]
         return _imitation_reward(self.sim_state(), sim_ends, ref, self.end_effector_positions(ref))
 
+    def observation(self) -> np.ndarray:
+        """The observation (197,) of the simulated character's current state."""
+        return self._observation(self._link_states())
+
     def _observation(self, links: np.ndarray) -> np.ndarray:
         """DeepMimic's state (197,) from the base pose and the link states (L, 13)."""
         pos, rot = self._sim.getBasePositionAndOrientation(self._body)

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import functools
+import importlib
+import importlib.util
 import math
 import pickle
+import sys
+import types
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -26,6 +30,7 @@ from objectives.deepmimic_env import (
     episode_steps,
     known_skills,
     make_deepmimic_env,
+    quat_angle,
     quat_from_axis_angle,
     quat_mul,
 )
@@ -341,3 +346,75 @@ def test_curriculum_at_z0_and_state_dict() -> None:
     assert other.env_params() == cur.env_params() == {"max_episode_steps": 75.0}
     with pytest.raises(ValueError, match="z="):
         EpisodeLengthCurriculum(0.5).load_state_dict(state)
+
+
+# -- observation, actions, and the shipped port ------------------------------------------------
+
+
+def test_observation_ignores_heading_and_horizontal_position(walk: DeepMimicEnv) -> None:
+    walk.reset(options={"start_time": 0.6})
+    ref = walk.reference_state()
+    before = walk.observation()
+    yaw = quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), np.asarray(1.1))
+    r = np.array(pybullet.getMatrixFromQuaternion(yaw.tolist())).reshape(3, 3)
+    walk.set_state(
+        ref.replace(
+            root_pos=r @ ref.root_pos + np.array([3.0, 0.0, -2.0]),
+            root_rot=quat_mul(yaw, ref.root_rot),
+            root_lin_vel=r @ ref.root_lin_vel,
+            root_ang_vel=r @ ref.root_ang_vel,
+        )
+    )
+    np.testing.assert_allclose(walk.observation(), before, atol=1e-5)
+
+
+def test_pose_action_targets_the_pose(walk: DeepMimicEnv) -> None:
+    ref = walk.reference_state(0.45)
+    action = walk.pose_action(ref)
+    assert action.shape == (ACTION_DIM,) and np.all(np.abs(action) <= 1.0)
+    targets = walk._pd_targets(action)
+    sph = np.array([t for t in targets if len(t) == 4])
+    rev = np.array([t[0] for t in targets if len(t) == 1])
+    np.testing.assert_allclose(quat_angle(sph, ref.sph_rot), 0.0, atol=1e-6)
+    np.testing.assert_allclose(rev, ref.rev_angle, atol=1e-12)
+
+
+def _port_module() -> types.ModuleType:
+    """pybullet's DeepMimic port, loaded without pybullet_envs/__init__ (it imports ``gym``)."""
+    if "pybullet_envs" not in sys.modules:
+        spec = importlib.util.find_spec("pybullet_envs")
+        assert spec is not None and spec.submodule_search_locations is not None
+        package = types.ModuleType("pybullet_envs")
+        package.__path__ = list(spec.submodule_search_locations)
+        sys.modules["pybullet_envs"] = package
+    return importlib.import_module("pybullet_envs.deep_mimic.env.pybullet_deep_mimic_env")
+
+
+def test_dynamics_observation_and_action_map_match_the_shipped_port(
+    walk: DeepMimicEnv, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pybullet_data import getDataPath
+    from pybullet_utils.arg_parser import ArgParser
+
+    port_module = _port_module()
+    args = ArgParser()
+    args.load_file(f"{getDataPath()}/args/train_humanoid3d_walk_args.txt")
+    start = port_module.InitializationStrategy.START
+    port = port_module.PyBulletDeepMimicEnv(args, enable_draw=False, init_strategy=start)
+    capsys.readouterr()  # the port prints
+    mean, std = -port.build_action_offset(0), 1.0 / port.build_action_scale(0)
+    obs = walk.reset(options={"start_time": 0.0})[0]
+    np.testing.assert_allclose(obs, port.record_state(0), atol=1e-3)
+    model = port._humanoid._sim_model
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        action = rng.uniform(-0.3, 0.3, ACTION_DIM)
+        port.set_action(0, (action * std + mean).tolist())
+        for _ in range(8):
+            port.update(1.0 / 240.0)
+        obs = walk.step(action)[0]
+        ours = walk._sim.getBasePositionAndOrientation(walk._body)[0]
+        theirs = port._pybullet_client.getBasePositionAndOrientation(model)[0]
+        np.testing.assert_allclose(ours, theirs, atol=1e-5)
+        np.testing.assert_allclose(obs, port.record_state(0), atol=1e-2)
+    port._pybullet_client.disconnect()
