@@ -29,7 +29,8 @@ Notations (shapes)::
 
     x      (12,)  morphology, order MORPHOLOGY_NAMES, ranges MORPHOLOGY_BOUNDS
     obs    (43,)  float32, layout OBS_NAMES
-    action (15,)  float32 in [-1, 1]; torque_i = action_i * JOINT_GEARS[i]  (N m)
+    action (15,)  float32 in [-1, 1]; torque_i = action_i * env.joint_gears[i]  (N m), where
+                  joint_gears = JOINT_GEARS * total mass / nominal total mass (strength="mass")
 
 Reward (per policy step, ALLSTEPS without its task and speed-penalty terms, times REWARD_SCALE)::
 
@@ -167,6 +168,11 @@ class HumanoidGeometry:
         vol = {link: capsule_volume(self.radius(link), self.length(link)) for link in _LINKS}
         vol["torso"] += 4.0 / 3.0 * math.pi * _HEAD_RADIUS**3
         return vol
+
+    def total_volume(self) -> float:
+        """Volume of the whole character (m^3): both legs counted."""
+        vol = self.link_volumes()
+        return sum(vol.values()) + sum(vol[link] for link in ("thigh", "knee", "foot"))
 
     def hip_y(self) -> float:
         return _HIP_SPREAD * self.length("pelvis")
@@ -519,6 +525,10 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
         max_episode_steps: episode length in policy steps (``truncated=True`` there).
         kp: initial assistance gain (default ``kp(z)``); ``kd = kp``.
         reset_noise: half-width (rad, rad/s) of the uniform noise on the initial joint state.
+        strength: ``"mass"`` (default): joint torque limits ``JOINT_GEARS`` scaled by the
+            character's total mass over the default character's, so torque per kilogram stays
+            constant; ``"fixed"``: ``JOINT_GEARS`` for every morphology. With fixed motors the
+            smallest bodies (6 kg against 40 kg) reach root speeds of 70 m/s under random actions.
 
     The assistance is an SPD wrench on the pelvis, applied at every physics step: torques about
     world x and y on the tilt of the pelvis (rotation vector from world up to the pelvis's up
@@ -536,6 +546,7 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
         max_episode_steps: int = 500,
         kp: float | None = None,
         reset_noise: float = 0.05,
+        strength: str = "mass",
     ) -> None:
         super().__init__()
         self.geometry = HumanoidGeometry.from_morphology(morphology)
@@ -545,6 +556,8 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode=!r}")
         if max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps=!r}")
+        if strength not in ("mass", "fixed"):
+            raise ValueError(f"strength must be 'mass' or 'fixed', got {strength=!r}")
         if reset_noise < 0.0:
             raise ValueError(f"reset_noise must be >= 0, got {reset_noise=!r}")
         self.z = float(z)
@@ -562,6 +575,9 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         self._client = pb.connect(pb.DIRECT)
         self._load_world()
+        nominal = DENSITY * HumanoidGeometry.from_morphology(DEFAULT_MORPHOLOGY).total_volume()
+        self.strength = strength
+        self.joint_gears = JOINT_GEARS * (self.total_mass / nominal if strength == "mass" else 1.0)
         self._steps = 0
         self._x_prev = 0.0
 
@@ -663,7 +679,7 @@ class MorphologyHumanoidEnv(gym.Env[np.ndarray, np.ndarray]):
         a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got action={action!r}")
-        torques = (a * JOINT_GEARS).tolist()
+        torques = (a * self.joint_gears).tolist()
         if self.kp > 0.0:
             self._update_assist_gain()
         for _ in range(SUBSTEPS):

@@ -16,6 +16,7 @@ from gymnasium.utils.env_checker import check_env
 
 from objectives.morphology_env import (
     DEFAULT_MORPHOLOGY,
+    JOINT_GEARS,
     JOINT_NAMES,
     MORPHOLOGY_BOUNDS,
     MORPHOLOGY_NAMES,
@@ -504,4 +505,43 @@ def test_evaluate_from_morphology_and_bad_arguments() -> None:
     e = MorphologyHumanoidEnv(max_episode_steps=10)
     with pytest.raises(ValueError, match="steps"):
         evaluate(e, zero, z=1.0, steps=20)
+    e.close()
+
+
+# ----- actuation -----------------------------------------------------------------------------
+
+
+def test_joint_strength_scales_with_total_mass() -> None:
+    base = MorphologyHumanoidEnv()
+    big = MorphologyHumanoidEnv(_morph(thigh_radius=1.5, torso_length=2.0))
+    fixed = MorphologyHumanoidEnv(_morph(thigh_radius=1.5, torso_length=2.0), strength="fixed")
+    np.testing.assert_allclose(base.joint_gears, JOINT_GEARS)
+    assert big.total_mass > 1.2 * base.total_mass
+    np.testing.assert_allclose(big.joint_gears / base.joint_gears, big.total_mass / base.total_mass)
+    np.testing.assert_allclose(fixed.joint_gears, JOINT_GEARS)
+    assert big.total_mass == pytest.approx(DENSITY * big.geometry.total_volume(), rel=1e-6)
+    for e in (base, big, fixed):
+        e.close()
+    with pytest.raises(ValueError, match="strength"):
+        MorphologyHumanoidEnv(strength="strong")
+
+
+def test_action_is_torque_times_gear(monkeypatch: pytest.MonkeyPatch) -> None:
+    e = MorphologyHumanoidEnv(_morph(knee_length=1.4))
+    e.reset(seed=0)
+    sent: list[list[float]] = []
+    original = pb.setJointMotorControlArray
+
+    def record(body: int, joints: list[int], mode: int, **kwargs: object) -> None:
+        if mode == pb.TORQUE_CONTROL:
+            assert joints == e.joint_indices
+            sent.append(list(kwargs["forces"]))  # type: ignore[call-overload]
+        original(body, joints, mode, **kwargs)
+
+    monkeypatch.setattr(pb, "setJointMotorControlArray", record)
+    a = np.linspace(-1.5, 0.9, len(JOINT_NAMES)).astype(np.float32)  # first ones clipped to -1
+    e.step(a)
+    assert len(sent) == 4  # every physics substep (PyBullet clears torques after each)
+    for forces in sent:
+        np.testing.assert_allclose(forces, np.clip(a, -1, 1) * e.joint_gears, rtol=1e-6)
     e.close()
