@@ -52,11 +52,13 @@ from objectives.presets import DeepMimicPreset, StopRule, check_fidelity_mode, d
 if TYPE_CHECKING:
     import optuna
 
-    from objectives.deepmimic_env import EpisodeLengthCurriculum
+    from objectives.deepmimic_env import DeepMimicEnv, EpisodeLengthCurriculum
     from objectives.ppo import IterationStats, PPOConfig
 
 __all__ = [
     "deepmimic_ppo_config",
+    "env_fn_from_metadata",
+    "make_env",
     "make_deepmimic_objective",
     "suggest_hyperparameters",
     "train_deepmimic",
@@ -119,6 +121,7 @@ def train_deepmimic(
     checkpoint: str | os.PathLike[str] | None = None,
     warm_start: str | os.PathLike[str] | None = None,
     transfer_curriculum: bool = True,
+    early_stop: bool = True,
     callback: Callable[[IterationStats], bool | None] | None = None,
     num_workers: int | None = None,
 ) -> TrainResult:
@@ -128,6 +131,7 @@ def train_deepmimic(
     defaults). ``max_samples`` overrides the preset's cap; ``checkpoint`` is where to save the
     trained policy (with a JSON metadata file); ``warm_start`` a checkpoint to start from;
     ``callback(stats)`` runs after every iteration and stops training by returning True.
+    ``early_stop=False`` trains to the sample cap (no threshold or patience stop).
     """
     from objectives.deepmimic_env import (
         DeepMimicEnv,
@@ -168,7 +172,7 @@ def train_deepmimic(
         if callback is not None and callback(stats):
             stopped = True
             return True
-        return stop(stats)
+        return early_stop and stop(stats)
 
     horizon = episode_steps(eval_z)
     with PPOTrainer(env_fn, config, curriculum) as trainer:
@@ -177,6 +181,7 @@ def train_deepmimic(
         history = trainer.train(cap, callback=on_iteration)
         train_samples = trainer.samples
         if checkpoint is not None:
+            Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
             trainer.save(checkpoint)
             checkpoints.write_metadata(
                 checkpoint,
@@ -264,3 +269,23 @@ def make_deepmimic_objective(
         )
 
     return objective
+
+
+def make_env(seed: int, *, skill: str, z: float, render_mode: str | None = None) -> DeepMimicEnv:
+    """Picklable env factory (``functools.partial(make_env, skill=..., z=...)``) with a render
+    mode; the episode length is T(z)."""
+    from objectives.deepmimic_env import DeepMimicEnv
+
+    env = DeepMimicEnv(skill=skill, z=z, render_mode=render_mode)
+    env.reset(seed=seed)
+    return env
+
+
+def env_fn_from_metadata(
+    metadata: dict[str, Any], render_mode: str | None = None
+) -> Callable[[int], Any]:
+    """A picklable ``env_fn(seed)`` for the evaluation environment a checkpoint was trained for
+    (its skill at ``eval_z``), from the metadata written beside the checkpoint."""
+    return functools.partial(
+        make_env, skill=str(metadata["skill"]), z=float(metadata["eval_z"]), render_mode=render_mode
+    )

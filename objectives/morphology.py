@@ -67,6 +67,7 @@ if TYPE_CHECKING:
     from objectives.ppo import IterationStats, PPOConfig
 
 __all__ = [
+    "env_fn_from_metadata",
     "FIDELITY_MODES",
     "TrainResult",
     "make_morphology_objective",
@@ -130,6 +131,7 @@ def train_morphology(
     checkpoint: str | os.PathLike[str] | None = None,
     warm_start: str | os.PathLike[str] | None = None,
     transfer_curriculum: bool = True,
+    early_stop: bool = True,
     callback: Callable[[IterationStats], bool | None] | None = None,
     mirror_weight: float = DEFAULT_MIRROR_WEIGHT,
     num_workers: int | None = None,
@@ -139,6 +141,7 @@ def train_morphology(
     ``max_samples`` overrides the preset's cap; ``checkpoint`` is where to save the trained
     policy (with a JSON metadata file beside it); ``warm_start`` a checkpoint to start from;
     ``callback(stats)`` runs after every iteration and stops training by returning True.
+    ``early_stop=False`` trains to the sample cap (no threshold or patience stop).
     """
     from objectives.morphology_env import (
         AssistCurriculum,
@@ -186,7 +189,7 @@ def train_morphology(
         if callback is not None and callback(stats):
             stopped = True
             return True
-        return stop(stats)
+        return early_stop and stop(stats)
 
     if warm_start is not None and transfer_curriculum:
         _resume_assist(curriculum, checkpoints.read_curriculum_state(warm_start))
@@ -196,6 +199,7 @@ def train_morphology(
         history = trainer.train(cap, callback=on_iteration)
         train_samples = trainer.samples
         if checkpoint is not None:
+            Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
             trainer.save(checkpoint)
             checkpoints.write_metadata(
                 checkpoint,
@@ -287,3 +291,19 @@ def make_morphology_objective(
         )
 
     return objective
+
+
+def env_fn_from_metadata(
+    metadata: dict[str, Any], render_mode: str | None = None
+) -> Callable[[int], Any]:
+    """A picklable ``env_fn(seed)`` for the evaluation environment a checkpoint was trained for
+    (its morphology at ``eval_z``), from the metadata written beside the checkpoint."""
+    from objectives.morphology_env import make_morphology_env
+
+    return functools.partial(
+        make_morphology_env,
+        morphology=tuple(float(v) for v in metadata["morphology"]),
+        z=float(metadata["eval_z"]),
+        max_episode_steps=int(metadata["episode_steps"]),
+        render_mode=render_mode,
+    )

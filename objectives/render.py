@@ -18,7 +18,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Rollout", "record_rollout", "save_frames", "save_gif", "save_strip"]
+__all__ = [
+    "Rollout",
+    "record_rollout",
+    "render_checkpoint",
+    "save_frames",
+    "save_gif",
+    "save_strip",
+]
 
 
 @dataclass
@@ -132,10 +139,10 @@ def save_gif(
 def save_frames(
     frames: Sequence[np.ndarray], path: str | os.PathLike[str], *, fps: float = 30.0
 ) -> Path:
-    """A PNG strip or an animated GIF, chosen by the file suffix (``.png`` or ``.gif``)."""
+    """A PNG strip (8 frames, 4 per row) or an animated GIF, chosen by the suffix."""
     suffix = Path(path).suffix.lower()
     if suffix == ".png":
-        return save_strip(frames, path)
+        return save_strip(frames, path, columns=4)
     if suffix == ".gif":
         return save_gif(frames, path, fps=fps)
     raise ValueError(f"path must end in .png or .gif, got path={str(path)!r}")
@@ -145,3 +152,57 @@ def _prepare(path: str | os.PathLike[str]) -> Path:
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     return out
+
+
+def render_checkpoint(
+    checkpoint: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    max_steps: int | None = None,
+    seed: int = 0,
+    frames_per_second: float = 30.0,
+) -> tuple[Path, Rollout]:
+    """Render a rollout of the policy saved in ``checkpoint`` to ``out`` (``.png`` or ``.gif``).
+
+    The environment is rebuilt from the JSON metadata the objectives write beside each
+    checkpoint (objective, morphology or skill, difficulty); the episode lasts the objective's
+    evaluation horizon unless ``max_steps`` says otherwise. The policy is deterministic (the
+    mean action). A GIF keeps one frame per ``1 / frames_per_second`` s of simulated time.
+    """
+    import dataclasses
+
+    from objectives import checkpoints
+    from objectives.ppo import PPOConfig, PPOTrainer
+
+    suffix = Path(out).suffix.lower()
+    if suffix not in (".png", ".gif"):
+        raise ValueError(f"out must end in .png or .gif, got out={str(out)!r}")
+    meta = checkpoints.read_metadata(checkpoint)
+    kind = meta.get("objective")
+    if kind == "morphology":
+        from objectives.morphology import env_fn_from_metadata
+    elif kind == "deepmimic":
+        from objectives.deepmimic import env_fn_from_metadata
+    else:
+        raise ValueError(f"checkpoint metadata names an unknown objective={kind!r}")
+    known = {f.name for f in dataclasses.fields(PPOConfig)}
+    saved = {k: v for k, v in checkpoints.read_ppo_config(checkpoint).items() if k in known}
+    config = PPOConfig(**(saved | {"num_envs": 1, "num_workers": 0}))
+    steps = int(meta["episode_steps"]) if max_steps is None else int(max_steps)
+    with PPOTrainer(env_fn_from_metadata(meta), config) as trainer:
+        trainer.warm_start(checkpoint)
+        env = env_fn_from_metadata(meta, render_mode="rgb_array")(seed)
+        try:
+            policy_hz = float(env.metadata.get("render_fps", frames_per_second))
+            every = max(1, int(round(policy_hz / frames_per_second))) if suffix == ".gif" else 1
+            rollout = record_rollout(
+                env,
+                lambda obs: trainer.act(obs, deterministic=True),
+                max_steps=steps,
+                frame_every=every,
+                seed=seed,
+            )
+        finally:
+            env.close()
+    fps = policy_hz / every
+    return save_frames(rollout.frames, out, fps=fps), rollout

@@ -61,3 +61,26 @@ def test_bad_arguments_raise_value_error(tmp_path: Path) -> None:
         render.record_rollout(_Env(), lambda obs: obs, max_steps=0)
     with pytest.raises(ValueError, match="shape"):
         render._frame(np.zeros((4, 4)))
+
+
+@pytest.mark.parametrize("objective", ["morphology", "deepmimic"])
+def test_render_checkpoint_rebuilds_the_env_and_writes_png_and_gif(
+    tmp_path: Path, objective: str
+) -> None:
+    if objective == "morphology":
+        from objectives.morphology import train_morphology
+
+        train_morphology([1.0] * 12, z=0.5, preset="smoke", checkpoint=tmp_path / "p.pt")
+    else:
+        from objectives.deepmimic import train_deepmimic
+
+        train_deepmimic({}, skill="walk", z=0.0, preset="smoke", checkpoint=tmp_path / "p.pt")
+    png, rollout = render.render_checkpoint(tmp_path / "p.pt", tmp_path / "r.png", max_steps=12)
+    assert 1 <= len(rollout.rewards) <= 12
+    image = np.asarray(Image.open(png))
+    assert image.ndim == 3 and image.shape[2] == 3 and image.std() > 0  # not a blank picture
+    gif, _ = render.render_checkpoint(tmp_path / "p.pt", tmp_path / "r.gif", max_steps=12)
+    with Image.open(gif) as animation:
+        assert animation.n_frames >= 2
+    with pytest.raises(ValueError, match="out"):
+        render.render_checkpoint(tmp_path / "p.pt", tmp_path / "r.bmp")
