@@ -34,14 +34,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 import optuna
-from optuna.distributions import BaseDistribution, FloatDistribution
+from optuna.distributions import BaseDistribution
 from optuna.samplers import BaseSampler, RandomSampler
 from optuna.search_space import intersection_search_space
 from optuna.study import StudyDirection
 from optuna.trial import FrozenTrial, TrialState
 
 from optuna_cmfbo import attributes as attrs
-from optuna_cmfbo.core.acquisition import UCB, maximize, optimize_acquisition, ucb_beta
+from optuna_cmfbo.core.acquisition import UCB, optimize_acquisition, ucb_beta
 from optuna_cmfbo.core.gp import FidelityGP
 from optuna_cmfbo.core.transfer import select_source
 from optuna_cmfbo.search_space import SearchSpace, validate_fidelity_distribution
@@ -51,7 +51,6 @@ __all__ = [
     "Observations",
     "Proposal",
     "collect_observations",
-    "progressive_with_projection",
     "relative_search_space",
     "ucb_at_z_max",
 ]
@@ -494,68 +493,6 @@ def ucb_at_z_max(
         value = float(acquisition(x[None, :])[0])
     sigma = float(gp.predict(x[None, :], z)[1][0])
     return Proposal(x=x, z=z, z_path=[] if z is None else [z], sigma=sigma, acquisition=value)
-
-
-def progressive_with_projection(
-    gp: FidelityGP,
-    project: Projection,
-    *,
-    t: int,
-    epsilon: float,
-    alpha: float | None,
-    n_starts: int,
-    n_candidates: int,
-    rng: np.random.Generator,
-) -> Proposal:
-    """Paper Algorithm 1 on a space with discrete columns (ints, steps, categorical one-hot).
-
-    The same loop as :func:`optuna_cmfbo.core.progressive.progressive_acquisition`, built from
-    core's UCB and L-BFGS-B maximisers, except that every argmax is projected onto the values
-    the sampler can actually evaluate before sigma(x_t, z_t) is compared with epsilon and before
-    it starts the next raised step.
-
-    NOTE: at the continuous argmax, which lies between grid points, sigma stays above epsilon
-    however often the grid point itself was observed, so z would never rise. Replace this by
-    core's function once it accepts a projection (requested in the H2 report).
-    """
-    step = gp.hyperparameters.lengthscale_z if alpha is None else alpha
-    beta = ucb_beta(t, gp.dim_x)
-    z = 0.0
-    acquisition = UCB(gp, z, beta, 1.0)
-    x, _ = optimize_acquisition(
-        acquisition,
-        dim=gp.dim_x,
-        rng=rng,
-        n_starts=n_starts,
-        n_candidates=n_candidates,
-        extra_candidates=gp.X_train,
-    )
-    x = project(x)
-    value = float(acquisition(x[None, :])[0])
-    sigma = float(gp.predict(x[None, :], z)[1][0])
-    z_path = [z]
-    while z < 1.0 and sigma < epsilon:
-        z = min(z + step, 1.0)
-        if 1.0 - z <= 1e-12:
-            z = 1.0
-        acquisition = UCB(gp, z, beta, 1.0)
-        x_local, _ = maximize(acquisition, x[None, :])
-        x = project(x_local)
-        value = float(acquisition(x[None, :])[0])
-        sigma = float(gp.predict(x[None, :], z)[1][0])
-        z_path.append(z)
-    return Proposal(x=x, z=z, z_path=z_path, sigma=sigma, acquisition=value)
-
-
-def has_discrete_columns(space: SearchSpace) -> bool:
-    """Whether some column of x can only take grid values (int, stepped float, categorical)."""
-    for block in space.blocks:
-        if block.width == 0:
-            continue
-        dist = block.distribution
-        if not isinstance(dist, FloatDistribution) or dist.step is not None:
-            return True
-    return False
 
 
 def projection(space: SearchSpace) -> Projection:

@@ -20,8 +20,6 @@ from optuna_cmfbo._gp_sampler import (
     FidelityGPSampler,
     Observations,
     Proposal,
-    has_discrete_columns,
-    progressive_with_projection,
     projection,
     ucb_at_z_max,
 )
@@ -121,17 +119,6 @@ class CMFBOSampler(FidelityGPSampler):
         if not space.has_fidelity:
             return ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, self._rng, project)
         epsilon = self.scaled_epsilon(gp)
-        if has_discrete_columns(space):
-            return progressive_with_projection(
-                gp,
-                project,
-                t=t,
-                epsilon=epsilon,
-                alpha=self._alpha,
-                n_starts=self._n_starts,
-                n_candidates=self._n_candidates,
-                rng=self._rng,
-            )
         result = progressive_acquisition(
             gp,
             t=t,
@@ -142,6 +129,7 @@ class CMFBOSampler(FidelityGPSampler):
             n_starts=self._n_starts,
             n_candidates=self._n_candidates,
             rng=self._rng,
+            project=project,
         )
         return Proposal(
             x=result.x,
