@@ -154,6 +154,21 @@ def test_fit_is_warm_started_from_previous_hyperparameters() -> None:
     )
 
 
+def test_warm_start_leaves_a_degenerate_optimum() -> None:
+    # Constant data push the signal variance to its lower bound; informative data afterwards
+    # must still reach the likelihood of a cold fit.
+    gp = FidelityGP(2, seed=0, cold_refit_every=0)
+    gp.fit(np.full((5, 2), 0.5), np.zeros(5), np.full(5, 2.0))
+    assert gp.hyperparameters.variance == pytest.approx(0.05, rel=1e-3)  # at its lower bound
+    X = np.random.default_rng(0).random((30, 2))
+    X = np.vstack([X, X])  # repeated evaluations
+    y = X[:, 0]
+    gp.fit(X, np.zeros(60), y)
+    cold = FidelityGP(2, seed=0)
+    cold.fit(X, np.zeros(60), y)
+    assert gp.log_marginal_likelihood() > cold.log_marginal_likelihood() - 1.0
+
+
 def test_single_fidelity_gp() -> None:
     rng = np.random.default_rng(3)
     X = rng.random((15, 2))

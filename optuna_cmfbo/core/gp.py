@@ -590,10 +590,15 @@ class FidelityGP:
 
 
 def _inside(values: np.ndarray, bounds: tuple[float, float]) -> np.ndarray:
-    """Clip values strictly inside (low, high), where GPy's logistic transform is finite."""
+    """Clip values inside (low, high), a margin of 1e-4 of the span from either bound.
+
+    NOTE: GPy optimises bounded parameters through a logistic transform whose gradient vanishes
+    at the bounds: a warm start left exactly at a bound (e.g. the signal variance after a fit on
+    constant data) would never leave it. The margin keeps the gradient alive.
+    """
     lo, hi = bounds
     span = hi - lo
-    return np.clip(np.asarray(values, dtype=float), lo + 1e-9 * span, hi - 1e-9 * span)
+    return np.clip(np.asarray(values, dtype=float), lo + 1e-4 * span, hi - 1e-4 * span)
 
 
 def _robust_cholesky(K: np.ndarray) -> np.ndarray:
