@@ -10,14 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import optuna_cmfbo
 from objectives.synthetic import get_function
 from optuna_cmfbo import race
 from optuna_cmfbo.race import RaceConfig, RaceResult, RunResult, _quantile
 
-# The race's multi-fidelity sampler when it exists, so that the tiny race has low-fidelity trials.
-_HAS_CMFBO = hasattr(optuna_cmfbo, "CMFBOSampler")
-TINY_SAMPLERS = ("cmfbo", "random") if _HAS_CMFBO else ("tpe", "random")
+# CMFBO gives the tiny race low-fidelity trials, the random search a single-fidelity sampler.
+TINY_SAMPLERS = ("cmfbo", "random")
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
