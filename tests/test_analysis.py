@@ -1,0 +1,141 @@
+"""Tests for optuna_cmfbo.analysis: best trial at z_max and fitted length scales."""
+
+from __future__ import annotations
+
+import numpy as np
+import optuna
+import pytest
+from optuna.distributions import (
+    BaseDistribution,
+    CategoricalDistribution,
+    FloatDistribution,
+    IntDistribution,
+)
+from optuna.trial import TrialState, create_trial
+
+from optuna_cmfbo.analysis import (
+    best_trial,
+    fitted_lengthscales,
+    full_fidelity_trials,
+    sensitivity_report,
+)
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+Z = FloatDistribution(0.0, 2.0)
+X = FloatDistribution(0.0, 1.0)
+
+
+def _add(study: optuna.Study, z: float | None, value: float, x: float = 0.5) -> None:
+    params: dict[str, float] = {"x": x}
+    dists: dict[str, BaseDistribution] = {"x": X}
+    if z is not None:
+        params["z"], dists["z"] = z, Z
+    study.add_trial(create_trial(params=params, distributions=dists, value=value))
+
+
+def test_best_trial_is_the_best_at_full_difficulty_not_the_best_overall() -> None:
+    study = optuna.create_study(direction="maximize")
+    _add(study, 0.0, 100.0)  # an easy task scores high: not the answer
+    _add(study, 2.0, 3.0, x=0.1)
+    _add(study, 2.0, 5.0, x=0.2)
+    _add(study, 1.0, 50.0)
+    study.add_trial(
+        create_trial(
+            params={"x": 0.3, "z": 2.0},
+            distributions={"x": X, "z": Z},
+            state=TrialState.FAIL,
+        )
+    )
+    assert study.best_trial.value == 100.0
+    best = best_trial(study)
+    assert best.value == 5.0 and best.params["x"] == 0.2
+    assert [t.value for t in full_fidelity_trials(study)] == [3.0, 5.0]
+
+
+def test_best_trial_minimize_and_custom_fidelity_name() -> None:
+    study = optuna.create_study(direction="minimize")
+    level = IntDistribution(1, 5)
+    for lvl, value in [(1, -10.0), (5, 2.0), (5, 1.0), (4, 0.0)]:
+        study.add_trial(
+            create_trial(params={"level": lvl}, distributions={"level": level}, value=value)
+        )
+    assert best_trial(study, fidelity_param="level").value == 1.0
+
+
+def test_best_trial_of_a_single_fidelity_study() -> None:
+    study = optuna.create_study(direction="maximize")
+    _add(study, None, 1.0)
+    _add(study, None, 2.0)
+    assert best_trial(study).value == 2.0
+
+
+def test_best_trial_ignores_infinite_values() -> None:
+    study = optuna.create_study(direction="maximize")
+    _add(study, 2.0, float("inf"))
+    _add(study, 2.0, 1.0)
+    assert best_trial(study).value == 1.0
+
+
+def test_no_trial_at_full_difficulty_is_a_clear_error() -> None:
+    study = optuna.create_study(direction="maximize")
+    _add(study, 0.0, 1.0)
+    _add(study, 1.9, 1.0)
+    with pytest.raises(ValueError, match="no COMPLETE trial at full difficulty.*2 COMPLETE"):
+        best_trial(study)
+    with pytest.raises(ValueError, match="no COMPLETE trial"):
+        best_trial(optuna.create_study())
+
+
+def test_best_trial_rejects_multi_objective() -> None:
+    with pytest.raises(ValueError, match="single-objective"):
+        best_trial(optuna.create_study(directions=["maximize", "minimize"]))
+
+
+def _sensitivity_study() -> optuna.Study:
+    """f depends strongly on `fast`, weakly on `slow`, not at all on `flat` (besides noise)."""
+    rng = np.random.default_rng(0)
+    study = optuna.create_study(direction="maximize")
+    dists: dict[str, BaseDistribution] = {
+        "fast": FloatDistribution(0.0, 1.0),
+        "slow": FloatDistribution(1e-3, 1e3, log=True),
+        "flat": IntDistribution(0, 10),
+        "act": CategoricalDistribution(["tanh", "relu"]),
+        "z": FloatDistribution(0.0, 1.0),
+    }
+    for _ in range(40):
+        fast, u_slow, flat = rng.random(), rng.random(), int(rng.integers(0, 11))
+        act, z = str(rng.choice(["tanh", "relu"])), float(rng.choice([0.0, 0.5, 1.0]))
+        value = np.sin(12.0 * fast) + 0.5 * u_slow**2 + 0.3 * (act == "tanh") + 0.2 * z
+        params = {"fast": fast, "slow": 1e-3 * 1e6**u_slow, "flat": flat, "act": act, "z": z}
+        study.add_trial(create_trial(params=params, distributions=dists, value=float(value)))
+    return study
+
+
+def test_fitted_lengthscales_rank_the_parameters_by_sensitivity() -> None:
+    scales = fitted_lengthscales(_sensitivity_study())
+    assert set(scales) == {"fast", "slow", "flat", "act", "z"}
+    assert list(scales.values()) == sorted(scales.values())  # shortest (most sensitive) first
+    assert next(iter(scales)) == "fast"
+    assert scales["fast"] < scales["slow"] < scales["flat"]
+
+
+def test_sensitivity_report_lists_parameters_in_order() -> None:
+    report = sensitivity_report(_sensitivity_study())
+    lines = report.splitlines()
+    assert lines[0].startswith("parameter")
+    names = [line.split()[0] for line in lines[2:]]
+    assert names == list(fitted_lengthscales(_sensitivity_study()))
+    assert "log" in report and "one-hot" in report and "fidelity z" in report
+
+
+def test_fitted_lengthscales_needs_two_observations() -> None:
+    study = optuna.create_study()
+    _add(study, 2.0, 1.0)
+    with pytest.raises(ValueError, match="at least 2 COMPLETE trials"):
+        fitted_lengthscales(study)
+
+
+def test_full_fidelity_tolerance_must_be_non_negative() -> None:
+    with pytest.raises(ValueError, match="tolerance"):
+        full_fidelity_trials(optuna.create_study(), tolerance=-1.0)
