@@ -41,8 +41,19 @@ Reward (per policy step, ALLSTEPS without its task and speed-penalty terms, time
     posture         = |pitch| if pitch not in (-0.2, 0.4)  +  |roll| if roll not in (-0.4, 0.4)
     joints_at_limit = 0.1 * #{i : |normalised angle_i| > 0.99}
 
+"Tall enough": pelvis height above the lower ankle >= 0.7 of its standing value. The progress
+term is ALLSTEPS's potential-based progress toward a target infinitely far along +x; the removed
+terms are the stepping-stone target/step bonuses and the speed penalty max(|v| - 1.6, 0).
+
+Assistance (paper 4.1.2; SPEC 4.1): stable PD (Tan et al. 2011) on three pelvis coordinates,
+``q = (tilt_x, tilt_y, y)`` (rotation vector from world up to the pelvis's up axis, and lateral
+position; targets 0) with ``qdot = (omega_x, omega_y, v_y)`` (world frame), applied as a world
+torque and force on the pelvis at every 240 Hz physics step; qddot is estimated implicitly with
+the pelvis's operational-space inertia from PyBullet's mass matrix (see :func:`stable_pd`).
+
 Objective (paper eq. for f(x, z), section 4.1.2): ``f = sum_t r_t / T`` over one episode of
-``T = 500`` policy steps at ``kp(z)``; see :func:`evaluate`.
+``T = 500`` policy steps (60 Hz: 4 physics substeps at 240 Hz, 8.33 s) at ``kp(z)``; see
+:func:`evaluate`.
 """
 
 from __future__ import annotations
