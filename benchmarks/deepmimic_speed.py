@@ -1,6 +1,7 @@
 """Speed of the DeepMimic environment against pybullet's shipped port, side by side.
 
-Measures policy steps per second on one core (both are single-threaded) of
+Measures policy steps per second on one core (both are single-threaded; per wall-clock second and
+per CPU second of the process, the latter less sensitive to other processes on the machine) of
 
 - ``port``: ``PyBulletDeepMimicEnv`` of ``pybullet_envs.deep_mimic`` stepped as its gym wrapper
   does (reward, action, 8 physics updates that re-pose its kinematic reference at every substep,
@@ -136,18 +137,20 @@ class OursRunner:
 
 def _measure(
     runner: PortRunner | OursRunner, policy: Callable[[float], np.ndarray], seconds: float
-) -> tuple[float, float]:
-    """Policy steps per second (resets included) and mean episode length over ``seconds``."""
+) -> tuple[float, float, float]:
+    """Policy steps per wall-clock second and per CPU second of this process (resets included),
+    and the mean episode length, over ``seconds`` of wall-clock time."""
     runner.reset()
     steps = episodes = 0
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     while time.perf_counter() - start < seconds:
         _, done = runner.step(policy(runner.time))
         steps += 1
         if done:
             episodes += 1
             runner.reset()
-    return steps / (time.perf_counter() - start), steps / max(episodes, 1)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    return steps / wall, steps / cpu, steps / max(episodes, 1)
 
 
 def _speed(args: argparse.Namespace) -> None:
@@ -160,21 +163,29 @@ def _speed(args: argparse.Namespace) -> None:
     print(f"skill={args.skill}, {args.rounds} alternating rounds of {args.seconds:g} s each")
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     for name, policy in policies.items():
-        rates: dict[str, list[float]] = {"port": [], "ours": []}
+        wall: dict[str, list[float]] = {"port": [], "ours": []}
+        cpu: dict[str, list[float]] = {"port": [], "ours": []}
         lengths: dict[str, list[float]] = {"port": [], "ours": []}
         for _ in range(args.rounds):
             for label, runner in (("port", port), ("ours", ours)):
-                rate, length = _measure(runner, policy, args.seconds)
-                rates[label].append(rate)
+                rate, cpu_rate, length = _measure(runner, policy, args.seconds)
+                wall[label].append(rate)
+                cpu[label].append(cpu_rate)
                 lengths[label].append(length)
-        med = {k: statistics.median(v) for k, v in rates.items()}
+        med_wall = {k: statistics.median(v) for k, v in wall.items()}
+        med_cpu = {k: statistics.median(v) for k, v in cpu.items()}
         for label in ("port", "ours"):
             print(
-                f"  {name:8s} {label}: {med[label]:7.0f} policy steps/s (median; rounds "
-                f"{', '.join(f'{r:.0f}' for r in rates[label])}), "
+                f"  {name:8s} {label}: {med_wall[label]:6.0f} policy steps/s wall-clock, "
+                f"{med_cpu[label]:6.0f} per CPU second (medians of "
+                f"{', '.join(f'{r:.0f}' for r in wall[label])} / "
+                f"{', '.join(f'{r:.0f}' for r in cpu[label])}), "
                 f"mean episode {statistics.mean(lengths[label]):.1f} steps"
             )
-        print(f"  {name:8s} ratio ours / port: {med['ours'] / med['port']:.2f}")
+        print(
+            f"  {name:8s} ratio ours / port: {med_wall['ours'] / med_wall['port']:.2f} wall-clock, "
+            f"{med_cpu['ours'] / med_cpu['port']:.2f} CPU"
+        )
     print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

@@ -55,6 +55,7 @@ import logging
 import math
 import os
 from dataclasses import dataclass
+from itertools import chain
 from typing import Any, Protocol
 
 import gymnasium as gym
@@ -222,25 +223,6 @@ def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
     return q[..., :3] * scale
 
 
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices of unit quaternions. (..., 4) -> (..., 3, 3)."""
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
-        [
-            1 - 2 * (y * y + z * z),
-            2 * (x * y - z * w),
-            2 * (x * z + y * w),
-            2 * (x * y + z * w),
-            1 - 2 * (x * x + z * z),
-            2 * (y * z - x * w),
-            2 * (x * z - y * w),
-            2 * (y * z + x * w),
-            1 - 2 * (x * x + y * y),
-        ],
-        axis=-1,
-    ).reshape(q.shape[:-1] + (3, 3))
-
-
 def quat_from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Quaternion of a rotation by ``angle`` about ``axis`` (normalised; a zero axis means x, as
     in pybullet). Shapes (..., 3), (...) -> (..., 4)."""
@@ -279,6 +261,50 @@ class KinematicState:
     def replace(self, **changes: np.ndarray) -> KinematicState:
         """A copy with some fields replaced (e.g. a perturbed pose)."""
         return dataclasses.replace(self, **changes)
+
+    def flat(self) -> np.ndarray:
+        """The state as one vector (STATE_DIM,), in the layout of ``_F_*``."""
+        return np.concatenate(
+            [
+                self.root_rot,
+                self.sph_rot.ravel(),
+                self.root_pos,
+                self.root_lin_vel,
+                self.root_ang_vel,
+                self.sph_vel.ravel(),
+                self.rev_angle,
+                self.rev_vel,
+            ]
+        )
+
+    @classmethod
+    def from_flat(cls, v: np.ndarray) -> KinematicState:
+        """The state of a vector (at least STATE_DIM,) in the layout of ``_F_*`` (views of it)."""
+        return cls(
+            root_pos=v[_F_ROOT_POS],
+            root_rot=v[_F_ROT][:4],
+            root_lin_vel=v[_F_ROOT_LIN],
+            root_ang_vel=v[_F_ROOT_ANG],
+            sph_rot=v[_F_ROT][4:].reshape(-1, 4),
+            sph_vel=v[_F_SPH_VEL].reshape(-1, 3),
+            rev_angle=v[_F_REV_ANGLE],
+            rev_vel=v[_F_REV_VEL],
+        )
+
+
+# Flat layout of a state (STATE_DIM,), followed by the end-effector positions (E * 3) in the
+# reward's vectors (FLAT_DIM,). Rotations come first (root, then the spherical joints), so that the
+# reward takes all their dot products at once.
+_F_ROT = slice(0, 36)  # root_rot (4) and sph_rot (S * 4)
+_F_ROOT_POS = slice(36, 39)
+_F_ROOT_LIN = slice(39, 42)
+_F_ROOT_ANG = slice(42, 45)
+_F_SPH_VEL = slice(45, 69)
+_F_REV_ANGLE = slice(69, 73)
+_F_REV_VEL = slice(73, 77)
+_F_ENDS = slice(77, 89)
+STATE_DIM = 77
+FLAT_DIM = 89
 
 
 class MotionClip:
@@ -526,6 +552,9 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         self.max_episode_steps = self._next_max_episode_steps
         self.time = 0.0
         self.steps = 0
+        self._tick: int | None = 0  # time in physics steps, None when off the 1/240 s grid
+        self._cycle_ticks = max(int(self.clip.cycle_time * SIM_HZ), 1)
+        self._reference_cache: dict[int, np.ndarray] = {}
 
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
@@ -603,28 +632,51 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def sim_state(self) -> KinematicState:
         """The simulated character's current state."""
-        c = self._sim
-        pos, rot = c.getBasePositionAndOrientation(self._body)
-        lin, ang = c.getBaseVelocity(self._body)
-        js = c.getJointStatesMultiDof(self._body, _JOINT_LINKS)
-        return KinematicState(
-            root_pos=np.array(pos),
-            root_rot=np.array(rot),
-            root_lin_vel=np.array(lin),
-            root_ang_vel=np.array(ang),
-            sph_rot=np.array([js[i][0] for i in _SPH]),
-            sph_vel=np.array([js[i][1] for i in _SPH]),
-            rev_angle=np.array([js[i][0][0] for i in _REV]),
-            rev_vel=np.array([js[i][1][0] for i in _REV]),
-        )
+        return KinematicState.from_flat(self._read_sim()[0])
 
-    def _link_states(self) -> np.ndarray:
-        """Per link of the simulated character: centre-of-mass position (3), orientation (4),
-        linear velocity (3), angular velocity (3): (L, 13)."""
-        ls = self._sim.getLinkStates(
-            self._body, _ALL_LINKS, computeLinkVelocity=1, computeForwardKinematics=1
-        )
-        return np.array([s[0] + s[1] + s[6] + s[7] for s in ls])
+    def _read_sim(self) -> tuple[np.ndarray, np.ndarray]:
+        """The simulated character now, from one read of each kind of pybullet state: the flat
+        state and end effectors (FLAT_DIM,), and per link the centre-of-mass position (3),
+        orientation (4), linear and angular velocity (3 + 3), (L, 13)."""
+        c, body = self._sim, self._body
+        pos, rot = c.getBasePositionAndOrientation(body)
+        lin, ang = c.getBaseVelocity(body)
+        js = c.getJointStatesMultiDof(body, _JOINT_LINKS)
+        ls = c.getLinkStates(body, _ALL_LINKS, computeLinkVelocity=1, computeForwardKinematics=1)
+        values = list(rot)
+        for i in _SPH:
+            values += js[i][0]
+        values += pos
+        values += lin
+        values += ang
+        for i in _SPH:
+            values += js[i][1]
+        values += [js[i][0][0] for i in _REV]
+        values += [js[i][1][0] for i in _REV]
+        for e in END_EFFECTORS:
+            values += ls[e][0]
+        links = chain.from_iterable(s[0] + s[1] + s[6] + s[7] for s in ls)
+        return np.array(values), np.fromiter(links, float, 13 * NUM_LINKS).reshape(NUM_LINKS, 13)
+
+    def _reference_flat(self, t: float | None = None) -> np.ndarray:
+        """The reference state and end effectors (FLAT_DIM,) at time ``t`` (default: now).
+
+        Times on the physics grid (multiples of 1/240 s, where random starts and policy steps
+        fall) are computed once per env and cached: the same numbers, without recomputing the
+        interpolation and the forward kinematics of the same instants in every episode."""
+        if t is None and self._tick is not None:
+            row = self._reference_cache.get(self._tick)
+            if row is None:
+                if len(self._reference_cache) >= _REFERENCE_CACHE_SIZE:
+                    self._reference_cache.clear()
+                row = self._compute_reference_flat(self._tick / SIM_HZ)
+                self._reference_cache[self._tick] = row
+            return row
+        return self._compute_reference_flat(self.time if t is None else float(t))
+
+    def _compute_reference_flat(self, t: float) -> np.ndarray:
+        ref = self.clip.state(t)
+        return np.concatenate([ref.flat(), self.end_effector_positions(ref).ravel()])
 
     # -- reward, observation, termination -----------------------------------------------
 
@@ -632,40 +684,31 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         """The four imitation terms in [0, 1] (``pose``, ``velocity``, ``end_effector``,
         ``root``) and their weighted sum ``reward``, of the simulated character's current state
         against the reference at time ``t`` (default: the current episode time)."""
-        ref = self.reference_state(t)
-        sim_ends = self._link_states()[_END_EFFECTOR_ROWS, 0:3]
-        return _imitation_reward(self.sim_state(), sim_ends, ref, self.end_effector_positions(ref))
+        return _reward_flat(self._read_sim()[0], self._reference_flat(t))
 
     def observation(self) -> np.ndarray:
         """The observation (197,) of the simulated character's current state."""
-        return self._observation(self._link_states())
+        sim, links = self._read_sim()
+        return self._observation(sim, links)
 
-    def _observation(self, links: np.ndarray) -> np.ndarray:
-        """DeepMimic's state (197,) from the base pose and the link states (L, 13)."""
-        pos, rot = self._sim.getBasePositionAndOrientation(self._body)
-        x, y, z, w = rot
-        # Heading: yaw of the root's x axis; removing it rotates about y by -heading.
+    def _observation(self, sim: np.ndarray, links: np.ndarray) -> np.ndarray:
+        """DeepMimic's state (197,) from the flat state (FLAT_DIM,) and the link states (L, 13)."""
+        root_pos = sim[_F_ROOT_POS]
+        x, y, z, w = sim[0:4].tolist()  # root rotation
+        # Heading: yaw of the root's x axis; removing it rotates about y by -heading. The map of
+        # a link's (position, rotation, velocities) into the heading frame is linear, with
+        # coefficients (1, cos, sin) for vectors and (cos, sin) of the half angle for rotations.
         heading = math.atan2(-2.0 * (x * z - y * w), 1.0 - 2.0 * (y * y + z * z))
-        ch, sh = math.cos(heading), math.sin(heading)
-        r_heading = np.array([[ch, 0.0, -sh], [0.0, 1.0, 0.0], [sh, 0.0, ch]])
-        vectors = links[:, [0, 1, 2, 7, 8, 9, 10, 11, 12]].reshape(NUM_LINKS * 3, 3)
-        vectors[0::3] -= pos  # link positions relative to the root
-        vectors = (vectors @ r_heading.T).reshape(NUM_LINKS, 9)
-        # q_heading * q_link with q_heading = (0, sin(-heading / 2), 0, cos(-heading / 2)),
-        # written in (w, x, y, z) with w >= 0.
-        hw, hy = math.cos(0.5 * heading), -math.sin(0.5 * heading)
-        qx, qy, qz, qw = links[:, 3], links[:, 4], links[:, 5], links[:, 6]
-        rot_wxyz = np.stack(
-            [hw * qw - hy * qy, hw * qx + hy * qz, hw * qy + hy * qw, hw * qz - hy * qx], axis=1
-        )
-        rot_wxyz *= np.where(rot_wxyz[:, :1] < 0.0, -1.0, 1.0)
+        coef = [1.0, math.cos(heading), math.sin(heading)]
+        coef += [math.cos(0.5 * heading), -math.sin(0.5 * heading)]
+        links[:, 0:3] -= root_pos  # positions relative to the root
+        out = links @ (np.array(coef) @ _OBS_BASIS).reshape(13, 13)  # rotations as (w, x, y, z)
+        out[:, 3:7] *= np.copysign(1.0, out[:, 3:4])  # w >= 0
         obs = np.empty(OBS_DIM, dtype=np.float32)
         obs[0] = self.clip.phase(self.time)
-        obs[1] = pos[1]
-        pose = obs[2 : 2 + 7 * NUM_LINKS].reshape(NUM_LINKS, 7)
-        pose[:, 0:3] = vectors[:, 0:3]
-        pose[:, 3:7] = rot_wxyz
-        obs[2 + 7 * NUM_LINKS :] = vectors[:, 3:9].ravel()
+        obs[1] = root_pos[1]
+        obs[2 : 2 + 7 * NUM_LINKS] = out[:, 0:7].ravel()
+        obs[2 + 7 * NUM_LINKS :] = out[:, 7:13].ravel()
         return obs
 
     def _fell(self) -> bool:
@@ -674,12 +717,20 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         return any(self._fall_mask[p[3] + 1] for p in contacts)
 
     def _pd_targets(self, action: np.ndarray) -> list[list[float]]:
-        """PD targets per actuated joint from a normalised action (36,)."""
-        target = np.clip(action, -1.0, 1.0) * _ACTION_STD + _ACTION_MEAN
-        sph = target[_SPH_ACTION].reshape(len(_SPH), 4)  # (angle, axis) per spherical joint
-        quats = quat_from_axis_angle(sph[:, 1:4], sph[:, 0]).tolist()
-        rev = target[_REV_ACTION].tolist()
-        return [quats[k] if s else [rev[k]] for s, k in _JOINT_SLOTS]
+        """PD targets per actuated joint (quaternion or angle) from a normalised action (36,)."""
+        target = (np.clip(action, -1.0, 1.0) * _ACTION_STD + _ACTION_MEAN).tolist()
+        out: list[list[float]] = []
+        for k, spherical in _ACTION_LAYOUT:  # plain floats: faster than numpy for 8 rotations
+            if spherical:
+                angle, x, y, z = target[k : k + 4]
+                norm = math.sqrt(x * x + y * y + z * z)
+                if norm < 1e-12:  # a zero axis means x, as in pybullet
+                    x, y, z, norm = 1.0, 0.0, 0.0, 1.0
+                sin_half = math.sin(0.5 * angle) / norm
+                out.append([x * sin_half, y * sin_half, z * sin_half, math.cos(0.5 * angle)])
+            else:
+                out.append([target[k]])
+        return out
 
     @staticmethod
     def pose_action(state: KinematicState) -> np.ndarray:
@@ -718,18 +769,21 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         options = options or {}
         if "start_time" in options:
             start = float(options["start_time"])
-        elif self.random_start:
-            start = float(self.np_random.uniform(0.0, self.clip.cycle_time))
+            tick = round(start * SIM_HZ)
+            self._tick = tick if abs(start * SIM_HZ - tick) < 1e-9 else None
+        elif self.random_start:  # a uniformly random physics step of the first cycle
+            self._tick = int(self.np_random.integers(0, self._cycle_ticks))
         else:
-            start = 0.0
+            self._tick = 0
+        self.time = start if self._tick is None else self._tick / SIM_HZ
         self.max_episode_steps = self._next_max_episode_steps
-        self.time = start
         self.steps = 0
         # The saved initial world (contact cache included): an episode does not depend on the
         # previous one.
         self._sim.restoreState(self._initial_state)
-        self.set_state(self.clip.state(start))
-        return self._observation(self._link_states()), {"time": self.time}
+        self.set_state(KinematicState.from_flat(self._reference_flat()))
+        sim, links = self._read_sim()
+        return self._observation(sim, links), {"time": self.time}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One policy step (1/30 s): stable PD towards the action's targets for 8 physics steps,
@@ -752,17 +806,18 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
             )
             step_simulation()
         self.steps += 1
-        self.time += 1.0 / POLICY_HZ
+        if self._tick is None:
+            self.time += 1.0 / POLICY_HZ
+        else:
+            self._tick += SUBSTEPS
+            self.time = self._tick / SIM_HZ
 
-        links = self._link_states()
-        ref = self.clip.state(self.time)
-        terms = _imitation_reward(
-            self.sim_state(), links[_END_EFFECTOR_ROWS, 0:3], ref, self.end_effector_positions(ref)
-        )
+        sim, links = self._read_sim()
+        terms = _reward_flat(sim, self._reference_flat())
         terminated = self._fell()
         truncated = not terminated and self.steps >= self.max_episode_steps
         info: dict[str, Any] = {"fail": terminated, "time": self.time, "reward_terms": terms}
-        return self._observation(links), terms["reward"], terminated, truncated, info
+        return self._observation(sim, links), terms["reward"], terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         """An (H, W, 3) uint8 frame from a camera following the character (rgb_array mode)."""
@@ -803,61 +858,86 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
 
 _ALL_LINKS = list(range(NUM_LINKS))
 _END_EFFECTOR_ROWS = list(END_EFFECTORS)
+_ACTION_LAYOUT = [(int(k), j.spherical) for k, j in zip(_ACTION_START, _JOINTS, strict=True)]
+_REFERENCE_CACHE_SIZE = 20_000  # ticks (about 14 MB); a 20 s episode uses at most 5,000
+
+
+def _observation_basis() -> np.ndarray:
+    """``M = sum_k coef_k B_k`` maps a link row (position, rotation (x, y, z, w), linear and
+    angular velocity), (13,), to the heading frame by ``row @ M``, with the rotation as
+    (w, x, y, z); ``coef = (1, cos h, sin h, cos(h/2), -sin(h/2))``. Shape (5, 13, 13)."""
+    basis = np.zeros((5, 13, 13))
+    for o in (0, 7, 10):  # vectors: x' = c x - s z, y' = y, z' = s x + c z
+        basis[0, o + 1, o + 1] = 1.0
+        basis[1, o, o] = basis[1, o + 2, o + 2] = 1.0
+        basis[2, o + 2, o] = -1.0
+        basis[2, o, o + 2] = 1.0
+    qx, qy, qz, qw = 3, 4, 5, 6  # inputs; outputs (w, x, y, z) at 3, 4, 5, 6
+    # q_heading * q with q_heading = (0, hy, 0, hw):
+    # w' = hw w - hy y, x' = hw x + hy z, y' = hw y + hy w, z' = hw z - hy x
+    for src, dst in ((qw, 3), (qx, 4), (qy, 5), (qz, 6)):
+        basis[3, src, dst] = 1.0
+    basis[4, qy, 3] = -1.0
+    basis[4, qz, 4] = 1.0
+    basis[4, qw, 5] = 1.0
+    basis[4, qx, 6] = -1.0
+    return basis
+
+
+_OBS_BASIS = _observation_basis().reshape(5, 13 * 13)
+
+
+_TERMS = ("pose", "velocity", "end_effector", "root")
+_TERM_SCALES = np.array([REWARD_SCALES[k] for k in _TERMS])
+_TERM_WEIGHTS = np.array([REWARD_WEIGHTS[k] for k in _TERMS]) / sum(REWARD_WEIGHTS.values())
+
+
+def _reward_matrices() -> tuple[np.ndarray, np.ndarray]:
+    """The reward's errors as linear maps: ``errors = W_d2 @ d**2 + W_ang @ angle**2``, with ``d``
+    the difference of the flat vectors (FLAT_DIM,) and ``angle`` the rotation angles of the root
+    and the spherical joints (1 + S,). Rows: pose, velocity, end effector, root (module
+    docstring). Shapes (4, FLAT_DIM), (4, 1 + S)."""
+    w_d2 = np.zeros((4, FLAT_DIM))
+    w_ang = np.zeros((4, 1 + len(_SPH)))
+    w_ang[0] = np.concatenate([[_ROOT_WEIGHT], _SPH_WEIGHT])  # pose: rotations
+    w_d2[0, _F_REV_ANGLE] = _REV_WEIGHT  # pose: revolute angles
+    w_d2[1, _F_ROOT_ANG] = _ROOT_WEIGHT  # velocity
+    w_d2[1, _F_SPH_VEL] = np.repeat(_SPH_WEIGHT, 3)
+    w_d2[1, _F_REV_VEL] = _REV_WEIGHT
+    w_d2[2, _F_ENDS] = 1.0 / len(END_EFFECTORS)  # end effectors: mean squared distance
+    w_pos, w_rot, w_vel, w_ang_vel = _ROOT_ERR_WEIGHTS  # root
+    w_d2[3, _F_ROOT_POS] = w_pos
+    w_ang[3, 0] = w_rot
+    w_d2[3, _F_ROOT_LIN] = w_vel
+    w_d2[3, _F_ROOT_ANG] = w_ang_vel
+    return w_d2, w_ang
+
+
+_W_D2, _W_ANG = _reward_matrices()
+
+
+def _reward_flat(sim: np.ndarray, ref: np.ndarray) -> dict[str, float]:
+    """DeepMimic's imitation reward (module docstring; Peng et al. 2018, eq. 6-10) of the flat
+    simulated and reference vectors (FLAT_DIM,): the terms and their weighted sum ``reward``."""
+    d = sim - ref
+    dots = np.abs((sim[_F_ROT] * ref[_F_ROT]).reshape(-1, 4).sum(axis=1))
+    angle_sq = (2.0 * np.arccos(np.minimum(dots, 1.0))) ** 2  # shortest angles, (1 + S,)
+    terms = np.exp(-_TERM_SCALES * (_W_D2 @ (d * d) + _W_ANG @ angle_sq))
+    out = dict(zip(_TERMS, terms.tolist(), strict=True))
+    out["reward"] = float(_TERM_WEIGHTS @ terms)
+    return out
 
 
 def _imitation_reward(
     sim: KinematicState, sim_ends: np.ndarray, ref: KinematicState, ref_ends: np.ndarray
 ) -> dict[str, float]:
-    """DeepMimic's imitation reward (module docstring; Peng et al. 2018, eq. 6-10).
-
-    Args:
-        sim, ref: simulated and reference states.
-        sim_ends, ref_ends: (E, 3) their end-effector positions.
-    Returns:
-        ``{"pose", "velocity", "end_effector", "root", "reward"}``: terms and weighted sum,
-        all in [0, 1].
-    """
-    # Squared errors, vectorised over joints (einsum "ij,ij->i": row-wise dot products).
-    root_dot = abs(float(sim.root_rot @ ref.root_rot))
-    root_angle_sq = (2.0 * math.acos(min(root_dot, 1.0))) ** 2
-    sph_dot = np.abs(np.einsum("ij,ij->i", sim.sph_rot, ref.sph_rot))
-    sph_angle_sq = (2.0 * np.arccos(np.minimum(sph_dot, 1.0))) ** 2  # (S,)
-    d_rev = sim.rev_angle - ref.rev_angle
-    d_ang = sim.root_ang_vel - ref.root_ang_vel
-    root_ang_vel_sq = float(d_ang @ d_ang)
-    d_sph_vel = sim.sph_vel - ref.sph_vel
-    d_rev_vel = sim.rev_vel - ref.rev_vel
-    d_ends = sim_ends - ref_ends
-    d_pos = sim.root_pos - ref.root_pos
-    d_lin = sim.root_lin_vel - ref.root_lin_vel
-
-    pose_err = (
-        _ROOT_WEIGHT * root_angle_sq
-        + float(_SPH_WEIGHT @ sph_angle_sq)
-        + float(_REV_WEIGHT @ (d_rev * d_rev))
+    """DeepMimic's imitation reward of a simulated state against a reference state, given their
+    end-effector positions (E, 3): ``{"pose", "velocity", "end_effector", "root", "reward"}``,
+    all in [0, 1]."""
+    return _reward_flat(
+        np.concatenate([sim.flat(), np.ravel(sim_ends)]),
+        np.concatenate([ref.flat(), np.ravel(ref_ends)]),
     )
-    vel_err = (
-        _ROOT_WEIGHT * root_ang_vel_sq
-        + float(_SPH_WEIGHT @ np.einsum("ij,ij->i", d_sph_vel, d_sph_vel))
-        + float(_REV_WEIGHT @ (d_rev_vel * d_rev_vel))
-    )
-    end_err = float(np.einsum("ij,ij->", d_ends, d_ends)) / len(d_ends)
-    wp, wr, wv, ww = _ROOT_ERR_WEIGHTS
-    root_err = (
-        wp * float(d_pos @ d_pos)
-        + wr * root_angle_sq
-        + wv * float(d_lin @ d_lin)
-        + ww * root_ang_vel_sq
-    )
-    terms = {
-        "pose": math.exp(-REWARD_SCALES["pose"] * pose_err),
-        "velocity": math.exp(-REWARD_SCALES["velocity"] * vel_err),
-        "end_effector": math.exp(-REWARD_SCALES["end_effector"] * end_err),
-        "root": math.exp(-REWARD_SCALES["root"] * root_err),
-    }
-    total = sum(REWARD_WEIGHTS.values())
-    terms["reward"] = sum(REWARD_WEIGHTS[k] * terms[k] for k in REWARD_WEIGHTS) / total
-    return terms
 
 
 def make_deepmimic_env(seed: int, skill: str = "walk", z: float = 1.0) -> DeepMimicEnv:
