@@ -35,12 +35,13 @@ Actor loss L_pg + L_m - ent_coef H(pi); critic loss L_v; each clipped to max_gra
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any, Protocol, runtime_checkable
 
@@ -120,6 +121,12 @@ class PPOConfig:
     """Standardise advantages within each minibatch."""
     obs_clip: float = 10.0
     """Normalised observations are clipped to [-obs_clip, obs_clip]."""
+    torch_threads: int | None = 1
+    """torch threads for the trainer's computations (set during each iteration and restored
+    afterwards; None leaves torch's setting). One thread is the default: the networks are small,
+    the workers need the cores during rollouts, and with other jobs on the machine two OpenMP
+    threads made the update 10-20 times slower here (SPEC 4.3 machine). It also makes results
+    independent of the machine's core count."""
 
     def __post_init__(self) -> None:
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
@@ -140,6 +147,13 @@ class PPOConfig:
             value = getattr(self, name)
             if int(value) != value or value < 0:
                 raise ValueError(f"{name} must be an integer >= 0, got {name}={value!r}")
+        if self.torch_threads is not None and (
+            int(self.torch_threads) != self.torch_threads or self.torch_threads < 1
+        ):
+            raise ValueError(
+                f"torch_threads must be None or an integer >= 1, got "
+                f"torch_threads={self.torch_threads!r}"
+            )
         for name in ("gamma", "lam"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
@@ -418,11 +432,29 @@ def _to_numpy(obj: Any) -> Any:
     return obj
 
 
+@contextlib.contextmanager
+def _torch_threads(n: int | None) -> Iterator[None]:
+    """Run the body with ``torch.set_num_threads(n)`` (None: unchanged), then restore."""
+    previous = torch.get_num_threads()
+    if n is None or n == previous:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
 def _env_mirror(vec: VecEnv) -> MirrorSpec | None:
+    """The env's ``mirror`` as a ``MirrorSpec`` (any object with its four fields is accepted)."""
     mirror = vec.get_attr("mirror", None)[0]
-    if mirror is not None and not isinstance(mirror, MirrorSpec):
+    if mirror is None or isinstance(mirror, MirrorSpec):
+        return mirror
+    names = ("obs_perm", "obs_sign", "act_perm", "act_sign")
+    if not all(hasattr(mirror, n) for n in names):
         raise ValueError(f"env.mirror must be a MirrorSpec or None, got {mirror!r}")
-    return mirror
+    return MirrorSpec(*(np.asarray(getattr(mirror, n)) for n in names))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -745,12 +777,13 @@ class PPOTrainer:
 
     def train_iteration(self) -> IterationStats:
         """One iteration: rollout, PPO update, normaliser and curriculum updates."""
-        t0 = time.perf_counter()
-        batch = self._rollout()
-        t1 = time.perf_counter()
-        losses = self._update(batch)
-        self.normalizer.update(batch.obs)
-        t2 = time.perf_counter()
+        with _torch_threads(self.config.torch_threads):
+            t0 = time.perf_counter()
+            batch = self._rollout()
+            t1 = time.perf_counter()
+            losses = self._update(batch)
+            self.normalizer.update(batch.obs)
+            t2 = time.perf_counter()
         self.samples += int(batch.rewards.size)
         self.iteration += 1
         n_ep = len(batch.episode_returns)

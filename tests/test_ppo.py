@@ -460,6 +460,7 @@ def test_curriculum_reaches_envs_and_callback_stops() -> None:
         ("weight_decay", -1e-3),
         ("hidden_sizes", ()),
         ("seed", -2),
+        ("torch_threads", 0),
     ],
 )
 def test_config_rejects_bad_values(name: str, value: Any) -> None:
