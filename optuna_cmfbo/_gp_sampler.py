@@ -28,6 +28,7 @@ import json
 import logging
 import math
 import threading
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -35,7 +36,7 @@ from typing import Any, ClassVar
 import numpy as np
 import optuna
 from optuna.distributions import BaseDistribution
-from optuna.samplers import BaseSampler, RandomSampler
+from optuna.samplers import BaseSampler
 from optuna.search_space import intersection_search_space
 from optuna.study import StudyDirection
 from optuna.trial import FrozenTrial, TrialState
@@ -63,8 +64,10 @@ _logger = logging.getLogger(__name__)
 # System attribute holding a trial's proposed parameters (JSON, external representation), so
 # that other workers see them as a pending point before the objective has suggested them.
 PROPOSAL_KEY = "cmfbo:proposal"
-# System attribute: how many observations the GP behind a proposal was fitted on.
+# System attributes: how many observations the GP behind a proposal was fitted on, and how many
+# pending points (other workers' RUNNING trials) it was conditioned on.
 N_OBSERVATIONS_KEY = "cmfbo:n_observations"
+N_PENDING_KEY = "cmfbo:n_pending"
 # RDBStorage limits a system attribute value to 2045 characters (as Optuna's GPSampler notes).
 _MAX_ATTR_LENGTH = 2045
 _Z_MIN_TOL = 1e-9
@@ -220,8 +223,12 @@ class FidelityGPSampler(BaseSampler):
         self._transfer = bool(transfer)
         self._n_starts = int(n_starts)
         self._n_candidates = int(n_candidates)
-        self._rng = np.random.default_rng(seed)
-        self._random_sampler = RandomSampler(seed=seed)
+        if seed is not None and (not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise ValueError(f"seed must be None or an int >= 0, got seed={seed!r}")
+        # NOTE: every random draw of trial n comes from default_rng([seed, n, ...]): the same
+        # seed gives the same trials in any order of workers and after a resume, and two
+        # workers sharing a seed still draw different startup points (different trial numbers).
+        self._seed = int(seed) if seed is not None else _fresh_seed()
         self._lock = threading.RLock()
         self._gp: FidelityGP | None = None
         self._gp_signature: tuple[Any, ...] | None = None
@@ -243,8 +250,7 @@ class FidelityGPSampler(BaseSampler):
 
     def reseed_rng(self) -> None:
         with self._lock:
-            self._rng = np.random.default_rng()
-            self._random_sampler.reseed_rng()
+            self._seed = _fresh_seed()
 
     # ------------------------------------------------------------------ BaseSampler API
     def infer_relative_search_space(
@@ -272,11 +278,12 @@ class FidelityGPSampler(BaseSampler):
                 return {}  # startup: sample_independent draws x at random, z at _startup_z
             gp = self._fit(space, obs)
             gp_pending = self._condition_on_pending(study, trial, space, names, gp)
+            n_pending = gp_pending.n_pending
             t = len(obs) + 1
-            proposal = self._propose(study, gp_pending, space, obs, t)
+            proposal = self._propose(study, gp_pending, space, obs, t, self._trial_rng(trial))
             params = space.decode(proposal.x[: space.dim], proposal.z)
             self._last_observations = [tr.number for tr in obs.trials]
-            self._record(study, trial, space, obs, gp, proposal, params)
+            self._record(study, trial, space, obs, gp, proposal, params, n_pending)
         return params
 
     def sample_independent(
@@ -293,9 +300,7 @@ class FidelityGPSampler(BaseSampler):
         elif not in_startup:
             self._warn_independent(trial, param_name)
         if param_name != self._fidelity_param:
-            return self._random_sampler.sample_independent(
-                study, trial, param_name, param_distribution
-            )
+            return self._sample_uniform(trial, param_name, param_distribution)
         validate_fidelity_distribution(param_name, param_distribution)
         space = SearchSpace({param_name: param_distribution}, fidelity_param=param_name)
         value = space.decode_fidelity(self._startup_z)
@@ -305,18 +310,6 @@ class FidelityGPSampler(BaseSampler):
             _set_user_attr(study, trial, attrs.Z_PATH, [z])
         return value
 
-    def before_trial(self, study: optuna.Study, trial: FrozenTrial) -> None:
-        self._random_sampler.before_trial(study, trial)
-
-    def after_trial(
-        self,
-        study: optuna.Study,
-        trial: FrozenTrial,
-        state: TrialState,
-        values: Sequence[float] | None,
-    ) -> None:
-        self._random_sampler.after_trial(study, trial, state, values)
-
     # ------------------------------------------------------------------ subclass hook
     def _propose(
         self,
@@ -325,11 +318,23 @@ class FidelityGPSampler(BaseSampler):
         space: SearchSpace,
         obs: Observations,
         t: int,
+        rng: np.random.Generator,
     ) -> Proposal:
         """The next query from the GP (conditioned on pending points); t = iteration index."""
         raise NotImplementedError
 
     # ------------------------------------------------------------------ internals
+    def _trial_rng(self, trial: FrozenTrial, *extra: int) -> np.random.Generator:
+        return np.random.default_rng([self._seed, trial.number, *extra])
+
+    def _sample_uniform(
+        self, trial: FrozenTrial, param_name: str, distribution: BaseDistribution
+    ) -> Any:
+        """A uniform draw in the unit-cube encoding (log-uniform for log distributions)."""
+        space = SearchSpace({param_name: distribution}, fidelity_param=None)
+        rng = self._trial_rng(trial, zlib.crc32(param_name.encode()))
+        return space.decode_x(rng.random(space.dim))[param_name]
+
     def _check_single_objective(self, study: optuna.Study) -> None:
         if study._is_multi_objective():
             raise ValueError(
@@ -381,7 +386,7 @@ class FidelityGPSampler(BaseSampler):
             self._gp = FidelityGP(
                 _gp_dim(space),
                 has_fidelity=space.has_fidelity,
-                seed=int(self._rng.integers(2**31 - 1)),
+                seed=self._seed,
             )
             self._gp_signature = signature
         self._gp.fit(_gp_X(space, obs.X), obs.z, obs.y)
@@ -418,10 +423,12 @@ class FidelityGPSampler(BaseSampler):
         gp: FidelityGP,
         proposal: Proposal,
         params: dict[str, Any],
+        n_pending: int,
     ) -> None:
         """Write the attributes of docs/attributes.md and share the proposal with other workers."""
         _save_proposal(study, trial, params)
         study._storage.set_trial_system_attr(trial._trial_id, N_OBSERVATIONS_KEY, len(obs))
+        study._storage.set_trial_system_attr(trial._trial_id, N_PENDING_KEY, n_pending)
         if space.has_fidelity:
             assert space.fidelity_param is not None
             z = space.encode_fidelity(params[space.fidelity_param])
@@ -461,6 +468,10 @@ class FidelityGPSampler(BaseSampler):
         _set_user_attr(
             study, trial, attrs.WARM_START_CHECKPOINT, source.user_attrs[attrs.CHECKPOINT]
         )
+
+
+def _fresh_seed() -> int:
+    return int(np.random.default_rng().integers(2**63 - 1))
 
 
 def ucb_at_z_max(

@@ -87,8 +87,9 @@ class GPUCBSampler(FidelityGPSampler):
         space: SearchSpace,
         obs: Observations,
         t: int,
+        rng: np.random.Generator,
     ) -> Proposal:
-        return ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, self._rng, projection(space))
+        return ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, rng, projection(space))
 
 
 class BOCASampler(FidelityGPSampler):
@@ -204,10 +205,9 @@ class BOCASampler(FidelityGPSampler):
         space: SearchSpace,
         obs: Observations,
         t: int,
+        rng: np.random.Generator,
     ) -> Proposal:
-        at_z_max = ucb_at_z_max(
-            gp, t, self._n_starts, self._n_candidates, self._rng, projection(space)
-        )
+        at_z_max = ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, rng, projection(space))
         if not space.has_fidelity:
             return at_z_max
         y_range = gp.y_range if gp.y_range > 0 and math.isfinite(gp.y_range) else gp.y_scale

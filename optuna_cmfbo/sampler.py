@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import optuna
 
 from optuna_cmfbo._gp_sampler import (
@@ -114,10 +115,11 @@ class CMFBOSampler(FidelityGPSampler):
         space: SearchSpace,
         obs: Observations,
         t: int,
+        rng: np.random.Generator,
     ) -> Proposal:
         project = projection(space)
         if not space.has_fidelity:
-            return ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, self._rng, project)
+            return ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, rng, project)
         epsilon = self.scaled_epsilon(gp)
         result = progressive_acquisition(
             gp,
@@ -128,7 +130,7 @@ class CMFBOSampler(FidelityGPSampler):
             z_max=1.0,
             n_starts=self._n_starts,
             n_candidates=self._n_candidates,
-            rng=self._rng,
+            rng=rng,
             project=project,
         )
         return Proposal(

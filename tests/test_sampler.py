@@ -27,7 +27,7 @@ from optuna.testing.pytest_samplers import (
 from optuna.trial import TrialState
 
 from optuna_cmfbo import attributes as attrs
-from optuna_cmfbo._gp_sampler import N_OBSERVATIONS_KEY
+from optuna_cmfbo._gp_sampler import N_OBSERVATIONS_KEY, N_PENDING_KEY
 from optuna_cmfbo.sampler import CMFBOSampler
 from optuna_cmfbo.search_space import SearchSpace
 
@@ -279,24 +279,32 @@ def test_two_workers_on_one_sqlite_study_get_different_proposals(tmp_path: Path)
     seeding.sampler = _sampler(seed=1)
     seeding.optimize(curriculum, n_trials=4)
 
-    # Two workers with identical samplers (same seed): only the pending point separates them.
+    def propose(trial: optuna.Trial) -> np.ndarray:
+        x = trial.suggest_float("x", 0.0, 1.0)  # runs sample_relative: z, x and y are proposed
+        return np.array([trial.suggest_float("z", 0.0, 1.0), x, trial.suggest_float("y", 0.0, 1.0)])
+
+    # Two workers with the same seed: worker b sees worker a's RUNNING trial as pending.
     worker_a = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
     worker_b = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
     trial_a = worker_a.ask()
-    x_a = trial_a.suggest_float("x", 0.0, 1.0)  # runs sample_relative: z, x and y are proposed
+    p_a = propose(trial_a)
     trial_b = worker_b.ask()
-    x_b = trial_b.suggest_float("x", 0.0, 1.0)
-    proposal_a = (trial_a.suggest_float("z", 0.0, 1.0), x_a, trial_a.suggest_float("y", 0.0, 1.0))
-    proposal_b = (trial_b.suggest_float("z", 0.0, 1.0), x_b, trial_b.suggest_float("y", 0.0, 1.0))
-    assert proposal_a != pytest.approx(proposal_b, abs=1e-3)
+    p_b = propose(trial_b)
+    frozen_a, frozen_b = (worker_a._storage.get_trial(t._trial_id) for t in (trial_a, trial_b))
+    assert frozen_a.system_attrs[N_PENDING_KEY] == 0
+    assert frozen_b.system_attrs[N_PENDING_KEY] == 1
+    assert not np.allclose(p_a, p_b, atol=1e-3)
 
-    # Without the RUNNING trial a the same sampler proposes what worker a got.
+    # The same proposal for trial b (same seed, same trial number, same observations) once
+    # trial a is no longer running: only the pending point made b go elsewhere.
     worker_a.tell(trial_a, state=TrialState.FAIL)
-    worker_b.tell(trial_b, state=TrialState.FAIL)
-    control = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
-    trial_c = control.ask()
-    x_c = trial_c.suggest_float("x", 0.0, 1.0)
-    assert x_c == pytest.approx(x_a, abs=1e-9)
+    fresh = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+    again = fresh.sampler.sample_relative(
+        fresh, fresh._storage.get_trial(trial_b._trial_id), dict(frozen_a.distributions)
+    )
+    p_free = np.array([again["z"], again["x"], again["y"]])
+    assert not np.allclose(p_free, p_b, atol=1e-3)
+    assert np.linalg.norm(p_free - p_a) < np.linalg.norm(p_b - p_a)
 
 
 # ---------------------------------------------------------------- crash and resume
