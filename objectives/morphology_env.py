@@ -417,6 +417,10 @@ class AssistCurriculum:
     level, ``fail_rate <= max_fail_rate``, and (after the first level) a mean reward per step of
     at least ``reward_fraction`` times the one reached when the first level was passed (Yu et
     al.'s code uses 0.7 of the first stage's return). The gain never goes below ``kp(z)``.
+
+    ``max_level_iterations`` (default None: Yu et al.'s rule only) also lowers the gain after
+    that many iterations at a level whatever the performance, so that a small training budget
+    still reaches kp(z) (presets may set it; the paper's budget does not need it).
     """
 
     def __init__(
@@ -428,6 +432,7 @@ class AssistCurriculum:
         max_fail_rate: float = 0.2,
         reward_fraction: float = 0.7,
         min_iterations: int = 1,
+        max_level_iterations: int | None = None,
     ) -> None:
         _check_z(z)
         if not 0.0 < decay < 1.0:
@@ -440,6 +445,11 @@ class AssistCurriculum:
             )
         if min_iterations < 1:
             raise ValueError(f"min_iterations must be >= 1, got min_iterations={min_iterations!r}")
+        if max_level_iterations is not None and max_level_iterations < min_iterations:
+            raise ValueError(
+                f"max_level_iterations must be >= min_iterations={min_iterations}, "
+                f"got max_level_iterations={max_level_iterations!r}"
+            )
         self.z = float(z)
         self.kp_target = kp_of_z(z)
         self.decay = decay
@@ -447,6 +457,7 @@ class AssistCurriculum:
         self.max_fail_rate = max_fail_rate
         self.reward_fraction = reward_fraction
         self.min_iterations = min_iterations
+        self.max_level_iterations = max_level_iterations
         self.kp = kp_of_z(0.0)
         self.level = 0
         self.level_iterations = 0
@@ -464,14 +475,23 @@ class AssistCurriculum:
         self.level_iterations += 1
         if self.done or self.level_iterations < self.min_iterations:
             return
+        if self._good_enough(stats) or (
+            self.max_level_iterations is not None
+            and self.level_iterations >= self.max_level_iterations
+        ):
+            self._lower(stats.iteration)
+
+    def _good_enough(self, stats: _StatsLike) -> bool:
         fail_rate = stats.fail_rate if stats.episodes > 0 else 0.0  # nobody fell this iteration
         if not (math.isfinite(fail_rate) and fail_rate <= self.max_fail_rate):
-            return
+            return False
         reward = float(stats.mean_step_reward)
         if self.reference_reward is None:
             self.reference_reward = reward
-        elif reward < self.reward_fraction * self.reference_reward:
-            return
+            return True
+        return reward >= self.reward_fraction * self.reference_reward
+
+    def _lower(self, iteration: int) -> None:
         new_kp = self.decay * self.kp
         if new_kp - self.kp_target < self.min_step:
             new_kp = self.kp_target
@@ -479,7 +499,7 @@ class AssistCurriculum:
         self.level += 1
         self.level_iterations = 0
         _logger.info(
-            "assistance kp -> %.3f (level %d, iteration %d)", self.kp, self.level, stats.iteration
+            "assistance kp -> %.3f (level %d, iteration %d)", self.kp, self.level, iteration
         )
 
     def state_dict(self) -> dict[str, Any]:

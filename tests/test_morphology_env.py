@@ -545,3 +545,20 @@ def test_action_is_torque_times_gear(monkeypatch: pytest.MonkeyPatch) -> None:
     for forces in sent:
         np.testing.assert_allclose(forces, np.clip(a, -1, 1) * e.joint_gears, rtol=1e-6)
     e.close()
+
+
+def test_curriculum_max_level_iterations_forces_progress() -> None:
+    cur = AssistCurriculum(1.0, max_level_iterations=3)
+    kps = []
+    for i in range(12):
+        cur.update(_Stats(iteration=i, fail_rate=1.0))  # never good enough
+        kps.append(cur.kp)
+    assert kps[:2] == [200.0, 200.0] and kps[2] == pytest.approx(150.0)
+    assert kps[5] == pytest.approx(112.5) and kps[-1] < kps[5]
+    assert AssistCurriculum(1.0).kp == 200.0
+    held = AssistCurriculum(1.0)
+    for i in range(12):
+        held.update(_Stats(iteration=i, fail_rate=1.0))
+    assert held.kp == 200.0  # Yu et al.'s rule alone waits for performance
+    with pytest.raises(ValueError, match="max_level_iterations"):
+        AssistCurriculum(0.5, min_iterations=3, max_level_iterations=2)
