@@ -253,16 +253,20 @@ def run_trial(
     fidelity_mode: str,
     checkpoint_dir: str | os.PathLike[str] | None,
     seed: int,
+    prune: bool = False,
 ) -> float:
     """Run one trial's training with the attribute hand-off of docs/attributes.md.
 
     Call it after ``trial.suggest_*`` (the sampler's warm-start choice is known then).
     ``train(seed=, checkpoint=, warm_start=, callback=)`` trains, saves to ``checkpoint`` and
     evaluates. This function writes ``fidelity_mode``, ``cost`` (also when training raises:
-    the samples spent so far), ``checkpoint``, ``warm_started_from`` and ``stop_reason``; it
-    reports the normalised return of every iteration (``trial.report``) and raises
-    ``optuna.TrialPruned`` after saving when the study's pruner says so. Trial ``n`` trains with
-    seed ``seed * 1_000_000 + 1000 * n``.
+    the samples spent so far), ``checkpoint``, ``warm_started_from`` and ``stop_reason``, and
+    reports the normalised return of every iteration (``trial.report``; optuna-dashboard plots
+    them). With ``prune=True`` it also asks the study's pruner after each iteration and raises
+    ``optuna.TrialPruned`` (after saving) when told to; it is off by default because Optuna's
+    default ``MedianPruner`` compares trials across fidelities (use
+    ``optuna_cmfbo.FidelityAwarePruner``). Trial ``n`` trains with seed
+    ``seed * 1_000_000 + 1000 * n``.
     """
     trial.set_user_attr(attributes.FIDELITY_MODE, fidelity_mode)
     source = warm_start_source(trial)
@@ -273,7 +277,7 @@ def run_trial(
         nonlocal samples
         samples = int(stats.samples)
         trial.report(float(stats.mean_step_reward), int(stats.iteration))
-        return bool(trial.should_prune())
+        return prune and bool(trial.should_prune())
 
     try:
         result = train(

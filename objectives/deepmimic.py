@@ -31,8 +31,9 @@ at z = 1.
 Training ends (SPEC 4.2, :class:`objectives.presets.StopRule`) when the normalised return (mean
 reward per step) reaches the preset's per-skill threshold once the episode length has reached
 its target, or has not improved for ``patience`` iterations at one episode length, or at the
-sample cap, or when the study's pruner prunes the trial. User attributes: as the morphology
-objective (``cost``, ``checkpoint``, ``warm_started_from``, ``fidelity_mode``, ``stop_reason``).
+sample cap, or, with ``prune=True``, when the study's pruner prunes the trial. User attributes:
+as the morphology objective (``cost``, ``checkpoint``, ``warm_started_from``, ``fidelity_mode``,
+``stop_reason``).
 """
 
 from __future__ import annotations
@@ -239,6 +240,7 @@ def make_deepmimic_objective(
     *,
     num_workers: int | None = None,
     transfer_curriculum: bool = True,
+    prune: bool = False,
 ) -> Callable[[optuna.Trial], float]:
     """An Optuna objective (maximise) for DeepMimic ``skill``; see the module docstring.
 
@@ -266,6 +268,7 @@ def make_deepmimic_objective(
             fidelity_mode=fidelity_mode,
             checkpoint_dir=checkpoint_dir,
             seed=seed,
+            prune=prune,
         )
 
     return objective

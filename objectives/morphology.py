@@ -26,8 +26,9 @@ Fidelity modes (``fidelity_mode``; recorded in the ``fidelity_mode`` user attrib
 Training ends (SPEC 4.2, :class:`objectives.presets.StopRule`) when the normalised return stops
 improving for ``patience`` iterations at one assistance level, or reaches the preset's
 ``threshold`` at the target level (the morphology presets have none: the paper defines none), or
-at the sample cap (the preset's ``max_samples``; N(z) iterations in the iteration mode), or when
-the study's pruner prunes the trial (the normalised return is reported every iteration).
+at the sample cap (the preset's ``max_samples``; N(z) iterations in the iteration mode), or, with
+``prune=True``, when the study's pruner prunes the trial (the normalised return is reported at
+every iteration in any case, for optuna-dashboard).
 
 User attributes written: ``cost`` (training samples plus evaluation steps; also written if
 training raises), ``checkpoint``, ``warm_started_from`` (when a checkpoint was loaded),
@@ -259,6 +260,7 @@ def make_morphology_objective(
     mirror_weight: float = DEFAULT_MIRROR_WEIGHT,
     num_workers: int | None = None,
     transfer_curriculum: bool = True,
+    prune: bool = False,
 ) -> Callable[[optuna.Trial], float]:
     """An Optuna objective (maximise) for the morphology task; see the module docstring.
 
@@ -288,6 +290,7 @@ def make_morphology_objective(
             fidelity_mode=fidelity_mode,
             checkpoint_dir=checkpoint_dir,
             seed=seed,
+            prune=prune,
         )
 
     return objective

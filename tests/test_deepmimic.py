@@ -7,6 +7,7 @@ from pathlib import Path
 
 import optuna
 import pytest
+from optuna.distributions import FloatDistribution, IntDistribution
 from optuna.trial import TrialState
 
 from objectives import checkpoints, configs
@@ -51,7 +52,7 @@ def test_smoke_study_sets_cost_saves_checkpoints_and_warm_starts(tmp_path: Path)
         assert isinstance(trial.params["minibatch_size"], int)
         assert trial.user_attrs[attributes.COST] > deepmimic_preset("smoke").samples_per_iteration
         assert Path(trial.user_attrs[attributes.CHECKPOINT]).is_file()
-        assert 0.0 <= trial.value <= 1.0
+        assert trial.value is not None and 0.0 <= trial.value <= 1.0
     meta = checkpoints.read_metadata(trials[1].user_attrs[attributes.CHECKPOINT])
     assert meta["skill"] == "walk" and meta["episode_steps"] == episode_steps(1.0)
     assert trials[1].user_attrs[attributes.WARM_STARTED_FROM] == 0
@@ -64,11 +65,13 @@ def test_search_space_is_log_scaled_for_rates_and_integer_for_counts() -> None:
     trial.suggest_float("z", 0.0, 1.0)
     suggest_hyperparameters(trial)
     dists = trial.distributions
-    assert dists["actor_lr"].log and dists["critic_lr"].log and dists["weight_decay"].log
-    assert isinstance(dists["minibatch_size"], optuna.distributions.IntDistribution)
-    assert isinstance(dists["policy_updates"], optuna.distributions.IntDistribution)
-    assert (dists["actor_lr"].low, dists["actor_lr"].high) == (2.5e-6, 2.5e-4)
-    assert not dists["clip"].log and (dists["clip"].low, dists["clip"].high) == (0.02, 0.2)
+    floats = {k: d for k, d in dists.items() if isinstance(d, FloatDistribution)}
+    ints = {k: d for k, d in dists.items() if isinstance(d, IntDistribution)}
+    assert set(ints) == {"minibatch_size", "policy_updates"}
+    assert (ints["minibatch_size"].low, ints["minibatch_size"].high) == (32, 1024)
+    assert {k for k, d in floats.items() if d.log} == {"actor_lr", "critic_lr", "weight_decay"}
+    assert (floats["actor_lr"].low, floats["actor_lr"].high) == (2.5e-6, 2.5e-4)
+    assert (floats["clip"].low, floats["clip"].high) == (0.02, 0.2)
 
 
 def test_objective_value_is_normalised_return_times_sample_factor(tmp_path: Path) -> None:

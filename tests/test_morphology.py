@@ -64,7 +64,9 @@ def test_smoke_study_sets_cost_saves_checkpoints_and_warm_starts(tmp_path: Path)
         assert path.is_file()
         meta = checkpoints.read_metadata(path)
         assert meta["objective"] == "morphology" and meta["z"] == trial.params["z"]
-        assert -1.0 <= trial.value <= 1.0  # per-step reward of REWARD_SCALE-scaled ALLSTEPS terms
+        assert (
+            trial.value is not None and -1.0 <= trial.value <= 1.0
+        )  # per-step reward of REWARD_SCALE-scaled ALLSTEPS terms
     assert attributes.WARM_STARTED_FROM not in trials[0].user_attrs
     assert trials[2].user_attrs[attributes.WARM_STARTED_FROM] == 0
 
@@ -105,12 +107,19 @@ def test_iteration_fidelity_trains_at_most_n_z_iterations_and_evaluates_at_z_max
 
 def test_pruned_trial_keeps_its_cost_and_checkpoint(tmp_path: Path) -> None:
     study = optuna.create_study(direction="maximize", pruner=_AlwaysPrune())
-    study.optimize(make_morphology_objective("smoke", checkpoint_dir=tmp_path), n_trials=1)
+    study.optimize(
+        make_morphology_objective("smoke", checkpoint_dir=tmp_path, prune=True), n_trials=1
+    )
     trial = study.trials[0]
     assert trial.state == TrialState.PRUNED
     assert trial.user_attrs[attributes.COST] > 0
     assert trial.user_attrs[checkpoints.STOP_REASON] == "stopped"
     assert Path(trial.user_attrs[attributes.CHECKPOINT]).is_file()
+    # Without prune=True the pruner is not consulted (Optuna's default MedianPruner would compare
+    # trials across fidelities); intermediate values are still reported.
+    study.optimize(make_morphology_objective("smoke", checkpoint_dir=tmp_path), n_trials=1)
+    assert study.trials[1].state == TrialState.COMPLETE
+    assert study.trials[1].intermediate_values
 
 
 def test_bad_arguments_raise_value_error() -> None:

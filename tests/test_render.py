@@ -48,7 +48,7 @@ def test_gif_holds_every_frame(tmp_path: Path) -> None:
     frames = [np.full((4, 6, 3), 40 * i, dtype=np.uint8) for i in range(5)]
     path = render.save_frames(frames, tmp_path / "a.gif", fps=10)
     with Image.open(path) as gif:
-        assert gif.n_frames == 5
+        assert getattr(gif, "n_frames", 1) == 5
         assert gif.info["duration"] == 100
 
 
@@ -81,6 +81,6 @@ def test_render_checkpoint_rebuilds_the_env_and_writes_png_and_gif(
     assert image.ndim == 3 and image.shape[2] == 3 and image.std() > 0  # not a blank picture
     gif, _ = render.render_checkpoint(tmp_path / "p.pt", tmp_path / "r.gif", max_steps=12)
     with Image.open(gif) as animation:
-        assert animation.n_frames >= 2
+        assert getattr(animation, "n_frames", 1) >= 2
     with pytest.raises(ValueError, match="out"):
         render.render_checkpoint(tmp_path / "p.pt", tmp_path / "r.bmp")

@@ -1,0 +1,179 @@
+"""Tests for objectives.commands: ``cmfbo optimize``, ``cmfbo train`` and ``cmfbo render``."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+from optuna.trial import TrialState
+
+from objectives import commands, curves
+from optuna_cmfbo import attributes
+from optuna_cmfbo.cli import build_parser, main
+
+
+def _optimize(tmp_path: Path, *extra: str) -> int:
+    storage = f"sqlite:///{tmp_path / 'cmfbo.db'}"
+    return main(["optimize", "morphology", "--preset", "smoke", "--storage", storage, *extra])
+
+
+def test_parser_knows_the_commands_and_derives_study_names() -> None:
+    parser = build_parser()
+    args = parser.parse_args(
+        [
+            "optimize",
+            "deepmimic",
+            "--skill",
+            "backflip",
+            "--sampler",
+            "boca",
+            "--fidelity-mode",
+            "iterations",
+            "--no-transfer",
+        ]
+    )
+    assert (
+        commands.default_study_name(args) == "deepmimic-backflip-study-boca-no-transfer-iterations"
+    )
+    args = parser.parse_args(["optimize", "morphology"])
+    assert commands.default_study_name(args) == "morphology-study"
+    assert args.storage == "sqlite:///cmfbo.db" and args.sampler == "cmfbo"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["optimize", "morphology", "--preset", "huge"])
+
+
+def test_optimize_runs_a_cmfbo_study_and_resumes_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _optimize(tmp_path, "--no-progress", "--budget", "300") == 0
+    out = capsys.readouterr().out
+    assert "fitted length scales" in out or "sensitivities" in out
+    storage = f"sqlite:///{tmp_path / 'cmfbo.db'}"
+    study = optuna.load_study(study_name="morphology-smoke", storage=storage)
+    first = study.get_trials(states=(TrialState.COMPLETE,))
+    assert len(first) >= 2  # a smoke trial costs about 150 samples
+    spent = sum(t.user_attrs[attributes.COST] for t in first)
+    assert spent >= 300
+    for trial in first:
+        assert Path(trial.user_attrs[attributes.CHECKPOINT]).parent == (
+            tmp_path / "cmfbo_checkpoints" / "morphology-smoke"
+        )
+        assert trial.user_attrs[attributes.PHASE] in ("startup", "cmfbo")
+    # The same command with a larger budget continues the same study.
+    assert _optimize(tmp_path, "--no-progress", "--budget", str(spent + 100)) == 0
+    again = optuna.load_study(study_name="morphology-smoke", storage=storage).trials
+    assert len(again) > len(first)
+    assert [t.params for t in again[: len(first)]] == [t.params for t in first]
+    # Settings that differ from the stored study are refused.
+    assert (
+        _optimize(
+            tmp_path, "--no-progress", "--study-name", "morphology-smoke", "--sampler", "gp-ucb"
+        )
+        == 2
+    )
+
+
+@pytest.mark.filterwarnings("ignore:Heartbeat of storage:UserWarning")
+def test_optimize_fails_trials_left_running_by_a_dead_worker(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(commands, "HEARTBEAT_INTERVAL", 1)
+    monkeypatch.setattr(commands, "GRACE_PERIOD", 1)
+    assert _optimize(tmp_path, "--no-progress", "--budget", "100") == 0
+    url = f"sqlite:///{tmp_path / 'cmfbo.db'}"
+    storage = optuna.storages.RDBStorage(url, heartbeat_interval=1, grace_period=1)
+    study = optuna.load_study(study_name="morphology-smoke", storage=storage)
+    orphan = study.ask()  # a worker that started a trial, beat once and died
+    storage.record_heartbeat(orphan._trial_id)
+    time.sleep(2.5)
+    spent = sum(t.user_attrs.get(attributes.COST, 0.0) for t in study.trials)
+    assert _optimize(tmp_path, "--no-progress", "--budget", str(spent + 50)) == 0
+    states = {
+        t.number: t.state
+        for t in optuna.load_study(study_name="morphology-smoke", storage=url).trials
+    }
+    assert states[orphan.number] == TrialState.FAIL
+
+
+def test_train_writes_curve_and_checkpoint_and_render_draws_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "walk"
+    code = main(
+        [
+            "train",
+            "deepmimic",
+            "--config",
+            "walk-optimum",
+            "--params",
+            '{"clip": 0.1}',
+            "--samples",
+            "128",
+            "--preset",
+            "smoke",
+            "--z",
+            "0.2",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0
+    data = curves.read_curve_csv(out / "curve.csv")
+    assert data["samples"][-1] >= 128 and len(data["samples"]) == 2  # 64 samples per iteration
+    assert (out / "curve.png").read_bytes()[:4] == b"\x89PNG"
+    params = json.loads((out / "params.json").read_text())
+    assert params["clip"] == 0.1 and params["minibatch_size"] == 172
+    assert "f(x, z=0.2)" in capsys.readouterr().out
+    assert (
+        main(["render", str(out / "policy.pt"), "--out", str(tmp_path / "w.png"), "--steps", "10"])
+        == 0
+    )
+    assert (tmp_path / "w.png").is_file()
+
+
+def test_train_morphology_takes_partial_params(tmp_path: Path) -> None:
+    out = tmp_path / "m"
+    code = main(
+        [
+            "train",
+            "morphology",
+            "--params",
+            '{"thigh_length": 1.5}',
+            "--samples",
+            "64",
+            "--preset",
+            "smoke",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0
+    params = json.loads((out / "params.json").read_text())
+    assert params["thigh_length"] == 1.5 and params["foot_radius"] == 1.0
+
+
+def test_bad_arguments_end_with_status_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = str(tmp_path / "x")
+    assert main(["train", "deepmimic", "--config", "best", "--samples", "64", "--out", out]) == 2
+    assert "walk-optimum" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "train",
+                "morphology",
+                "--params",
+                '{"arm_length": 1}',
+                "--samples",
+                "64",
+                "--out",
+                out,
+            ]
+        )
+        == 2
+    )
+    assert main(["render", str(tmp_path / "none.pt"), "--out", out + ".png"]) == 2
