@@ -37,11 +37,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+import pybullet  # noqa: E402
 import pybullet_data  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from objectives.deepmimic_env import (  # noqa: E402
     _END_EFFECTOR_ROWS,
+    _JOINT_LINKS,
     ACTION_DIM,
     DeepMimicEnv,
     _imitation_reward,
@@ -186,7 +188,47 @@ def _speed(args: argparse.Namespace) -> None:
             f"  {name:8s} ratio ours / port: {med_wall['ours'] / med_wall['port']:.2f} wall-clock, "
             f"{med_cpu['ours'] / med_cpu['port']:.2f} CPU"
         )
+    full, floor = _floor(ours.env, 2000)
+    print(
+        f"  CPU per policy step (random actions): ours {full:.0f} us, of which pybullet's stable "
+        f"PD + physics + fall check + resets alone {floor:.0f} us ({floor / full:.0%})"
+    )
     print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+
+
+def _floor(env: DeepMimicEnv, steps: int) -> tuple[float, float]:
+    """CPU microseconds per policy step of our env, and of what pybullet must do anyway: 8 stable
+    PD commands and 8 physics steps, the fall check and the resets (same random actions)."""
+    actions = np.random.default_rng(0).uniform(-1.0, 1.0, (steps, ACTION_DIM))
+    c, body = env._sim, env._body
+
+    def run(full: bool) -> float:
+        env.reset(seed=0)
+        start = time.process_time()
+        for action in actions:
+            if full:
+                _, _, terminated, truncated, _ = env.step(action)
+                done = terminated or truncated
+            else:
+                targets = env._pd_targets(action)
+                for _ in range(8):
+                    c.setJointMotorControlMultiDofArray(
+                        body,
+                        _JOINT_LINKS,
+                        pybullet.STABLE_PD_CONTROL,
+                        targetPositions=targets,
+                        targetVelocities=env._pd_zero_vel,
+                        forces=env._pd_forces,
+                        positionGains=env._pd_gains,
+                        velocityGains=env._pd_damping,
+                    )
+                    c.stepSimulation()
+                done = env._fell()
+            if done:
+                env.reset()
+        return (time.process_time() - start) / steps * 1e6
+
+    return run(True), run(False)
 
 
 def _port_style_terms(env: DeepMimicEnv) -> dict[str, float]:

@@ -33,8 +33,8 @@ clip at the same time::
 
 with the joint weights ``w_j`` of the DeepMimic humanoid (its ``DiffWeight`` values normalised to
 sum 1). The reference pose scores 1. Early termination: a link other than the feet (the clip's
-``fall_contact_bodies``) touches the ground. Reference state initialisation: each episode starts at
-a uniformly random time of the clip, in the reference state.
+``fall_contact_bodies``) touches the ground. Reference state initialisation: each episode starts in
+the reference state at a uniformly random physics step (1/240 s) of the clip's first cycle.
 
 Curriculum (paper section 4.2): the maximum episode length is ``T(z) = 30 + 570 z`` policy steps;
 ``EpisodeLengthCurriculum`` starts at 30 steps (1 s) and adds 15 steps (0.5 s) per training
@@ -560,6 +560,7 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
         self._client: _Client | None = None
         self._reference: _ReferenceBody | None = None
+        _logger.debug("DeepMimicEnv(skill=%r, z=%r): %s", skill, z, motion_file)
         self._client = _Client()
         self._build_world()
         self._reference = _ReferenceBody()
