@@ -465,8 +465,8 @@ _JOINT_SLOTS = [
 
 class _ReferenceBody:
     """A kinematic humanoid in its own pybullet client, never stepped: pybullet's forward
-    kinematics of a pose (the same computation as for the simulated character), set once per
-    policy step. This replaces the port's second body that was re-posed at every physics
+    kinematics of a pose (the same computation as for the simulated character), posed once per
+    reference instant. This replaces the port's second body that was re-posed at every physics
     substep inside the simulated world."""
 
     def __init__(self) -> None:
@@ -503,13 +503,17 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
             the character).
         max_episode_steps: initial maximum episode length (default ``T(z)``); the curriculum
             changes it with ``set_curriculum``.
-        random_start: reference state initialisation at a uniformly random clip time (DeepMimic);
-            if False, episodes start at time 0. ``reset(options={"start_time": t})`` overrides.
+        random_start: reference state initialisation (DeepMimic) at a uniformly random physics
+            step (1/240 s) of the clip's first cycle; if False, episodes start at time 0.
+            ``reset(options={"start_time": t})`` overrides both.
         render_width, render_height: frame size of ``render()``.
 
     Attributes:
         time: clip time of the current state (s). steps: policy steps in this episode.
         max_episode_steps: the current episode's length limit. mirror: ``None`` (no mirror).
+
+    Each env holds two pybullet DIRECT clients: the simulation, and a never-stepped kinematic
+    humanoid for the reference's forward kinematics.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": POLICY_HZ}
