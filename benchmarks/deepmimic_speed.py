@@ -9,9 +9,9 @@ per CPU second of the process, the latter less sensitive to other processes on t
 - ``ours``: ``objectives.deepmimic_env.DeepMimicEnv``,
 
 with the same actions (``random``: uniform in [-1, 1]; ``tracking``: PD targets on the reference
-pose, longer episodes), resets included, in alternating rounds so that both see the same machine
-load. Then a consistency check: both from the same start with the same actions, the simulated
-characters' states and the reward terms compared.
+pose, longer episodes), resets included, after a warm-up round, in alternating rounds so that both
+see the same machine load. Then a consistency check: both from the same start with the same
+actions, the simulated characters' states and the reward terms compared.
 
 Run: ``python benchmarks/deepmimic_speed.py [--seconds 3] [--rounds 3] [--skill walk] [--core N]``
 
@@ -158,9 +158,24 @@ def _measure(
 def _speed(args: argparse.Namespace) -> None:
     port, ours = PortRunner(args.skill), OursRunner(args.skill)
     rng = np.random.default_rng(0)
+    tracking_actions: dict[int, np.ndarray] = {}
+
+    def tracking(t: float) -> np.ndarray:
+        """PD targets on the reference one policy step ahead (cached: the policy's own cost is
+        kept out of the measurement, as for the random actions)."""
+        tick = round(t * 240.0)
+        if tick not in tracking_actions:
+            ref = ours.env.reference_state(tick / 240.0 + 1.0 / 30.0)
+            tracking_actions[tick] = ours.env.pose_action(ref)
+        return tracking_actions[tick]
+
+    for tick in range(int(ours.env.clip.cycle_time * 240) + 8 * 700):  # warm: both runners' times
+        tracking(tick / 240.0)
+    random_actions = rng.uniform(-1.0, 1.0, (4096, ACTION_DIM))
+    counter = iter(range(1 << 62))
     policies: dict[str, Callable[[float], np.ndarray]] = {
-        "random": lambda t: rng.uniform(-1.0, 1.0, ACTION_DIM),
-        "tracking": lambda t: ours.env.pose_action(ours.env.reference_state(t + 1.0 / 30.0)),
+        "random": lambda t: random_actions[next(counter) % len(random_actions)],
+        "tracking": tracking,
     }
     print(f"skill={args.skill}, {args.rounds} alternating rounds of {args.seconds:g} s each")
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
@@ -168,6 +183,8 @@ def _speed(args: argparse.Namespace) -> None:
         wall: dict[str, list[float]] = {"port": [], "ours": []}
         cpu: dict[str, list[float]] = {"port": [], "ours": []}
         lengths: dict[str, list[float]] = {"port": [], "ours": []}
+        for runner in (port, ours):  # warm-up, not recorded
+            _measure(runner, policy, min(args.seconds, 1.0))
         for _ in range(args.rounds):
             for label, runner in (("port", port), ("ours", ours)):
                 rate, cpu_rate, length = _measure(runner, policy, args.seconds)
