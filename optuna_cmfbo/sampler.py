@@ -49,8 +49,9 @@ class CMFBOSampler(FidelityGPSampler):
             or int range; ``low`` is z_min, ``high`` is z_max, the original task).
         epsilon: std threshold of Algorithm 1 in the paper's units, where objectives are
             normalised returns in [0, 1] (paper: 0.02). The sampler compares sigma with
-            ``epsilon * (max(y) - min(y))`` over the observations, so objectives of any scale
-            behave as a [0, 1] objective would; ``epsilon`` itself when all values are equal.
+            ``max(epsilon * (max(y) - min(y)), noise_std)`` over the observations, so objectives
+            of any scale behave as a [0, 1] objective would, and a point already observed at
+            z_t counts as known even on a noisy objective (see ``scaled_epsilon``).
         alpha: step of z in normalised units (z_max - z_min = 1); ``None`` uses the fitted length
             scale l_z (the paper's choice), re-read at every trial.
         n_startup_trials: random trials at z_min before the GP is used (default 5).
@@ -97,16 +98,25 @@ class CMFBOSampler(FidelityGPSampler):
         self._alpha = None if alpha is None else float(alpha)
 
     def scaled_epsilon(self, gp: FidelityGP) -> float:
-        """epsilon in objective units: ``epsilon * y_range`` (``epsilon`` if ``y_range == 0``).
+        """epsilon in objective units: ``max(epsilon * y_range, noise_std)``.
 
         NOTE: the paper's 0.02 is for returns normalised to [0, 1] (SPEC section 2); scaling by
-        the observed max(y) - min(y) makes the rule unit-free. While all values are equal the
-        range says nothing about the scale, and ``epsilon`` is used as it is.
+        the observed max(y) - min(y) makes the rule unit-free (``epsilon`` itself while all
+        values are equal: the range then says nothing about the scale). The floor at the GP's
+        fitted noise std (sqrt(noise) * y_scale) is this sampler's addition: the latent std at
+        a point observed k times only falls like noise_std / sqrt(k), so below the noise level
+        Algorithm 1 would re-evaluate the same point at z_min until averaging got it under
+        epsilon (19 repeats in a row seen on a noise-free 2-d Curriculum function whose misfit
+        the GP absorbs as noise). With the floor, one observation of (x_t, z_t) counts as
+        knowing it.
         """
         y_range = gp.y_range
         if y_range > 0 and math.isfinite(y_range):
-            return epsilon_in_objective_units(self._epsilon, y_range)
-        return self._epsilon
+            epsilon = epsilon_in_objective_units(self._epsilon, y_range)
+        else:
+            epsilon = self._epsilon
+        noise_std = math.sqrt(gp.hyperparameters.noise) * gp.y_scale
+        return max(epsilon, noise_std) if math.isfinite(noise_std) else epsilon
 
     def _propose(
         self,

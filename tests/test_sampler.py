@@ -28,6 +28,7 @@ from optuna.trial import TrialState
 
 from optuna_cmfbo import attributes as attrs
 from optuna_cmfbo._gp_sampler import N_OBSERVATIONS_KEY, N_PENDING_KEY
+from optuna_cmfbo.core.gp import FidelityGP
 from optuna_cmfbo.sampler import CMFBOSampler
 from optuna_cmfbo.search_space import SearchSpace
 
@@ -105,15 +106,12 @@ def test_sampler_decides_z_from_the_first_trial_and_attributes_are_visible() -> 
 
 def test_epsilon_decides_how_far_z_rises() -> None:
     # sigma < epsilon * range always holds for a huge epsilon: every GP query climbs to z_max
-    # in steps of alpha; with a tiny epsilon z never leaves z_min (paper Algorithm 1).
+    # in steps of alpha (paper Algorithm 1).
     study = optuna.create_study(direction="maximize", sampler=_sampler(epsilon=50.0, alpha=0.4))
     study.optimize(curriculum, n_trials=6)
     for trial in study.trials[3:]:
         assert trial.params["z"] == 1.0
         assert trial.user_attrs[attrs.Z_PATH] == pytest.approx([0.0, 0.4, 0.8, 1.0])
-    study = optuna.create_study(direction="maximize", sampler=_sampler(epsilon=1e-9))
-    study.optimize(curriculum, n_trials=6)
-    assert all(t.params["z"] == 0.0 for t in study.trials)
 
 
 def test_alpha_none_steps_by_the_fitted_length_scale() -> None:
@@ -162,6 +160,30 @@ def test_epsilon_is_relative_to_the_observed_range_of_y() -> None:
         z_sequences.append([t.params["z"] for t in study.trials])
     assert z_sequences[0] == pytest.approx(z_sequences[1], abs=1e-6)
     assert max(z_sequences[0][3:]) > 0.0 and min(z_sequences[0][3:]) < 1.0  # a non-trivial path
+
+
+def test_epsilon_is_floored_at_the_fitted_noise_std() -> None:
+    rng = np.random.default_rng(0)
+    X, z = rng.random((30, 1)), rng.choice([0.0, 1.0], 30)
+    noisy = FidelityGP(1, seed=0)
+    noisy.fit(X, z, np.sin(6 * X[:, 0]) + rng.normal(0.0, 0.5, 30))
+    noise_std = math.sqrt(noisy.hyperparameters.noise) * noisy.y_scale
+    sampler = _sampler()
+    assert noise_std > 0.02 * noisy.y_range  # the noise is far above the paper's threshold
+    assert sampler.scaled_epsilon(noisy) == pytest.approx(noise_std)
+    clean = FidelityGP(1, seed=0)
+    clean.fit(X, z, np.sin(6 * X[:, 0]) + z)
+    assert sampler.scaled_epsilon(clean) == pytest.approx(0.02 * clean.y_range)
+
+
+def test_public_api_is_re_exported_lazily() -> None:
+    import optuna_cmfbo
+
+    assert optuna_cmfbo.CMFBOSampler is CMFBOSampler
+    for name in optuna_cmfbo.__all__:
+        assert getattr(optuna_cmfbo, name) is not None
+    code = "import sys, optuna_cmfbo.attributes; assert 'GPy' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
 
 def test_mixed_parameter_types_keep_z_moving() -> None:
