@@ -244,9 +244,10 @@ class Curriculum(Protocol):
 class ObsNormalizer:
     """Running mean and variance of observations (Chan et al. parallel update, float64).
 
-    ``normalize(s) = clip((s - mean) / sqrt(var + 1e-8), -clip, clip)``; before any update it is
-    the identity (mean 0, var 1). The trainer updates it once per iteration, after the PPO update,
-    so that the normalisation is constant within an iteration.
+    ``normalize(s) = clip((s - mean) / sqrt(var + 1e-8), -clip, clip)``, computed in float32 from
+    the float64 statistics; before any update it is the identity (mean 0, var 1). The trainer
+    updates it once per iteration, after the PPO update, so that the normalisation is constant
+    within an iteration (rollout and update see the same inputs).
     """
 
     def __init__(self, size: int, clip: float = 10.0) -> None:
@@ -254,6 +255,11 @@ class ObsNormalizer:
         self.var = np.ones(size, dtype=np.float64)
         self.count = 0.0
         self.clip = float(clip)
+        self._refresh()
+
+    def _refresh(self) -> None:
+        self._mean32 = self.mean.astype(np.float32)
+        self._inv_std32 = (1.0 / np.sqrt(self.var + 1e-8)).astype(np.float32)
 
     def update(self, obs: np.ndarray) -> None:
         """Fold a batch (B, obs_dim) into the running statistics."""
@@ -264,18 +270,19 @@ class ObsNormalizer:
         b_mean, b_var = batch.mean(axis=0), batch.var(axis=0)
         if self.count == 0:
             self.mean, self.var, self.count = b_mean, b_var, float(n)
-            return
-        total = self.count + n
-        delta = b_mean - self.mean
-        m2 = self.var * self.count + b_var * n + delta**2 * self.count * n / total
-        self.mean = self.mean + delta * n / total
-        self.var = m2 / total
-        self.count = total
+        else:
+            total = self.count + n
+            delta = b_mean - self.mean
+            m2 = self.var * self.count + b_var * n + delta**2 * self.count * n / total
+            self.mean = self.mean + delta * n / total
+            self.var = m2 / total
+            self.count = total
+        self._refresh()
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         """Normalised float32 observations, same shape as ``obs`` (..., obs_dim)."""
-        z = (np.asarray(obs, dtype=np.float64) - self.mean) / np.sqrt(self.var + 1e-8)
-        return np.clip(z, -self.clip, self.clip).astype(np.float32)
+        z = (np.asarray(obs, dtype=np.float32) - self._mean32) * self._inv_std32
+        return np.clip(z, -self.clip, self.clip, out=z)
 
     def state_dict(self) -> dict[str, Any]:
         return {"mean": self.mean.copy(), "var": self.var.copy(), "count": self.count}
@@ -289,6 +296,7 @@ class ObsNormalizer:
         self.mean = mean.copy()
         self.var = np.asarray(state["var"], dtype=np.float64).copy()
         self.count = float(state["count"])
+        self._refresh()
 
 
 def _mlp(in_size: int, hidden: tuple[int, ...], out_size: int, out_gain: float) -> nn.Sequential:
@@ -336,6 +344,19 @@ class Critic(nn.Module):
 
 
 _LOG_2PI = math.log(2.0 * math.pi)
+
+
+def _linear_layers(net: nn.Sequential) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """(weight, bias) of each Linear of a ``_mlp``, detached (for inference without modules)."""
+    return [(m.weight.detach(), m.bias.detach()) for m in net if isinstance(m, nn.Linear)]
+
+
+def _mlp_apply(layers: list[tuple[torch.Tensor, torch.Tensor]], x: torch.Tensor) -> torch.Tensor:
+    """The ``_mlp`` forward with the same kernels (bitwise equal) minus nn.Module overhead."""
+    for weight, bias in layers[:-1]:
+        x = torch.tanh(nn.functional.linear(x, weight, bias))
+    weight, bias = layers[-1]
+    return nn.functional.linear(x, weight, bias)
 
 
 def gaussian_log_prob(
@@ -672,13 +693,17 @@ class PPOTrainer:
         ep_returns: list[float] = []
         ep_lengths: list[int] = []
         ep_fails: list[bool] = []
+        # Batched inference for all N envs per step, straight on the layers' tensors (this loop is
+        # the parent's share of every environment step: keep it lean).
+        actor_layers = _linear_layers(self.actor.mean_net)
+        critic_layers = _linear_layers(self.critic.value_net)
         with torch.no_grad():
             for t in range(steps):
                 obs = self.vec.obs
                 obs_buf[t] = obs
                 obs_n = torch.from_numpy(self.normalizer.normalize(obs))
-                mean = self.actor(obs_n).numpy()
-                val_buf[t] = self.critic(obs_n).numpy()
+                mean = _mlp_apply(actor_layers, obs_n).numpy()
+                val_buf[t] = _mlp_apply(critic_layers, obs_n).numpy()[:, 0]
                 noise = self._rng.standard_normal((n, self.act_dim), dtype=np.float32)
                 action = mean + std * noise
                 act_buf[t] = action
@@ -691,7 +716,7 @@ class PPOTrainer:
                 bootstrap = res.truncated & ~res.terminated
                 if bootstrap.any():
                     final_n = torch.from_numpy(self.normalizer.normalize(res.final_obs[bootstrap]))
-                    final_val[t, bootstrap] = self.critic(final_n).numpy()
+                    final_val[t, bootstrap] = _mlp_apply(critic_layers, final_n).numpy()[:, 0]
                 self._episode_return += res.reward
                 self._episode_length += 1
                 for i in np.flatnonzero(ended):

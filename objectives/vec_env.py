@@ -4,7 +4,8 @@ The PPO trainer (``objectives/ppo.py``) keeps the policy in the parent process a
 inference over every environment (one forward pass per step for all of them); the environments
 live in ``num_workers`` worker processes, split into contiguous groups. One step is one round trip
 per worker: the parent sends one action array per worker, the worker steps its environments and
-answers with stacked arrays (observations, rewards, termination and truncation flags).
+answers with one stacked array (observations, final observations, rewards, termination and
+truncation flags), both as raw bytes over a ``multiprocessing`` pipe (no pickling on this path).
 
 Design decisions
 ----------------
@@ -261,6 +262,37 @@ class _EnvGroup:
                 _logger.exception("closing an environment failed")
 
 
+# Wire protocol (bytes, 8-byte header keeping float64 payloads aligned). Parent -> worker:
+# _STEP + the worker's actions as raw bytes (the hot path: no pickling), or _CMD + pickled
+# (command, payload). Worker -> parent: _OK + payload or _ERR + pickled traceback; the payload of
+# a step is one raw float64 array (k, 2 D + 3) = [obs, final_obs, reward, terminated, truncated]
+# with D = prod(obs_dim), other payloads are pickled.
+_HEADER = 8
+_STEP = b"STEP\0\0\0\0"
+_CMD = b"CMD\0\0\0\0\0"
+_OK = b"OK\0\0\0\0\0\0"
+_ERR = b"ERR\0\0\0\0\0"
+
+
+def _pack_step(
+    result: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> bytes:
+    obs, reward, terminated, truncated, final_obs = result
+    k = obs.shape[0]
+    packed = np.concatenate(
+        [
+            obs.reshape(k, -1),
+            final_obs.reshape(k, -1),
+            reward[:, None],
+            terminated[:, None],
+            truncated[:, None],
+        ],
+        axis=1,
+        dtype=np.float64,
+    )
+    return _OK + packed.tobytes()
+
+
 def _worker(conn: Connection, env_fn_bytes: bytes, base_seeds: list[int]) -> None:
     """Worker process loop: build the environments, then answer commands until "close"."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -271,24 +303,32 @@ def _worker(conn: Connection, env_fn_bytes: bytes, base_seeds: list[int]) -> Non
         group = _EnvGroup(env_fn, base_seeds)
         if "torch" in sys.modules:
             sys.modules["torch"].set_num_threads(1)
-        conn.send(("ok", group.spaces()))
+        act_space = group.spaces()[1]
+        if not isinstance(act_space, gym.spaces.Box):
+            raise ValueError(f"action_space must be a gymnasium Box, got {act_space!r}")
+        act_shape = (len(group.envs), *act_space.shape)
+        act_dtype = act_space.dtype
+        conn.send_bytes(_OK + pickle.dumps(group.spaces()))
     except BaseException:  # noqa: BLE001 - reported to the parent
-        conn.send(("error", traceback.format_exc()))
+        conn.send_bytes(_ERR + pickle.dumps(traceback.format_exc()))
         conn.close()
         return
     try:
         while True:
             try:
-                cmd, payload = conn.recv()
+                msg = conn.recv_bytes()
             except EOFError:
                 break
-            if cmd == "close":
-                break
             try:
-                if cmd == "step":
-                    result: Any = group.step(payload)
-                elif cmd == "reset":
-                    result = group.reset()
+                if msg[:_HEADER] == _STEP:
+                    actions = np.frombuffer(msg, dtype=act_dtype, offset=_HEADER)
+                    conn.send_bytes(_pack_step(group.step(actions.reshape(act_shape))))
+                    continue
+                cmd, payload = pickle.loads(msg[_HEADER:])
+                if cmd == "close":
+                    break
+                if cmd == "reset":
+                    result: Any = group.reset()
                 elif cmd == "call":
                     result = group.call(payload[0], payload[1])
                 elif cmd == "get_attr":
@@ -297,9 +337,9 @@ def _worker(conn: Connection, env_fn_bytes: bytes, base_seeds: list[int]) -> Non
                     result = group.restore(payload)
                 else:
                     raise ValueError(f"unknown worker command cmd={cmd!r}")
-                conn.send(("ok", result))
+                conn.send_bytes(_OK + pickle.dumps(result))
             except Exception:  # noqa: BLE001 - reported to the parent
-                conn.send(("error", traceback.format_exc()))
+                conn.send_bytes(_ERR + pickle.dumps(traceback.format_exc()))
     finally:
         group.close()
         conn.close()
@@ -309,7 +349,7 @@ def _shutdown(procs: list[BaseProcess], conns: list[Connection]) -> None:
     """Stop the workers: ask politely, then terminate, then kill; always join (no zombies)."""
     for conn in conns:
         with contextlib.suppress(OSError, ValueError):
-            conn.send(("close", None))
+            conn.send_bytes(_CMD + pickle.dumps(("close", None)))
     for proc in procs:
         proc.join(_SHUTDOWN_TIMEOUT_S)
         if proc.is_alive():
@@ -386,6 +426,7 @@ class VecEnv:
             raise ValueError(f"action_space must be a gymnasium Box, got {act_space!r}")
         self.observation_space: gym.spaces.Box = obs_space
         self.action_space: gym.spaces.Box = act_space
+        self._obs_size = int(np.prod(obs_space.shape))
         self._records = [_EnvRecord() for _ in range(self.num_envs)]
         self._needs_reset = True
         self.obs = np.zeros((self.num_envs, *obs_space.shape), dtype=np.float32)
@@ -419,23 +460,29 @@ class VecEnv:
         spaces = [self._recv(w) for w in range(self.num_workers)]
         return spaces[0]
 
-    def _recv(self, w: int) -> Any:
+    def _recv_raw(self, w: int) -> bytes:
         try:
-            status, payload = self._conns[w].recv()
+            msg = self._conns[w].recv_bytes()
         except (EOFError, OSError) as exc:
             self.close()
             raise RuntimeError(f"vec_env worker {w} died unexpectedly") from exc
-        if status != "ok":
+        if msg[:_HEADER] != _OK:
             self.close()
-            raise RuntimeError(f"vec_env worker {w} failed:\n{payload}")
-        return payload
+            raise RuntimeError(f"vec_env worker {w} failed:\n{pickle.loads(msg[_HEADER:])}")
+        return msg
 
-    def _send(self, w: int, cmd: str, payload: Any) -> None:
+    def _recv(self, w: int) -> Any:
+        return pickle.loads(self._recv_raw(w)[_HEADER:])
+
+    def _send_bytes(self, w: int, msg: bytes) -> None:
         try:
-            self._conns[w].send((cmd, payload))
+            self._conns[w].send_bytes(msg)
         except (OSError, ValueError) as exc:
             self.close()
             raise RuntimeError(f"vec_env worker {w} is not reachable") from exc
+
+    def _send(self, w: int, cmd: str, payload: Any) -> None:
+        self._send_bytes(w, _CMD + pickle.dumps((cmd, payload)))
 
     def _check_open(self) -> None:
         if self._closed:
@@ -493,11 +540,20 @@ class VecEnv:
             obs, reward, terminated, truncated, final_obs = self._local.step(actions)
         else:
             for w, sl in enumerate(self._slices):
-                self._send(w, "step", actions[sl])
-            parts = [self._recv(w) for w in range(self.num_workers)]
-            obs, reward, terminated, truncated, final_obs = (
-                np.concatenate([p[i] for p in parts]) for i in range(5)
-            )
+                self._send_bytes(w, _STEP + actions[sl].tobytes())
+            packed = np.concatenate(
+                [
+                    np.frombuffer(self._recv_raw(w), dtype=np.float64, offset=_HEADER)
+                    for w in range(self.num_workers)
+                ]
+            ).reshape(self.num_envs, -1)
+            d = self._obs_size
+            shape = (self.num_envs, *self.observation_space.shape)
+            obs = packed[:, :d].astype(np.float32).reshape(shape)
+            final_obs = packed[:, d : 2 * d].astype(np.float32).reshape(shape)
+            reward = packed[:, 2 * d]
+            terminated = packed[:, 2 * d + 1] != 0.0
+            truncated = packed[:, 2 * d + 2] != 0.0
         for i, rec in enumerate(self._records):
             if terminated[i] or truncated[i]:
                 rec.new_episode()
