@@ -15,7 +15,10 @@ def _imported_modules(path: Path) -> set[str]:
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module)
+            if node.module == "optuna_cmfbo":  # `from optuna_cmfbo import attributes`
+                names.update(f"optuna_cmfbo.{alias.name}" for alias in node.names)
+            else:
+                names.add(node.module)
     return names
 
 
