@@ -19,7 +19,9 @@ imports (torch, pybullet, GPy) happen inside the functions, so ``cmfbo --help`` 
     worker has not beaten for the grace period is failed at the next trial start (and at
     startup). A live worker's trial is never touched, so several workers may run the same
     command on one storage. The sampler then proposes afresh from what was observed; a retry of
-    the same point would have to redo the lost training anyway. A ``Ctrl-C`` marks the running
+    the same point would have to redo the lost training anyway. If the budget runs out before
+    any trial ran at z = 1, one confirmation trial evaluates the best point of the highest
+    difficulty reached at z = 1 (``--no-confirm`` skips it). A ``Ctrl-C`` marks the running
     trial FAIL at once (Optuna's behaviour) and the command exits with status 130. The sampler's
     seed is ``--seed`` plus the number of trials already in the study, so a resumed run does not
     replay the random start-up points.
@@ -80,6 +82,11 @@ def register(subparsers: Any) -> None:
     opt.add_argument("--budget", type=float, default=None, help="N_total (default: preset's)")
     opt.add_argument("--checkpoint-dir", default=None, help="default: next to the storage")
     opt.add_argument("--no-progress", action="store_true", help="no progress bar")
+    opt.add_argument(
+        "--no-confirm",
+        action="store_true",
+        help="do not run the final full-difficulty trial when the budget ran out before any",
+    )
     opt.set_defaults(func=_reporting_errors(run_optimize, "optimize"))
 
     train = subparsers.add_parser(
@@ -262,9 +269,63 @@ def run_optimize(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:
             print("interrupted: rerun the same command to resume", file=sys.stderr)
             return 130
+    if not args.no_confirm:
+        try:
+            _confirm_at_full_difficulty(study, objective, transfer=settings["transfer"])
+        except KeyboardInterrupt:
+            print("interrupted: rerun the same command to resume", file=sys.stderr)
+            return 130
     print(f"wall time this run: {time.perf_counter() - start:.0f} s")
     _print_report(study)
     return 0
+
+
+CONFIRMATION = "cmfbo_confirmation_of"
+
+
+def _confirm_at_full_difficulty(
+    study: optuna.Study, objective: Callable[[optuna.trial.Trial], float], *, transfer: bool
+) -> None:
+    """If no trial ran at z = 1, evaluate the most promising point there (one more trial).
+
+    A small budget can end while the progressive search is still at low fidelities, and the
+    answer must be a full-difficulty value (paper Algorithm 2). The candidate is the best
+    COMPLETE trial among those at the highest difficulty reached (values at different z are not
+    comparable); it is enqueued at z = 1, warm-started from its own checkpoint unless transfer
+    is off, and marked with the ``cmfbo_confirmation_of`` user attribute. This spends one
+    evaluation beyond the budget; the report says so.
+    """
+    from optuna.trial import TrialState
+
+    from optuna_cmfbo.analysis import full_fidelity_trials
+
+    if full_fidelity_trials(study):
+        return
+    waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+    if not any(CONFIRMATION in t.user_attrs for t in waiting):
+        complete = [
+            t
+            for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+            if t.value is not None and math.isfinite(t.value) and "z" in t.params
+        ]
+        if not complete:
+            return
+        top_z = max(float(t.params["z"]) for t in complete)
+        candidate = max(
+            (t for t in complete if float(t.params["z"]) >= top_z - 0.05),
+            key=lambda t: float(t.value or 0.0),
+        )
+        attrs: dict[str, Any] = {CONFIRMATION: candidate.number}
+        checkpoint = candidate.user_attrs.get("checkpoint")
+        if transfer and checkpoint:
+            attrs |= {"warm_start_trial": candidate.number, "warm_start_checkpoint": checkpoint}
+        study.enqueue_trial(candidate.params | {"z": 1.0}, user_attrs=attrs)
+        print(
+            f"no trial at full difficulty yet: evaluating trial #{candidate.number} "
+            f"(best at z = {top_z:.3f}) at z = 1, beyond the budget",
+            flush=True,
+        )
+    study.optimize(objective, n_trials=1, catch=(RuntimeError,))
 
 
 def _exists(storage: Any, name: str) -> bool:
@@ -289,6 +350,9 @@ def _print_report(study: optuna.Study) -> None:
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     at_full = [t for t in complete if t.params.get("z") == 1.0]
     print(f"trials: {states}; cost spent: {total_cost(study):.4g} samples")
+    confirmations = [t.number for t in study.trials if CONFIRMATION in t.user_attrs]
+    if confirmations:
+        print(f"confirmation trials at z = 1 run after the budget: {confirmations}")
     print(f"complete trials at full difficulty (z = 1): {len(at_full)} of {len(complete)}")
     try:
         best = best_trial(study)

@@ -9,7 +9,8 @@
    [2.5e-6, 2.5e-4]), ``critic_lr`` (log, [1e-4, 1e-2]), ``weight_decay`` (log, [5e-4, 5e-2]),
    ``clip`` ([0.02, 0.2]) and ``max_grad_norm`` ([1, 100]);
 2. trains PPO on :class:`objectives.deepmimic_env.DeepMimicEnv` for ``skill`` (gamma = lambda =
-   0.95, DeepMimic's ``Discount`` and ``TDLambda``; samples per iteration, environments and
+   0.95, DeepMimic's ``Discount`` and ``TDLambda``; initial action noise 0.05, its
+   ``Noise``; samples per iteration, environments and
    network sizes from the preset) with the adaptive episode-length curriculum up to
    T(z) = 30 + 570 z steps (:class:`~objectives.deepmimic_env.EpisodeLengthCurriculum`), starting
    from the named trial's checkpoint when there is one (policy transfer, paper 3.4);
@@ -28,10 +29,12 @@ section 3): the full-difficulty training (curriculum up to T(1) = 600) for at mo
 iterations (paper: 500 + 6500 z walk, 500 + 11500 z backflip; scaled by the preset), f evaluated
 at z = 1.
 
-Training ends (SPEC 4.2, :class:`objectives.presets.StopRule`) when the normalised return (mean
-reward per step) reaches the preset's per-skill threshold once the episode length has reached
-its target, or has not improved for ``patience`` iterations at one episode length, or at the
-sample cap, or, with ``prune=True``, when the study's pruner prunes the trial. User attributes:
+Training ends (SPEC 4.2, :class:`objectives.presets.StopRule`) when the normalised return (the
+mean return of the episodes ended in an iteration divided by the episode length limit, as in f;
+a fall forfeits the remaining steps) reaches the preset's per-skill threshold once the episode
+length has reached its target, or has not improved for ``patience`` iterations at one episode
+length, or at the sample cap, or, with ``prune=True``, when the study's pruner prunes the trial.
+User attributes:
 as the morphology objective (``cost``, ``checkpoint``, ``warm_started_from``, ``fidelity_mode``,
 ``stop_reason``).
 """
@@ -67,6 +70,10 @@ __all__ = [
 
 _logger = logging.getLogger(__name__)
 
+#: Initial log std of the policy: DeepMimic's exploration noise 0.05 on normalised actions
+#: (``ExpParamsBeg.Noise`` in ``ct_agent_humanoid_ppo.txt``). Here it is learned, not fixed.
+INIT_LOG_STD = math.log(0.05)
+
 
 def resolve_preset(preset: str | DeepMimicPreset, skill: str) -> DeepMimicPreset:
     if isinstance(preset, DeepMimicPreset):
@@ -99,6 +106,7 @@ def deepmimic_ppo_config(
         gamma=0.95,
         lam=0.95,
         hidden_sizes=preset.hidden_sizes,
+        init_log_std=INIT_LOG_STD,
         seed=seed,
     )
 
@@ -160,20 +168,25 @@ def train_deepmimic(
     if warm_start is not None and transfer_curriculum:
         _resume_length(curriculum, checkpoints.read_curriculum_state(warm_start))
     env_fn = functools.partial(make_deepmimic_env, skill=skill, z=train_z)
+    # The episode length limit the iteration ran with (the curriculum updates before callbacks).
+    limit = curriculum.steps
     stop = StopRule(
         patience=p.patience,
         threshold=p.threshold,
-        stage=lambda: curriculum.steps,
-        at_target=lambda: curriculum.steps >= curriculum.max_steps,
+        stage=lambda: limit,
+        at_target=lambda: limit >= curriculum.max_steps,
+        value=lambda stats: stats.mean_return / limit,
     )
     stopped = False
 
     def on_iteration(stats: IterationStats) -> bool:
-        nonlocal stopped
+        nonlocal stopped, limit
         if callback is not None and callback(stats):
             stopped = True
             return True
-        return early_stop and stop(stats)
+        done = early_stop and stop(stats)
+        limit = curriculum.steps
+        return done
 
     horizon = episode_steps(eval_z)
     with PPOTrainer(env_fn, config, curriculum) as trainer:

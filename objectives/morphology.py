@@ -23,7 +23,8 @@ Fidelity modes (``fidelity_mode``; recorded in the ``fidelity_mode`` user attrib
   kp(1) = 0) for at most N(z) = a + b z iterations (paper: 500 + 1500 z; the preset scales a and
   b); f is evaluated at z = 1.
 
-Training ends (SPEC 4.2, :class:`objectives.presets.StopRule`) when the normalised return stops
+Training ends (SPEC 4.2, :class:`objectives.presets.StopRule`) when the normalised return (mean
+return of the episodes ended in an iteration divided by T, the quantity f is made of) stops
 improving for ``patience`` iterations at one assistance level, or reaches the preset's
 ``threshold`` at the target level (the morphology presets have none: the paper defines none), or
 at the sample cap (the preset's ``max_samples``; N(z) iterations in the iteration mode), or, with
@@ -170,7 +171,7 @@ def train_morphology(
         if max_samples < 1:
             raise ValueError(f"max_samples must be >= 1, got max_samples={max_samples!r}")
         cap = max_samples
-    curriculum = AssistCurriculum(train_z)
+    curriculum = AssistCurriculum(train_z, max_level_iterations=p.assist_max_level_iterations)
     env_fn = functools.partial(
         make_morphology_env,
         morphology=tuple(float(v) for v in x),
@@ -182,6 +183,7 @@ def train_morphology(
         threshold=p.threshold,
         stage=lambda: curriculum.kp,
         at_target=lambda: curriculum.done,
+        value=lambda stats: stats.mean_return / p.episode_steps,
     )
     stopped = False
 

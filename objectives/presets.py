@@ -134,8 +134,13 @@ class MorphologyPreset(_TrainingBudget):
     #: PPO minibatch size and epochs per iteration (paper 4.1.1: minibatch 256).
     minibatch_size: int = 256
     policy_updates: int = 10
-    #: Evaluation episode length T of f(x, z) = sum_t r_t / T (paper 4.1.2: 500 steps).
+    #: Evaluation episode length T of f(x, z) = sum_t r_t / T (paper 4.1.2: 500 steps); also the
+    #: training episode length.
     episode_steps: int = 500
+    #: ``AssistCurriculum(max_level_iterations=...)``: lower the assistance after this many
+    #: iterations at one level even if Yu et al.'s performance test fails (None: their rule
+    #: only). Small budgets need it to reach kp(z) at all.
+    assist_max_level_iterations: int | None = None
 
 
 @dataclass(frozen=True)
@@ -160,6 +165,12 @@ def _check_name(preset: str) -> None:
         raise ValueError(f"unknown preset={preset!r}; known presets: {', '.join(PRESET_NAMES)}")
 
 
+def _split(total: int, base: int, slope: int) -> tuple[int, int]:
+    """Split ``total`` iterations into N(z) = a + b z with the paper's ratio a : b."""
+    a = max(1, int(round(total * base / (base + slope))))
+    return a, max(1, total - a)
+
+
 def morphology_preset(preset: str) -> MorphologyPreset:
     """The morphology budgets of ``preset`` (one of :data:`PRESET_NAMES`)."""
     _check_name(preset)
@@ -181,26 +192,30 @@ def morphology_preset(preset: str) -> MorphologyPreset:
             minibatch_size=256,
             policy_updates=10,
             episode_steps=500,
+            assist_max_level_iterations=None,
         )
     if preset == "study":
-        # About 1/50 of the paper's iterations, half the batch: a trial is 1-2 minutes of CPU.
+        # 30 iterations of 2048 samples (1/67 of the paper's 2000 x 4096) per trial, about 8
+        # trials: a study of 10-30 minutes on 2 cores.
+        a, b = _split(30, 500, 1500)
         return MorphologyPreset(
             name="study",
-            n_total=1.5e6,
+            n_total=5e5,
             n_startup_trials=3,
             samples_per_iteration=2048,
             num_envs=4,
             num_workers=2,
             hidden_sizes=(128, 128, 128),
-            max_samples=40 * 2048,
+            max_samples=30 * 2048,
             patience=10,
             threshold=None,
-            iterations_base=10,
-            iterations_slope=30,
+            iterations_base=a,
+            iterations_slope=b,
             eval_episodes=1,
             minibatch_size=256,
             policy_updates=10,
             episode_steps=500,
+            assist_max_level_iterations=2,
         )
     return MorphologyPreset(
         name="smoke",
@@ -219,6 +234,7 @@ def morphology_preset(preset: str) -> MorphologyPreset:
         minibatch_size=32,
         policy_updates=1,
         episode_steps=20,
+        assist_max_level_iterations=1,
     )
 
 
@@ -229,6 +245,7 @@ def deepmimic_preset(preset: str, skill: str = "walk") -> DeepMimicPreset:
         raise ValueError(f"unknown skill={skill!r}; known skills: {', '.join(DEEPMIMIC_SKILLS)}")
     base, slope = _PAPER_ITERATIONS[skill]
     threshold = DEEPMIMIC_THRESHOLDS[skill]
+    paper_cap = (base + slope) * 4096
     if preset == "paper":
         return DeepMimicPreset(
             name="paper",
@@ -239,7 +256,7 @@ def deepmimic_preset(preset: str, skill: str = "walk") -> DeepMimicPreset:
             num_envs=10,
             num_workers=10,
             hidden_sizes=(1024, 512),
-            max_samples=(base + slope) * 4096,
+            max_samples=paper_cap,
             patience=500,
             threshold=threshold,
             iterations_base=base,
@@ -248,27 +265,27 @@ def deepmimic_preset(preset: str, skill: str = "walk") -> DeepMimicPreset:
             c=_PAPER_C[skill],
         )
     if preset == "study":
-        # Iterations scaled by 1/200 and batches by 1/2: the paper's cap / C ratio is kept.
-        iters = (max(base // 200, 2), max(slope // 200, 2))
-        samples = 2048
-        scale = (iters[0] + iters[1]) * samples / ((base + slope) * 4096)
+        # 20 iterations of 2048 samples per trial, about 10 trials; C keeps the paper's cap / C.
+        a, b = _split(20, base, slope)
+        cap = 20 * 2048
         return DeepMimicPreset(
             name="study",
             skill=skill,
-            n_total=1.0e6,
+            n_total=4e5,
             n_startup_trials=3,
-            samples_per_iteration=samples,
+            samples_per_iteration=2048,
             num_envs=4,
             num_workers=2,
             hidden_sizes=(256, 256),
-            max_samples=(iters[0] + iters[1]) * samples,
+            max_samples=cap,
             patience=10,
             threshold=round(0.6 * threshold, 3),
-            iterations_base=iters[0],
-            iterations_slope=iters[1],
+            iterations_base=a,
+            iterations_slope=b,
             eval_episodes=1,
-            c=_PAPER_C[skill] * scale,
+            c=_PAPER_C[skill] * cap / paper_cap,
         )
+    cap = 2 * 64
     return DeepMimicPreset(
         name="smoke",
         skill=skill,
@@ -278,13 +295,13 @@ def deepmimic_preset(preset: str, skill: str = "walk") -> DeepMimicPreset:
         num_envs=2,
         num_workers=0,
         hidden_sizes=(16, 16),
-        max_samples=2 * 64,
+        max_samples=cap,
         patience=1,
         threshold=round(0.6 * threshold, 3),
         iterations_base=1,
         iterations_slope=1,
         eval_episodes=1,
-        c=_PAPER_C[skill] * 2 * 64 / ((base + slope) * 4096),
+        c=_PAPER_C[skill] * cap / paper_cap,
     )
 
 
@@ -293,8 +310,10 @@ class StopRule:
 
     Training ends when
 
-    * the normalised return (``IterationStats.mean_step_reward``, mean reward per step) reaches
-      ``threshold`` while the curriculum is at its target difficulty (``at_target()``), or
+    * the normalised return ``value(stats)`` (default ``IterationStats.mean_step_reward``; the
+      objectives pass the mean episode return divided by the current episode length limit, the
+      quantity f is made of) reaches ``threshold`` while the curriculum is at its target
+      difficulty (``at_target()``), or
     * it has not improved for ``patience`` iterations at the same curriculum stage (``stage()``,
       e.g. the current kp or episode length: a change of stage changes the reward scale, so the
       best value and the counter restart with it).
@@ -310,6 +329,7 @@ class StopRule:
         threshold: float | None,
         stage: Callable[[], object] | None = None,
         at_target: Callable[[], bool] | None = None,
+        value: Callable[[Any], float] | None = None,
     ) -> None:
         if patience < 1:
             raise ValueError(f"patience must be >= 1, got patience={patience!r}")
@@ -317,17 +337,18 @@ class StopRule:
         self.threshold = threshold
         self._stage = stage
         self._at_target = at_target
+        self._value = value
         self._current: object = None
         self._best = -math.inf
         self._since_best = 0
         self.reason: str | None = None
 
     def __call__(self, stats: Any) -> bool:
-        value = float(stats.mean_step_reward)
+        value = float(self._value(stats) if self._value is not None else stats.mean_step_reward)
         stage = self._stage() if self._stage is not None else None
         if stage != self._current:
             self._current, self._best, self._since_best = stage, -math.inf, 0
-        if value > self._best:
+        if value > self._best:  # NaN (no episode ended) is no improvement
             self._best, self._since_best = value, 0
         else:
             self._since_best += 1

@@ -12,6 +12,7 @@ from optuna.trial import TrialState
 
 from objectives import commands, curves
 from optuna_cmfbo import attributes
+from optuna_cmfbo.analysis import best_trial
 from optuna_cmfbo.cli import build_parser, main
 
 
@@ -61,7 +62,15 @@ def test_optimize_runs_a_cmfbo_study_and_resumes_it(
         assert Path(trial.user_attrs[attributes.CHECKPOINT]).parent == (
             tmp_path / "cmfbo_checkpoints" / "morphology-smoke"
         )
-        assert trial.user_attrs[attributes.PHASE] in ("startup", "cmfbo")
+        if commands.CONFIRMATION in trial.user_attrs:  # the budget ended below z = 1
+            source = trial.user_attrs[commands.CONFIRMATION]
+            assert trial.params["z"] == 1.0
+            assert trial.user_attrs[attributes.WARM_STARTED_FROM] == source
+        else:
+            assert trial.user_attrs[attributes.PHASE] in ("startup", "cmfbo")
+    # The study always ends with an answer at full difficulty.
+    assert best_trial(study).params["z"] == 1.0
+    assert "best trial at full difficulty: #" in out
     # The same command with a larger budget continues the same study.
     assert _optimize(tmp_path, "--no-progress", "--budget", str(spent + 100)) == 0
     again = optuna.load_study(study_name="morphology-smoke", storage=storage).trials

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import pytest
 
@@ -95,3 +96,11 @@ def test_stop_rule_threshold_counts_only_at_the_target_difficulty() -> None:
     assert rule(_Stats(0.6)) and rule.reason == "threshold"
     with pytest.raises(ValueError, match="patience=0"):
         presets.StopRule(patience=0, threshold=None)
+
+
+def test_stop_rule_uses_the_given_normalised_return_and_ignores_nan() -> None:
+    values = iter([0.2, math.nan, math.nan])
+    rule = presets.StopRule(patience=2, threshold=0.5, value=lambda stats: next(values))
+    assert not rule(_Stats(0.9))  # the value function, not mean_step_reward, is used
+    assert not rule(_Stats(0.9))  # NaN: no episode ended, no improvement
+    assert rule(_Stats(0.9)) and rule.reason == "patience"
