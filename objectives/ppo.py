@@ -676,60 +676,68 @@ class PPOTrainer:
             self._curriculum_params = params
 
     def _rollout(self) -> _Rollout:
-        """Collect T steps of every environment with the current policy (no gradients)."""
+        """Collect T steps of every environment with the current policy (no gradients).
+
+        The per-step loop is the parent's share of every environment step, so it only runs the
+        actor (one batched forward for all N envs); the critic evaluates all observations, final
+        observations of truncated episodes and the last observations in one batch afterwards.
+        """
         cfg = self.config
         n, steps = cfg.num_envs, cfg.steps_per_env
         obs_buf = np.empty((steps, n, self.obs_dim), dtype=np.float32)
         act_buf = np.empty((steps, n, self.act_dim), dtype=np.float32)
-        logp_buf = np.empty((steps, n), dtype=np.float64)
-        val_buf = np.empty((steps, n), dtype=np.float64)
         rew_buf = np.empty((steps, n), dtype=np.float64)
         term_buf = np.empty((steps, n), dtype=bool)
         end_buf = np.empty((steps, n), dtype=bool)
-        final_val = np.zeros((steps, n), dtype=np.float64)
+        final_obs: list[np.ndarray] = []  # observations ending a truncated episode
+        final_at: list[tuple[int, int]] = []  # their (t, env)
         log_std = self.actor.log_std.detach().numpy().astype(np.float64)
         std = np.exp(log_std).astype(np.float32)
-        logp_const = -float(log_std.sum()) - 0.5 * self.act_dim * _LOG_2PI
+        # All the iteration's Gaussian noise at once (same stream as step-by-step draws).
+        noise = self._rng.standard_normal((steps, n, self.act_dim), dtype=np.float32)
         ep_returns: list[float] = []
         ep_lengths: list[int] = []
         ep_fails: list[bool] = []
-        # Batched inference for all N envs per step, straight on the layers' tensors (this loop is
-        # the parent's share of every environment step: keep it lean).
         actor_layers = _linear_layers(self.actor.mean_net)
         critic_layers = _linear_layers(self.critic.value_net)
         with torch.no_grad():
             for t in range(steps):
                 obs = self.vec.obs
                 obs_buf[t] = obs
-                obs_n = torch.from_numpy(self.normalizer.normalize(obs))
-                mean = _mlp_apply(actor_layers, obs_n).numpy()
-                val_buf[t] = _mlp_apply(critic_layers, obs_n).numpy()[:, 0]
-                noise = self._rng.standard_normal((n, self.act_dim), dtype=np.float32)
-                action = mean + std * noise
+                mean = _mlp_apply(actor_layers, torch.from_numpy(self.normalizer.normalize(obs)))
+                action = mean.numpy() + std * noise[t]
                 act_buf[t] = action
-                logp_buf[t] = logp_const - 0.5 * np.square(noise, dtype=np.float64).sum(axis=1)
                 res = self.vec.step(self._to_env_action(action))
                 rew_buf[t] = res.reward
                 term_buf[t] = res.terminated
                 ended = res.terminated | res.truncated
                 end_buf[t] = ended
-                bootstrap = res.truncated & ~res.terminated
-                if bootstrap.any():
-                    final_n = torch.from_numpy(self.normalizer.normalize(res.final_obs[bootstrap]))
-                    final_val[t, bootstrap] = _mlp_apply(critic_layers, final_n).numpy()[:, 0]
                 self._episode_return += res.reward
                 self._episode_length += 1
                 for i in np.flatnonzero(ended):
+                    if not res.terminated[i]:
+                        final_obs.append(res.final_obs[i])
+                        final_at.append((t, int(i)))
                     ep_returns.append(float(self._episode_return[i]))
                     ep_lengths.append(int(self._episode_length[i]))
                     ep_fails.append(bool(res.terminated[i]))
                     self._episode_return[i] = 0.0
                     self._episode_length[i] = 0
-            last_val = self.critic(torch.from_numpy(self.normalizer.normalize(self.vec.obs)))
+            # V of s_0..s_{T-1}, of s_T and of the final observations, in one forward pass.
+            all_obs = np.concatenate(
+                [obs_buf.reshape(-1, self.obs_dim), self.vec.obs, *(o[None] for o in final_obs)]
+            )
+            values = _mlp_apply(critic_layers, torch.from_numpy(self.normalizer.normalize(all_obs)))
+        all_val = values.numpy()[:, 0].astype(np.float64)
+        val_buf = all_val[: steps * n].reshape(steps, n)
         next_val = np.empty_like(val_buf)
         next_val[:-1] = val_buf[1:]
-        next_val[-1] = last_val.numpy()
-        next_val[end_buf] = final_val[end_buf]
+        next_val[-1] = all_val[steps * n : steps * n + n]
+        next_val[end_buf] = 0.0  # terminated: unused; truncated: set below
+        for (t_end, i_end), v in zip(final_at, all_val[steps * n + n :], strict=True):
+            next_val[t_end, i_end] = v
+        logp_const = -float(log_std.sum()) - 0.5 * self.act_dim * _LOG_2PI
+        logp_buf = logp_const - 0.5 * np.square(noise, dtype=np.float64).sum(axis=2)
         adv, ret = gae_advantages(rew_buf, val_buf, next_val, term_buf, end_buf, cfg.gamma, cfg.lam)
         return _Rollout(
             obs_buf, act_buf, logp_buf, adv, ret, rew_buf, ep_returns, ep_lengths, ep_fails
