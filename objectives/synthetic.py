@@ -267,11 +267,14 @@ class Misleading(MultiFidelityFunction):
 
         f(x, z) = \max\big((1 - 0.4 z)\,A(x),\; z^3 B(x)\big),\quad
         A(x) = e^{-\lVert x - a\rVert^2 / (2 \cdot 0.2^2)},\quad
-        B(x) = e^{-\lVert x - b\rVert^2 / (2 \cdot 0.1^2)}
+        B(x) = e^{-\lVert x - b\rVert^2 / (2 \cdot 0.2^2)}
 
     on x in [0, 1]^2, a = (0.25, 0.3), b = (0.75, 0.8) (0.71 apart). Below z ~ 0.8 (where z^3 =
     1 - 0.4 z) the maximum is A's, at a; at z = 1 it is B's, f(b, 1) = 1, while A's bump is a local
-    optimum of height 0.6. Cost: lambda(z) = 0.1 + 0.9 z^2, as for ``Curriculum``.
+    optimum of height 0.6. The two bumps are equally broad, so that at z_max alone the optimum is
+    as easy to find as the decoy (an earlier B of width 0.1 was a needle that no GP sampler found
+    within 80 evaluations at z_max, which left nothing to compare). Cost: lambda(z) = 0.1 + 0.9 z^2,
+    as for ``Curriculum``.
     """
 
     name = "misleading"
@@ -289,7 +292,7 @@ class Misleading(MultiFidelityFunction):
 
     def _value(self, X: np.ndarray, z: np.ndarray) -> np.ndarray:
         low = (1.0 - 0.4 * z) * _gaussian_bump(X, self._A, 0.2)
-        high = z**3 * _gaussian_bump(X, self._B, 0.1)
+        high = z**3 * _gaussian_bump(X, self._B, 0.2)
         return np.maximum(low, high)
 
     def _cost(self, z: np.ndarray) -> np.ndarray:
