@@ -1,0 +1,166 @@
+"""Learning benchmark: does PPO training at the ``study`` preset's scale learn, for both objectives,
+and how do DeepMimic walk's Table 3 optimum and the author defaults compare for equal samples?
+
+Prints figures (no assertions) and writes CSV learning curves and PNG plots to ``--out``:
+
+1. Morphology (unscaled humanoid, z = 1): f(x, 1) of the untrained policy and after the study
+   preset's per-trial cap of training, and the mean training episode return of the first and
+   last iterations.
+2. DeepMimic walk (z = 1), the Table 3 walk configuration: the same figures.
+3. DeepMimic walk, Table 3 ``walk-optimum`` against ``default`` (Table 1) for ``--samples``
+   samples each, same seed: both curves in one PNG.
+
+Run:  python benchmarks/learning.py --out bench_learning [--samples 150000] [--parts 1,2,3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _untrained_morphology(seed: int) -> float:
+    from objectives.morphology import morphology_ppo_config
+    from objectives.morphology_env import (
+        DEFAULT_MORPHOLOGY,
+        MorphologyHumanoidEnv,
+        evaluate,
+        make_morphology_env,
+    )
+    from objectives.ppo import PPOTrainer
+    from objectives.presets import morphology_preset
+
+    p = morphology_preset("study")
+    config = morphology_ppo_config(p, seed=seed, num_workers=0)
+    env = MorphologyHumanoidEnv(DEFAULT_MORPHOLOGY, z=1.0, max_episode_steps=p.episode_steps)
+    with PPOTrainer(make_morphology_env, config) as trainer:
+        return evaluate(env, trainer.act, 1.0, episodes=p.eval_episodes, steps=p.episode_steps)
+
+
+def _untrained_deepmimic(config_name: str, seed: int) -> float:
+    import functools
+    import math
+
+    from objectives import configs
+    from objectives.deepmimic import deepmimic_ppo_config, make_env
+    from objectives.deepmimic_env import episode_steps
+    from objectives.ppo import PPOTrainer
+    from objectives.presets import deepmimic_preset
+
+    p = deepmimic_preset("study", "walk")
+    config = deepmimic_ppo_config(configs.get_config(config_name), p, seed=seed, num_workers=0)
+    env_fn = functools.partial(make_env, skill="walk", z=1.0)
+    horizon = episode_steps(1.0)
+    with PPOTrainer(env_fn, config) as trainer:
+        env = env_fn(seed)
+        episodes = trainer.evaluate_episodes(env, p.eval_episodes, seed=seed, max_steps=horizon)
+        env.close()
+    # f at N_sample = 0: the sample-efficiency factor is 1.
+    return sum(e.episode_return for e in episodes) / (len(episodes) * horizon) * math.exp(0.0)
+
+
+def _first_last(history: list[Any]) -> tuple[float, float]:
+    returns = [s.mean_return for s in history if np.isfinite(s.mean_return)]
+    return (returns[0], returns[-1]) if returns else (float("nan"), float("nan"))
+
+
+def part_morphology(out: Path, seed: int) -> None:
+    from objectives import curves
+    from objectives.morphology import train_morphology
+
+    untrained = _untrained_morphology(seed)
+    start = time.perf_counter()
+    result = train_morphology([1.0] * 12, z=1.0, preset="study", seed=seed, early_stop=False)
+    seconds = time.perf_counter() - start
+    first, last = _first_last(result.history)
+    curves.write_curve_csv(result.history, out / "morphology_study.csv")
+    curves.plot_curves({"morphology, z = 1": result.history}, out / "morphology_study.png")
+    print(
+        f"morphology z=1: f untrained {untrained:.4f} -> trained {result.value:.4f} after "
+        f"{result.train_samples} samples ({seconds:.0f} s, "
+        f"{result.train_samples / seconds:.0f} samples/s); training episode return "
+        f"{first:.2f} -> {last:.2f}; assistance {result.curriculum_state.get('kp')}",
+        flush=True,
+    )
+
+
+def part_deepmimic(out: Path, seed: int) -> None:
+    from objectives import configs, curves
+    from objectives.deepmimic import train_deepmimic
+
+    untrained = _untrained_deepmimic("walk-optimum", seed)
+    start = time.perf_counter()
+    result = train_deepmimic(
+        configs.get_config("walk-optimum"), z=1.0, preset="study", seed=seed, early_stop=False
+    )
+    seconds = time.perf_counter() - start
+    first, last = _first_last(result.history)
+    curves.write_curve_csv(result.history, out / "deepmimic_walk_study.csv")
+    curves.plot_curves({"walk-optimum, z = 1": result.history}, out / "deepmimic_walk_study.png")
+    print(
+        f"deepmimic walk z=1 (walk-optimum): f untrained {untrained:.4f} -> trained "
+        f"{result.value:.4f} after {result.train_samples} samples ({seconds:.0f} s, "
+        f"{result.train_samples / seconds:.0f} samples/s); training episode return "
+        f"{first:.2f} -> {last:.2f}; episode length limit {result.curriculum_state.get('steps')}",
+        flush=True,
+    )
+
+
+def part_compare(out: Path, samples: int, seed: int) -> None:
+    from objectives import configs, curves
+    from objectives.deepmimic import train_deepmimic
+
+    histories = {}
+    for name in ("default", "walk-optimum"):
+        start = time.perf_counter()
+        result = train_deepmimic(
+            configs.get_config(name),
+            z=1.0,
+            preset="study",
+            seed=seed,
+            max_samples=samples,
+            early_stop=False,
+        )
+        seconds = time.perf_counter() - start
+        first, last = _first_last(result.history)
+        histories[name] = result.history
+        curves.write_curve_csv(result.history, out / f"walk_{name}.csv")
+        print(
+            f"deepmimic walk {name:12s}: {result.train_samples} samples in {seconds:.0f} s; "
+            f"episode return {first:.2f} -> {last:.2f}; f(x, 1) = {result.value:.4f}; "
+            f"final episode length limit {result.curriculum_state.get('steps')}",
+            flush=True,
+        )
+    for y in ("mean_return", "mean_episode_length"):
+        curves.plot_curves(
+            histories, out / f"walk_default_vs_optimum_{y}.png", y=y, title="DeepMimic walk, z = 1"
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="bench_learning")
+    parser.add_argument("--samples", type=int, default=150_000, help="part 3, per configuration")
+    parser.add_argument("--parts", default="1,2,3")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    parts = {int(p) for p in args.parts.split(",")}
+    print(f"load average at start: {os.getloadavg()}", flush=True)
+    if 1 in parts:
+        part_morphology(out, args.seed)
+    if 2 in parts:
+        part_deepmimic(out, args.seed)
+    if 3 in parts:
+        part_compare(out, args.samples, args.seed)
+    print(f"load average at end: {os.getloadavg()}")
+
+
+if __name__ == "__main__":  # rollout workers are spawned processes: keep the guard
+    main()
