@@ -52,3 +52,11 @@ def test_bad_names_and_values_raise_value_error() -> None:
     with pytest.raises(ValueError, match="learning_rate"):
         configs.validate_params({"learning_rate": 1e-3})
     assert configs.validate_params({"policy_updates": 4.0}) == {"policy_updates": 4}
+
+
+def test_configs_are_ppo_config_overrides() -> None:
+    from objectives.ppo import PPOConfig
+
+    for name in configs.config_names():
+        config = PPOConfig(**configs.get_config(name))
+        assert config.minibatch_size == configs.get_config(name)["minibatch_size"]
