@@ -34,6 +34,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -65,8 +66,8 @@ def env_factory(name: str) -> EnvFn:
     raise ValueError(f"unknown env name={name!r}; known: pendulum, morphology, deepmimic")
 
 
-def env_speed(env_fn: EnvFn, seconds: float, seed: int = 0) -> float:
-    """Steps/s of one environment with uniform random actions (resets included)."""
+def env_speed(env_fn: EnvFn, seconds: float, seed: int = 0) -> tuple[float, float]:
+    """(steps per wall second, steps per CPU second) of one env with random actions."""
     env = env_fn(seed)
     rng = np.random.default_rng(seed)
     space = env.action_space
@@ -76,15 +77,15 @@ def env_speed(env_fn: EnvFn, seconds: float, seed: int = 0) -> float:
     env.reset(seed=seed)
     for _ in range(20):  # warm-up
         env.step(rng.uniform(low, high).astype(np.float32))
-    steps, start = 0, time.perf_counter()
+    steps, start, cpu_start = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - start < seconds:
         _obs, _r, terminated, truncated, _info = env.step(rng.uniform(low, high).astype(np.float32))
         steps += 1
         if terminated or truncated:
             env.reset()
-    rate = steps / (time.perf_counter() - start)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     env.close()
-    return rate
+    return steps / wall, steps / cpu
 
 
 def capacity(env_fn: EnvFn, processes: int, seconds: float) -> float:
@@ -92,25 +93,61 @@ def capacity(env_fn: EnvFn, processes: int, seconds: float) -> float:
     ctx = mp.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(processes, mp_context=ctx) as pool:
         futures = [pool.submit(env_speed, env_fn, seconds, i) for i in range(processes)]
-        return float(sum(f.result() for f in futures))
+        return float(sum(f.result()[0] for f in futures))
+
+
+def _cpu_seconds(pid: int | None) -> float:
+    """user + system CPU seconds of a live process (Linux /proc), NaN where unavailable."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return float("nan")
 
 
 def ppo_speed(env_fn: EnvFn, config: PPOConfig, iterations: int) -> dict[str, float]:
-    """Samples/s of ``iterations`` PPO iterations after one warm-up iteration."""
+    """Wall and CPU figures of ``iterations`` PPO iterations after one warm-up iteration."""
     start = time.perf_counter()
     with PPOTrainer(env_fn, config) as trainer:
         startup = time.perf_counter() - start
         trainer.train_iteration()  # warm-up: torch first-call costs
+        update_cpu = [0.0]
+        update = trainer._update
+
+        def timed_update(batch: Any) -> dict[str, float]:
+            c0 = time.process_time()
+            out = update(batch)
+            update_cpu[0] += time.process_time() - c0
+            return out
+
+        trainer._update = timed_update  # type: ignore[method-assign]
+        pids = trainer.vec.worker_pids
+        workers_cpu0 = [_cpu_seconds(pid) for pid in pids]
+        parent_cpu0 = time.process_time()
         stats = [trainer.train_iteration() for _ in range(iterations)]
-    samples = sum(config.steps_per_env * config.num_envs for _ in stats)
+        parent_cpu = time.process_time() - parent_cpu0
+        workers_cpu = [_cpu_seconds(pid) - c for pid, c in zip(pids, workers_cpu0, strict=True)]
+    steps = config.steps_per_env * iterations  # vectorised steps
+    samples = steps * config.num_envs
     rollout = sum(s.rollout_seconds for s in stats)
-    update = sum(s.update_seconds for s in stats)
+    update_wall = sum(s.update_seconds for s in stats)
+    # CPU model of an idle machine with one core per worker: in lock-step, a step takes the
+    # slowest worker's CPU time plus the parent's (policy inference, pipes); the update runs alone.
+    parent_rollout_cpu = parent_cpu - update_cpu[0]
+    slowest_worker = max(workers_cpu) if workers_cpu else 0.0
+    model_rollout = slowest_worker + parent_rollout_cpu
     return {
         "startup_s": startup,
         "rollout_rate": samples / rollout,
-        "overall_rate": samples / (rollout + update),
-        "update_s_per_iter": update / len(stats),
-        "rollout_s_per_iter": rollout / len(stats),
+        "overall_rate": samples / (rollout + update_wall),
+        "rollout_s_per_iter": rollout / iterations,
+        "update_s_per_iter": update_wall / iterations,
+        "model_rollout_rate": samples / model_rollout,
+        "model_overall_rate": samples / (model_rollout + update_cpu[0]),
+        "parent_ms_per_step": 1e3 * parent_rollout_cpu / steps,
+        "worker_ms_per_step": 1e3 * slowest_worker / steps,
+        "update_cpu_s_per_iter": update_cpu[0] / iterations,
     }
 
 
@@ -130,17 +167,21 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=10)
     parser.add_argument("--minibatch-size", type=int, default=256)
     parser.add_argument("--policy-updates", type=int, default=10)
+    parser.add_argument("--mirror-weight", type=float, default=0.0)
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     args = parser.parse_args()
 
     env_fn = env_factory(args.env)
     print(f"env={args.env}  {uptime()}")
-    speed_before = env_speed(env_fn, args.env_seconds)
-    print(f"environment alone (1 process, random actions): {speed_before:,.0f} steps/s")
+    wall_before, cpu_rate = env_speed(env_fn, args.env_seconds)
+    print(
+        f"environment alone (1 process, random actions): {wall_before:,.0f} steps/s wall, "
+        f"{cpu_rate:,.0f} steps per CPU second"
+    )
     print(
         f"PPO: {args.samples_per_iteration} samples/iteration, {args.num_envs} envs, minibatch "
-        f"{args.minibatch_size}, {args.policy_updates} policy updates, {args.iterations} timed "
-        "iterations"
+        f"{args.minibatch_size}, {args.policy_updates} policy updates, mirror weight "
+        f"{args.mirror_weight}, {args.iterations} timed iterations"
     )
     rows = []
     for workers in args.workers:
@@ -150,12 +191,18 @@ def main() -> None:
             num_workers=workers,
             minibatch_size=args.minibatch_size,
             policy_updates=args.policy_updates,
+            mirror_weight=args.mirror_weight,
         )
         cap = capacity(env_fn, max(workers, 1), args.env_seconds)
         rows.append((workers, cap, ppo_speed(env_fn, config, args.iterations)))
-    speed_after = env_speed(env_fn, args.env_seconds)
-    speed = 0.5 * (speed_before + speed_after)
-    print(f"environment alone again: {speed_after:,.0f} steps/s; mean {speed:,.0f} steps/s")
+    wall_after, cpu_after = env_speed(env_fn, args.env_seconds)
+    speed = 0.5 * (wall_before + wall_after)
+    cpu_rate = 0.5 * (cpu_rate + cpu_after)
+    print(
+        f"environment alone again: {wall_after:,.0f} steps/s wall; mean {speed:,.0f} steps/s "
+        f"wall, {cpu_rate:,.0f} steps per CPU second"
+    )
+    print("\nmeasured (wall clock, this machine with its current load):")
     print(
         f"{'workers':>7} {'startup s':>9} {'capacity/s':>10} {'rollout/s':>10} {'ratio':>6} "
         f"{'cap.ratio':>9} {'overall/s':>10} {'ratio':>6} {'cap.ratio':>9} {'rollout s/it':>12} "
@@ -170,9 +217,24 @@ def main() -> None:
             f"{r['overall_rate'] / cap:>9.2f} {r['rollout_s_per_iter']:>12.2f} "
             f"{r['update_s_per_iter']:>11.2f}"
         )
+    print("\nCPU-time model (an idle machine, one core per worker; insensitive to other jobs):")
     print(
-        "ratio = rate / (env speed x workers); cap.ratio = rate / capacity (k processes stepping "
-        "envs at once, now); workers=0 steps the envs in the trainer's process (k = 1)"
+        f"{'workers':>7} {'parent ms/step':>14} {'worker ms/step':>14} {'update CPU s/it':>15} "
+        f"{'rollout/s':>10} {'ratio':>6} {'overall/s':>10} {'ratio':>6}"
+    )
+    for workers, _cap, r in rows:
+        ideal = cpu_rate * max(workers, 1)
+        print(
+            f"{workers:>7} {r['parent_ms_per_step']:>14.2f} {r['worker_ms_per_step']:>14.2f} "
+            f"{r['update_cpu_s_per_iter']:>15.2f} {r['model_rollout_rate']:>10,.0f} "
+            f"{r['model_rollout_rate'] / ideal:>6.2f} {r['model_overall_rate']:>10,.0f} "
+            f"{r['model_overall_rate'] / ideal:>6.2f}"
+        )
+    print(
+        "\nratio = rate / (env speed x workers), the issue's figure (>= 0.70); cap.ratio = rate / "
+        "capacity (k processes stepping envs at once, just before); workers=0 steps the envs in "
+        "the trainer's process (k = 1). Model: a vectorised step costs the slowest worker's CPU "
+        "time plus the parent's; the update runs while the workers wait."
     )
     print(uptime())
 
