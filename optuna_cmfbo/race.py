@@ -657,7 +657,7 @@ def plot_race(result: RaceResult, path: Path, *, n_grid: int = 300) -> None:
 
     cfg = result.config
     grid = np.linspace(0.0, cfg.budget, n_grid)
-    fig = Figure(figsize=(11, 4.2), layout="constrained")
+    fig = Figure(figsize=(13, 4.4), layout="constrained")
     FigureCanvasAgg(fig)
     ax_value, ax_regret = fig.subplots(1, 2)
     floor = 1e-4 * max(cfg.regret_targets)
@@ -686,7 +686,7 @@ def plot_race(result: RaceResult, path: Path, *, n_grid: int = 300) -> None:
         ax.set_xlabel("cumulative cost (multiples of cost(z_max))")
         ax.set_xlim(0.0, cfg.budget)
         ax.grid(alpha=0.3)
-    ax_value.legend(loc="lower right", fontsize=8)
+    fig.legend(*ax_value.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
     fig.suptitle(
         f"{cfg.function}: median and interquartile band over {len(cfg.seeds)} seeds "
         "(dotted: regret targets)",
@@ -740,7 +740,9 @@ def register(subparsers: Any) -> None:
         help="race CMFBO, BOCA, GP-UCB, TPE, GPSampler and random search on a synthetic function",
         description=(__doc__ or "").split("\n\n")[0],
     )
-    parser.add_argument("--function", default="curriculum", choices=sorted(FUNCTIONS))
+    parser.add_argument(
+        "--function", default="curriculum", choices=sorted(FUNCTIONS), help="synthetic function"
+    )
     parser.add_argument(
         "--samplers", type=_names, default=SAMPLERS, help=f"comma-separated, from {SAMPLERS}"
     )
