@@ -48,12 +48,15 @@ Notations:
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
 import logging
 import math
 import os
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from itertools import chain
 from typing import Any, Protocol
@@ -433,16 +436,34 @@ _URDF = "humanoid/humanoid.urdf"
 _URDF_SCALE = 0.25
 
 
+@contextlib.contextmanager
+def _native_stdout_silenced() -> Iterator[None]:
+    """Silence C-level stdout (pybullet's URDF importer prints a b3Warning per fixed joint)."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no usable fd 1: nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def _load_humanoid(client: _Client, flags: int = 0) -> int:
     client.setAdditionalSearchPath(pybullet_data.getDataPath())
-    return int(
-        client.loadURDF(
+    with _native_stdout_silenced():
+        body = client.loadURDF(
             _URDF,
             [0, 0.889540259, 0],
             globalScaling=_URDF_SCALE,
             flags=client.URDF_MAINTAIN_LINK_ORDER | flags,
         )
-    )
+    return int(body)
 
 
 def _joint_lists(state: KinematicState, with_velocity: bool) -> tuple[list[Any], list[Any]]:
