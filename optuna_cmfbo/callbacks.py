@@ -167,6 +167,12 @@ class CostBudget:
         if self._bar is None:
             from tqdm.auto import tqdm
 
-            self._bar = tqdm(total=self.max_cost, desc="cost budget", unit="cost", leave=True)
+            self._bar = tqdm(
+                total=self.max_cost,
+                desc="cost budget",
+                leave=True,
+                # costs are floats (samples or multiples of cost(z_max)): show 4 significant digits
+                bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} [{elapsed}<{remaining}]",
+            )
         self._bar.n = min(spent, self.max_cost)
         self._bar.refresh()
