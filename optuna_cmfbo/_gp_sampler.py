@@ -236,6 +236,7 @@ class FidelityGPSampler(BaseSampler):
         self._warned: set[int] = set()
         self._warned_independent: set[str] = set()
         self._last_observations: list[int] = []
+        self._gp_options: dict[str, Any] = {}  # extra FidelityGP arguments of a subclass
 
     # ------------------------------------------------------------------ public helpers
     @property
@@ -387,6 +388,7 @@ class FidelityGPSampler(BaseSampler):
                 _gp_dim(space),
                 has_fidelity=space.has_fidelity,
                 seed=self._seed,
+                **self._gp_options,
             )
             self._gp_signature = signature
         self._gp.fit(_gp_X(space, obs.X), obs.z, obs.y)

@@ -30,6 +30,12 @@ from optuna_cmfbo.search_space import SearchSpace
 
 __all__ = ["CMFBOSampler"]
 
+# NOTE: a warm-started fit can stay in a degenerate "all noise" optimum (noise variance 0.96,
+# a flat mean) for 20 trials on the misleading function, until the periodic cold refit; with
+# the noise floor on epsilon every point then looks known. Comparing with a cold fit every 3rd
+# fit (the better likelihood is kept) gets out within 3 trials; the baselines keep 25.
+_COLD_REFIT_EVERY = 3
+
 
 class CMFBOSampler(FidelityGPSampler):
     """Curriculum-based multi-fidelity BO (paper Algorithms 1 and 2) for Optuna studies.
@@ -79,6 +85,9 @@ class CMFBOSampler(FidelityGPSampler):
         seed: int | None = None,
         n_starts: int = 10,
         n_candidates: int = 2000,
+        local_radius: float | None = None,
+        avoid_redundant: bool = True,
+        max_lengthscale_z: float | None = None,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -94,8 +103,24 @@ class CMFBOSampler(FidelityGPSampler):
             n_starts=n_starts,
             n_candidates=n_candidates,
         )
+        if local_radius is not None and not (
+            isinstance(local_radius, (int, float)) and local_radius > 0
+        ):
+            raise ValueError(
+                f"local_radius must be None or a number > 0, got local_radius={local_radius!r}"
+            )
         self._epsilon = float(epsilon)
         self._alpha = None if alpha is None else float(alpha)
+        self._local_radius = None if local_radius is None else float(local_radius)
+        self._avoid_redundant = bool(avoid_redundant)
+        self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
+        if max_lengthscale_z is not None:
+            if not (isinstance(max_lengthscale_z, (int, float)) and max_lengthscale_z > 0.05):
+                raise ValueError(
+                    "max_lengthscale_z must be None or a number > 0.05, got "
+                    f"max_lengthscale_z={max_lengthscale_z!r}"
+                )
+            self._gp_options["lengthscale_z_bounds"] = (0.05, float(max_lengthscale_z))
 
     def scaled_epsilon(self, gp: FidelityGP) -> float:
         """epsilon in objective units: ``max(epsilon * y_range, noise_std)``.
@@ -142,6 +167,8 @@ class CMFBOSampler(FidelityGPSampler):
             n_candidates=self._n_candidates,
             rng=rng,
             project=project,
+            local_radius=self._local_radius,
+            redundant_fallback=self._avoid_redundant,
         )
         return Proposal(
             x=result.x,

@@ -217,9 +217,22 @@ def test_correlation_is_one_on_the_diagonal() -> None:
     assert C[0, 1] < 1.0
 
 
+def test_lengthscale_z_bounds_apply_to_l_z_only() -> None:
+    X, z, y = _smooth_data(30, 0)
+    free = FidelityGP(2, seed=0)
+    free.fit(X, z, y)
+    assert free.hyperparameters.lengthscale_z > 0.3  # the data's own l_z lies above the bound
+    bounded = FidelityGP(2, seed=0, lengthscale_z_bounds=(0.05, 0.3))
+    bounded.fit(X, z, y)
+    assert 0.05 <= bounded.hyperparameters.lengthscale_z <= 0.3
+    assert np.all(bounded.hyperparameters.lengthscales_x >= 0.05)
+
+
 def test_bad_arguments_raise() -> None:
     with pytest.raises(ValueError, match="dim_x"):
         FidelityGP(0)
+    with pytest.raises(ValueError, match="lengthscale_z_bounds"):
+        FidelityGP(2, lengthscale_z_bounds=(0.5, 0.1))
     gp = FidelityGP(2)
     with pytest.raises(ValueError, match="X"):
         gp.fit(np.zeros((3, 3)), np.zeros(3), np.zeros(3))

@@ -153,3 +153,76 @@ def test_bad_arguments_raise() -> None:
     single.fit(np.zeros((2, 1)), None, np.array([0.0, 1.0]), optimize=False)
     with pytest.raises(ValueError, match="has_fidelity"):
         _run(single, 1.0)
+
+
+def test_redundant_query_at_z_max_falls_back_to_global_ucb() -> None:
+    # Data on x in [0, 0.5] only, at every fidelity, y = 3 (1 - z) sin(2 pi x): the z_min
+    # argmax is the known top x = 0.25 (3 beats the unknown half's mean plus exploration);
+    # Algorithm 1 climbs there to z_max, where sigma is ~0 (a known answer, y = 0). With the
+    # fallback the query is the global argmax of a(x; z_max), in the unknown half.
+    x_known = np.linspace(0.0, 0.5, 11)
+    fidelities = [0.0, 0.25, 0.5, 0.75, 1.0]
+    X = np.concatenate([x_known for _ in fidelities])[:, None]
+    z = np.repeat(fidelities, x_known.size)
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.1]), L_Z, 1.0, 1e-6))
+    gp.fit(X, z, 3.0 * (1.0 - z) * np.sin(2 * np.pi * X[:, 0]), optimize=False)
+    epsilon = 0.02 * gp.y_range
+    plain = _run(gp, epsilon, beta=1.0)
+    assert plain.z == 1.0 and plain.sigma < epsilon and not plain.redundant
+    assert plain.x[0] == pytest.approx(0.25, abs=0.05)
+    result = _run(gp, epsilon, beta=1.0, redundant_fallback=True)
+    assert result.redundant
+    assert result.sigma >= epsilon
+    assert result.x[0] > 0.5
+    assert result.sigma == pytest.approx(float(gp.predict(result.x[None], result.z)[1][0]))
+
+
+def test_no_fallback_when_the_z_max_query_is_informative() -> None:
+    gp = _gp_with_data_at([0.0, 0.25])
+    epsilon = 0.1 * gp.y_range
+    plain, with_fallback = _run(gp, epsilon), _run(gp, epsilon, redundant_fallback=True)
+    assert not with_fallback.redundant
+    assert with_fallback.z_path == plain.z_path
+    np.testing.assert_array_equal(with_fallback.x, plain.x)
+
+
+def test_fallback_climbs_at_the_most_uncertain_x_when_everything_is_known() -> None:
+    # Data on the x grid at every fidelity, except that z = 0.5 has x <= 0.5 only: Algorithm 1
+    # climbs to z_max at the top x = 0.25, where everything is known, and so is the UCB argmax at
+    # z_max. The fallback climbs again from z_min at the most uncertain x of z_max (x > 0.5,
+    # below the gap) and stops at the first fidelity it does not know, 0.5.
+    x_grid = np.linspace(0.0, 1.0, 21)
+    X = np.concatenate([x_grid, x_grid, x_grid[x_grid <= 0.5], x_grid, x_grid])[:, None]
+    z = np.concatenate(
+        [np.full(21, 0.0), np.full(21, 0.25), np.full(11, 0.5), np.full(21, 0.75), np.ones(21)]
+    )
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.2]), L_Z, 1.0, 1e-6))
+    gp.fit(X, z, np.sin(2 * np.pi * X[:, 0]) * (1.0 + 0.2 * z), optimize=False)
+    epsilon = 0.1 * gp.y_range
+    plain = _run(gp, epsilon)
+    assert plain.z == 1.0 and plain.sigma < epsilon
+    result = _run(gp, epsilon, redundant_fallback=True)
+    assert result.redundant
+    assert result.x[0] > 0.5
+    assert result.z_path == pytest.approx([0.0, 0.25, 0.5])
+    assert all(np.array_equal(x, result.x) for x in result.x_path)
+    _assert_rule_holds(gp, result, epsilon)
+
+
+def test_raised_steps_stay_within_local_radius() -> None:
+    gp = _gp_with_data_at([0.0, 0.25, 0.5, 0.75])
+    result = _run(gp, np.inf, local_radius=0.01)
+    for previous, x in zip(result.x_path, result.x_path[1:], strict=False):
+        assert np.all(np.abs(x - previous) <= 0.01 + 1e-12)
+    with pytest.raises(ValueError, match="local_radius"):
+        _run(gp, 1.0, local_radius=0.0)
+
+
+def test_step_landing_just_below_z_max_is_z_max() -> None:
+    # l_z clipped just inside an upper bound of 0.5: 0 -> 0.49999 -> 0.99998 must be z_max.
+    gp = _gp_with_data_at([0.0], l_z=0.5 - 1e-5)
+    result = _run(gp, np.inf)
+    assert result.z_path[-1] == 1.0
+    assert len(result.z_path) == 3

@@ -401,6 +401,26 @@ def test_killed_sqlite_study_resumes_with_every_finished_trial(tmp_path: Path) -
     assert new.state == TrialState.COMPLETE and new.system_attrs[N_OBSERVATIONS_KEY] == hang
 
 
+# ---------------------------------------------------------------- sample efficiency guards
+def test_no_known_point_is_re_evaluated_at_z_max() -> None:
+    # Without the redundancy fallback, this study re-queries its best z_max point (distance
+    # 1e-4, sigma 1e-4) trial after trial; with it, every z_max query is a new point.
+    study = optuna.create_study(direction="maximize", sampler=_sampler())
+    study.optimize(curriculum, n_trials=30)
+    top = np.array([[t.params["x"], t.params["y"]] for t in study.trials if t.params["z"] == 1.0])
+    assert len(top) >= 5
+    for i in range(1, len(top)):
+        assert np.min(np.linalg.norm(top[:i] - top[i], axis=1)) > 0.01
+
+
+def test_max_lengthscale_z_bounds_the_fit() -> None:
+    sampler = _sampler(max_lengthscale_z=0.2)
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    study.optimize(curriculum, n_trials=8)
+    assert sampler._gp is not None
+    assert sampler._gp.hyperparameters.lengthscale_z <= 0.2
+
+
 # ---------------------------------------------------------------- bad input
 @pytest.mark.parametrize("epsilon", [0.0, -0.1, float("nan"), float("inf")])
 def test_bad_epsilon(epsilon: float) -> None:
@@ -417,6 +437,8 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"n_starts": 0}, "n_starts"),
         ({"n_candidates": 0}, "n_candidates"),
         ({"fidelity_param": ""}, "fidelity_param"),
+        ({"local_radius": 0.0}, "local_radius"),
+        ({"max_lengthscale_z": 0.01}, "max_lengthscale_z"),
     ],
 )
 def test_bad_arguments(kwargs: dict[str, Any], name: str) -> None:

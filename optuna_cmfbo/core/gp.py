@@ -118,6 +118,7 @@ class FidelityGP:
             default start and the better likelihood kept, so that a warm start cannot stay in a
             poor local optimum forever; 0 disables it.
         lengthscale_bounds: bounds of every length scale (x and z), in scaled input units.
+        lengthscale_z_bounds: bounds of l_z alone; None = lengthscale_bounds.
         variance_bounds: bounds of the signal variance (standardised units).
         max_noise: upper bound of the noise variance (standardised units).
         blas_threads: BLAS threads while fitting and optimising acquisitions on this GP
@@ -137,6 +138,7 @@ class FidelityGP:
         warm_max_iters: int = 50,
         cold_refit_every: int = 25,
         lengthscale_bounds: tuple[float, float] = (0.05, 20.0),
+        lengthscale_z_bounds: tuple[float, float] | None = None,
         variance_bounds: tuple[float, float] = (0.05, 20.0),
         max_noise: float = 1.0,
         blas_threads: int | None = 1,
@@ -158,8 +160,11 @@ class FidelityGP:
                 f"need 0 < min_noise < max_noise, got min_noise={min_noise!r}, "
                 f"max_noise={max_noise!r}"
             )
+        if lengthscale_z_bounds is None:
+            lengthscale_z_bounds = lengthscale_bounds
         for name, (lo, hi) in (
             ("lengthscale_bounds", lengthscale_bounds),
+            ("lengthscale_z_bounds", lengthscale_z_bounds),
             ("variance_bounds", variance_bounds),
         ):
             if not 0 < lo < hi:
@@ -180,6 +185,7 @@ class FidelityGP:
         self._min_noise = float(min_noise)
         self._max_noise = float(max_noise)
         self._ls_bounds = (float(lengthscale_bounds[0]), float(lengthscale_bounds[1]))
+        self._lz_bounds = (float(lengthscale_z_bounds[0]), float(lengthscale_z_bounds[1]))
         self._var_bounds = (float(variance_bounds[0]), float(variance_bounds[1]))
 
         self._hp = self._default_hyperparameters()
@@ -328,7 +334,7 @@ class FidelityGP:
         kernel: GPy.kern.Kern = kx
         if self._has_fidelity:
             kz = GPy.kern.RBF(1, active_dims=[d], name="kz")
-            kz.lengthscale.constrain_bounded(*self._ls_bounds, warning=False)
+            kz.lengthscale.constrain_bounded(*self._lz_bounds, warning=False)
             kz.variance.fix(1.0, warning=False)  # the signal variance lives on kx only
             kernel = kx * kz
         model = GPy.models.GPRegression(inputs, Y, kernel)
@@ -357,7 +363,7 @@ class FidelityGP:
             _inside(hp.lengthscales_x, self._ls_bounds),
         ]
         if self._has_fidelity:
-            values += [np.ones(1), _inside(np.array([hp.lengthscale_z]), self._ls_bounds)]
+            values += [np.ones(1), _inside(np.array([hp.lengthscale_z]), self._lz_bounds)]
         values.append(_inside(np.array([hp.noise]), (self._min_noise, self._max_noise)))
         flat = np.concatenate(values)
         if not np.array_equal(flat, self._model.param_array):  # a warm start usually matches

@@ -31,8 +31,11 @@ LocalOptimizer = Callable[[Acquisition, np.ndarray], tuple[np.ndarray, float]]
 Projection = Callable[[np.ndarray], np.ndarray]
 """x (d,) -> the nearest x (d,) the sampler can evaluate (integer, stepped, one-hot columns)."""
 
-# Steps closer than this to z_max count as z_max (guards z_min + k * alpha round-off).
-_Z_TOLERANCE = 1e-12
+# Steps closer than this to z_max count as z_max. NOTE: not only round-off of z_min + k alpha:
+# alpha = l_z is clipped strictly inside its bounds by the fit, so with l_z at an upper bound
+# of 0.5 two steps gave z = 0.99999, an evaluation that costs a full one but is not at z_max
+# (it never counts as the answer).
+_Z_TOLERANCE = 1e-4
 
 
 @dataclass(frozen=True)
@@ -40,8 +43,10 @@ class ProgressiveResult:
     """Outcome of Algorithm 1.
 
     x: (d,) chosen point; z: chosen fidelity; z_path: fidelities visited, first is z_min;
-    x_path: the argmax x at each visited fidelity (x_path[-1] is x); sigma: std at (x, z),
-    objective units; acquisition: a(x; z).
+    x_path: the argmax x at each visited fidelity (x_path[-1] is x unless redundant); sigma:
+    std at (x, z), objective units; acquisition: a(x; z); redundant: Algorithm 1 ended at z_max
+    at a point already known (sigma < epsilon) and x is the global argmax of a(x; z_max)
+    instead (``redundant_fallback=True``).
     """
 
     x: np.ndarray
@@ -50,6 +55,7 @@ class ProgressiveResult:
     sigma: float
     acquisition: float
     x_path: list[np.ndarray] = field(default_factory=list)
+    redundant: bool = False
 
 
 def epsilon_in_objective_units(epsilon: float, y_range: float) -> float:
@@ -66,9 +72,36 @@ def epsilon_in_objective_units(epsilon: float, y_range: float) -> float:
     return float(epsilon * y_range)
 
 
-def _default_local_optimizer(max_iters: int) -> LocalOptimizer:
+def _raised(z: float, step: float, z_max: float) -> float:
+    """min(z + step, z_max) (Algorithm 1, step 1); within _Z_TOLERANCE of z_max is z_max."""
+    z = min(z + step, z_max)
+    return float(z_max) if z_max - z <= _Z_TOLERANCE else z
+
+
+class _StdAtFidelity:
+    """sigma(x, z) (objective units) as an acquisition: the most uncertain x at fidelity z."""
+
+    def __init__(self, gp: FidelityGP, z: float) -> None:
+        self.gp = gp
+        self.z = z
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        return self.gp.mean_and_std(X, self.z, self.z)[1]
+
+    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        _, std, _, dstd = self.gp.mean_and_std(X, self.z, self.z, with_grad=True)
+        assert dstd is not None
+        return std, dstd
+
+
+def _default_local_optimizer(max_iters: int, radius: np.ndarray | None) -> LocalOptimizer:
     def local(acquisition: Acquisition, x0: np.ndarray) -> tuple[np.ndarray, float]:
-        return maximize(acquisition, x0[None, :], max_iters=max_iters)
+        bounds = None
+        if radius is not None:
+            bounds = np.column_stack(
+                [np.clip(x0 - radius, 0.0, 1.0), np.clip(x0 + radius, 0.0, 1.0)]
+            )
+        return maximize(acquisition, x0[None, :], bounds=bounds, max_iters=max_iters)
 
     return local
 
@@ -97,6 +130,8 @@ def progressive_acquisition(
     max_iters: int = 100,
     local_optimizer: LocalOptimizer | None = None,
     project: Projection | None = None,
+    local_radius: float | np.ndarray | None = None,
+    redundant_fallback: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -115,6 +150,25 @@ def progressive_acquisition(
         project: maps each argmax onto the points that can be evaluated (discrete columns)
             before sigma(x_t, z_t) is compared with epsilon and before the next raised step
             starts from it; the acquisition value is then taken at the projected point.
+        local_radius: half-width of the box around the previous x_t to which the default local
+            maximiser of a raised step is restricted (a float, or (d,) per column); None = the
+            fitted x length scales l_x times 0.5; ``np.inf`` = the whole cube.
+        redundant_fallback: when Algorithm 1 ends at z_max at an x whose sigma(x, z_max) is
+            already below epsilon (a query whose answer the model knows), return the global
+            argmax of a(x; z_max) (multi-start, GP-UCB at z_max) instead.
+
+    NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
+    regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
+    Unbounded, that L-BFGS follows the gradient of sqrt(beta_t) sigma(x, z_max), which is
+    largest where nothing is known, and on a 3-d curriculum function it ran from the z_min
+    argmax to the corners of the cube and queried them at z = 0.5-0.9 (a third of the cost of
+    a run). A box of half a length scale per column keeps the step where the correlation with
+    the previous x is still high (k >= exp(-1/8) = 0.88 per column).
+
+    NOTE (redundant_fallback): Algorithm 1 stops at z_max whatever sigma is there. When
+    sigma(x_t, z_max) < epsilon the evaluation teaches nothing (on a function whose low
+    fidelities mislead, CMFBO re-evaluated the decoy's top at z_max, sigma 1e-4, for the rest of
+    the budget). Eq. 8 at z_t = z_max is GP-UCB; its global argmax is the query then.
 
     NOTE: without a projection on a space with discrete columns, the continuous argmax lies
     between grid points, where sigma stays above epsilon however often the grid point itself
@@ -132,7 +186,17 @@ def progressive_acquisition(
     if not (np.isfinite(step) and step > 0):
         raise ValueError(f"alpha must be finite and > 0, got alpha={step!r}")
     beta_t = ucb_beta(t, gp.dim_x) if beta is None else beta
-    local = _default_local_optimizer(max_iters) if local_optimizer is None else local_optimizer
+    if local_radius is None:
+        widths = 0.5 * np.asarray(gp.hyperparameters.lengthscales_x, dtype=float)
+    else:
+        widths = np.broadcast_to(np.asarray(local_radius, dtype=float), (gp.dim_x,)).copy()
+    if not np.all(widths > 0):
+        raise ValueError(f"local_radius must be > 0, got local_radius={local_radius!r}")
+    radius = widths if np.all(np.isfinite(widths)) else None
+    if local_optimizer is None:
+        local = _default_local_optimizer(max_iters, radius)
+    else:
+        local = local_optimizer
 
     with gp.blas_limit():
         z = float(z_min)
@@ -150,15 +214,55 @@ def progressive_acquisition(
         sigma = float(gp.predict(x[None, :], z)[1][0])
         z_path, x_path = [z], [x]
         while z < z_max and sigma < epsilon:
-            z = min(z + step, z_max)
-            if z_max - z <= _Z_TOLERANCE:
-                z = float(z_max)
+            z = _raised(z, step, z_max)
             acquisition = UCB(gp, z, beta_t, z_max)
             x, value = local(acquisition, x.copy())
             x, value = _projected(x, value, acquisition, project)
             sigma = float(gp.predict(x[None, :], z)[1][0])
             z_path.append(z)
             x_path.append(x)
+        redundant = bool(redundant_fallback and z >= z_max and sigma < epsilon)
+        if redundant:
+            acquisition = UCB(gp, z, beta_t, z_max)
+            x, value = optimize_acquisition(
+                acquisition,
+                dim=gp.dim_x,
+                rng=rng,
+                n_starts=n_starts,
+                n_candidates=n_candidates,
+                extra_candidates=gp.X_train,
+                max_iters=max_iters,
+            )
+            x, value = _projected(x, value, acquisition, project)
+            sigma = float(gp.predict(x[None, :], z)[1][0])
+            x_path[-1] = x
+            if sigma < epsilon:
+                # Sure of its UCB argmax too: climb again, from z_min, at the most uncertain x
+                # of the original objective, and query it at the first z it does not know.
+                x, _ = optimize_acquisition(
+                    _StdAtFidelity(gp, z_max),
+                    dim=gp.dim_x,
+                    rng=rng,
+                    n_starts=n_starts,
+                    n_candidates=n_candidates,
+                    max_iters=max_iters,
+                )
+                x, _ = _projected(x, 0.0, acquisition, project)
+                z = float(z_min)
+                sigma = float(gp.predict(x[None, :], z)[1][0])
+                z_path, x_path = [z], [x]
+                while z < z_max and sigma < epsilon:
+                    z = _raised(z, step, z_max)
+                    sigma = float(gp.predict(x[None, :], z)[1][0])
+                    z_path.append(z)
+                    x_path.append(x)
+                value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
     return ProgressiveResult(
-        x=x, z=z, z_path=z_path, sigma=sigma, acquisition=float(value), x_path=x_path
+        x=x,
+        z=z,
+        z_path=z_path,
+        sigma=sigma,
+        acquisition=float(value),
+        x_path=x_path,
+        redundant=redundant,
     )
