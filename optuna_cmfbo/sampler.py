@@ -143,6 +143,21 @@ class CMFBOSampler(FidelityGPSampler):
         noise_std = math.sqrt(gp.hyperparameters.noise) * gp.y_scale
         return max(epsilon, noise_std) if math.isfinite(noise_std) else epsilon
 
+    def redundant_epsilon(self, gp: FidelityGP) -> float:
+        """The std below which a z_max query is a re-evaluation: 0.1 * epsilon * y_range.
+
+        NOTE: a tenth of the paper's threshold, without the noise floor of ``scaled_epsilon``.
+        With the floored threshold (0.05 on the 3-d curriculum function, whose misfit the GP
+        takes for noise) the fallback also fired on the refinements near the best z_max point
+        (sigma 0.02-0.03, values 0.83-0.97 there), which is how that narrow optimum is found:
+        4/10 runs within regret 0.1 instead of 7/10. The re-evaluations it is meant for had
+        sigma 1e-4 (misleading function).
+        """
+        y_range = gp.y_range
+        if y_range > 0 and math.isfinite(y_range):
+            return 0.1 * epsilon_in_objective_units(self._epsilon, y_range)
+        return 0.1 * self._epsilon
+
     def _propose(
         self,
         study: optuna.Study,
@@ -169,6 +184,7 @@ class CMFBOSampler(FidelityGPSampler):
             project=project,
             local_radius=self._local_radius,
             redundant_fallback=self._avoid_redundant,
+            redundant_epsilon=self.redundant_epsilon(gp),
         )
         return Proposal(
             x=result.x,

@@ -171,6 +171,8 @@ def test_redundant_query_at_z_max_falls_back_to_global_ucb() -> None:
     plain = _run(gp, epsilon, beta=1.0)
     assert plain.z == 1.0 and plain.sigma < epsilon and not plain.redundant
     assert plain.x[0] == pytest.approx(0.25, abs=0.05)
+    strict = _run(gp, epsilon, beta=1.0, redundant_fallback=True, redundant_epsilon=1e-12)
+    assert not strict.redundant and strict.z == 1.0  # known, but not below 1e-12
     result = _run(gp, epsilon, beta=1.0, redundant_fallback=True)
     assert result.redundant
     assert result.sigma >= epsilon

@@ -413,6 +413,14 @@ def test_no_known_point_is_re_evaluated_at_z_max() -> None:
         assert np.min(np.linalg.norm(top[:i] - top[i], axis=1)) > 0.01
 
 
+def test_redundant_epsilon_is_a_tenth_of_the_range_scaled_epsilon() -> None:
+    sampler = _sampler(epsilon=0.05)
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    study.optimize(curriculum, n_trials=5)
+    assert sampler._gp is not None
+    assert sampler.redundant_epsilon(sampler._gp) == pytest.approx(0.1 * 0.05 * sampler._gp.y_range)
+
+
 def test_max_lengthscale_z_bounds_the_fit() -> None:
     sampler = _sampler(max_lengthscale_z=0.2)
     study = optuna.create_study(direction="maximize", sampler=sampler)

@@ -132,6 +132,7 @@ def progressive_acquisition(
     project: Projection | None = None,
     local_radius: float | np.ndarray | None = None,
     redundant_fallback: bool = False,
+    redundant_epsilon: float | None = None,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -155,7 +156,11 @@ def progressive_acquisition(
             fitted x length scales l_x times 0.5; ``np.inf`` = the whole cube.
         redundant_fallback: when Algorithm 1 ends at z_max at an x whose sigma(x, z_max) is
             already below epsilon (a query whose answer the model knows), return the global
-            argmax of a(x; z_max) (multi-start, GP-UCB at z_max) instead.
+            argmax of a(x; z_max) (multi-start, GP-UCB at z_max) instead; if that is known as
+            well, climb again from z_min at argmax_x sigma(x, z_max) (Algorithm 1's rule, fixed
+            x) and query the first fidelity it does not know.
+        redundant_epsilon: the std below which a z_max query counts as known for the fallback
+            (objective units); None = epsilon.
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -221,7 +226,8 @@ def progressive_acquisition(
             sigma = float(gp.predict(x[None, :], z)[1][0])
             z_path.append(z)
             x_path.append(x)
-        redundant = bool(redundant_fallback and z >= z_max and sigma < epsilon)
+        known = epsilon if redundant_epsilon is None else redundant_epsilon
+        redundant = bool(redundant_fallback and z >= z_max and sigma < known)
         if redundant:
             acquisition = UCB(gp, z, beta_t, z_max)
             x, value = optimize_acquisition(
@@ -236,7 +242,7 @@ def progressive_acquisition(
             x, value = _projected(x, value, acquisition, project)
             sigma = float(gp.predict(x[None, :], z)[1][0])
             x_path[-1] = x
-            if sigma < epsilon:
+            if sigma < known:
                 # Sure of its UCB argmax too: climb again, from z_min, at the most uncertain x
                 # of the original objective, and query it at the first z it does not know.
                 x, _ = optimize_acquisition(
