@@ -140,13 +140,65 @@ def part_compare(out: Path, samples: int, seed: int) -> None:
         curves.plot_curves(
             histories, out / f"walk_default_vs_optimum_{y}.png", y=y, title="DeepMimic walk, z = 1"
         )
+    _print_sample_ratios(*_curve(histories["default"]), *_curve(histories["walk-optimum"]))
+
+
+def _curve(history: list[Any]) -> tuple[np.ndarray, np.ndarray]:
+    samples = np.array([float(s.samples) for s in history])
+    returns = np.array([float(s.mean_return) for s in history])
+    return samples, returns
+
+
+def _samples_to_reach(samples: np.ndarray, returns: np.ndarray, target: float) -> float:
+    """Samples at which the 5-iteration moving average of the return first reaches ``target``."""
+    window = min(5, len(returns))
+    smooth = np.convolve(returns, np.ones(window) / window, mode="valid")
+    hit = np.flatnonzero(smooth >= target)
+    return float(samples[window - 1 + hit[0]]) if hit.size else float("nan")
+
+
+def _print_sample_ratios(
+    s_default: np.ndarray, r_default: np.ndarray, s_opt: np.ndarray, r_opt: np.ndarray
+) -> None:
+    """How many times fewer samples Table 3 needs to reach the defaults' return levels.
+
+    Targets are 50 %, 75 % and 100 % of the defaults' gain over the untrained return (first
+    iteration), measured on the 5-iteration moving average.
+    """
+    start = r_default[0]
+    final = float(np.convolve(r_default, np.ones(5) / 5, mode="valid")[-1])
+    for fraction in (0.5, 0.75, 1.0):
+        target = start + fraction * (final - start)
+        n_default = _samples_to_reach(s_default, r_default, target)
+        n_opt = _samples_to_reach(s_opt, r_opt, target)
+        print(
+            f"return {target:6.2f} ({fraction:.0%} of the defaults' gain): default "
+            f"{n_default:,.0f} samples, walk-optimum {n_opt:,.0f} samples, "
+            f"ratio {n_default / n_opt:.2f}",
+            flush=True,
+        )
+
+
+def part_ratios_from_csv(out: Path) -> None:
+    """Recompute the sample ratios of part 3 from its CSVs in ``out`` (no training)."""
+    import csv
+
+    loaded = []
+    for name in ("default", "walk-optimum"):
+        with open(out / f"walk_{name}.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        loaded.append(np.array([float(r["samples"]) for r in rows]))
+        loaded.append(np.array([float(r["mean_return"]) for r in rows]))
+    _print_sample_ratios(*loaded)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="bench_learning")
     parser.add_argument("--samples", type=int, default=150_000, help="part 3, per configuration")
-    parser.add_argument("--parts", default="1,2,3")
+    parser.add_argument(
+        "--parts", default="1,2,3", help="comma list; 4 = part 3's ratios from its CSVs in --out"
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     out = Path(args.out)
@@ -159,6 +211,8 @@ def main() -> None:
         part_deepmimic(out, args.seed)
     if 3 in parts:
         part_compare(out, args.samples, args.seed)
+    if 4 in parts:
+        part_ratios_from_csv(out)
     print(f"load average at end: {os.getloadavg()}")
 
 
