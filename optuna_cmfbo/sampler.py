@@ -66,9 +66,16 @@ class CMFBOSampler(FidelityGPSampler):
         seed: seed of the sampler's RNG (random startup, L-BFGS starts, GP restarts).
         n_starts: L-BFGS-B starts of the search at z_min (and of single-fidelity GP-UCB).
         n_candidates: random points scored to pick those starts.
+        local_radius: half-width of the box around the previous x to which each raised step's
+            L-BFGS-B is bounded; ``None`` = half the fitted length scale of each x column.
+        avoid_redundant: replace a z_max query whose answer the GP knows (sigma below
+            ``redundant_epsilon``) by the global UCB argmax at z_max, or by a new climb at the
+            most uncertain x (``progressive_acquisition(redundant_fallback=True)``).
+        max_lengthscale_z: optional upper bound of the fitted l_z (None: the GP's default).
 
     Raises:
-        ValueError: ``epsilon <= 0``, ``alpha <= 0``, or a bad value of a base argument.
+        ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,
+            ``max_lengthscale_z <= 0.05``, or a bad value of a base argument.
     """
 
     _phase_name = "cmfbo"

@@ -4,8 +4,13 @@
     x_t <- argmax_x a(x; z_t)                     multi-start L-BFGS-B            (paper eq. 8)
     while z_t < z_max and sigma(x_t, z_t) < epsilon:
         z_t <- min(z_t + alpha, z_max)            alpha = l_z by default
-        x_t <- argmax_x a(x; z_t)                 L-BFGS-B started at the previous x_t
+        x_t <- argmax_x a(x; z_t)                 L-BFGS-B started at the previous x_t,
+                                                  within x_prev +- l_x / 2 (local_radius)
     return (x_t, z_t)
+
+Optionally (``redundant_fallback``, the sampler's default), a z_max query whose sigma is already
+below ``redundant_epsilon`` is replaced by the global argmax of a(x; z_max), or, if that is known
+too, by Algorithm 1's climb at the most uncertain x of z_max (see progressive_acquisition).
 
 The fidelity rises only while the model already knows (x_t, z_t) well: low-fidelity results
 locate the promising region, and each raised step only refines x_t locally, inside it.
