@@ -6,7 +6,9 @@ Measures, for a named environment:
    before and after the PPO runs (the mean is used);
 2. for k workers, the machine's capacity right now: k processes stepping one environment each at
    the same time (sum of their steps/s; equals k x env speed on an idle machine);
-3. PPO samples/s with k = 1 and 2 worker processes (full iterations: rollout + update), as
+3. PPO samples/s with k = 1 and 2 processes stepping envs (``num_workers=k``: the trainer's
+   process steps one group of envs itself, k - 1 spawned workers the others), full iterations
+   (rollout + update), as
    - rollout-only rate: samples / time collecting them (env steps + batched policy inference),
    - overall rate: samples / whole iteration time (the PPO update included),
    with the ratio of each to ``env speed x k`` (the issue's figure asks for >= 0.70) and to the
@@ -132,11 +134,12 @@ def ppo_speed(env_fn: EnvFn, config: PPOConfig, iterations: int) -> dict[str, fl
     samples = steps * config.num_envs
     rollout = sum(s.rollout_seconds for s in stats)
     update_wall = sum(s.update_seconds for s in stats)
-    # CPU model of an idle machine with one core per worker: in lock-step, a step takes the
-    # slowest worker's CPU time plus the parent's (policy inference, pipes); the update runs alone.
+    # CPU model of an idle machine with one core per process: the parent steps its own group of
+    # envs (plus policy inference, pipes) while the spawned workers step theirs, so a step takes
+    # about the busiest process's CPU time; the update runs alone.
     parent_rollout_cpu = parent_cpu - update_cpu[0]
     slowest_worker = max(workers_cpu) if workers_cpu else 0.0
-    model_rollout = slowest_worker + parent_rollout_cpu
+    model_rollout = max(slowest_worker, parent_rollout_cpu)
     return {
         "startup_s": startup,
         "rollout_rate": samples / rollout,
@@ -232,9 +235,11 @@ def main() -> None:
         )
     print(
         "\nratio = rate / (env speed x workers), the issue's figure (>= 0.70); cap.ratio = rate / "
-        "capacity (k processes stepping envs at once, just before); workers=0 steps the envs in "
-        "the trainer's process (k = 1). Model: a vectorised step costs the slowest worker's CPU "
-        "time plus the parent's; the update runs while the workers wait."
+        "capacity (k processes stepping envs at once, just before); workers=k: the trainer's "
+        "process steps one group of envs and k - 1 spawned workers the others (0 and 1: all in "
+        "the trainer's process). parent ms/step includes its envs and the policy inference; "
+        "worker = the slowest spawned worker. Model: a vectorised step costs the busier of the "
+        "two (they overlap); the update runs while the workers wait."
     )
     print(uptime())
 

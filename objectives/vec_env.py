@@ -1,11 +1,16 @@
 """Vectorised environments: several gymnasium environments stepped in parallel worker processes.
 
 The PPO trainer (``objectives/ppo.py``) keeps the policy in the parent process and batches its
-inference over every environment (one forward pass per step for all of them); the environments
-live in ``num_workers`` worker processes, split into contiguous groups. One step is one round trip
-per worker: the parent sends one action array per worker, the worker steps its environments and
-answers with one stacked array (observations, final observations, rewards, termination and
-truncation flags), both as raw bytes over a ``multiprocessing`` pipe (no pickling on this path).
+inference over every environment (one forward pass per step for all of them). The environments are
+split into ``num_workers`` contiguous groups stepped by ``num_workers`` processes: the parent steps
+the first group itself and ``num_workers - 1`` spawned worker processes step the others, so that
+``num_workers`` busy processes use ``num_workers`` cores (a parent that only waited for its workers
+would be a third busy process on two cores, since it also runs the policy). One step: the parent
+sends one action array per worker, steps its own group while the workers step theirs, then reads
+each worker's answer, one stacked array (observations, final observations, rewards, termination
+and truncation flags); both travel as raw bytes over a ``multiprocessing`` pipe (no pickling on
+this path). ``num_workers=1`` (like 0) steps every environment in the parent and spawns nothing:
+a single spawned worker cannot overlap with the parent, which waits for it in lock-step.
 
 Design decisions
 ----------------
@@ -34,8 +39,10 @@ Design decisions
   every worker down and raises ``RuntimeError``. Workers exit on end-of-file when the parent dies.
   ``close`` (also called by the context manager and at garbage collection) joins every worker,
   terminating any that does not stop within a few seconds, so no process is left behind.
-- ``num_workers=0`` steps the environments in the parent process (debugging, tests); it gives the
-  same transitions as any number of workers for the same seed.
+- ``num_workers=0`` and ``1`` step the environments in the parent process (debugging, tests; no
+  picklable ``env_fn`` needed); they give the same transitions as any number of workers for the
+  same seed. An exception in the parent's own environments propagates unchanged there; with
+  workers it closes the VecEnv and raises ``RuntimeError``, as a worker's exception does.
 
 Notations
 ---------
@@ -59,7 +66,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
-from typing import Any
+from typing import Any, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -74,6 +81,7 @@ START_METHOD = "spawn"
 _SHUTDOWN_TIMEOUT_S = 5.0
 
 EnvFn = Callable[[int], gym.Env]
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True)
@@ -384,14 +392,16 @@ class _EnvRecord:
 
 
 class VecEnv:
-    """``num_envs`` environments stepped in ``num_workers`` processes (0: in this process).
+    """``num_envs`` environments stepped in ``num_workers`` processes, this one included.
 
     Args:
         env_fn: picklable factory ``env_fn(seed) -> gym.Env`` (a module-level class or function,
-            or a ``functools.partial`` of one; no lambdas when ``num_workers > 0``).
+            or a ``functools.partial`` of one; no lambdas when ``num_workers > 1``).
         num_envs: number of environments N.
-        num_workers: worker processes; environments are split into contiguous groups (sizes
-            differ by at most one). Capped at ``num_envs``. 0 runs everything in this process.
+        num_workers: processes stepping environments, this one included; environments are split
+            into ``num_workers`` contiguous groups (sizes differ by at most one), the first one
+            stepped here, each other one by a spawned worker. Capped at ``num_envs``. 0 and 1 run
+            everything in this process.
         seed: environment ``i`` is built with ``env_fn(seed + i)``; see ``episode_seed``.
 
     Call ``reset`` once before the first ``step`` (after any ``call`` that must affect the first
@@ -412,18 +422,38 @@ class VecEnv:
         self._local: _EnvGroup | None = None
         self._procs: list[BaseProcess] = []
         self._conns: list[Connection] = []
-        self._slices: list[slice] = []
-        base_seeds = [self.seed + i for i in range(self.num_envs)]
-        if self.num_workers == 0:
-            self._local = _EnvGroup(env_fn, base_seeds)
-            obs_space, act_space = self._local.spaces()
-        else:
-            obs_space, act_space = self._start_workers(env_fn, base_seeds)
         self._finalizer = weakref.finalize(self, _shutdown, self._procs, self._conns)
-        if not isinstance(obs_space, gym.spaces.Box):
-            raise ValueError(f"observation_space must be a gymnasium Box, got {obs_space!r}")
+        base_seeds = [self.seed + i for i in range(self.num_envs)]
+        groups = max(self.num_workers, 1)
+        bounds = np.linspace(0, self.num_envs, groups + 1).round().astype(int)
+        slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        self._local_slice = slices[0]
+        """Environments stepped in this process: the first group."""
+        self._slices = slices[1:]
+        """Environments of the spawned workers, one group each."""
+        if self._slices:
+            env_fn_bytes = self._pickle_env_fn(env_fn)
+            self._start_workers(env_fn_bytes, base_seeds)
+        try:
+            self._local = _EnvGroup(env_fn, base_seeds[self._local_slice])
+            if self._slices:
+                remote_spaces = [self._recv(w) for w in range(len(self._slices))]
+        except BaseException:
+            self._finalizer()
+            raise
+        obs_space, act_space = self._local.spaces()
+        if self._slices:
+            remote_obs, remote_act = remote_spaces[0]
+            if remote_obs.shape != obs_space.shape or remote_act.shape != act_space.shape:
+                self.close()
+                raise ValueError(
+                    f"env_fn built different spaces in the workers ({remote_obs!r}, "
+                    f"{remote_act!r}) and in this process ({obs_space!r}, {act_space!r})"
+                )
         if not isinstance(act_space, gym.spaces.Box):
+            self.close()
             raise ValueError(f"action_space must be a gymnasium Box, got {act_space!r}")
+        assert isinstance(obs_space, gym.spaces.Box)  # checked by _EnvGroup
         self.observation_space: gym.spaces.Box = obs_space
         self.action_space: gym.spaces.Box = act_space
         self._obs_size = int(np.prod(obs_space.shape))
@@ -434,17 +464,19 @@ class VecEnv:
 
     # -- processes -------------------------------------------------------------------------------
 
-    def _start_workers(self, env_fn: EnvFn, base_seeds: list[int]) -> tuple[gym.Space, gym.Space]:
+    @staticmethod
+    def _pickle_env_fn(env_fn: EnvFn) -> bytes:
         try:
-            env_fn_bytes = pickle.dumps(env_fn)
+            return pickle.dumps(env_fn)
         except Exception as exc:
             raise ValueError(
-                f"env_fn must be picklable for num_workers > 0 (use a module-level class or "
+                f"env_fn must be picklable for num_workers > 1 (use a module-level class or "
                 f"functools.partial), got env_fn={env_fn!r}"
             ) from exc
+
+    def _start_workers(self, env_fn_bytes: bytes, base_seeds: list[int]) -> None:
+        """Spawn one worker per remote group; their spaces are received later (``_recv``)."""
         ctx: Any = mp.get_context(START_METHOD)
-        bounds = np.linspace(0, self.num_envs, self.num_workers + 1).round().astype(int)
-        self._slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         for w, sl in enumerate(self._slices):
             parent_conn, child_conn = ctx.Pipe()
             proc = ctx.Process(
@@ -457,8 +489,28 @@ class VecEnv:
             child_conn.close()
             self._procs.append(proc)
             self._conns.append(parent_conn)
-        spaces = [self._recv(w) for w in range(self.num_workers)]
-        return spaces[0]
+
+    def _local_part(self, fn: Callable[[_EnvGroup], _T]) -> _T:
+        """``fn(local group)`` while the workers work on the same command.
+
+        Called after the command was sent to every worker and before their answers are read.
+        Without workers an exception propagates unchanged; with workers the environments are out
+        of step with each other, so this VecEnv is closed and ``RuntimeError`` raised, as for an
+        exception in a worker.
+        """
+        assert self._local is not None
+        if not self._slices:
+            return fn(self._local)
+        try:
+            return fn(self._local)
+        except Exception as exc:
+            self.close()
+            raise RuntimeError(
+                f"vec_env environments in the parent process failed: {exc!r}"
+            ) from exc
+        except BaseException:
+            self.close()
+            raise
 
     def _recv_raw(self, w: int) -> bytes:
         try:
@@ -490,7 +542,7 @@ class VecEnv:
 
     @property
     def worker_pids(self) -> list[int | None]:
-        """Process ids of the workers (empty for ``num_workers=0``)."""
+        """Process ids of the spawned workers (``num_workers - 1`` of them; none for 0 or 1)."""
         return [p.pid for p in self._procs]
 
     def close(self) -> None:
@@ -515,12 +567,10 @@ class VecEnv:
         self._check_open()
         for rec in self._records:
             rec.new_episode()
-        if self._local is not None:
-            obs = self._local.reset()
-        else:
-            for w in range(self.num_workers):
-                self._send(w, "reset", None)
-            obs = np.concatenate([self._recv(w) for w in range(self.num_workers)])
+        for w in range(len(self._slices)):
+            self._send(w, "reset", None)
+        local_obs = self._local_part(lambda g: g.reset())
+        obs = np.concatenate([local_obs, *[self._recv(w) for w in range(len(self._slices))]])
         self.obs = obs
         self._needs_reset = False
         return obs
@@ -536,24 +586,30 @@ class VecEnv:
                 f"actions must have shape {(self.num_envs, *self.action_space.shape)}, "
                 f"got actions of shape {actions.shape}"
             )
-        if self._local is not None:
-            obs, reward, terminated, truncated, final_obs = self._local.step(actions)
+        # Overlap: the workers step their groups while this process steps the first one.
+        for w, sl in enumerate(self._slices):
+            self._send_bytes(w, _STEP + actions[sl].tobytes())
+        local_actions = actions[self._local_slice]
+        local = self._local_part(lambda g: g.step(local_actions))
+        if not self._slices:
+            obs, reward, terminated, truncated, final_obs = local
         else:
-            for w, sl in enumerate(self._slices):
-                self._send_bytes(w, _STEP + actions[sl].tobytes())
+            n_local = self._local_slice.stop
             packed = np.concatenate(
                 [
                     np.frombuffer(self._recv_raw(w), dtype=np.float64, offset=_HEADER)
-                    for w in range(self.num_workers)
+                    for w in range(len(self._slices))
                 ]
-            ).reshape(self.num_envs, -1)
+            ).reshape(self.num_envs - n_local, -1)
             d = self._obs_size
-            shape = (self.num_envs, *self.observation_space.shape)
-            obs = packed[:, :d].astype(np.float32).reshape(shape)
-            final_obs = packed[:, d : 2 * d].astype(np.float32).reshape(shape)
-            reward = packed[:, 2 * d]
-            terminated = packed[:, 2 * d + 1] != 0.0
-            truncated = packed[:, 2 * d + 2] != 0.0
+            shape = (self.num_envs - n_local, *self.observation_space.shape)
+            obs = np.concatenate([local[0], packed[:, :d].astype(np.float32).reshape(shape)])
+            final_obs = np.concatenate(
+                [local[4], packed[:, d : 2 * d].astype(np.float32).reshape(shape)]
+            )
+            reward = np.concatenate([local[1], packed[:, 2 * d]])
+            terminated = np.concatenate([local[2], packed[:, 2 * d + 1] != 0.0])
+            truncated = np.concatenate([local[3], packed[:, 2 * d + 2] != 0.0])
         for i, rec in enumerate(self._records):
             if terminated[i] or truncated[i]:
                 rec.new_episode()
@@ -571,11 +627,10 @@ class VecEnv:
         self._check_open()
         for rec in self._records:
             rec.calls_after.append((len(rec.actions), method, dict(kwargs)))
-        if self._local is not None:
-            return self._local.call(method, kwargs)
-        for w in range(self.num_workers):
+        for w in range(len(self._slices)):
             self._send(w, "call", (method, kwargs))
-        return [r for w in range(self.num_workers) for r in self._recv(w)]
+        local = self._local_part(lambda g: g.call(method, kwargs))
+        return local + [r for w in range(len(self._slices)) for r in self._recv(w)]
 
     def get_attr(self, name: str, *default: Any) -> list[Any]:
         """Attribute ``name`` of every environment (looked up through wrappers); not recorded.
@@ -588,11 +643,10 @@ class VecEnv:
         if len(default) > 1:
             raise ValueError(f"get_attr takes at most one default, got default={default!r}")
         dflt = (default[0],) if default else None
-        if self._local is not None:
-            return self._local.get_attr(name, dflt)
-        for w in range(self.num_workers):
+        for w in range(len(self._slices)):
             self._send(w, "get_attr", (name, dflt))
-        return [r for w in range(self.num_workers) for r in self._recv(w)]
+        local = self._local_part(lambda g: g.get_attr(name, dflt))
+        return local + [r for w in range(len(self._slices)) for r in self._recv(w)]
 
     # -- exact resume ----------------------------------------------------------------------------
 
@@ -649,14 +703,13 @@ class VecEnv:
             }
             for s in state["envs"]
         ]
-        if self._local is not None:
-            obs, ended = self._local.restore(env_states)
-        else:
-            for w, sl in enumerate(self._slices):
-                self._send(w, "restore", env_states[sl])
-            parts = [self._recv(w) for w in range(self.num_workers)]
-            obs = np.concatenate([p[0] for p in parts])
-            ended = [e for p in parts for e in p[1]]
+        for w, sl in enumerate(self._slices):
+            self._send(w, "restore", env_states[sl])
+        local_states = env_states[self._local_slice]
+        parts = [self._local_part(lambda g: g.restore(local_states))]
+        parts += [self._recv(w) for w in range(len(self._slices))]
+        obs = np.concatenate([p[0] for p in parts])
+        ended = [e for p in parts for e in p[1]]
         saved_obs = np.asarray(state["obs"], dtype=np.float32)
         diverged = np.array(ended, dtype=bool) | np.any(
             (obs != saved_obs).reshape(self.num_envs, -1), axis=1

@@ -88,11 +88,13 @@ def test_workers_give_same_transitions_as_in_process() -> None:
     with VecEnv(ENV_FN, 3, num_workers=0, seed=5) as local:
         local.reset()
         expected = _run(local, actions)
-    with VecEnv(ENV_FN, 3, num_workers=2, seed=5) as vec:
-        assert vec.num_workers == 2 and len(vec.worker_pids) == 2
-        vec.reset()
-        got = _run(vec, actions)
-    _assert_same(expected, got)
+    for workers in (1, 2, 3):
+        # parent + (workers - 1) spawned processes; 3 workers: one environment each.
+        with VecEnv(ENV_FN, 3, num_workers=workers, seed=5) as vec:
+            assert vec.num_workers == workers and len(vec.worker_pids) == workers - 1
+            vec.reset()
+            got = _run(vec, actions)
+        _assert_same(expected, got)
     ends = np.array([t[2] | t[3] for t in expected])
     assert ends.any() and np.array([t[2] for t in expected]).any()  # episodes ended, some fell
 
@@ -126,7 +128,7 @@ def test_call_reaches_every_env_and_get_attr_default() -> None:
         assert vec.get_attr("drift") == [0.25] * 3
 
 
-@pytest.mark.parametrize("num_workers", [0, 2])
+@pytest.mark.parametrize("num_workers", [0, 2, 3])
 def test_state_dict_replay_continues_exactly(num_workers: int) -> None:
     actions = _random_actions(3, 30, seed=7)
     with VecEnv(ENV_FN, 3, num_workers=0, seed=2) as ref:
@@ -176,6 +178,19 @@ def test_worker_error_raises_and_shuts_down() -> None:
     vec.close()  # idempotent
 
 
+def test_parent_env_error_with_workers_raises_and_shuts_down() -> None:
+    vec = VecEnv(ENV_FN, 2, num_workers=2, seed=0)
+    vec.reset()
+    procs = list(vec._procs)
+    assert len(procs) == 1
+    bad = np.array([[np.nan], [0.0]], dtype=np.float32)  # env 0 is stepped in the parent
+    with pytest.raises(RuntimeError, match="FloatingPointError"):
+        vec.step(bad)
+    assert all(not p.is_alive() and p.exitcode is not None for p in procs)
+    with pytest.raises(RuntimeError, match="closed"):
+        vec.get_attr("x")
+
+
 def test_in_process_error_propagates() -> None:
     with VecEnv(ENV_FN, 2, num_workers=0, seed=0) as vec:
         vec.reset()
@@ -184,8 +199,9 @@ def test_in_process_error_propagates() -> None:
 
 
 def test_close_joins_workers() -> None:
-    vec = VecEnv(ENV_FN, 3, num_workers=2, seed=0)
+    vec = VecEnv(ENV_FN, 3, num_workers=3, seed=0)
     procs = list(vec._procs)
+    assert len(procs) == 2
     assert all(p.is_alive() for p in procs)
     vec.close()
     assert all(not p.is_alive() and p.exitcode == 0 for p in procs)
@@ -197,7 +213,9 @@ def test_bad_arguments() -> None:
     with pytest.raises(ValueError, match="num_workers"):
         VecEnv(ENV_FN, 2, num_workers=-1)
     with pytest.raises(ValueError, match="env_fn must be picklable"):
-        VecEnv(lambda seed: NoisyWalk(seed), 2, num_workers=1)
+        VecEnv(lambda seed: NoisyWalk(seed), 2, num_workers=2)
+    with VecEnv(lambda seed: NoisyWalk(seed), 2, num_workers=1) as vec:  # in-process: no pickling
+        assert vec.worker_pids == [] and len(vec.reset()) == 2
     with VecEnv(ENV_FN, 2, num_workers=0) as vec:
         with pytest.raises(RuntimeError, match="reset"):
             vec.step(np.zeros((2, 1), dtype=np.float32))
