@@ -100,8 +100,9 @@ class PPOConfig:
     num_envs: int = 10
     """Parallel environments N."""
     num_workers: int = 2
-    """Worker processes for the environments (0: step them in this process). Results do not
-    depend on it."""
+    """Processes stepping the environments, the trainer's own included: k >= 2 steps one group
+    in this process and k - 1 groups in spawned workers; 0 and 1 step all of them in this
+    process. Results do not depend on it."""
     gamma: float = 0.95
     """Discount factor."""
     lam: float = 0.95
