@@ -195,12 +195,13 @@ def morphology_preset(preset: str) -> MorphologyPreset:
             assist_max_level_iterations=None,
         )
     if preset == "study":
-        # 30 iterations of 2048 samples (1/67 of the paper's 2000 x 4096) per trial, about 8
-        # trials: a study of 10-30 minutes on 2 cores.
+        # 30 iterations of 2048 samples (1/67 of the paper's 2000 x 4096) per trial, about 17
+        # trials: a study of 10-30 minutes on 2 cores (about 11 min on a quiet machine, 0.68 ms
+        # per sample all included; 5e5 took 6.4 min quiet and 15 min at load 5).
         a, b = _split(30, 500, 1500)
         return MorphologyPreset(
             name="study",
-            n_total=5e5,
+            n_total=9e5,
             n_startup_trials=3,
             samples_per_iteration=2048,
             num_envs=4,
