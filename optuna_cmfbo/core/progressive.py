@@ -208,8 +208,8 @@ def progressive_acquisition(
     else:
         local = local_optimizer
 
-    with gp.blas_limit():
-        z = float(z_min)
+    def global_argmax(z: float) -> tuple[UCB, np.ndarray, float, float]:
+        """Multi-start argmax of a(x; z) (eq. 8), projected; with sigma(x, z)."""
         acquisition = UCB(gp, z, beta_t, z_max)
         x, value = optimize_acquisition(
             acquisition,
@@ -221,7 +221,11 @@ def progressive_acquisition(
             max_iters=max_iters,
         )
         x, value = _projected(x, value, acquisition, project)
-        sigma = float(gp.predict(x[None, :], z)[1][0])
+        return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
+
+    with gp.blas_limit():
+        z = float(z_min)
+        acquisition, x, value, sigma = global_argmax(z)
         z_path, x_path = [z], [x]
         while z < z_max and sigma < epsilon:
             z = _raised(z, step, z_max)
@@ -234,18 +238,7 @@ def progressive_acquisition(
         known = epsilon if redundant_epsilon is None else redundant_epsilon
         redundant = bool(redundant_fallback and z >= z_max and sigma < known)
         if redundant:
-            acquisition = UCB(gp, z, beta_t, z_max)
-            x, value = optimize_acquisition(
-                acquisition,
-                dim=gp.dim_x,
-                rng=rng,
-                n_starts=n_starts,
-                n_candidates=n_candidates,
-                extra_candidates=gp.X_train,
-                max_iters=max_iters,
-            )
-            x, value = _projected(x, value, acquisition, project)
-            sigma = float(gp.predict(x[None, :], z)[1][0])
+            acquisition, x, value, sigma = global_argmax(z)
             x_path[-1] = x
             if sigma < known:
                 # Sure of its UCB argmax too: climb again, from z_min, at the most uncertain x
