@@ -6,7 +6,7 @@ per CPU second of the process, the latter less sensitive to other processes on t
 - ``port``: ``PyBulletDeepMimicEnv`` of ``pybullet_envs.deep_mimic`` stepped as its gym wrapper
   does (reward, action, 8 physics updates that re-pose its kinematic reference at every substep,
   state, fall check), and
-- ``ours``: ``objectives.deepmimic_env.DeepMimicEnv``,
+- ``ours``: ``objectives.envs.deepmimic.env.DeepMimicEnv``,
 
 with the same actions (``random``: uniform in [-1, 1]; ``tracking``: PD targets on the reference
 pose, longer episodes), resets included, after a warm-up round, in alternating rounds so that both
@@ -41,7 +41,7 @@ import pybullet  # noqa: E402
 import pybullet_data  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from objectives.deepmimic_env import (  # noqa: E402
+from objectives.envs.deepmimic.env import (  # noqa: E402
     _END_EFFECTOR_ROWS,
     _JOINT_LINKS,
     ACTION_DIM,

@@ -25,15 +25,15 @@ import numpy as np
 
 
 def _untrained_morphology(seed: int) -> float:
-    from objectives.morphology import morphology_ppo_config
-    from objectives.morphology_env import (
+    from objectives.envs.morphology.env import (
         DEFAULT_MORPHOLOGY,
         MorphologyHumanoidEnv,
         evaluate,
         make_morphology_env,
     )
-    from objectives.ppo import PPOTrainer
-    from objectives.presets import morphology_preset
+    from objectives.rl.ppo import PPOTrainer
+    from objectives.tasks.morphology import morphology_ppo_config
+    from objectives.tasks.presets import morphology_preset
 
     p = morphology_preset("study")
     config = morphology_ppo_config(p, seed=seed, num_workers=0)
@@ -46,11 +46,11 @@ def _untrained_deepmimic(config_name: str, seed: int) -> float:
     import functools
     import math
 
-    from objectives import configs
-    from objectives.deepmimic import deepmimic_ppo_config, make_env
-    from objectives.deepmimic_env import episode_steps
-    from objectives.ppo import PPOTrainer
-    from objectives.presets import deepmimic_preset
+    from objectives.envs.deepmimic.env import episode_steps
+    from objectives.rl.ppo import PPOTrainer
+    from objectives.tasks import configs
+    from objectives.tasks.deepmimic import deepmimic_ppo_config, make_env
+    from objectives.tasks.presets import deepmimic_preset
 
     p = deepmimic_preset("study", "walk")
     config = deepmimic_ppo_config(configs.get_config(config_name), p, seed=seed, num_workers=0)
@@ -70,8 +70,8 @@ def _first_last(history: list[Any]) -> tuple[float, float]:
 
 
 def part_morphology(out: Path, seed: int) -> None:
-    from objectives import curves
-    from objectives.morphology import train_morphology
+    from objectives.reporting import curves
+    from objectives.tasks.morphology import train_morphology
 
     untrained = _untrained_morphology(seed)
     start = time.perf_counter()
@@ -90,8 +90,9 @@ def part_morphology(out: Path, seed: int) -> None:
 
 
 def part_deepmimic(out: Path, seed: int) -> None:
-    from objectives import configs, curves
-    from objectives.deepmimic import train_deepmimic
+    from objectives.reporting import curves
+    from objectives.tasks import configs
+    from objectives.tasks.deepmimic import train_deepmimic
 
     untrained = _untrained_deepmimic("walk-optimum", seed)
     start = time.perf_counter()
@@ -112,8 +113,9 @@ def part_deepmimic(out: Path, seed: int) -> None:
 
 
 def part_compare(out: Path, samples: int, seed: int) -> None:
-    from objectives import configs, curves
-    from objectives.deepmimic import train_deepmimic
+    from objectives.reporting import curves
+    from objectives.tasks import configs
+    from objectives.tasks.deepmimic import train_deepmimic
 
     histories = {}
     for name in ("default", "walk-optimum"):

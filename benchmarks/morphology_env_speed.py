@@ -19,7 +19,7 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
-from objectives.morphology_env import JOINT_NAMES, MorphologyHumanoidEnv
+from objectives.envs.morphology.env import JOINT_NAMES, MorphologyHumanoidEnv
 
 
 def env_speed(kp: float, seconds: float, seed: int = 0) -> tuple[float, float]:

@@ -43,7 +43,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from objectives.ppo import PPOConfig, PPOTrainer  # noqa: E402
+from objectives.rl.ppo import PPOConfig, PPOTrainer  # noqa: E402
 
 EnvFn = Callable[[int], gym.Env]
 
@@ -58,11 +58,11 @@ def env_factory(name: str) -> EnvFn:
     if name == "pendulum":
         return make_pendulum
     if name == "morphology":
-        from objectives.morphology_env import make_morphology_env
+        from objectives.envs.morphology.env import make_morphology_env
 
         return functools.partial(make_morphology_env, z=0.0)  # full assistance (kp = 200)
     if name == "deepmimic":
-        from objectives import deepmimic_env
+        from objectives.envs.deepmimic import env as deepmimic_env
 
         return functools.partial(deepmimic_env.make_deepmimic_env, skill="walk", z=1.0)
     raise ValueError(f"unknown env name={name!r}; known: pendulum, morphology, deepmimic")

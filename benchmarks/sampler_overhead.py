@@ -3,8 +3,9 @@
 Issue 2's figures: at 100 finished trials in 7 dimensions plus z, CMFBO's overhead is no more than
 GPSampler's; at 200 finished trials in 12 dimensions plus z, it is under 2 s.
 
-Each case pre-fills a fresh study with ``n`` finished trials of the curriculum-shaped function of
-``objectives.synthetic`` (x uniform in [0, 1]^d, z uniform in [0, 1], each with its ``cost``) by
+Each case pre-fills a fresh study with ``n`` finished trials of the curriculum-shaped
+function of ``optuna_cmfbo.test_functions`` (x uniform in [0, 1]^d, z uniform in [0, 1], each
+with its ``cost``) by
 ``study.add_trials``, then times ``--asks`` trials: ``study.ask()`` plus the objective's
 ``suggest_float`` calls (where the sampler does its work), and ``study.tell`` (its
 ``after_trial``). The objective's own evaluation is not timed. GPSampler sees z as one more
@@ -32,8 +33,8 @@ import numpy as np
 import optuna
 from optuna.distributions import BaseDistribution, FloatDistribution
 
-from objectives.synthetic import Curriculum
 from optuna_cmfbo.attributes import COST
+from optuna_cmfbo.test_functions import Curriculum
 
 DEFAULT_CASES = "cmfbo:100:7,gp:100:7,cmfbo:200:12"
 

@@ -19,9 +19,10 @@ from pathlib import Path
 
 import optuna
 
-from objectives import configs, curves
-from objectives.deepmimic import make_deepmimic_objective, train_deepmimic
-from objectives.presets import PRESET_NAMES, deepmimic_preset
+from objectives.reporting import curves
+from objectives.tasks import configs
+from objectives.tasks.deepmimic import make_deepmimic_objective, train_deepmimic
+from objectives.tasks.presets import PRESET_NAMES, deepmimic_preset
 from optuna_cmfbo import CMFBOSampler, CostBudget, best_trial
 from optuna_cmfbo.analysis import sensitivity_report
 

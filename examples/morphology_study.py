@@ -16,9 +16,9 @@ import argparse
 
 import optuna
 
-from objectives.morphology import make_morphology_objective
-from objectives.presets import PRESET_NAMES, morphology_preset
-from objectives.render import render_checkpoint
+from objectives.reporting.render import render_checkpoint
+from objectives.tasks.morphology import make_morphology_objective
+from objectives.tasks.presets import PRESET_NAMES, morphology_preset
 from optuna_cmfbo import CMFBOSampler, CostBudget, best_trial
 from optuna_cmfbo.analysis import sensitivity_report
 

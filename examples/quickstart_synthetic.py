@@ -14,9 +14,9 @@ import argparse
 
 import optuna
 
-from objectives.synthetic import Curriculum
 from optuna_cmfbo import CMFBOSampler, CostBudget, best_trial
 from optuna_cmfbo.analysis import sensitivity_report
+from optuna_cmfbo.test_functions import Curriculum
 
 
 def main() -> None:

@@ -1,9 +1,10 @@
-"""``cmfbo race``: optimizers against each other on a synthetic multi-fidelity function.
+"""The race: optimizers against each other on a synthetic multi-fidelity function.
 
 Each (sampler, seed) pair is one real Optuna study (in memory, or on ``--storage``) of a function
-from :mod:`objectives.synthetic`, stopped by :class:`optuna_cmfbo.callbacks.CostBudget` at the same
-budget for every sampler. The runs go to a process pool (one process per core by default) and a
-tqdm bar counts the finished runs.
+from :mod:`optuna_cmfbo.test_functions`, stopped by :class:`optuna_cmfbo.callbacks.CostBudget` at
+the same budget for every sampler. The runs go to a process pool (one process per core by
+default) and a tqdm bar counts the finished runs. The command line is ``cmfbo race``
+(:mod:`cmfbo_cli.race`).
 
 Samplers: ``cmfbo`` (:class:`CMFBOSampler`), ``boca`` (:class:`BOCASampler`), ``gp-ucb``
 (:class:`GPUCBSampler`, which queries z_max by construction) and Optuna's ``tpe``, ``gp``
@@ -26,7 +27,6 @@ z_max value so far (NaN before the first z_max trial).
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import csv
 import logging
@@ -39,7 +39,7 @@ from collections.abc import Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -55,7 +55,6 @@ __all__ = [
     "format_markdown",
     "make_sampler",
     "plot_race",
-    "register",
     "run_one",
     "run_race",
     "summarize",
@@ -95,7 +94,7 @@ class RaceConfig:
     """What one race runs.
 
     Attributes:
-        function: a name in ``objectives.synthetic.FUNCTIONS``.
+        function: a name in ``optuna_cmfbo.test_functions.FUNCTIONS``.
         samplers: names from ``SAMPLERS``.
         seeds: the seeds; each sampler runs once per seed (the objective's noise uses it too).
         budget: cost per run, in multiples of cost(z_max).
@@ -120,7 +119,7 @@ class RaceConfig:
     jobs: int = 1
 
     def __post_init__(self) -> None:
-        from objectives.synthetic import FUNCTIONS
+        from optuna_cmfbo.test_functions import FUNCTIONS
 
         if self.function not in FUNCTIONS:
             raise ValueError(
@@ -149,7 +148,7 @@ class RaceConfig:
         """``targets``, or the function's defaults."""
         if self.targets:
             return tuple(sorted(self.targets, reverse=True))
-        from objectives.synthetic import FUNCTIONS
+        from optuna_cmfbo.test_functions import FUNCTIONS
 
         return FUNCTIONS[self.function].default_targets
 
@@ -269,9 +268,9 @@ def run_one(
     import optuna
     from optuna.trial import TrialState
 
-    from objectives.synthetic import get_function
     from optuna_cmfbo.attributes import COST
     from optuna_cmfbo.callbacks import CostBudget
+    from optuna_cmfbo.test_functions import get_function
 
     fn = get_function(function)
     unit = float(fn.cost(_Z_MAX)[0])
@@ -352,7 +351,7 @@ def run_race(config: RaceConfig, *, progress: bool = True) -> RaceResult:
 
     from tqdm.auto import tqdm
 
-    from objectives.synthetic import get_function
+    from optuna_cmfbo.test_functions import get_function
 
     fn = get_function(config.function)
     order = [s for s in SAMPLERS if s in config.samplers]
@@ -712,81 +711,3 @@ def write_outputs(result: RaceResult, out: Path) -> dict[str, Path]:
     plot_race(result, paths["plot"])
     _logger.info("race outputs written to %s", out)
     return paths
-
-
-# ---------------------------------------------------------------------------------------------
-# Command line
-
-
-def _floats(text: str) -> tuple[float, ...]:
-    try:
-        return tuple(float(part) for part in text.split(",") if part.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated numbers, got {text!r}"
-        ) from None
-
-
-def _names(text: str) -> tuple[str, ...]:
-    return tuple(part.strip() for part in text.split(",") if part.strip())
-
-
-def register(subparsers: Any) -> None:
-    """Add the ``race`` subcommand to the ``cmfbo`` parser."""
-    from objectives.synthetic import FUNCTIONS
-
-    parser = subparsers.add_parser(
-        "race",
-        help="race CMFBO, BOCA, GP-UCB, TPE, GPSampler and random search on a synthetic function",
-        description=(__doc__ or "").split("\n\n")[0],
-    )
-    parser.add_argument(
-        "--function", default="curriculum", choices=sorted(FUNCTIONS), help="synthetic function"
-    )
-    parser.add_argument(
-        "--samplers", type=_names, default=SAMPLERS, help=f"comma-separated, from {SAMPLERS}"
-    )
-    parser.add_argument("--seeds", type=int, default=10, help="number of seeds per sampler")
-    parser.add_argument("--first-seed", type=int, default=0, help="seeds are first..first+n-1")
-    parser.add_argument(
-        "--budget", type=float, default=30.0, help="cost per run, in multiples of cost(z_max)"
-    )
-    parser.add_argument(
-        "--targets", type=_floats, default=(), help="regret targets (default: the function's)"
-    )
-    parser.add_argument(
-        "--costs", type=_floats, default=(), help="costs at which to report the best z_max value"
-    )
-    parser.add_argument("--noise", type=float, default=0.0, help="observation noise std")
-    parser.add_argument("--storage", default=None, help="Optuna storage URL (default: in memory)")
-    parser.add_argument("--out", type=Path, default=Path("race-out"), help="output folder")
-    parser.add_argument(
-        "--jobs", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)"
-    )
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    parser.set_defaults(func=_main)
-
-
-def _main(args: argparse.Namespace) -> int:
-    if args.seeds < 1:
-        raise ValueError(f"seeds must be >= 1, got seeds={args.seeds!r}")
-    config = RaceConfig(
-        function=args.function,
-        samplers=tuple(args.samplers),
-        seeds=tuple(range(args.first_seed, args.first_seed + args.seeds)),
-        budget=args.budget,
-        targets=tuple(args.targets),
-        costs=tuple(args.costs),
-        noise=args.noise,
-        storage=args.storage,
-        jobs=args.jobs,
-    )
-    start = time.perf_counter()
-    result = run_race(config, progress=not args.no_progress)
-    paths = write_outputs(result, args.out)
-    print(format_markdown(result))
-    print(
-        f"race took {time.perf_counter() - start:.0f} s; wrote "
-        + ", ".join(map(str, paths.values()))
-    )
-    return 1 if result.failed else 0

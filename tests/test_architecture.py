@@ -1,39 +1,121 @@
-"""Layering rules: the numerical core imports no Optuna; objectives know no sampler internals."""
+"""The one-way layers, checked on the imports of every module (no exemptions).
+
+    cmfbo_cli      the ``cmfbo`` command: may import everything below
+        |
+    objectives     what is optimised: imports from optuna_cmfbo only its public API (below)
+        |
+    optuna_cmfbo   the library: imports neither objectives nor cmfbo_cli
+        |
+    optuna_cmfbo/core   the numerical core: imports no Optuna
+
+Optuna's private modules (``optuna._*``, ``optuna.<pkg>._*``) are imported nowhere.
+"""
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
 
+import pytest
+
+import optuna_cmfbo
+
 ROOT = Path(__file__).resolve().parents[1]
 
+# What `objectives` may import from the library: the names in `optuna_cmfbo.__all__` (re-exported
+# lazily by optuna_cmfbo/__init__.py), the attribute-name contract (optuna_cmfbo.attributes,
+# docs/attributes.md) and the public modules that define the public names. Never a private
+# module (`optuna_cmfbo._x`), never the numerical core (`optuna_cmfbo.core`), never the race.
+OBJECTIVES_MAY_IMPORT = frozenset(
+    {
+        "optuna_cmfbo",
+        "optuna_cmfbo.attributes",
+        "optuna_cmfbo.analysis",
+        "optuna_cmfbo.callbacks",
+        "optuna_cmfbo.pruner",
+        "optuna_cmfbo.sampler",
+        "optuna_cmfbo.baselines",
+        "optuna_cmfbo.test_functions",
+    }
+)
 
-def _imported_modules(path: Path) -> set[str]:
+
+def _public(module: str) -> bool:
+    """``module`` (or ``module``'s parent, for an imported name) is one objectives may import."""
+    if module in OBJECTIVES_MAY_IMPORT:
+        return True
+    parent, name = module.rsplit(".", 1)
+    if parent == "optuna_cmfbo":  # `from optuna_cmfbo import X`: X must be a public name
+        return name in optuna_cmfbo.__all__
+    return parent in OBJECTIVES_MAY_IMPORT
+
+
+def _modules(package: str) -> list[Path]:
+    files = sorted((ROOT / package).rglob("*.py"))
+    assert files, f"{package} has no modules"
+    return files
+
+
+def _imports(path: Path) -> set[str]:
+    """Every module ``path`` imports, absolute; ``from pkg import name`` gives ``pkg.name`` too."""
     tree = ast.parse(path.read_text())
+    package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])
     names: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            if node.module == "optuna_cmfbo":  # `from optuna_cmfbo import attributes`
-                names.update(f"optuna_cmfbo.{alias.name}" for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:  # relative: resolve against the module's package
+                parts = package.split(".")
+                base = ".".join(parts[: len(parts) - node.level + 1])
+                module = f"{base}.{node.module}" if node.module else base
             else:
-                names.add(node.module)
+                module = node.module or ""
+            names.add(module)
+            names.update(f"{module}.{alias.name}" for alias in node.names)
     return names
 
 
+def _top(module: str) -> str:
+    return module.split(".", 1)[0]
+
+
+def test_the_checker_sees_lazy_and_from_imports() -> None:
+    imports = _imports(ROOT / "cmfbo_cli" / "optimize.py")
+    assert "objectives.tasks.presets" in imports  # imported inside register()
+    assert "cmfbo_cli._common.reporting_errors" in imports
+
+
 def test_core_imports_no_optuna() -> None:
-    files = sorted((ROOT / "optuna_cmfbo" / "core").glob("*.py"))
-    assert files, "optuna_cmfbo/core has no modules"
-    for path in files:
-        bad = {m for m in _imported_modules(path) if m == "optuna" or m.startswith("optuna.")}
-        assert not bad, f"{path.name} imports {bad}"
+    for path in _modules("optuna_cmfbo/core"):
+        bad = {m for m in _imports(path) if _top(m) == "optuna"}
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
 
 
-def test_objectives_use_only_the_attribute_contract() -> None:
-    for path in sorted((ROOT / "objectives").glob("*.py")):
-        if path.name == "commands.py":  # the CLI glue may call the samplers' public API
-            continue
-        for module in _imported_modules(path):
-            if module.startswith("optuna_cmfbo"):
-                assert module == "optuna_cmfbo.attributes", f"{path.name} imports {module}"
+def test_library_imports_neither_objectives_nor_the_command() -> None:
+    for path in _modules("optuna_cmfbo"):
+        bad = {m for m in _imports(path) if _top(m) in ("objectives", "cmfbo_cli")}
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+
+
+def test_objectives_use_only_the_library_public_api_and_never_the_command() -> None:
+    for path in _modules("objectives"):
+        imports = _imports(path)
+        assert not {m for m in imports if _top(m) == "cmfbo_cli"}, path
+        library = {m for m in imports if _top(m) == "optuna_cmfbo"}
+        # `from optuna_cmfbo.attributes import COST` yields the module and `...attributes.COST`.
+        bad = {m for m in library if not _public(m)}
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+        private = {m for m in library if any(p.startswith("_") for p in m.split(".")[1:])}
+        assert not private, f"{path.relative_to(ROOT)} imports {private}"
+
+
+@pytest.mark.parametrize("package", ["optuna_cmfbo", "objectives", "cmfbo_cli", "tests"])
+def test_nothing_imports_optuna_private_modules(package: str) -> None:
+    for path in _modules(package):
+        bad = {
+            m
+            for m in _imports(path)
+            if _top(m) == "optuna" and any(p.startswith("_") for p in m.split(".")[1:])
+        }
+        assert not bad, f"{path.relative_to(ROOT)} imports {bad}"

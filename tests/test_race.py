@@ -1,4 +1,4 @@
-"""Tests for optuna_cmfbo/race.py: a tiny real race through the command, and its bookkeeping."""
+"""Tests for optuna_cmfbo/race.py: a tiny real race (through ``cmfbo race``) and its bookkeeping."""
 
 from __future__ import annotations
 
@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from objectives.synthetic import get_function
+from cmfbo_cli import race as race_command
 from optuna_cmfbo import race
 from optuna_cmfbo.race import RaceConfig, RaceResult, RunResult, _quantile
+from optuna_cmfbo.test_functions import get_function
 
 # CMFBO gives the tiny race low-fidelity trials, the random search a single-fidelity sampler.
 TINY_SAMPLERS = ("cmfbo", "random")
@@ -20,7 +21,7 @@ TINY_SAMPLERS = ("cmfbo", "random")
 
 def _parse(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
-    race.register(parser.add_subparsers(dest="command"))
+    race_command.register(parser.add_subparsers(dest="command"))
     return parser.parse_args(argv)
 
 

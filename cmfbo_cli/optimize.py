@@ -1,0 +1,292 @@
+"""``cmfbo optimize {morphology,deepmimic}``: a whole resumable study of an RL objective.
+
+A whole study on an Optuna storage, stopped by ``CostBudget(N_total)`` of the preset (or
+``--budget``) with a progress bar over the budget, then a report: the best trial at full
+difficulty (``best_trial``) and the fitted length scales (``sensitivity_report``). No pruner
+(the paper's loop trains every query to its end); ``RuntimeError`` in a trial (a crashed
+rollout worker) marks that trial FAIL and the study goes on.
+
+Resuming: rerun the same command. The study name is derived from the arguments
+(``morphology-study``, ``deepmimic-walk-study-boca-iterations``, ...) unless
+``--study-name`` is given, the study is opened with ``load_if_exists=True``, and the budget
+left is what the finished trials have not spent. A trial left RUNNING by a crash is marked
+FAIL, not retried: with an RDB storage (SQLite, PostgreSQL, MySQL) the command runs Optuna's
+heartbeat (``heartbeat_interval=30`` s, ``grace_period=120`` s), and a RUNNING trial whose
+worker has not beaten for the grace period is failed at the next trial start (and at
+startup). A live worker's trial is never touched, so several workers may run the same
+command on one storage. The sampler then proposes afresh from what was observed; a retry of
+the same point would have to redo the lost training anyway. If the budget runs out before
+any trial ran at z = 1, one confirmation trial evaluates the best point of the highest
+difficulty reached at z = 1 (``--no-confirm`` skips it). A ``Ctrl-C`` marks the running
+trial FAIL at once (Optuna's behaviour) and the command exits with status 130. The sampler's
+seed is ``--seed`` plus the number of trials already in the study, so a resumed run does not
+replay the random start-up points.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+from cmfbo_cli._common import OBJECTIVES, quiet_libraries, reporting_errors
+
+if TYPE_CHECKING:
+    import optuna
+
+__all__ = ["default_study_name", "register", "run_optimize"]
+
+SAMPLERS = ("cmfbo", "gp-ucb", "boca")
+HEARTBEAT_INTERVAL = 30
+GRACE_PERIOD = 120
+
+
+def register(subparsers: Any) -> None:
+    """Add ``optimize`` to the ``cmfbo`` subcommands."""
+    from objectives.tasks.presets import DEEPMIMIC_SKILLS, FIDELITY_MODES, PRESET_NAMES
+
+    opt = subparsers.add_parser(
+        "optimize",
+        help="run a CMFBO (or baseline) study of an RL objective, resumable",
+        description="Run a study end to end on an Optuna storage; rerun to resume.",
+    )
+    opt.add_argument("objective", choices=OBJECTIVES)
+    opt.add_argument("--skill", choices=DEEPMIMIC_SKILLS, default="walk", help="DeepMimic clip")
+    opt.add_argument("--preset", choices=PRESET_NAMES, default="study")
+    opt.add_argument("--storage", default="sqlite:///cmfbo.db", help="Optuna storage URL")
+    opt.add_argument("--study-name", default=None, help="default: derived from the arguments")
+    opt.add_argument("--sampler", choices=SAMPLERS, default="cmfbo")
+    opt.add_argument("--seed", type=int, default=0)
+    opt.add_argument(
+        "--no-transfer", action="store_true", help="CMFBO without policy transfer (ablation)"
+    )
+    opt.add_argument("--fidelity-mode", choices=FIDELITY_MODES, default="curriculum")
+    opt.add_argument("--budget", type=float, default=None, help="N_total (default: preset's)")
+    opt.add_argument("--checkpoint-dir", default=None, help="default: next to the storage")
+    opt.add_argument("--no-progress", action="store_true", help="no progress bar")
+    opt.add_argument(
+        "--no-confirm",
+        action="store_true",
+        help="do not run the final full-difficulty trial when the budget ran out before any",
+    )
+    opt.set_defaults(func=reporting_errors(run_optimize, "optimize"))
+
+
+def default_study_name(args: argparse.Namespace) -> str:
+    """``<objective>[-<skill>]-<preset>[-<sampler>][-no-transfer][-iterations]``."""
+    parts = [args.objective]
+    if args.objective == "deepmimic":
+        parts.append(args.skill)
+    parts.append(args.preset)
+    if args.sampler != "cmfbo":
+        parts.append(args.sampler)
+    if args.no_transfer:
+        parts.append("no-transfer")
+    if args.fidelity_mode != "curriculum":
+        parts.append(args.fidelity_mode)
+    return "-".join(parts)
+
+
+def _storage(url: str) -> Any:
+    import optuna
+
+    if url.split(":", 1)[0].split("+", 1)[0] in ("sqlite", "postgresql", "mysql"):
+        return optuna.storages.RDBStorage(
+            url, heartbeat_interval=HEARTBEAT_INTERVAL, grace_period=GRACE_PERIOD
+        )
+    return url
+
+
+def _sampler(args: argparse.Namespace, seed: int, n_startup: int) -> optuna.samplers.BaseSampler:
+    from optuna_cmfbo import BOCASampler, CMFBOSampler, GPUCBSampler
+
+    if args.sampler == "cmfbo":
+        return CMFBOSampler(seed=seed, n_startup_trials=n_startup, transfer=not args.no_transfer)
+    if args.sampler == "gp-ucb":
+        return GPUCBSampler(seed=seed, n_startup_trials=n_startup)
+    return BOCASampler(seed=seed, n_startup_trials=n_startup)
+
+
+def _study_settings(args: argparse.Namespace) -> dict[str, Any]:
+    settings: dict[str, Any] = {
+        "objective": args.objective,
+        "preset": args.preset,
+        "sampler": args.sampler,
+        "transfer": not args.no_transfer,
+        "fidelity_mode": args.fidelity_mode,
+    }
+    if args.objective == "deepmimic":
+        settings["skill"] = args.skill
+    return settings
+
+
+def run_optimize(args: argparse.Namespace) -> int:
+    import optuna
+
+    from objectives.tasks.presets import deepmimic_preset, morphology_preset
+    from optuna_cmfbo import CostBudget
+
+    if args.objective == "morphology":
+        from objectives.tasks.morphology import make_morphology_objective
+
+        preset: Any = morphology_preset(args.preset)
+        objective = make_morphology_objective(
+            preset, args.fidelity_mode, args.checkpoint_dir, args.seed
+        )
+    else:
+        from objectives.tasks.deepmimic import make_deepmimic_objective
+
+        preset = deepmimic_preset(args.preset, args.skill)
+        objective = make_deepmimic_objective(
+            args.skill, preset, args.fidelity_mode, args.checkpoint_dir, args.seed
+        )
+    quiet_libraries(args)
+    budget = preset.n_total if args.budget is None else args.budget
+    name = args.study_name or default_study_name(args)
+    storage = _storage(args.storage)
+    study = optuna.load_study(study_name=name, storage=storage) if _exists(storage, name) else None
+    settings = _study_settings(args)
+    if study is not None:
+        saved = {k: study.user_attrs.get(k) for k in settings}
+        if saved != settings:
+            print(
+                f"cmfbo optimize: study {name!r} in {args.storage} was created with {saved}, "
+                f"not {settings}; pass another --study-name",
+                file=sys.stderr,
+            )
+            return 2
+    n_existing = 0 if study is None else len(study.trials)
+    study = optuna.create_study(
+        storage=storage,
+        study_name=name,
+        direction="maximize",
+        pruner=optuna.pruners.NopPruner(),
+        sampler=_sampler(args, args.seed + n_existing, preset.n_startup_trials),
+        load_if_exists=True,
+    )
+    for key, value in settings.items():
+        study.set_user_attr(key, value)
+    if n_existing:
+        optuna.storages.fail_stale_trials(study)
+    callback = CostBudget(budget, show_progress_bar=not args.no_progress)
+    print(
+        f"study {name!r} in {args.storage}: {args.objective}"
+        + (f" ({args.skill})" if args.objective == "deepmimic" else "")
+        + f", preset {args.preset}, sampler {args.sampler}, fidelity {args.fidelity_mode}, "
+        f"budget {budget:.3g} samples, {n_existing} trials so far",
+        flush=True,
+    )
+    start = time.perf_counter()
+    if not callback.exhausted(study):
+        try:
+            study.optimize(objective, callbacks=[callback], catch=(RuntimeError,))
+        except KeyboardInterrupt:
+            print("interrupted: rerun the same command to resume", file=sys.stderr)
+            return 130
+    if not args.no_confirm:
+        try:
+            _confirm_at_full_difficulty(study, objective, transfer=settings["transfer"])
+        except KeyboardInterrupt:
+            print("interrupted: rerun the same command to resume", file=sys.stderr)
+            return 130
+    print(f"wall time this run: {time.perf_counter() - start:.0f} s")
+    _print_report(study)
+    return 0
+
+
+CONFIRMATION = "cmfbo_confirmation_of"
+
+
+def _confirm_at_full_difficulty(
+    study: optuna.Study, objective: Callable[[optuna.trial.Trial], float], *, transfer: bool
+) -> None:
+    """If no trial ran at z = 1, evaluate the most promising point there (one more trial).
+
+    A small budget can end while the progressive search is still at low fidelities, and the
+    answer must be a full-difficulty value (paper Algorithm 2). The candidate is the best
+    COMPLETE trial among those at the highest difficulty reached (values at different z are not
+    comparable); it is enqueued at z = 1, warm-started from its own checkpoint unless transfer
+    is off, and marked with the ``cmfbo_confirmation_of`` user attribute. This spends one
+    evaluation beyond the budget; the report says so.
+    """
+    from optuna.trial import TrialState
+
+    from optuna_cmfbo.analysis import full_fidelity_trials
+
+    if full_fidelity_trials(study):
+        return
+    waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+    if not any(CONFIRMATION in t.user_attrs for t in waiting):
+        complete = [
+            t
+            for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+            if t.value is not None and math.isfinite(t.value) and "z" in t.params
+        ]
+        if not complete:
+            return
+        top_z = max(float(t.params["z"]) for t in complete)
+        candidate = max(
+            (t for t in complete if float(t.params["z"]) >= top_z - 0.05),
+            key=lambda t: float(t.value or 0.0),
+        )
+        attrs: dict[str, Any] = {CONFIRMATION: candidate.number}
+        checkpoint = candidate.user_attrs.get("checkpoint")
+        if transfer and checkpoint:
+            attrs |= {"warm_start_trial": candidate.number, "warm_start_checkpoint": checkpoint}
+        study.enqueue_trial(candidate.params | {"z": 1.0}, user_attrs=attrs)
+        print(
+            f"no trial at full difficulty yet: evaluating trial #{candidate.number} "
+            f"(best at z = {top_z:.3f}) at z = 1, beyond the budget",
+            flush=True,
+        )
+    study.optimize(objective, n_trials=1, catch=(RuntimeError,))
+
+
+def _exists(storage: Any, name: str) -> bool:
+    import optuna
+
+    try:
+        summaries = optuna.get_all_study_summaries(storage, include_best_trial=False)
+    except Exception:  # a fresh storage URL that cannot list yet
+        return False
+    return any(s.study_name == name for s in summaries)
+
+
+def _print_report(study: optuna.Study) -> None:
+    from optuna.trial import TrialState
+
+    from optuna_cmfbo.analysis import best_trial, sensitivity_report
+    from optuna_cmfbo.callbacks import total_cost
+
+    states: dict[str, int] = {}
+    for trial in study.trials:
+        states[trial.state.name] = states.get(trial.state.name, 0) + 1
+    complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    at_full = [t for t in complete if t.params.get("z") == 1.0]
+    print(f"trials: {states}; cost spent: {total_cost(study):.4g} samples")
+    confirmations = [t.number for t in study.trials if CONFIRMATION in t.user_attrs]
+    if confirmations:
+        print(f"confirmation trials at z = 1 run after the budget: {confirmations}")
+    print(f"complete trials at full difficulty (z = 1): {len(at_full)} of {len(complete)}")
+    try:
+        best = best_trial(study)
+    except ValueError as exc:
+        print(f"best trial at full difficulty: none yet ({exc})")
+    else:
+        print(f"best trial at full difficulty: #{best.number}, value {best.value:.4f}")
+        for key, value in best.params.items():
+            print(f"  {key} = {value:.6g}" if isinstance(value, float) else f"  {key} = {value}")
+        checkpoint = best.user_attrs.get("checkpoint")
+        if checkpoint:
+            print(f"  checkpoint: {checkpoint}")
+            print(f"  picture:    cmfbo render {checkpoint} --out best.gif")
+    try:
+        report = sensitivity_report(study)
+    except ValueError as exc:
+        print(f"sensitivities: not available ({exc})")
+    else:
+        print("fitted length scales (short = sensitive):")
+        print(report)

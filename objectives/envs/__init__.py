@@ -1,0 +1,1 @@
+"""PyBullet environments: the morphology walker and the DeepMimic humanoid (gymnasium API)."""

@@ -1,0 +1,1 @@
+"""The morphology task: a walker whose limb scales are optimised, with an assistance curriculum."""

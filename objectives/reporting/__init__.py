@@ -1,0 +1,1 @@
+"""Outputs for people: learning curves (CSV, PNG) and rendered rollouts (PNG strip, GIF)."""

@@ -1,0 +1,1 @@
+"""Reinforcement learning: PPO, the process-parallel vector environment and the mirror spec."""

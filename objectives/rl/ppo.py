@@ -1,0 +1,998 @@
+"""PPO trainer for the PyBullet objectives (SPEC section 4; paper section 4).
+
+Proximal Policy Optimisation (Schulman et al. 2017) with the settings the paper tunes: separate
+actor and critic networks (3 x 128 tanh by default) with their own Adam optimizers, learning rates
+and weight decay; PPO clip rate, maximum gradient norm, minibatch size and policy updates (epochs)
+per iteration; GAE(lambda) advantages and TD(lambda) value targets; running observation
+normalisation; and the mirror-symmetry loss of Yu et al. 2018 (SPEC 4.1) for environments that
+declare a ``MirrorSpec``. Rollouts come from ``objectives.rl.vec_env.VecEnv`` (worker processes,
+policy inference batched here). The file reads top to bottom: configuration, statistics, the
+curriculum protocol, the numerical pieces (normaliser, networks, losses, GAE), the trainer.
+
+Notations
+---------
+N        number of environments (``PPOConfig.num_envs``)
+T        steps per environment per iteration, ``ceil(samples_per_iteration / N)``
+B        samples per iteration, ``T * N``
+obs_dim  observation size, act_dim action size (1-D Box spaces)
+s_t, a_t, r_t  observation, action, reward; V the critic, mu the policy mean
+
+Equations
+---------
+Policy     pi(a | s) = Normal(mu(norm(s)), diag(exp(2 log_std))), log_std (act_dim,) state
+           independent
+GAE        delta_t = r_t + gamma V(s_{t+1}) (1 - term_t) - V(s_t)
+           A_t = delta_t + gamma lam (1 - end_t) A_{t+1}      (Schulman et al. 2016, eq. 16)
+TD(lam)    G_t = A_t + V(s_t) = r_t + gamma (1 - term_t) [(1 - lam) V(s_{t+1}) + lam G'_{t+1}],
+           G'_{t+1} = G_{t+1} within an episode and V(s_{t+1}) at its end,
+           where end_t = term_t or trunc_t. On truncation s_{t+1} is the final observation of the
+           episode, so the value is bootstrapped; on termination (a fall) it is not.
+Clip       L_pg = -mean(min(rho A, clip(rho, 1 - eps, 1 + eps) A)), rho = pi(a|s) / pi_old(a|s)
+Value      L_v = 0.5 mean((V(s) - G)^2)
+Mirror     L_m = w mean_s sum_j (mu(s) - M_a(mu(M_o(s))))_j^2      (SPEC 4.1, Yu et al. 2018)
+Actor loss L_pg + L_m - ent_coef H(pi); critic loss L_v; each clipped to max_grad_norm, own Adam.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import time
+import warnings
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any, Protocol, runtime_checkable
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+from objectives.rl.mirror import MirrorSpec
+from objectives.rl.vec_env import VecEnv
+
+__all__ = [
+    "Curriculum",
+    "EpisodeResult",
+    "IterationStats",
+    "ObsNormalizer",
+    "PPOConfig",
+    "PPOTrainer",
+    "gae_advantages",
+    "mirror_symmetry_loss",
+]
+
+_logger = logging.getLogger(__name__)
+
+CHECKPOINT_FORMAT = "objectives.ppo/1"
+EnvFn = Callable[[int], gym.Env]
+
+
+# ------------------------------------------------------------------------------------------------
+# Configuration and statistics
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class PPOConfig:
+    """PPO settings. Defaults are the paper's morphology settings (SPEC 4.1)."""
+
+    actor_lr: float = 3e-4
+    """Adam learning rate of the actor (policy mean network and log std)."""
+    critic_lr: float = 3e-4
+    """Adam learning rate of the critic (value network)."""
+    weight_decay: float = 0.0
+    """L2 weight decay (Adam's coupled ``weight_decay``) on both networks' weights and biases; the
+    log std is not decayed."""
+    clip: float = 0.2
+    """PPO clip rate eps of the surrogate objective."""
+    max_grad_norm: float = 0.5
+    """Gradient norm clipping threshold, applied to actor and critic separately."""
+    minibatch_size: int = 256
+    """Samples per gradient step (the paper's "batch size"); the last minibatch of an epoch may be
+    smaller."""
+    policy_updates: int = 10
+    """Epochs over the iteration's samples (the paper's "policy updates per iteration")."""
+    samples_per_iteration: int = 4096
+    """Environment steps per iteration; rounded up to a multiple of ``num_envs``."""
+    num_envs: int = 10
+    """Parallel environments N."""
+    num_workers: int = 2
+    """Processes stepping the environments, the trainer's own included: k >= 2 steps one group
+    in this process and k - 1 groups in spawned workers; 0 and 1 step all of them in this
+    process. Results do not depend on it."""
+    gamma: float = 0.95
+    """Discount factor."""
+    lam: float = 0.95
+    """lambda of GAE(lambda) and TD(lambda)."""
+    hidden_sizes: tuple[int, ...] = (128, 128, 128)
+    """Hidden layer widths of actor and critic (tanh activations)."""
+    mirror_weight: float = 0.0
+    """Weight w of the mirror-symmetry loss; used when > 0 and the environment has a ``mirror``."""
+    init_log_std: float = -1.0
+    """Initial log standard deviation of the Gaussian policy (state independent, learned)."""
+    seed: int = 0
+    """Seeds network initialisation, the trainer's random generator and environment ``i`` with
+    ``seed + i``."""
+    ent_coef: float = 0.0
+    """Entropy bonus coefficient (0: none, as in the paper)."""
+    normalize_advantages: bool = True
+    """Standardise advantages within each minibatch."""
+    obs_clip: float = 10.0
+    """Normalised observations are clipped to [-obs_clip, obs_clip]."""
+    torch_threads: int | None = 1
+    """torch threads for the trainer's computations (set during each iteration and restored
+    afterwards; None leaves torch's setting). One thread is the default: the networks are small,
+    the workers need the cores during rollouts, and with other jobs on the machine two OpenMP
+    threads made the update 10-20 times slower here (SPEC 4.3 machine). It also makes results
+    independent of the machine's core count."""
+
+    def __post_init__(self) -> None:
+        self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
+        positive = ("actor_lr", "critic_lr", "clip", "max_grad_norm", "obs_clip")
+        for name in positive:
+            value = getattr(self, name)
+            if not value > 0:
+                raise ValueError(f"{name} must be > 0, got {name}={value!r}")
+        for name in ("weight_decay", "mirror_weight", "ent_coef"):
+            value = getattr(self, name)
+            if not value >= 0:
+                raise ValueError(f"{name} must be >= 0, got {name}={value!r}")
+        for name in ("minibatch_size", "policy_updates", "samples_per_iteration", "num_envs"):
+            value = getattr(self, name)
+            if int(value) != value or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {name}={value!r}")
+        for name in ("num_workers", "seed"):
+            value = getattr(self, name)
+            if int(value) != value or value < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {name}={value!r}")
+        if self.torch_threads is not None and (
+            int(self.torch_threads) != self.torch_threads or self.torch_threads < 1
+        ):
+            raise ValueError(
+                f"torch_threads must be None or an integer >= 1, got "
+                f"torch_threads={self.torch_threads!r}"
+            )
+        for name in ("gamma", "lam"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {name}={value!r}")
+        if not self.hidden_sizes or min(self.hidden_sizes) < 1:
+            raise ValueError(
+                f"hidden_sizes must be non-empty positive widths, got "
+                f"hidden_sizes={self.hidden_sizes!r}"
+            )
+
+    @property
+    def steps_per_env(self) -> int:
+        """T = ceil(samples_per_iteration / num_envs)."""
+        return -(-self.samples_per_iteration // self.num_envs)
+
+
+@dataclass
+class IterationStats:
+    """What one PPO iteration did. NaN where no episode ended during the iteration."""
+
+    iteration: int
+    """Iterations completed by this trainer, this one included (1, 2, ...)."""
+    samples: int
+    """Cumulative environment steps of this trainer."""
+    mean_return: float
+    """Mean undiscounted return of the episodes that ended this iteration (NaN if none)."""
+    mean_step_reward: float
+    """Mean reward per environment step this iteration (the normalised return)."""
+    fail_rate: float
+    """Fraction of ended episodes that terminated (fell); NaN if none ended."""
+    episodes: int
+    """Episodes that ended this iteration."""
+    seconds: float
+    """Wall time of the iteration (rollout + update)."""
+    rollout_seconds: float = 0.0
+    """Wall time collecting samples (environment steps and policy inference)."""
+    update_seconds: float = 0.0
+    """Wall time of the PPO update."""
+    mean_episode_length: float = math.nan
+    """Mean length of the episodes that ended this iteration (NaN if none)."""
+    pg_loss: float = math.nan
+    """Mean clipped surrogate loss over the update's minibatches."""
+    v_loss: float = math.nan
+    """Mean value loss over the update's minibatches."""
+    mirror_loss: float = math.nan
+    """Mean mirror-symmetry loss (before the weight); NaN when not used."""
+    approx_kl: float = math.nan
+    """Mean approximate KL(pi_old || pi), estimator mean((rho - 1) - log rho)."""
+    clip_fraction: float = math.nan
+    """Fraction of samples whose ratio was clipped."""
+    log_std: float = math.nan
+    """Mean log standard deviation of the policy after the update."""
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One evaluation episode: undiscounted return, length in steps, ended by a fall."""
+
+    episode_return: float
+    length: int
+    failed: bool
+
+
+@runtime_checkable
+class Curriculum(Protocol):
+    """Schedule of environment settings over training (hand-of-God gains, episode lengths).
+
+    The trainer calls ``env.set_curriculum(**env_params())`` on every environment at the start and
+    after each iteration (taking effect at each environment's next reset), and ``update(stats)``
+    after each iteration, before the callback. Its state is part of the checkpoint: the state dict
+    must hold Python numbers, strings, lists, tuples, dicts or numpy arrays.
+    """
+
+    def env_params(self) -> dict[str, float]: ...
+
+    def update(self, stats: IterationStats) -> None: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+
+
+# ------------------------------------------------------------------------------------------------
+# Numerical pieces
+# ------------------------------------------------------------------------------------------------
+
+
+class ObsNormalizer:
+    """Running mean and variance of observations (Chan et al. parallel update, float64).
+
+    ``normalize(s) = clip((s - mean) / sqrt(var + 1e-8), -clip, clip)``, computed in float32 from
+    the float64 statistics; before any update it is the identity (mean 0, var 1). The trainer
+    updates it once per iteration, after the PPO update, so that the normalisation is constant
+    within an iteration (rollout and update see the same inputs).
+    """
+
+    def __init__(self, size: int, clip: float = 10.0) -> None:
+        self.mean = np.zeros(size, dtype=np.float64)
+        self.var = np.ones(size, dtype=np.float64)
+        self.count = 0.0
+        self.clip = float(clip)
+        self._refresh()
+
+    def _refresh(self) -> None:
+        self._mean32 = self.mean.astype(np.float32)
+        self._inv_std32 = (1.0 / np.sqrt(self.var + 1e-8)).astype(np.float32)
+
+    def update(self, obs: np.ndarray) -> None:
+        """Fold a batch (B, obs_dim) into the running statistics."""
+        batch = np.asarray(obs, dtype=np.float64).reshape(-1, self.mean.size)
+        n = batch.shape[0]
+        if n == 0:
+            return
+        b_mean, b_var = batch.mean(axis=0), batch.var(axis=0)
+        if self.count == 0:
+            self.mean, self.var, self.count = b_mean, b_var, float(n)
+        else:
+            total = self.count + n
+            delta = b_mean - self.mean
+            m2 = self.var * self.count + b_var * n + delta**2 * self.count * n / total
+            self.mean = self.mean + delta * n / total
+            self.var = m2 / total
+            self.count = total
+        self._refresh()
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """Normalised float32 observations, same shape as ``obs`` (..., obs_dim)."""
+        z = (np.asarray(obs, dtype=np.float32) - self._mean32) * self._inv_std32
+        return np.clip(z, -self.clip, self.clip, out=z)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"mean": self.mean.copy(), "var": self.var.copy(), "count": self.count}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        mean = np.asarray(state["mean"], dtype=np.float64)
+        if mean.shape != self.mean.shape:
+            raise ValueError(
+                f"normaliser state has obs size {mean.shape}, expected {self.mean.shape}"
+            )
+        self.mean = mean.copy()
+        self.var = np.asarray(state["var"], dtype=np.float64).copy()
+        self.count = float(state["count"])
+        self._refresh()
+
+
+def _mlp(in_size: int, hidden: tuple[int, ...], out_size: int, out_gain: float) -> nn.Sequential:
+    """tanh MLP, orthogonal initialisation (gain sqrt(2) hidden, ``out_gain`` last), zero bias."""
+    layers: list[nn.Module] = []
+    sizes = (in_size, *hidden)
+    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
+        layers += [nn.Linear(a, b), nn.Tanh()]
+    layers.append(nn.Linear(sizes[-1], out_size))
+    for layer in layers:
+        if isinstance(layer, nn.Linear):
+            gain = out_gain if layer.out_features == out_size and layer is layers[-1] else 2**0.5
+            nn.init.orthogonal_(layer.weight, gain=gain)
+            nn.init.zeros_(layer.bias)
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    """Gaussian policy: mean network mu (obs_dim -> act_dim) and a state-independent log std."""
+
+    def __init__(
+        self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], init_log_std: float
+    ) -> None:
+        super().__init__()
+        self.mean_net = _mlp(obs_dim, hidden, act_dim, out_gain=0.01)
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Policy mean (B, act_dim) of normalised observations (B, obs_dim)."""
+        out: torch.Tensor = self.mean_net(obs)
+        return out
+
+
+class Critic(nn.Module):
+    """Value network V (obs_dim -> 1)."""
+
+    def __init__(self, obs_dim: int, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        self.value_net = _mlp(obs_dim, hidden, 1, out_gain=1.0)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Values (B,) of normalised observations (B, obs_dim)."""
+        out: torch.Tensor = self.value_net(obs).squeeze(-1)
+        return out
+
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+def _linear_layers(net: nn.Sequential) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """(weight, bias) of each Linear of a ``_mlp``, detached (for inference without modules)."""
+    return [(m.weight.detach(), m.bias.detach()) for m in net if isinstance(m, nn.Linear)]
+
+
+def _mlp_apply(layers: list[tuple[torch.Tensor, torch.Tensor]], x: torch.Tensor) -> torch.Tensor:
+    """The ``_mlp`` forward with the same kernels (bitwise equal) minus nn.Module overhead."""
+    for weight, bias in layers[:-1]:
+        x = torch.tanh(nn.functional.linear(x, weight, bias))
+    weight, bias = layers[-1]
+    return nn.functional.linear(x, weight, bias)
+
+
+def gaussian_log_prob(
+    mean: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor
+) -> torch.Tensor:
+    """log pi(a|s) of a diagonal Gaussian; mean, action (B, act_dim), log_std (act_dim,) -> (B,)."""
+    z = (action - mean) * torch.exp(-log_std)
+    return (-0.5 * z.pow(2) - log_std - 0.5 * _LOG_2PI).sum(-1)
+
+
+def mirror_symmetry_loss(
+    mean: torch.Tensor, mirrored_input_mean: torch.Tensor, mirror: MirrorSpec
+) -> torch.Tensor:
+    """Mirror-symmetry loss mean_s sum_j (mu(s) - M_a(mu(M_o(s))))_j^2 (SPEC 4.1, Yu et al. 2018).
+
+    Args:
+        mean: (B, act_dim) policy means mu(s).
+        mirrored_input_mean: (B, act_dim) policy means of the mirrored observations mu(M_o(s)).
+        mirror: the environment's ``MirrorSpec`` (its action part gives M_a).
+
+    Returns:
+        A scalar tensor, zero exactly when the policy commutes with the mirror on the batch.
+    """
+    perm = torch.as_tensor(mirror.act_perm, dtype=torch.long)
+    sign = torch.as_tensor(mirror.act_sign, dtype=mean.dtype)
+    diff = mean - mirrored_input_mean[..., perm] * sign
+    return diff.pow(2).sum(-1).mean()
+
+
+def gae_advantages(
+    rewards: np.ndarray,
+    values: np.ndarray,
+    next_values: np.ndarray,
+    terminated: np.ndarray,
+    episode_end: np.ndarray,
+    gamma: float,
+    lam: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """GAE(lambda) advantages and TD(lambda) value targets (module docstring equations).
+
+    Args:
+        rewards: (T, N) r_t.
+        values: (T, N) V(s_t).
+        next_values: (T, N) V(s_{t+1}); at an episode end, the value of that episode's final
+            observation (ignored where terminated).
+        terminated: (T, N) bool, the episode ended by a failure at step t (no bootstrap).
+        episode_end: (T, N) bool, terminated or truncated at step t (advantages do not flow back
+            across it).
+        gamma, lam: discount and lambda.
+
+    Returns:
+        (advantages, returns), both (T, N) float64; returns = advantages + values are the
+        TD(lambda) targets.
+    """
+    rewards = np.asarray(rewards, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
+    not_term = 1.0 - np.asarray(terminated, dtype=np.float64)
+    not_end = 1.0 - np.asarray(episode_end, dtype=np.float64)
+    delta = rewards + gamma * np.asarray(next_values, dtype=np.float64) * not_term - values
+    advantages = np.zeros_like(rewards)
+    running = np.zeros(rewards.shape[1:], dtype=np.float64)
+    for t in reversed(range(rewards.shape[0])):
+        running = delta[t] + gamma * lam * not_end[t] * running
+        advantages[t] = running
+    return advantages, advantages + values
+
+
+# ------------------------------------------------------------------------------------------------
+# Checkpoint helpers: torch.load(weights_only=True) accepts tensors and Python containers only
+# ------------------------------------------------------------------------------------------------
+
+
+def _to_saveable(obj: Any) -> Any:
+    """numpy arrays -> tensors, numpy scalars -> Python numbers, recursively."""
+    if isinstance(obj, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(obj).copy())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, dict):
+        return {k: _to_saveable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(_to_saveable(v) for v in obj)
+    return obj
+
+
+def _to_numpy(obj: Any) -> Any:
+    """Inverse of ``_to_saveable``: tensors -> numpy arrays, recursively."""
+    if isinstance(obj, torch.Tensor):
+        return obj.numpy()
+    if isinstance(obj, dict):
+        return {k: _to_numpy(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(_to_numpy(v) for v in obj)
+    return obj
+
+
+@contextlib.contextmanager
+def _torch_threads(n: int | None) -> Iterator[None]:
+    """Run the body with ``torch.set_num_threads(n)`` (None: unchanged), then restore."""
+    previous = torch.get_num_threads()
+    if n is None or n == previous:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
+def _env_mirror(vec: VecEnv) -> MirrorSpec | None:
+    """The env's ``mirror`` as a ``MirrorSpec`` (any object with its four fields is accepted)."""
+    mirror = vec.get_attr("mirror", None)[0]
+    if mirror is None or isinstance(mirror, MirrorSpec):
+        return mirror
+    names = ("obs_perm", "obs_sign", "act_perm", "act_sign")
+    if not all(hasattr(mirror, n) for n in names):
+        raise ValueError(f"env.mirror must be a MirrorSpec or None, got {mirror!r}")
+    return MirrorSpec(*(np.asarray(getattr(mirror, n)) for n in names))
+
+
+# ------------------------------------------------------------------------------------------------
+# The trainer
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Rollout:
+    """One iteration's samples; leading dims (T, N)."""
+
+    obs: np.ndarray  # (T, N, obs_dim) float32 raw observations
+    actions: np.ndarray  # (T, N, act_dim) float32 Gaussian samples (before clipping)
+    log_probs: np.ndarray  # (T, N) float64
+    advantages: np.ndarray  # (T, N) float64
+    returns: np.ndarray  # (T, N) float64 TD(lambda) targets
+    rewards: np.ndarray  # (T, N) float64
+    episode_returns: list[float]
+    episode_lengths: list[int]
+    episode_fails: list[bool]
+
+
+class PPOTrainer:
+    """PPO on ``config.num_envs`` environments built by ``env_fn(seed)``.
+
+    Args:
+        env_fn: picklable factory ``env_fn(seed) -> gym.Env`` with 1-D Box observation and action
+            spaces (actions are produced in [-1, 1] and rescaled to a bounded action space).
+        config: the settings.
+        curriculum: optional schedule of ``env.set_curriculum`` parameters.
+
+    Attributes:
+        samples: cumulative environment steps.
+        iteration: completed iterations.
+        mirror: the environment's ``MirrorSpec`` (None if it has none).
+
+    Use as a context manager or call ``close`` to stop the worker processes.
+    """
+
+    def __init__(
+        self, env_fn: EnvFn, config: PPOConfig, curriculum: Curriculum | None = None
+    ) -> None:
+        if not isinstance(config, PPOConfig):
+            raise ValueError(f"config must be a PPOConfig, got config={config!r}")
+        self.config = config
+        self.curriculum = curriculum
+        self.samples = 0
+        self.iteration = 0
+        self.vec = VecEnv(env_fn, config.num_envs, num_workers=config.num_workers, seed=config.seed)
+        try:
+            self._setup()
+        except BaseException:
+            self.vec.close()
+            raise
+
+    def _setup(self) -> None:
+        cfg = self.config
+        obs_space, act_space = self.vec.observation_space, self.vec.action_space
+        if len(obs_space.shape) != 1 or len(act_space.shape) != 1:
+            raise ValueError(
+                f"observation and action spaces must be 1-D Boxes, got {obs_space!r}, {act_space!r}"
+            )
+        if not (np.all(np.isfinite(act_space.low)) and np.all(np.isfinite(act_space.high))):
+            raise ValueError(f"action_space must be bounded, got {act_space!r}")
+        self.obs_dim, self.act_dim = int(obs_space.shape[0]), int(act_space.shape[0])
+        self._act_low = act_space.low.astype(np.float64)
+        self._act_high = act_space.high.astype(np.float64)
+        self._rescale = not (np.all(self._act_low == -1.0) and np.all(self._act_high == 1.0))
+        self.mirror = _env_mirror(self.vec)
+        if self.mirror is not None and (
+            self.mirror.obs_perm.size != self.obs_dim or self.mirror.act_perm.size != self.act_dim
+        ):
+            raise ValueError(
+                f"env.mirror has sizes ({self.mirror.obs_perm.size}, {self.mirror.act_perm.size}),"
+                f" the spaces ({self.obs_dim}, {self.act_dim})"
+            )
+
+        # Seeding, in one place: torch only initialises the networks (forked, so the global torch
+        # RNG is untouched); every random draw of training comes from one numpy generator.
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(cfg.seed)
+            self.actor = Actor(self.obs_dim, self.act_dim, cfg.hidden_sizes, cfg.init_log_std)
+            self.critic = Critic(self.obs_dim, cfg.hidden_sizes)
+        self._rng = np.random.default_rng(cfg.seed)
+        self._eval_rng = np.random.default_rng([cfg.seed, 1])
+
+        self.actor_optimizer = torch.optim.Adam(
+            [
+                {"params": self.actor.mean_net.parameters(), "weight_decay": cfg.weight_decay},
+                {"params": [self.actor.log_std], "weight_decay": 0.0},
+            ],
+            lr=cfg.actor_lr,
+        )
+        self.critic_optimizer = torch.optim.Adam(
+            self.critic.parameters(), lr=cfg.critic_lr, weight_decay=cfg.weight_decay
+        )
+        self.normalizer = ObsNormalizer(self.obs_dim, clip=cfg.obs_clip)
+        self._episode_return = np.zeros(cfg.num_envs, dtype=np.float64)
+        self._episode_length = np.zeros(cfg.num_envs, dtype=np.int64)
+        self._curriculum_params: dict[str, float] | None = None
+        self._apply_curriculum()
+        self.vec.reset()
+
+    # -- context manager -------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Stop the worker processes (idempotent)."""
+        self.vec.close()
+
+    def __enter__(self) -> PPOTrainer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- acting ----------------------------------------------------------------------------------
+
+    def _to_env_action(self, action: np.ndarray) -> np.ndarray:
+        """Clip policy actions to [-1, 1] and rescale to the action space bounds."""
+        a = np.clip(action, -1.0, 1.0)
+        if self._rescale:
+            a = self._act_low + (a + 1.0) * 0.5 * (self._act_high - self._act_low)
+        return a.astype(np.float32)
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """Environment action(s) for raw observation(s) (obs_dim,) or (n, obs_dim).
+
+        Normalises inside; ``deterministic`` gives the policy mean, otherwise a sample drawn from
+        a generator separate from training's (acting does not change the training run).
+        """
+        obs = np.asarray(obs, dtype=np.float32)
+        with torch.no_grad():
+            mean = self.actor(torch.from_numpy(self.normalizer.normalize(obs))).numpy()
+        if not deterministic:
+            std = np.exp(self.actor.log_std.detach().numpy())
+            mean = mean + std * self._eval_rng.standard_normal(mean.shape).astype(np.float32)
+        return self._to_env_action(mean)
+
+    def evaluate_episodes(
+        self,
+        env: gym.Env,
+        episodes: int = 1,
+        deterministic: bool = True,
+        seed: int | None = None,
+        max_steps: int | None = None,
+    ) -> list[EpisodeResult]:
+        """Run ``episodes`` episodes in ``env`` (in this process) with the current policy.
+
+        Episode ``j`` is reset with ``seed + j`` (``seed`` defaults to ``config.seed``). An episode
+        stops at termination, truncation or ``max_steps`` steps (None: no limit beyond the env's).
+        """
+        if episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got episodes={episodes!r}")
+        base = self.config.seed if seed is None else int(seed)
+        results = []
+        for j in range(episodes):
+            obs, _info = env.reset(seed=base + j)
+            total, length, failed = 0.0, 0, False
+            while max_steps is None or length < max_steps:
+                obs, reward, terminated, truncated, _info = env.step(
+                    self.act(obs, deterministic=deterministic)
+                )
+                total += float(reward)
+                length += 1
+                if terminated or truncated:
+                    failed = bool(terminated)
+                    break
+            results.append(EpisodeResult(total, length, failed))
+        return results
+
+    def evaluate(
+        self, env: gym.Env, episodes: int = 1, deterministic: bool = True, seed: int | None = None
+    ) -> list[float]:
+        """Undiscounted return of each of ``episodes`` episodes (see ``evaluate_episodes``)."""
+        results = self.evaluate_episodes(env, episodes, deterministic=deterministic, seed=seed)
+        return [r.episode_return for r in results]
+
+    def mirror_loss(self, obs: np.ndarray) -> float:
+        """Unweighted mirror-symmetry loss of the policy on raw observations (B, obs_dim)."""
+        if self.mirror is None:
+            raise ValueError("mirror_loss needs an environment with a mirror (env.mirror is None)")
+        obs = np.asarray(obs, dtype=np.float64)
+        with torch.no_grad():
+            mean = self.actor(torch.from_numpy(self.normalizer.normalize(obs)))
+            mirrored = self.actor(
+                torch.from_numpy(self.normalizer.normalize(self.mirror.mirror_obs(obs)))
+            )
+            return float(mirror_symmetry_loss(mean, mirrored, self.mirror))
+
+    # -- training --------------------------------------------------------------------------------
+
+    def _apply_curriculum(self) -> None:
+        if self.curriculum is None:
+            return
+        params = {k: float(v) for k, v in self.curriculum.env_params().items()}
+        if params != self._curriculum_params:
+            self.vec.call("set_curriculum", **params)
+            self._curriculum_params = params
+
+    def _rollout(self) -> _Rollout:
+        """Collect T steps of every environment with the current policy (no gradients).
+
+        The per-step loop is the parent's share of every environment step, so it only runs the
+        actor (one batched forward for all N envs); the critic evaluates all observations, final
+        observations of truncated episodes and the last observations in one batch afterwards.
+        """
+        cfg = self.config
+        n, steps = cfg.num_envs, cfg.steps_per_env
+        obs_buf = np.empty((steps, n, self.obs_dim), dtype=np.float32)
+        act_buf = np.empty((steps, n, self.act_dim), dtype=np.float32)
+        rew_buf = np.empty((steps, n), dtype=np.float64)
+        term_buf = np.empty((steps, n), dtype=bool)
+        end_buf = np.empty((steps, n), dtype=bool)
+        final_obs: list[np.ndarray] = []  # observations ending a truncated episode
+        final_at: list[tuple[int, int]] = []  # their (t, env)
+        log_std = self.actor.log_std.detach().numpy().astype(np.float64)
+        std = np.exp(log_std).astype(np.float32)
+        # All the iteration's Gaussian noise at once (same stream as step-by-step draws).
+        noise = self._rng.standard_normal((steps, n, self.act_dim), dtype=np.float32)
+        ep_returns: list[float] = []
+        ep_lengths: list[int] = []
+        ep_fails: list[bool] = []
+        actor_layers = _linear_layers(self.actor.mean_net)
+        critic_layers = _linear_layers(self.critic.value_net)
+        with torch.no_grad():
+            for t in range(steps):
+                obs = self.vec.obs
+                obs_buf[t] = obs
+                mean = _mlp_apply(actor_layers, torch.from_numpy(self.normalizer.normalize(obs)))
+                action = mean.numpy() + std * noise[t]
+                act_buf[t] = action
+                res = self.vec.step(self._to_env_action(action))
+                rew_buf[t] = res.reward
+                term_buf[t] = res.terminated
+                ended = res.terminated | res.truncated
+                end_buf[t] = ended
+                self._episode_return += res.reward
+                self._episode_length += 1
+                for i in np.flatnonzero(ended):
+                    if not res.terminated[i]:
+                        final_obs.append(res.final_obs[i])
+                        final_at.append((t, int(i)))
+                    ep_returns.append(float(self._episode_return[i]))
+                    ep_lengths.append(int(self._episode_length[i]))
+                    ep_fails.append(bool(res.terminated[i]))
+                    self._episode_return[i] = 0.0
+                    self._episode_length[i] = 0
+            # V of s_0..s_{T-1}, of s_T and of the final observations, in one forward pass.
+            all_obs = np.concatenate(
+                [obs_buf.reshape(-1, self.obs_dim), self.vec.obs, *(o[None] for o in final_obs)]
+            )
+            values = _mlp_apply(critic_layers, torch.from_numpy(self.normalizer.normalize(all_obs)))
+        all_val = values.numpy()[:, 0].astype(np.float64)
+        val_buf = all_val[: steps * n].reshape(steps, n)
+        next_val = np.empty_like(val_buf)
+        next_val[:-1] = val_buf[1:]
+        next_val[-1] = all_val[steps * n : steps * n + n]
+        next_val[end_buf] = 0.0  # terminated: unused; truncated: set below
+        for (t_end, i_end), v in zip(final_at, all_val[steps * n + n :], strict=True):
+            next_val[t_end, i_end] = v
+        logp_const = -float(log_std.sum()) - 0.5 * self.act_dim * _LOG_2PI
+        logp_buf = logp_const - 0.5 * np.square(noise, dtype=np.float64).sum(axis=2)
+        adv, ret = gae_advantages(rew_buf, val_buf, next_val, term_buf, end_buf, cfg.gamma, cfg.lam)
+        return _Rollout(
+            obs_buf, act_buf, logp_buf, adv, ret, rew_buf, ep_returns, ep_lengths, ep_fails
+        )
+
+    def _update(self, batch: _Rollout) -> dict[str, float]:
+        """``policy_updates`` epochs of minibatch PPO steps on the iteration's samples."""
+        cfg = self.config
+        b_obs_raw = batch.obs.reshape(-1, self.obs_dim)
+        size = b_obs_raw.shape[0]
+        b_obs = torch.from_numpy(self.normalizer.normalize(b_obs_raw))
+        use_mirror = self.mirror is not None and cfg.mirror_weight > 0
+        b_obs_mirror = (
+            torch.from_numpy(self.normalizer.normalize(self.mirror.mirror_obs(b_obs_raw)))
+            if use_mirror and self.mirror is not None
+            else None
+        )
+        b_actions = torch.from_numpy(batch.actions.reshape(-1, self.act_dim))
+        b_logp_old = torch.from_numpy(batch.log_probs.reshape(-1).astype(np.float32))
+        b_adv = torch.from_numpy(batch.advantages.reshape(-1).astype(np.float32))
+        b_ret = torch.from_numpy(batch.returns.reshape(-1).astype(np.float32))
+        sums = {"pg_loss": 0.0, "v_loss": 0.0, "mirror_loss": 0.0, "approx_kl": 0.0}
+        clipped = 0.0
+        steps = 0
+        for _epoch in range(cfg.policy_updates):
+            perm = self._rng.permutation(size)
+            for start in range(0, size, cfg.minibatch_size):
+                idx = torch.from_numpy(perm[start : start + cfg.minibatch_size])
+                # Actor: clipped surrogate (+ mirror-symmetry loss) (- entropy bonus).
+                mean = self.actor(b_obs[idx])
+                log_std = self.actor.log_std
+                logp = gaussian_log_prob(mean, log_std, b_actions[idx])
+                log_ratio = logp - b_logp_old[idx]
+                ratio = log_ratio.exp()
+                mb_adv = b_adv[idx]
+                if cfg.normalize_advantages and mb_adv.numel() > 1:
+                    mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
+                pg_loss = torch.max(
+                    -mb_adv * ratio, -mb_adv * ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip)
+                ).mean()
+                actor_loss = pg_loss
+                if cfg.ent_coef > 0:
+                    entropy = (log_std + 0.5 * (_LOG_2PI + 1.0)).sum()
+                    actor_loss = actor_loss - cfg.ent_coef * entropy
+                if b_obs_mirror is not None and self.mirror is not None:
+                    m_loss = mirror_symmetry_loss(mean, self.actor(b_obs_mirror[idx]), self.mirror)
+                    actor_loss = actor_loss + cfg.mirror_weight * m_loss
+                    sums["mirror_loss"] += float(m_loss.detach())
+                self.actor_optimizer.zero_grad(set_to_none=True)
+                actor_loss.backward()
+                nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.max_grad_norm)
+                self.actor_optimizer.step()
+                # Critic: regression on the TD(lambda) targets.
+                v_loss = 0.5 * (self.critic(b_obs[idx]) - b_ret[idx]).pow(2).mean()
+                self.critic_optimizer.zero_grad(set_to_none=True)
+                v_loss.backward()
+                nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.max_grad_norm)
+                self.critic_optimizer.step()
+                with torch.no_grad():
+                    sums["pg_loss"] += float(pg_loss)
+                    sums["v_loss"] += float(v_loss)
+                    sums["approx_kl"] += float(((ratio - 1.0) - log_ratio).mean())
+                    clipped += float(((ratio - 1.0).abs() > cfg.clip).float().sum())
+                steps += 1
+        out = {k: v / steps for k, v in sums.items()}
+        out["clip_fraction"] = clipped / (size * cfg.policy_updates)
+        if not use_mirror:
+            out["mirror_loss"] = math.nan
+        return out
+
+    def train_iteration(self) -> IterationStats:
+        """One iteration: rollout, PPO update, normaliser and curriculum updates."""
+        with _torch_threads(self.config.torch_threads):
+            t0 = time.perf_counter()
+            batch = self._rollout()
+            t1 = time.perf_counter()
+            losses = self._update(batch)
+            self.normalizer.update(batch.obs)
+            t2 = time.perf_counter()
+        self.samples += int(batch.rewards.size)
+        self.iteration += 1
+        n_ep = len(batch.episode_returns)
+        stats = IterationStats(
+            iteration=self.iteration,
+            samples=self.samples,
+            mean_return=float(np.mean(batch.episode_returns)) if n_ep else math.nan,
+            mean_step_reward=float(batch.rewards.mean()),
+            fail_rate=float(np.mean(batch.episode_fails)) if n_ep else math.nan,
+            episodes=n_ep,
+            seconds=t2 - t0,
+            rollout_seconds=t1 - t0,
+            update_seconds=t2 - t1,
+            mean_episode_length=float(np.mean(batch.episode_lengths)) if n_ep else math.nan,
+            log_std=float(self.actor.log_std.detach().mean()),
+            **losses,
+        )
+        if self.curriculum is not None:
+            self.curriculum.update(stats)
+            self._apply_curriculum()
+        _logger.debug("PPO iteration %s", stats)
+        return stats
+
+    def train(
+        self,
+        max_samples: int,
+        callback: Callable[[IterationStats], bool | None] | None = None,
+    ) -> list[IterationStats]:
+        """Run iterations until ``self.samples >= max_samples`` or ``callback`` returns True.
+
+        ``max_samples`` counts all samples of this trainer (a resumed trainer continues to the same
+        total). The callback runs after each iteration, when the state is consistent: saving a
+        checkpoint from it resumes exactly at the next iteration.
+        """
+        if max_samples < 0:
+            raise ValueError(f"max_samples must be >= 0, got max_samples={max_samples!r}")
+        history: list[IterationStats] = []
+        while self.samples < max_samples:
+            stats = self.train_iteration()
+            history.append(stats)
+            if callback is not None and callback(stats):
+                break
+        return history
+
+    # -- checkpoints -----------------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything to continue training exactly (see ``save``)."""
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "config": asdict(self.config),
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "samples": self.samples,
+            "iteration": self.iteration,
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "normalizer": _to_saveable(self.normalizer.state_dict()),
+            "rng": self._rng.bit_generator.state,
+            "eval_rng": self._eval_rng.bit_generator.state,
+            "curriculum": None
+            if self.curriculum is None
+            else _to_saveable(self.curriculum.state_dict()),
+            "curriculum_params": self._curriculum_params,
+            "episode_return": torch.from_numpy(self._episode_return.copy()),
+            "episode_length": torch.from_numpy(self._episode_length.copy()),
+            "vec_env": _to_saveable(self.vec.state_dict()),
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write a checkpoint (``torch.save``; written to a temporary file, then renamed).
+
+        It holds the config, networks, both optimizers, the observation normaliser, the curriculum
+        state, the numpy generator states (training and acting), samples and iteration counts, the
+        running episode returns and the environments' replay records (``VecEnv.state_dict``:
+        episode seeds, actions of the current episodes, curriculum calls).
+        """
+        path = os.fspath(path)
+        tmp = f"{path}.tmp-{os.getpid()}"
+        torch.save(self.state_dict(), tmp)
+        os.replace(tmp, path)
+
+    @staticmethod
+    def _read(path: str | os.PathLike[str]) -> dict[str, Any]:
+        ckpt: dict[str, Any] = torch.load(os.fspath(path), weights_only=True)
+        if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"path is not a PPOTrainer checkpoint, got path={os.fspath(path)!r}")
+        return ckpt
+
+    def _check_dims(self, ckpt: dict[str, Any], path: str | os.PathLike[str]) -> None:
+        if (ckpt["obs_dim"], ckpt["act_dim"]) != (self.obs_dim, self.act_dim):
+            raise ValueError(
+                f"checkpoint {os.fspath(path)!r} has (obs_dim, act_dim)="
+                f"({ckpt['obs_dim']}, {ckpt['act_dim']}), the environment "
+                f"({self.obs_dim}, {self.act_dim})"
+            )
+
+    def load_state_dict(self, ckpt: dict[str, Any]) -> None:
+        """Restore a ``state_dict`` (same environment and config), replaying the environments."""
+        self._check_dims(ckpt, "<state_dict>")
+        self.actor.load_state_dict(ckpt["actor"])
+        self.critic.load_state_dict(ckpt["critic"])
+        self.actor_optimizer.load_state_dict(ckpt["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(ckpt["critic_optimizer"])
+        self.normalizer.load_state_dict(_to_numpy(ckpt["normalizer"]))
+        self._rng.bit_generator.state = ckpt["rng"]
+        self._eval_rng.bit_generator.state = ckpt["eval_rng"]
+        self.samples = int(ckpt["samples"])
+        self.iteration = int(ckpt["iteration"])
+        if (ckpt["curriculum"] is None) != (self.curriculum is None):
+            warnings.warn(
+                "the checkpoint and this trainer differ in having a curriculum; the curriculum "
+                "state is not restored",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        elif self.curriculum is not None:
+            self.curriculum.load_state_dict(_to_numpy(ckpt["curriculum"]))
+        params = ckpt["curriculum_params"]
+        self._curriculum_params = None if params is None else dict(params)
+        self._episode_return = ckpt["episode_return"].numpy().copy()
+        self._episode_length = ckpt["episode_length"].numpy().copy()
+        diverged = self.vec.load_state_dict(_to_numpy(ckpt["vec_env"]))
+        self._episode_return[diverged] = 0.0
+        self._episode_length[diverged] = 0
+
+    @classmethod
+    def load(
+        cls,
+        path: str | os.PathLike[str],
+        env_fn: EnvFn,
+        curriculum: Curriculum | None = None,
+        *,
+        num_workers: int | None = None,
+    ) -> PPOTrainer:
+        """A trainer that continues the checkpointed one exactly (same config and seed).
+
+        ``curriculum`` must be a curriculum of the same kind as the saved one (its state is
+        loaded into it). ``num_workers`` overrides the saved value (results do not depend on it).
+        """
+        ckpt = cls._read(path)
+        config_dict = dict(ckpt["config"])
+        known = {f.name for f in fields(PPOConfig)}
+        config = PPOConfig(**{k: v for k, v in config_dict.items() if k in known})
+        if num_workers is not None:
+            config = replace(config, num_workers=num_workers)
+        trainer = cls(env_fn, config, curriculum)
+        try:
+            trainer._check_dims(ckpt, path)
+            trainer.load_state_dict(ckpt)
+        except BaseException:
+            trainer.close()
+            raise
+        return trainer
+
+    def warm_start(self, path: str | os.PathLike[str], include_log_std: bool = True) -> None:
+        """Policy transfer: load actor, critic and normaliser (and log std) from a checkpoint.
+
+        This trainer keeps its own config, optimizers, sample count and random state (new
+        hyperparameters, training continues from the transferred policy). The network sizes must
+        match.
+        """
+        ckpt = self._read(path)
+        self._check_dims(ckpt, path)
+        saved_hidden = tuple(ckpt["config"]["hidden_sizes"])
+        if saved_hidden != self.config.hidden_sizes:
+            raise ValueError(
+                f"checkpoint {os.fspath(path)!r} has hidden_sizes={saved_hidden!r}, this trainer "
+                f"hidden_sizes={self.config.hidden_sizes!r}"
+            )
+        actor_state = dict(ckpt["actor"])
+        if not include_log_std:
+            actor_state["log_std"] = self.actor.log_std.detach().clone()
+        self.actor.load_state_dict(actor_state)
+        self.critic.load_state_dict(ckpt["critic"])
+        self.normalizer.load_state_dict(_to_numpy(ckpt["normalizer"]))

@@ -1,0 +1,1 @@
+"""The Optuna objectives (morphology, DeepMimic) with their presets, configurations, checkpoints."""

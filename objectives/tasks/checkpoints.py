@@ -1,0 +1,308 @@
+"""Where a trial's policy checkpoint goes, and the warm-start hand-off with the sampler.
+
+Layout: one folder per study next to the storage,
+
+* ``sqlite:///path/cmfbo.db``           -> ``path/cmfbo_checkpoints/<study>/trial_<n>.pt``
+* a journal file ``path/log.jsonl``     -> ``path/log_checkpoints/<study>/trial_<n>.pt``
+* an explicit ``checkpoint_dir``        -> ``checkpoint_dir/<study>/trial_<n>.pt``
+* any other storage (in-memory, a database server) -> a per-process temporary folder, with a
+  warning: pass ``checkpoint_dir`` (a shared file system) when workers on several machines share
+  the study.
+
+A plain folder (rather than an ``optuna.artifacts`` store) keeps the ``checkpoint`` user attribute
+a path that ``cmfbo render`` and ``PPOTrainer.load`` open directly. Paths are stored absolute.
+
+Warm starts (policy transfer, paper 3.4): the sampler writes ``warm_start_trial`` and
+``warm_start_checkpoint`` while the objective runs its first ``suggest`` call
+(docs/attributes.md). :func:`warm_start_source` reads them after ``suggest_float("z", ...)``;
+the objective loads the file and calls :func:`record_warm_start`, which writes
+``warm_started_from``. A named checkpoint that no longer exists is skipped with a warning and the
+trial trains from scratch (and records no ``warm_started_from``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import re
+import tempfile
+import warnings
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import optuna
+
+from optuna_cmfbo import attributes
+
+__all__ = [
+    "STOP_REASON",
+    "TrainResult",
+    "WarmStartSource",
+    "checkpoint_path",
+    "metadata_path",
+    "read_curriculum_state",
+    "read_metadata",
+    "read_ppo_config",
+    "record_checkpoint",
+    "record_warm_start",
+    "run_trial",
+    "storage_checkpoint_root",
+    "warm_start_source",
+    "write_metadata",
+]
+
+_logger = logging.getLogger(__name__)
+_temp_root: Path | None = None
+
+
+@dataclass(frozen=True)
+class WarmStartSource:
+    """The finished trial the sampler named as a warm-start source, and its checkpoint."""
+
+    trial_number: int
+    checkpoint: Path
+
+
+def _storage_url(study: optuna.Study) -> str | None:
+    # NOTE: Optuna exposes no public accessor for a study's storage URL; read it best effort
+    # (RDBStorage.url, possibly behind the _CachedStorage wrapper). None when unknown.
+    storage = getattr(study, "_storage", None)
+    backend = getattr(storage, "_backend", storage)
+    url = getattr(backend, "url", None)
+    return url if isinstance(url, str) else None
+
+
+def _journal_path(study: optuna.Study) -> str | None:
+    # NOTE: JournalStorage(JournalFileBackend(path)) keeps the path in a private attribute.
+    obj = getattr(study, "_storage", None)
+    for _ in range(3):
+        path = getattr(obj, "_file_path", None)
+        if isinstance(path, str):
+            return path
+        obj = getattr(obj, "_backend", None)
+    return None
+
+
+def storage_checkpoint_root(storage_url: str) -> Path | None:
+    """``<db folder>/<db stem>_checkpoints`` for a SQLite URL; ``None`` for other URLs."""
+    match = re.fullmatch(r"sqlite:///(.+)", storage_url)
+    if match is None or match.group(1) in ("", ":memory:"):
+        return None
+    db = Path(match.group(1).split("?", 1)[0]).resolve()
+    return db.parent / f"{db.stem}_checkpoints"
+
+
+def _default_root(study: optuna.Study) -> Path:
+    global _temp_root
+    url = _storage_url(study)
+    root = storage_checkpoint_root(url) if url is not None else None
+    if root is not None:
+        return root
+    journal = _journal_path(study)
+    if journal is not None:
+        path = Path(journal).resolve()
+        return path.parent / f"{path.stem}_checkpoints"
+    if _temp_root is None:
+        _temp_root = Path(tempfile.mkdtemp(prefix="cmfbo-checkpoints-"))
+        warnings.warn(
+            f"the study's storage has no file next to which to keep checkpoints; writing them "
+            f"to the temporary folder {_temp_root} (pass checkpoint_dir to keep them)",
+            stacklevel=3,
+        )
+    return _temp_root
+
+
+def _safe_name(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name) or "study"
+
+
+def checkpoint_path(
+    trial: optuna.Trial, checkpoint_dir: str | os.PathLike[str] | None = None
+) -> Path:
+    """Absolute path where ``trial`` saves its checkpoint; the parent folder is created."""
+    root = Path(checkpoint_dir).resolve() if checkpoint_dir is not None else None
+    if root is None:
+        root = _default_root(trial.study)
+    folder = root / _safe_name(trial.study.study_name)
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder / f"trial_{trial.number}.pt"
+
+
+def record_checkpoint(trial: optuna.Trial, path: str | os.PathLike[str]) -> None:
+    """Write the ``checkpoint`` user attribute (the sampler's warm-start candidates)."""
+    trial.set_user_attr(attributes.CHECKPOINT, str(Path(path).resolve()))
+
+
+def warm_start_source(trial: optuna.Trial) -> WarmStartSource | None:
+    """The warm-start source the sampler named for ``trial``, if any and if its file exists.
+
+    Call it after ``trial.suggest_float("z", ...)``: the sampler writes the attributes then.
+    """
+    attrs = trial.user_attrs
+    number = attrs.get(attributes.WARM_START_TRIAL)
+    path = attrs.get(attributes.WARM_START_CHECKPOINT)
+    if number is None or path is None:
+        return None
+    if not Path(path).is_file():
+        warnings.warn(
+            f"warm-start checkpoint {path!r} of trial {number} not found; training from scratch",
+            stacklevel=2,
+        )
+        return None
+    _logger.debug("trial %d warm-starts from trial %s (%s)", trial.number, number, path)
+    return WarmStartSource(trial_number=int(number), checkpoint=Path(path))
+
+
+def record_warm_start(trial: optuna.Trial, source: WarmStartSource) -> None:
+    """Write ``warm_started_from``: the trial whose checkpoint was actually loaded."""
+    trial.set_user_attr(attributes.WARM_STARTED_FROM, source.trial_number)
+
+
+def metadata_path(checkpoint: str | os.PathLike[str]) -> Path:
+    """The JSON file beside a checkpoint that says how to rebuild its environment."""
+    return Path(checkpoint).with_suffix(".json")
+
+
+def write_metadata(checkpoint: str | os.PathLike[str], metadata: Mapping[str, Any]) -> Path:
+    """Write ``metadata`` (JSON-serialisable) beside ``checkpoint``; returns its path.
+
+    The objectives record which objective, skill or morphology, difficulty z and preset the
+    checkpoint was trained for, so ``cmfbo render CHECKPOINT`` can rebuild the environment.
+    """
+    path = metadata_path(checkpoint)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(dict(metadata), indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def read_metadata(checkpoint: str | os.PathLike[str]) -> dict[str, Any]:
+    """The metadata written by :func:`write_metadata`; ``ValueError`` when there is none."""
+    path = metadata_path(checkpoint)
+    if not path.is_file():
+        raise ValueError(
+            f"no metadata file {str(path)!r} beside checkpoint={str(checkpoint)!r}: it was not "
+            "written by a cmfbo objective or command"
+        )
+    data = json.loads(path.read_text())
+    if not isinstance(data, dict):
+        raise ValueError(f"metadata file {str(path)!r} must hold a JSON object")
+    return data
+
+
+def read_curriculum_state(checkpoint: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The curriculum state saved in a ``PPOTrainer`` checkpoint (None if it has none)."""
+    import torch
+
+    ckpt = torch.load(os.fspath(checkpoint), weights_only=True)
+    state = ckpt.get("curriculum") if isinstance(ckpt, dict) else None
+    return dict(state) if isinstance(state, dict) else None
+
+
+def read_ppo_config(checkpoint: str | os.PathLike[str]) -> dict[str, Any]:
+    """The ``PPOConfig`` fields saved in a ``PPOTrainer`` checkpoint."""
+    import torch
+
+    ckpt = torch.load(os.fspath(checkpoint), weights_only=True)
+    if not isinstance(ckpt, dict) or not isinstance(ckpt.get("config"), dict):
+        raise ValueError(f"checkpoint={os.fspath(checkpoint)!r} is not a PPOTrainer checkpoint")
+    return dict(ckpt["config"])
+
+
+# ------------------------------------------------------------------------------------------------
+# The Optuna side of one trial, shared by the RL objectives.
+# ------------------------------------------------------------------------------------------------
+
+#: User attribute: why training ended ("threshold", "patience", "max_samples", "stopped").
+STOP_REASON = "stop_reason"
+
+
+@dataclass
+class TrainResult:
+    """What one training run of an objective produced."""
+
+    value: float
+    """f(x, z) of the trained policy."""
+    history: list[Any]
+    """Per-iteration ``objectives.rl.ppo.IterationStats`` (the learning curve)."""
+    train_samples: int
+    """Environment steps of training (N_sample)."""
+    eval_steps: int
+    """Environment steps of the evaluation episodes."""
+    stop_reason: str
+    """``"threshold"``, ``"patience"``, ``"max_samples"`` or ``"stopped"`` (by the callback)."""
+    checkpoint: Path | None = None
+    """Where the trained policy was saved (None if not asked)."""
+    warm_started: bool = False
+    """Whether training started from a warm-start checkpoint."""
+    curriculum_state: dict[str, Any] = field(default_factory=dict)
+    """The curriculum's final state (e.g. the assistance level or episode length reached)."""
+
+    @property
+    def cost(self) -> int:
+        """Simulation samples of this evaluation: training plus evaluation steps."""
+        return self.train_samples + self.eval_steps
+
+
+def run_trial(
+    trial: optuna.Trial,
+    train: Callable[..., TrainResult],
+    *,
+    fidelity_mode: str,
+    checkpoint_dir: str | os.PathLike[str] | None,
+    seed: int,
+    prune: bool = False,
+) -> float:
+    """Run one trial's training with the attribute hand-off of docs/attributes.md.
+
+    Call it after ``trial.suggest_*`` (the sampler's warm-start choice is known then).
+    ``train(seed=, checkpoint=, warm_start=, callback=)`` trains, saves to ``checkpoint`` and
+    evaluates. This function writes ``fidelity_mode``, ``cost`` (also when training raises:
+    the samples spent so far), ``checkpoint``, ``warm_started_from`` and ``stop_reason``, and
+    reports the normalised return of every iteration (``trial.report``; optuna-dashboard plots
+    them). With ``prune=True`` it also asks the study's pruner after each iteration and raises
+    ``optuna.TrialPruned`` (after saving) when told to; it is off by default because Optuna's
+    default ``MedianPruner`` compares trials across fidelities (use
+    ``optuna_cmfbo.FidelityAwarePruner``). Trial ``n`` trains with seed
+    ``seed * 1_000_000 + 1000 * n``.
+    """
+    trial.set_user_attr(attributes.FIDELITY_MODE, fidelity_mode)
+    source = warm_start_source(trial)
+    path = checkpoint_path(trial, checkpoint_dir)
+    samples = 0
+
+    def report(stats: Any) -> bool:
+        nonlocal samples
+        samples = int(stats.samples)
+        trial.report(float(stats.mean_step_reward), int(stats.iteration))
+        return prune and bool(trial.should_prune())
+
+    try:
+        result = train(
+            seed=seed * 1_000_000 + 1000 * trial.number,
+            checkpoint=path,
+            warm_start=None if source is None else source.checkpoint,
+            callback=report,
+        )
+    except BaseException:
+        trial.set_user_attr(attributes.COST, float(samples))  # a failed run spent samples too
+        raise
+    trial.set_user_attr(attributes.COST, float(result.cost))
+    if result.checkpoint is not None:
+        record_checkpoint(trial, result.checkpoint)
+    if source is not None and result.warm_started:
+        record_warm_start(trial, source)
+    trial.set_user_attr(STOP_REASON, result.stop_reason)
+    _logger.info(
+        "trial %d: value %.4f after %d samples (%s)%s",
+        trial.number,
+        result.value,
+        result.train_samples,
+        result.stop_reason,
+        "" if source is None else f", warm-started from trial {source.trial_number}",
+    )
+    if result.stop_reason == "stopped":
+        raise optuna.TrialPruned(f"pruned after {result.train_samples} samples")
+    return result.value

@@ -1,0 +1,314 @@
+"""Optuna objective for morphology optimisation (paper section 4.1, SPEC 4.1).
+
+``make_morphology_objective(...)`` returns ``objective(trial) -> float``. Per trial it
+
+1. reads the difficulty ``z = trial.suggest_float("z", 0.0, 1.0)`` (the sampler decides it, and
+   writes its warm-start choice while doing so, docs/attributes.md), then the 12 morphology
+   numbers ``<link>_length`` in [0.3, 2] and ``<link>_radius`` in [0.5, 1.5] for the torso, waist,
+   pelvis, thigh, knee (shin) and foot (paper Table "Morphology hyperparameters");
+2. trains a PPO policy (actor and critic 3 x 128 tanh, gamma = lambda = 0.95, learning rates 3e-4,
+   minibatch 256, the mirror-symmetry loss of Yu et al. 2018 with weight ``mirror_weight``;
+   samples per iteration and environments from the preset) on
+   :class:`objectives.envs.morphology.env.MorphologyHumanoidEnv`, starting from the checkpoint of
+   the trial the sampler named (policy transfer, paper 3.4) when it named one;
+3. evaluates f(x, z) = sum_t r_t / T over a T-step episode (paper 4.1.2, T = 500 at the paper's
+   scale) with the deterministic policy, and returns it.
+
+Fidelity modes (``fidelity_mode``; recorded in the ``fidelity_mode`` user attribute):
+
+* ``"curriculum"`` (CMFBO, default): the hand-of-God assistance anneals from kp(0) = 200 to
+  kp(z) = 200 - 200 z (:class:`~objectives.envs.morphology.env.AssistCurriculum`, Yu et al. 2018
+  section 4.2.2); f is evaluated at kp(z).
+* ``"iterations"`` (the BOCA baseline, SPEC 3): the full-difficulty training (curriculum to
+  kp(1) = 0) for at most N(z) = a + b z iterations (paper: 500 + 1500 z; the preset scales a and
+  b); f is evaluated at z = 1.
+
+Training ends (SPEC 4.2, :class:`objectives.tasks.presets.StopRule`) when the normalised return
+(mean return of the episodes ended in an iteration divided by T, the quantity f is made of) stops
+improving for ``patience`` iterations at one assistance level, or reaches the preset's
+``threshold`` at the target level (the morphology presets have none: the paper defines none), or
+at the sample cap (the preset's ``max_samples``; N(z) iterations in the iteration mode), or, with
+``prune=True``, when the study's pruner prunes the trial (the normalised return is reported at
+every iteration in any case, for optuna-dashboard).
+
+User attributes written: ``cost`` (training samples plus evaluation steps; also written if
+training raises), ``checkpoint``, ``warm_started_from`` (when a checkpoint was loaded),
+``fidelity_mode``, and ``stop_reason``. A warm-started trial also starts its assistance schedule
+at the level the source reached (but not below kp(z)), since the transferred policy already
+copes with it (``transfer_curriculum=False`` restarts at kp(0)).
+
+Notations: x is the (12,) morphology in the order of
+:data:`objectives.envs.morphology.env.MORPHOLOGY_NAMES`.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from objectives.tasks import checkpoints
+from objectives.tasks.checkpoints import TrainResult
+from objectives.tasks.presets import (
+    FIDELITY_MODES,
+    MorphologyPreset,
+    StopRule,
+    check_fidelity_mode,
+    morphology_preset,
+)
+
+if TYPE_CHECKING:
+    import optuna
+
+    from objectives.envs.morphology.env import AssistCurriculum
+    from objectives.rl.ppo import IterationStats, PPOConfig
+
+__all__ = [
+    "env_fn_from_metadata",
+    "FIDELITY_MODES",
+    "TrainResult",
+    "make_morphology_objective",
+    "morphology_ppo_config",
+    "train_morphology",
+]
+
+_logger = logging.getLogger(__name__)
+
+#: Weight of the mirror-symmetry loss (Yu et al. 2018 use w = 4).
+DEFAULT_MIRROR_WEIGHT = 4.0
+
+
+def resolve_preset(preset: str | MorphologyPreset) -> MorphologyPreset:
+    return preset if isinstance(preset, MorphologyPreset) else morphology_preset(preset)
+
+
+def morphology_ppo_config(
+    preset: str | MorphologyPreset,
+    *,
+    seed: int = 0,
+    mirror_weight: float = DEFAULT_MIRROR_WEIGHT,
+    num_workers: int | None = None,
+) -> PPOConfig:
+    """The PPO settings of SPEC 4.1 with the preset's budgets."""
+    from objectives.rl.ppo import PPOConfig
+
+    p = resolve_preset(preset)
+    return PPOConfig(
+        actor_lr=3e-4,
+        critic_lr=3e-4,
+        minibatch_size=p.minibatch_size,
+        policy_updates=p.policy_updates,
+        samples_per_iteration=p.samples_per_iteration,
+        num_envs=p.num_envs,
+        num_workers=p.num_workers if num_workers is None else num_workers,
+        gamma=0.95,
+        lam=0.95,
+        hidden_sizes=p.hidden_sizes,
+        mirror_weight=mirror_weight,
+        seed=seed,
+    )
+
+
+def _resume_assist(curriculum: AssistCurriculum, source_state: dict[str, Any] | None) -> None:
+    """Start the schedule at the source's assistance level, never below kp(z)."""
+    if not source_state or "kp" not in source_state:
+        return
+    curriculum.kp = max(min(curriculum.kp, float(source_state["kp"])), curriculum.kp_target)
+    curriculum.level = int(source_state.get("level", 0))
+
+
+def train_morphology(
+    morphology: Sequence[float] | np.ndarray,
+    *,
+    z: float = 1.0,
+    preset: str | MorphologyPreset = "study",
+    fidelity_mode: str = "curriculum",
+    seed: int = 0,
+    max_samples: int | None = None,
+    checkpoint: str | os.PathLike[str] | None = None,
+    warm_start: str | os.PathLike[str] | None = None,
+    transfer_curriculum: bool = True,
+    early_stop: bool = True,
+    callback: Callable[[IterationStats], bool | None] | None = None,
+    mirror_weight: float = DEFAULT_MIRROR_WEIGHT,
+    num_workers: int | None = None,
+) -> TrainResult:
+    """Train and evaluate one morphology at difficulty ``z`` (see the module docstring).
+
+    ``max_samples`` overrides the preset's cap; ``checkpoint`` is where to save the trained
+    policy (with a JSON metadata file beside it); ``warm_start`` a checkpoint to start from;
+    ``callback(stats)`` runs after every iteration and stops training by returning True.
+    ``early_stop=False`` trains to the sample cap (no threshold or patience stop).
+    """
+    from objectives.envs.morphology.env import (
+        AssistCurriculum,
+        MorphologyHumanoidEnv,
+        evaluate,
+        make_morphology_env,
+        validate_morphology,
+    )
+    from objectives.rl.ppo import PPOTrainer
+
+    check_fidelity_mode(fidelity_mode)
+    if not 0.0 <= z <= 1.0:
+        raise ValueError(f"z must be in [0, 1], got z={z!r}")
+    p = resolve_preset(preset)
+    x = validate_morphology(morphology)
+    config = morphology_ppo_config(
+        p, seed=seed, mirror_weight=mirror_weight, num_workers=num_workers
+    )
+    batch = config.steps_per_env * config.num_envs
+    if fidelity_mode == "curriculum":
+        train_z, eval_z, cap = z, z, p.max_samples
+    else:
+        train_z, eval_z, cap = 1.0, 1.0, p.iterations(z) * batch
+    if max_samples is not None:
+        if max_samples < 1:
+            raise ValueError(f"max_samples must be >= 1, got max_samples={max_samples!r}")
+        cap = max_samples
+    curriculum = AssistCurriculum(train_z, max_level_iterations=p.assist_max_level_iterations)
+    env_fn = functools.partial(
+        make_morphology_env,
+        morphology=tuple(float(v) for v in x),
+        z=train_z,
+        max_episode_steps=p.episode_steps,
+    )
+    stop = StopRule(
+        patience=p.patience,
+        threshold=p.threshold,
+        stage=lambda: curriculum.kp,
+        at_target=lambda: curriculum.done,
+        value=lambda stats: stats.mean_return / p.episode_steps,
+    )
+    stopped = False
+
+    def on_iteration(stats: IterationStats) -> bool:
+        nonlocal stopped
+        if callback is not None and callback(stats):
+            stopped = True
+            return True
+        return early_stop and stop(stats)
+
+    if warm_start is not None and transfer_curriculum:
+        _resume_assist(curriculum, checkpoints.read_curriculum_state(warm_start))
+    with PPOTrainer(env_fn, config, curriculum) as trainer:
+        if warm_start is not None:
+            trainer.warm_start(warm_start)
+        history = trainer.train(cap, callback=on_iteration)
+        train_samples = trainer.samples
+        if checkpoint is not None:
+            Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
+            trainer.save(checkpoint)
+            checkpoints.write_metadata(
+                checkpoint,
+                {
+                    "objective": "morphology",
+                    "morphology": [float(v) for v in x],
+                    "z": float(z),
+                    "eval_z": eval_z,
+                    "fidelity_mode": fidelity_mode,
+                    "preset": p.name,
+                    "episode_steps": p.episode_steps,
+                    "samples": train_samples,
+                },
+            )
+        eval_env = MorphologyHumanoidEnv(x, z=eval_z, max_episode_steps=p.episode_steps)
+        steps = 0
+
+        def act(obs: np.ndarray) -> np.ndarray:
+            nonlocal steps
+            steps += 1
+            return trainer.act(obs, deterministic=True)
+
+        try:
+            value = evaluate(
+                eval_env, act, eval_z, episodes=p.eval_episodes, steps=p.episode_steps, seed=seed
+            )
+        finally:
+            eval_env.close()
+    reason = "stopped" if stopped else (stop.reason or "max_samples")
+    return TrainResult(
+        value=float(value),
+        history=history,
+        train_samples=train_samples,
+        eval_steps=steps,
+        stop_reason=reason,
+        checkpoint=None if checkpoint is None else Path(checkpoint),
+        warm_started=warm_start is not None,
+        curriculum_state=curriculum.state_dict(),
+    )
+
+
+def suggest_morphology(trial: optuna.Trial) -> np.ndarray:
+    """The 12 morphology numbers, suggested in paper-table order with their ranges."""
+    from objectives.envs.morphology.env import MORPHOLOGY_BOUNDS, MORPHOLOGY_NAMES
+
+    return np.array(
+        [trial.suggest_float(name, *MORPHOLOGY_BOUNDS[name]) for name in MORPHOLOGY_NAMES]
+    )
+
+
+def make_morphology_objective(
+    preset: str | MorphologyPreset = "study",
+    fidelity_mode: str = "curriculum",
+    checkpoint_dir: str | os.PathLike[str] | None = None,
+    seed: int = 0,
+    *,
+    mirror_weight: float = DEFAULT_MIRROR_WEIGHT,
+    num_workers: int | None = None,
+    transfer_curriculum: bool = True,
+    prune: bool = False,
+) -> Callable[[optuna.Trial], float]:
+    """An Optuna objective (maximise) for the morphology task; see the module docstring.
+
+    Trial ``n`` trains with seed ``seed * 1_000_000 + 1000 * n`` (environments seed + i), so
+    trials are reproducible and independent of the order in which workers run them.
+    Checkpoints go to :func:`objectives.tasks.checkpoints.checkpoint_path` (next to the storage,
+    or under ``checkpoint_dir``).
+    """
+    p = resolve_preset(preset)
+    check_fidelity_mode(fidelity_mode)
+
+    def objective(trial: optuna.Trial) -> float:
+        z = trial.suggest_float("z", 0.0, 1.0)
+        x = suggest_morphology(trial)
+        return checkpoints.run_trial(
+            trial,
+            lambda **kw: train_morphology(
+                x,
+                z=z,
+                preset=p,
+                fidelity_mode=fidelity_mode,
+                mirror_weight=mirror_weight,
+                num_workers=num_workers,
+                transfer_curriculum=transfer_curriculum,
+                **kw,
+            ),
+            fidelity_mode=fidelity_mode,
+            checkpoint_dir=checkpoint_dir,
+            seed=seed,
+            prune=prune,
+        )
+
+    return objective
+
+
+def env_fn_from_metadata(
+    metadata: dict[str, Any], render_mode: str | None = None
+) -> Callable[[int], Any]:
+    """A picklable ``env_fn(seed)`` for the evaluation environment a checkpoint was trained for
+    (its morphology at ``eval_z``), from the metadata written beside the checkpoint."""
+    from objectives.envs.morphology.env import make_morphology_env
+
+    return functools.partial(
+        make_morphology_env,
+        morphology=tuple(float(v) for v in metadata["morphology"]),
+        z=float(metadata["eval_z"]),
+        max_episode_steps=int(metadata["episode_steps"]),
+        render_mode=render_mode,
+    )

@@ -1,0 +1,106 @@
+"""Tests for cmfbo_cli.optimize: ``cmfbo optimize``, its study names, resume and stale trials."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+from optuna.trial import TrialState
+
+from cmfbo_cli import optimize as commands
+from cmfbo_cli.main import build_parser, main
+from optuna_cmfbo import attributes
+from optuna_cmfbo.analysis import best_trial
+
+
+def _optimize(tmp_path: Path, *extra: str) -> int:
+    storage = f"sqlite:///{tmp_path / 'cmfbo.db'}"
+    return main(["optimize", "morphology", "--preset", "smoke", "--storage", storage, *extra])
+
+
+def test_parser_knows_the_commands_and_derives_study_names() -> None:
+    parser = build_parser()
+    args = parser.parse_args(
+        [
+            "optimize",
+            "deepmimic",
+            "--skill",
+            "backflip",
+            "--sampler",
+            "boca",
+            "--fidelity-mode",
+            "iterations",
+            "--no-transfer",
+        ]
+    )
+    assert (
+        commands.default_study_name(args) == "deepmimic-backflip-study-boca-no-transfer-iterations"
+    )
+    args = parser.parse_args(["optimize", "morphology"])
+    assert commands.default_study_name(args) == "morphology-study"
+    assert args.storage == "sqlite:///cmfbo.db" and args.sampler == "cmfbo"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["optimize", "morphology", "--preset", "huge"])
+
+
+def test_optimize_runs_a_cmfbo_study_and_resumes_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _optimize(tmp_path, "--no-progress", "--budget", "300") == 0
+    out = capsys.readouterr().out
+    assert "fitted length scales" in out or "sensitivities" in out
+    storage = f"sqlite:///{tmp_path / 'cmfbo.db'}"
+    study = optuna.load_study(study_name="morphology-smoke", storage=storage)
+    first = study.get_trials(states=(TrialState.COMPLETE,))
+    assert len(first) >= 2  # a smoke trial costs about 150 samples
+    spent = sum(t.user_attrs[attributes.COST] for t in first)
+    assert spent >= 300
+    for trial in first:
+        assert Path(trial.user_attrs[attributes.CHECKPOINT]).parent == (
+            tmp_path / "cmfbo_checkpoints" / "morphology-smoke"
+        )
+        if commands.CONFIRMATION in trial.user_attrs:  # the budget ended below z = 1
+            source = trial.user_attrs[commands.CONFIRMATION]
+            assert trial.params["z"] == 1.0
+            assert trial.user_attrs[attributes.WARM_STARTED_FROM] == source
+        else:
+            assert trial.user_attrs[attributes.PHASE] in ("startup", "cmfbo")
+    # The study always ends with an answer at full difficulty.
+    assert best_trial(study).params["z"] == 1.0
+    assert "best trial at full difficulty: #" in out
+    # The same command with a larger budget continues the same study.
+    assert _optimize(tmp_path, "--no-progress", "--budget", str(spent + 100)) == 0
+    again = optuna.load_study(study_name="morphology-smoke", storage=storage).trials
+    assert len(again) > len(first)
+    assert [t.params for t in again[: len(first)]] == [t.params for t in first]
+    # Settings that differ from the stored study are refused.
+    assert (
+        _optimize(
+            tmp_path, "--no-progress", "--study-name", "morphology-smoke", "--sampler", "gp-ucb"
+        )
+        == 2
+    )
+
+
+@pytest.mark.filterwarnings("ignore:Heartbeat of storage:UserWarning")
+def test_optimize_fails_trials_left_running_by_a_dead_worker(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(commands, "HEARTBEAT_INTERVAL", 1)
+    monkeypatch.setattr(commands, "GRACE_PERIOD", 1)
+    assert _optimize(tmp_path, "--no-progress", "--budget", "100") == 0
+    url = f"sqlite:///{tmp_path / 'cmfbo.db'}"
+    storage = optuna.storages.RDBStorage(url, heartbeat_interval=1, grace_period=1)
+    study = optuna.load_study(study_name="morphology-smoke", storage=storage)
+    orphan = study.ask()  # a worker that started a trial, beat once and died
+    storage.record_heartbeat(orphan._trial_id)
+    time.sleep(2.5)
+    spent = sum(t.user_attrs.get(attributes.COST, 0.0) for t in study.trials)
+    assert _optimize(tmp_path, "--no-progress", "--budget", str(spent + 50)) == 0
+    states = {
+        t.number: t.state
+        for t in optuna.load_study(study_name="morphology-smoke", storage=url).trials
+    }
+    assert states[orphan.number] == TrialState.FAIL
