@@ -34,7 +34,10 @@ def register(subparsers: Any) -> None:
 
     parser = subparsers.add_parser(
         "race",
-        help="race CMFBO, BOCA, GP-UCB, TPE, GPSampler and random search on a synthetic function",
+        help=(
+            "race CMFBO, BOCA, GP-UCB, TPE, GPSampler, random search (and BoTorch's MFKG) on a "
+            "synthetic function"
+        ),
         description=(race.__doc__ or "").split("\n\n")[0],
     )
     parser.add_argument(
@@ -43,8 +46,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--samplers",
         type=_names,
-        default=race.SAMPLERS,
-        help=f"comma-separated, from {race.SAMPLERS}",
+        default=race.DEFAULT_SAMPLERS,
+        help=f"comma-separated, from {race.SAMPLERS} (default: {race.DEFAULT_SAMPLERS})",
     )
     parser.add_argument("--seeds", type=int, default=10, help="number of seeds per sampler")
     parser.add_argument("--first-seed", type=int, default=0, help="seeds are first..first+n-1")
@@ -52,12 +55,20 @@ def register(subparsers: Any) -> None:
         "--budget", type=float, default=30.0, help="cost per run, in multiples of cost(z_max)"
     )
     parser.add_argument(
-        "--targets", type=_floats, default=(), help="regret targets (default: the function's)"
+        "--targets",
+        type=_floats,
+        default=(),
+        help="regret targets, function units (default: 10%%, 5%%, 1%% of its range at z_max)",
     )
     parser.add_argument(
-        "--costs", type=_floats, default=(), help="costs at which to report the best z_max value"
+        "--costs", type=_floats, default=(), help="costs at which to report the regret"
     )
-    parser.add_argument("--noise", type=float, default=0.0, help="observation noise std")
+    parser.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        help="observation noise std, as a fraction of the function's range at z_max (0.05: 5%%)",
+    )
     parser.add_argument("--storage", default=None, help="Optuna storage URL (default: in memory)")
     parser.add_argument("--out", type=Path, default=Path("race-out"), help="output folder")
     parser.add_argument(

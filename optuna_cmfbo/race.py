@@ -7,44 +7,55 @@ default) and a tqdm bar counts the finished runs. The command line is ``cmfbo ra
 (:mod:`cmfbo_cli.race`).
 
 Samplers: ``cmfbo`` (:class:`CMFBOSampler`), ``boca`` (:class:`BOCASampler`), ``gp-ucb``
-(:class:`GPUCBSampler`, which queries z_max by construction) and Optuna's ``tpe``, ``gp``
+(:class:`GPUCBSampler`, which queries z_max by construction), Optuna's ``tpe``, ``gp``
 (GPSampler) and ``random``, which are single-fidelity: ``PartialFixedSampler`` fixes their z at
-z_max. Only values observed at z_max count as "best" (paper Algorithm 2: the answer is never a
-low-fidelity value); the cost is the sum over all trials, whatever their fidelity.
+z_max, and the optional peer ``mfkg`` (:class:`optuna_cmfbo.peers.mfkg.MFKGSampler`, BoTorch's
+multi-fidelity knowledge gradient; needs the ``peers`` extra). Only values observed at z_max count
+(paper Algorithm 2: the answer is never a low-fidelity value); the cost is the sum over all
+trials, whatever their fidelity.
+
+Scoring: a sampler's answer after each trial is the z_max trial with the best *observed* value so
+far; it is scored by that trial's *noise-free* value f(x, z_max), so observation noise cannot
+flatter anyone (a lucky draw makes a point the answer; it does not raise the score above the
+point's true value). Without noise the two are the same.
 
 Units: costs are in multiples of ``cost(z_max)``, the price of one full-fidelity evaluation, so a
-budget of 30 buys 30 evaluations at z_max; regret = optimal_value - best value at z_max, in the
-function's own units.
+budget of 30 buys 30 evaluations at z_max; regret = optimal_value - score, in the function's own
+units; ``noise`` is a fraction of the function's range at z_max (``value_range()``), so 0.05 adds
+Gaussian noise of std 5% of the range to every observation, seeded per trial.
 
 Outputs (``write_outputs``): ``race_<function>.md`` (the tables), ``race_<function>.csv`` (the same
 figures, one per row), ``race_<function>_trials.csv`` (every trial of every run) and
 ``race_<function>.png`` (best value and regret at z_max against cumulative cost: median and
 interquartile band over seeds, one line per sampler).
 
-Notations: n trials in a run; ``cum_cost`` (n,) cumulative cost after each trial; ``best`` (n,) best
-z_max value so far (NaN before the first z_max trial).
+Notations: n trials in a run; ``cum_cost`` (n,) cumulative cost after each trial; ``best`` (n,) the
+score after each trial (NaN before the first z_max trial).
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import logging
 import math
 import os
 import time
 import traceback
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 if TYPE_CHECKING:
     import optuna
+
+    from optuna_cmfbo.test_functions import MultiFidelityFunction
 
 __all__ = [
     "SAMPLERS",
@@ -66,6 +77,12 @@ _logger = logging.getLogger(__name__)
 SAMPLERS = ("cmfbo", "boca", "gp-ucb", "tpe", "gp", "random")
 """Sampler names, in the order runs are submitted (the slow ones first) and tables list them."""
 
+DEFAULT_SAMPLERS = ("cmfbo", "boca", "gp-ucb", "tpe", "gp", "random")
+"""What a race runs by default: every sampler but the optional, slow peer ``mfkg``."""
+
+DEFAULT_TARGET_FRACTIONS = (0.1, 0.05, 0.01)
+"""Default regret targets, as fractions of the function's range at z_max."""
+
 _OURS = {"cmfbo": "CMFBOSampler", "boca": "BOCASampler", "gp-ucb": "GPUCBSampler"}
 _LABELS = {
     "cmfbo": "CMFBO",
@@ -74,6 +91,7 @@ _LABELS = {
     "tpe": "TPE (z = z_max)",
     "gp": "Optuna GPSampler (z = z_max)",
     "random": "random (z = z_max)",
+    "mfkg": "BoTorch MFKG",
 }
 _COLOURS = {
     "cmfbo": "tab:red",
@@ -82,6 +100,7 @@ _COLOURS = {
     "tpe": "tab:purple",
     "gp": "tab:orange",
     "random": "tab:gray",
+    "mfkg": "tab:brown",
 }
 _Z_NAME = "z"
 _Z_MAX = 1.0
@@ -98,18 +117,19 @@ class RaceConfig:
         samplers: names from ``SAMPLERS``.
         seeds: the seeds; each sampler runs once per seed (the objective's noise uses it too).
         budget: cost per run, in multiples of cost(z_max).
-        targets: regrets (function units) the table reports the cost to reach; empty: the
-            function's ``default_targets``.
-        costs: costs (multiples of cost(z_max)) at which the table reports the best z_max value;
-            empty: budget/4, budget/2 and budget.
-        noise: std of the observation noise (0: noise-free).
+        targets: regrets (function units) the table reports the cost to reach; empty: 10%, 5%
+            and 1% of the function's range at z_max (``DEFAULT_TARGET_FRACTIONS``).
+        costs: costs (multiples of cost(z_max)) at which the table reports the regret; empty:
+            budget/4, budget/2 and budget.
+        noise: std of the observation noise as a fraction of the function's range at z_max
+            (0: noise-free; 0.05: std 5% of the range), Gaussian, seeded per trial.
         storage: an Optuna storage URL, or None for in-memory studies. A study named
             ``race-<function>-<sampler>-seed<seed>`` that exists already is resumed.
         jobs: worker processes (1: run in this process).
     """
 
     function: str
-    samplers: tuple[str, ...] = SAMPLERS
+    samplers: tuple[str, ...] = DEFAULT_SAMPLERS
     seeds: tuple[int, ...] = tuple(range(10))
     budget: float = 30.0
     targets: tuple[float, ...] = ()
@@ -145,12 +165,16 @@ class RaceConfig:
 
     @property
     def regret_targets(self) -> tuple[float, ...]:
-        """``targets``, or the function's defaults."""
+        """``targets``, or 10%, 5% and 1% of the function's range at z_max (decreasing)."""
         if self.targets:
             return tuple(sorted(self.targets, reverse=True))
-        from optuna_cmfbo.test_functions import FUNCTIONS
+        scale = _value_range(self.function)
+        return tuple(float(f"{f * scale:.4g}") for f in DEFAULT_TARGET_FRACTIONS)
 
-        return FUNCTIONS[self.function].default_targets
+    @property
+    def noise_std(self) -> float:
+        """The observation noise std in the function's units: noise x its range at z_max."""
+        return self.noise * _value_range(self.function) if self.noise > 0 else 0.0
 
     @property
     def cost_points(self) -> tuple[float, ...]:
@@ -160,11 +184,20 @@ class RaceConfig:
         return (self.budget / 4, self.budget / 2, self.budget)
 
 
+def _value_range(function: str) -> float:
+    from optuna_cmfbo.test_functions import get_function
+
+    return get_function(function).value_range()
+
+
 @dataclass(frozen=True)
 class RunResult:
     """One finished study: its trials in order (arrays of shape (n,)) and how long it took.
 
-    ``cost`` is in multiples of cost(z_max); ``value`` is NaN for a trial that did not complete.
+    ``value`` is the observed value (NaN for a trial that did not complete); ``true_value`` the
+    noise-free f(x, z) of the same trial (None: the same as ``value``, a noise-free race);
+    ``cost`` is in multiples of cost(z_max); ``seconds`` (None: unknown) each trial's time from
+    its creation to its end, the sampler's work and the (cheap, synthetic) objective.
     """
 
     sampler: str
@@ -173,6 +206,13 @@ class RunResult:
     value: np.ndarray
     cost: np.ndarray
     wall_seconds: float
+    true_value: np.ndarray | None = None
+    seconds: np.ndarray | None = None
+
+    @property
+    def score_value(self) -> np.ndarray:
+        """(n,) the noise-free value of each trial (``value`` when the race is noise-free)."""
+        return self.value if self.true_value is None else self.true_value
 
     @property
     def n_trials(self) -> int:
@@ -188,24 +228,45 @@ class RunResult:
         """(n,) bool: trials evaluated at z_max that returned a value."""
         return (np.abs(self.z - _Z_MAX) <= _Z_TOL) & np.isfinite(self.value)
 
-    @property
+    @functools.cached_property
+    def answer(self) -> np.ndarray:
+        """(n,) int: index of the z_max trial with the best observed value so far (-1: none).
+
+        Ties keep the earlier trial.
+        """
+        index = np.full(self.n_trials, -1)
+        best_index, best_value = -1, -math.inf
+        for i in range(self.n_trials):
+            if self.at_z_max[i] and self.value[i] > best_value:
+                best_index, best_value = i, float(self.value[i])
+            index[i] = best_index
+        return index
+
+    @functools.cached_property
     def best(self) -> np.ndarray:
-        """(n,) best value at z_max so far; NaN before the first z_max trial."""
-        observed = np.where(self.at_z_max, self.value, -np.inf)
-        running = np.maximum.accumulate(observed) if observed.size else observed
-        return np.where(np.isfinite(running), running, np.nan)
+        """(n,) the score after each trial: the noise-free value of the answer; NaN before any."""
+        answer = self.answer
+        truth = self.score_value
+        return np.where(answer >= 0, truth[np.maximum(answer, 0)], np.nan)
 
     def cost_to_reach(self, threshold: float) -> float:
-        """Cumulative cost when the best z_max value first reached ``threshold`` (inf: never)."""
+        """Cumulative cost when the score first reached ``threshold`` (inf: never)."""
         hits = np.nonzero(self.best >= threshold)[0]
         return float(self.cum_cost[hits[0]]) if hits.size else math.inf
 
     def best_at_cost(self, cost: float) -> float:
-        """Best z_max value among the trials finished within ``cost`` (NaN: none at z_max)."""
-        within = self.cum_cost <= cost + 1e-9
-        if not np.any(within & self.at_z_max):
+        """The score after the last trial finished within ``cost`` (NaN: no z_max trial yet)."""
+        within = np.nonzero(self.cum_cost <= cost + 1e-9)[0]
+        if within.size == 0:
             return math.nan
-        return float(np.max(self.value[within & self.at_z_max]))
+        return float(self.best[within[-1]])
+
+    @property
+    def seconds_per_trial(self) -> float:
+        """Mean of ``seconds`` (NaN: unknown)."""
+        if self.seconds is None or self.seconds.size == 0:
+            return math.nan
+        return float(np.nanmean(self.seconds))
 
 
 @dataclass
@@ -221,14 +282,22 @@ class RaceResult:
         return sorted((r for r in self.runs if r.sampler == sampler), key=lambda r: r.seed)
 
 
-def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
+def make_sampler(
+    name: str, seed: int, *, cost: Callable[[np.ndarray], np.ndarray] | None = None
+) -> optuna.samplers.BaseSampler:
     """The sampler called ``name`` (see ``SAMPLERS``), seeded with ``seed``.
 
     Optuna's samplers are single-fidelity: they are wrapped in ``PartialFixedSampler`` with
     z = z_max. The project's samplers are imported here, by name, so that this module stays light.
+    ``cost`` (z (m,) -> cost (m,)) is the function's cost, given to ``mfkg`` as its cost model
+    (the others read each trial's ``cost`` attribute, or ignore cost).
     """
     import optuna
 
+    if name == "mfkg":
+        from optuna_cmfbo.peers.mfkg import MFKGSampler
+
+        return MFKGSampler(seed=seed, fidelity_cost=cost)
     if name in _OURS:
         import optuna_cmfbo
 
@@ -249,6 +318,12 @@ def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         return optuna.samplers.PartialFixedSampler({_Z_NAME: _Z_MAX}, base)
+
+
+def study_name(function: str, sampler: str, seed: int, noise: float = 0.0) -> str:
+    """``race-<function>-<sampler>-seed<seed>``, with ``-noise<noise>`` when noise > 0."""
+    name = f"race-{function}-{sampler}-seed{seed}"
+    return f"{name}-noise{noise:g}" if noise > 0 else name
 
 
 def run_one(
@@ -273,6 +348,7 @@ def run_one(
     from optuna_cmfbo.test_functions import get_function
 
     fn = get_function(function)
+    noise_std = noise * fn.value_range() if noise > 0 else 0.0
     unit = float(fn.cost(_Z_MAX)[0])
     max_cost = budget * unit
     # Safety net against a sampler that never spends: no run needs more trials than this.
@@ -283,15 +359,15 @@ def run_one(
     try:
         study = optuna.create_study(
             direction="maximize",
-            sampler=make_sampler(sampler, seed),
+            sampler=make_sampler(sampler, seed, cost=fn.cost),
             storage=storage,
-            study_name=f"race-{function}-{sampler}-seed{seed}",
+            study_name=study_name(function, sampler, seed, noise),
             load_if_exists=True,
         )
         start = time.perf_counter()
         if not callback.exhausted(study):
             study.optimize(
-                fn.make_objective(noise=noise, seed=seed),
+                fn.make_objective(noise=noise_std, seed=seed),
                 n_trials=max_trials,
                 callbacks=[callback],
             )
@@ -309,8 +385,36 @@ def run_one(
         dtype=float,
     )
     cost = np.array([float(t.user_attrs.get(COST, 0.0)) / unit for t in trials])
+    true_value = np.array([_noise_free_value(fn, t.params) for t in trials], dtype=float)
+    seconds = np.array(
+        [
+            (t.datetime_complete - t.datetime_start).total_seconds()
+            if t.datetime_complete is not None and t.datetime_start is not None
+            else math.nan
+            for t in trials
+        ]
+    )
     _logger.debug("%s seed %d: %d trials in %.1f s", sampler, seed, len(trials), wall)
-    return RunResult(sampler=sampler, seed=seed, z=z, value=value, cost=cost, wall_seconds=wall)
+    return RunResult(
+        sampler=sampler,
+        seed=seed,
+        z=z,
+        value=value,
+        cost=cost,
+        wall_seconds=wall,
+        true_value=np.where(np.isfinite(value), true_value, np.nan),
+        seconds=seconds,
+    )
+
+
+def _noise_free_value(fn: MultiFidelityFunction, params: dict[str, Any]) -> float:
+    """f(x, z) of a trial's parameters, NaN where one is missing."""
+    try:
+        x = np.array([[float(params[n]) for n in fn.param_names]])
+        z = float(params[_Z_NAME])
+    except KeyError:
+        return math.nan
+    return float(fn.value(x, z)[0])
 
 
 def _run_task(task: tuple[str, str, int, float, float, str | None]) -> RunResult:
@@ -454,11 +558,13 @@ class Quartiles:
 
 @dataclass(frozen=True)
 class SamplerSummary:
-    """Per sampler: cost to reach each regret target and best z_max value at each cost.
+    """Per sampler: cost to reach each regret target, the score at each cost, the time per trial.
 
     ``cost_to_target[t]``: quartiles of the cost until regret <= t (inf for a run that never got
-    there). ``best_at_cost[c]``: quartiles of the best z_max value within cost c (-inf for a run
-    with no z_max value by then).
+    there). ``best_at_cost[c]``: quartiles of the score (noise-free value of the best observed
+    z_max trial) within cost c (-inf for a run with no z_max value by then). ``final_regret``:
+    quartiles of optimal value - score at the end of the run (inf: no z_max trial).
+    ``seconds_per_trial``: quartiles over runs of each run's mean time per trial.
     """
 
     sampler: str
@@ -468,6 +574,8 @@ class SamplerSummary:
     median_wall_seconds: float
     cost_to_target: dict[float, Quartiles]
     best_at_cost: dict[float, Quartiles]
+    final_regret: Quartiles
+    seconds_per_trial: Quartiles
 
 
 def summarize(result: RaceResult) -> list[SamplerSummary]:
@@ -487,6 +595,10 @@ def summarize(result: RaceResult) -> list[SamplerSummary]:
         }
         n_trials = [r.n_trials for r in runs]
         share = sum(int(np.sum(r.at_z_max)) for r in runs) / max(1, sum(n_trials))
+        final = [
+            result.optimal_value - r.best[-1] if r.n_trials and np.isfinite(r.best[-1]) else np.inf
+            for r in runs
+        ]
         summaries.append(
             SamplerSummary(
                 sampler=sampler,
@@ -496,6 +608,8 @@ def summarize(result: RaceResult) -> list[SamplerSummary]:
                 median_wall_seconds=float(np.median([r.wall_seconds for r in runs])),
                 cost_to_target=to_target,
                 best_at_cost=at_cost,
+                final_regret=Quartiles.of(final),
+                seconds_per_trial=Quartiles.of([r.seconds_per_trial for r in runs]),
             )
         )
     return summaries
@@ -546,31 +660,65 @@ def ratio_table(
     return ratios
 
 
+def _regret_quartiles(optimal_value: float, best: Quartiles) -> Quartiles:
+    """Quartiles of optimal_value - best (the order flips: best's 75% is regret's 25%)."""
+    return Quartiles(
+        q25=optimal_value - best.q75,
+        median=optimal_value - best.median,
+        q75=optimal_value - best.q25,
+        n_finite=best.n_finite,
+        n_runs=best.n_runs,
+    )
+
+
 def format_markdown(result: RaceResult, summaries: Sequence[SamplerSummary] | None = None) -> str:
     """The race's tables as markdown."""
     summaries = list(summaries) if summaries is not None else summarize(result)
     cfg = result.config
+    scale = _value_range(cfg.function)
+    noise = (
+        f"noise std {cfg.noise:g} x range = {cfg.noise_std:.3g}" if cfg.noise > 0 else "no noise"
+    )
     lines = [
-        f"### Race on `{cfg.function}`",
+        f"### Race on `{cfg.function}`" + (f", noise {cfg.noise:g}" if cfg.noise > 0 else ""),
         "",
-        f"optimal value at z_max {result.optimal_value:.6g}; budget {cfg.budget:g} x cost(z_max) "
-        f"per run; {len(cfg.seeds)} seeds ({min(cfg.seeds)}..{max(cfg.seeds)}); noise std "
-        f"{cfg.noise:g}. Costs in multiples of cost(z_max); median [25%, 75%] over seeds; "
-        '(k/n): runs that reached the target within the budget ("never": the median run did not).',
+        f"optimal value at z_max {result.optimal_value:.6g}, range at z_max {scale:.4g}; budget "
+        f"{cfg.budget:g} x cost(z_max) per run; {len(cfg.seeds)} seeds "
+        f"({min(cfg.seeds)}..{max(cfg.seeds)}); {noise}. Costs in multiples of cost(z_max); "
+        "regret = optimal value - noise-free value of the best observed z_max point; median "
+        "[25%, 75%] over seeds; (k/n): runs that reached the target within the budget "
+        '("never": the median run did not); s / trial: sampler time per trial (median over runs '
+        "of the run's mean).",
         "",
     ]
-    target_cols = [f"cost to regret <= {t:g}" for t in cfg.regret_targets]
-    cost_cols = [f"best at cost {c:g}" for c in cfg.cost_points]
-    header = ["sampler", "trials", "z_max share", *target_cols, *cost_cols, "s / run"]
+    target_cols = [f"cost to regret <= {t:g} ({100 * t / scale:.3g}%)" for t in cfg.regret_targets]
+    cost_cols = [f"regret at cost {c:g}" for c in cfg.cost_points if c < cfg.budget]
+    header = [
+        "sampler",
+        "trials",
+        "z_max share",
+        *target_cols,
+        *cost_cols,
+        "final regret",
+        "s / trial",
+        "s / run",
+    ]
     lines.append("| " + " | ".join(header) + " |")
     lines.append("|" + "---|" * len(header))
     for s in summaries:
+        regrets = [
+            _regret_quartiles(result.optimal_value, s.best_at_cost[c])
+            for c in cfg.cost_points
+            if c < cfg.budget
+        ]
         row = [
             _LABELS[s.sampler],
             f"{s.median_trials:.0f}",
             f"{100 * s.z_max_share:.0f}%",
             *(_fmt_quartiles(s.cost_to_target[t], reached=True) for t in cfg.regret_targets),
-            *(_fmt_quartiles(s.best_at_cost[c], reached=False) for c in cfg.cost_points),
+            *(_fmt_quartiles(q, reached=False) for q in regrets),
+            _fmt_quartiles(s.final_regret, reached=False),
+            f"{s.seconds_per_trial.median:.2g}",
             f"{s.median_wall_seconds:.1f}",
         ]
         lines.append("| " + " | ".join(row) + " |")
@@ -603,10 +751,13 @@ def _write_summary_csv(path: Path, result: RaceResult, summaries: Sequence[Sampl
             ["sampler", "metric", "level", "q25", "median", "q75", "n_finite", "n_runs"]
         )
         for s in summaries:
-            for metric, table in (
+            tables: tuple[tuple[str, dict[float, Quartiles]], ...] = (
                 ("cost_to_regret", s.cost_to_target),
                 ("best_value_at_cost", s.best_at_cost),
-            ):
+                ("final_regret", {result.config.budget: s.final_regret}),
+                ("seconds_per_trial", {0.0: s.seconds_per_trial}),
+            )
+            for metric, table in tables:
                 for level, q in table.items():
                     writer.writerow(
                         [s.sampler, metric, level, q.q25, q.median, q.q75, q.n_finite, q.n_runs]
@@ -617,7 +768,18 @@ def _write_trials_csv(path: Path, result: RaceResult) -> None:
     with path.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(
-            ["sampler", "seed", "trial", "z", "value", "cost", "cum_cost", "best_z_max"]
+            [
+                "sampler",
+                "seed",
+                "trial",
+                "z",
+                "value",
+                "true_value",
+                "cost",
+                "cum_cost",
+                "best_z_max",
+                "seconds",
+            ]
         )
         for sampler in SAMPLERS:
             for run in result.runs_of(sampler):
@@ -629,21 +791,26 @@ def _write_trials_csv(path: Path, result: RaceResult) -> None:
                             i,
                             run.z[i],
                             run.value[i],
+                            run.score_value[i],
                             run.cost[i],
                             run.cum_cost[i],
                             run.best[i],
+                            math.nan if run.seconds is None else run.seconds[i],
                         ]
                     )
 
 
 def curve_quartiles(runs: Sequence[RunResult], grid: np.ndarray) -> np.ndarray:
-    """(3, g) 25/50/75% over runs of the best z_max value within each cost of ``grid`` (g,).
+    """(3, g) 25/50/75% over runs of the score within each cost of ``grid`` (g,).
 
     A run with no z_max value yet counts as -inf, so a quantile is -inf until enough runs have one.
     """
-    curves = np.array(
-        [[np.nan_to_num(r.best_at_cost(float(c)), nan=-np.inf) for c in grid] for r in runs]
-    )  # (runs, g)
+    rows = []
+    for r in runs:
+        last = np.searchsorted(r.cum_cost, grid + 1e-9, side="right") - 1  # (g,)
+        score = np.where(last >= 0, r.best[np.maximum(last, 0)], np.nan) if r.n_trials else grid * 0
+        rows.append(np.nan_to_num(score, nan=-np.inf))
+    curves = np.array(rows)  # (runs, g)
     return np.array(
         [[_quantile(curves[:, j], q) for j in range(grid.size)] for q in (0.25, 0.5, 0.75)]
     )
@@ -679,25 +846,32 @@ def plot_race(result: RaceResult, path: Path, *, n_grid: int = 300) -> None:
     for t in cfg.regret_targets:
         ax_regret.axhline(t, color="k", ls=":", lw=0.8)
     ax_regret.set_yscale("log")
-    ax_value.set_ylabel("best value at z_max")
-    ax_regret.set_ylabel("regret of the best value at z_max")
+    ax_value.set_ylabel("noise-free value of the best observed z_max point")
+    ax_regret.set_ylabel("regret")
     for ax in (ax_value, ax_regret):
         ax.set_xlabel("cumulative cost (multiples of cost(z_max))")
         ax.set_xlim(0.0, cfg.budget)
         ax.grid(alpha=0.3)
     fig.legend(*ax_value.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
     fig.suptitle(
-        f"{cfg.function}: median and interquartile band over {len(cfg.seeds)} seeds "
-        "(dotted: regret targets)",
+        f"{cfg.function}"
+        + (f", noise {cfg.noise:g} x range" if cfg.noise > 0 else "")
+        + f": median and interquartile band over {len(cfg.seeds)} seeds (dotted: regret targets)",
         fontsize=10,
     )
     fig.savefig(path, dpi=120)
 
 
+def output_stem(config: RaceConfig) -> str:
+    """``race_<function>``, with ``_noise<noise>`` when noise > 0."""
+    stem = f"race_{config.function}"
+    return f"{stem}_noise{config.noise:g}" if config.noise > 0 else stem
+
+
 def write_outputs(result: RaceResult, out: Path) -> dict[str, Path]:
     """Write the markdown, CSV tables and the PNG into folder ``out``; return their paths."""
     out.mkdir(parents=True, exist_ok=True)
-    stem = f"race_{result.config.function}"
+    stem = output_stem(result.config)
     paths = {
         "markdown": out / f"{stem}.md",
         "csv": out / f"{stem}.csv",

@@ -68,7 +68,8 @@ def test_tiny_race_writes_every_output(tiny_race: Path) -> None:
     markdown = (tiny_race / "race_misleading.md").read_text()
     for sampler in TINY_SAMPLERS:
         assert race._LABELS[sampler] in markdown
-    assert "cost to regret <= 0.5" in markdown and "best at cost 4" in markdown
+    assert "cost to regret <= 0.5" in markdown and "regret at cost 2" in markdown
+    assert "final regret" in markdown and "s / trial" in markdown
     assert set(_trials(tiny_race)) == {(s, seed) for s in TINY_SAMPLERS for seed in (0, 1)}
 
 
@@ -97,8 +98,11 @@ def test_tiny_race_table_agrees_with_the_trials(tiny_race: Path) -> None:
     trials = _trials(tiny_race)
     with (tiny_race / "race_misleading.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == len(TINY_SAMPLERS) * 4  # (2 targets + 2 costs) per sampler
+    # (2 targets + 2 costs + final regret + seconds per trial) per sampler
+    assert len(rows) == len(TINY_SAMPLERS) * 6
     for row in rows:
+        if row["metric"] in ("final_regret", "seconds_per_trial"):
+            continue
         per_seed = []
         for seed in (0, 1):
             runs = trials[(row["sampler"], seed)]
@@ -200,3 +204,66 @@ def test_ratio_table_divides_cmfbo_median_by_each_other_sampler() -> None:
     ratios = race.ratio_table(race.summarize(RaceResult(config, 1.0, runs)))
     assert ratios["gp-ucb"] == {0.5: pytest.approx(2 / 6), 0.1: 0.0}
     assert ratios["boca"] == {0.5: 0.0, 0.1: 0.0}
+
+
+def test_noisy_score_is_the_noise_free_value_of_the_best_observed_point() -> None:
+    # Trial 1 is a lucky noisy draw (observed 0.9, truly 0.3); trial 2 truly 0.6, observed 0.5.
+    run = RunResult(
+        sampler="gp",
+        seed=0,
+        z=np.array([0.0, 1.0, 1.0, 1.0]),
+        value=np.array([2.0, 0.9, 0.5, 0.95]),
+        true_value=np.array([0.1, 0.3, 0.6, 0.8]),
+        cost=np.ones(4),
+        wall_seconds=0.0,
+    )
+    np.testing.assert_array_equal(run.answer, [-1, 1, 1, 3])
+    # The lucky draw becomes the answer and is scored 0.3, not 0.9; the better trial 2 is not
+    # the answer (its observation was worse), so its true 0.6 does not count either.
+    np.testing.assert_allclose(run.best, [np.nan, 0.3, 0.3, 0.8])
+    assert run.cost_to_reach(0.5) == 4.0
+    assert run.best_at_cost(3.0) == pytest.approx(0.3)
+    assert np.all(run.best[1:] <= np.maximum.accumulate(run.value[1:]))
+
+
+def test_score_can_fall_when_a_lucky_draw_replaces_a_better_point() -> None:
+    run = RunResult(
+        sampler="gp",
+        seed=0,
+        z=np.ones(2),
+        value=np.array([0.7, 0.75]),
+        true_value=np.array([0.7, 0.4]),
+        cost=np.ones(2),
+        wall_seconds=0.0,
+    )
+    np.testing.assert_allclose(run.best, [0.7, 0.4])
+    assert run.cost_to_reach(0.7) == 1.0
+
+
+def test_noisy_race_scores_noise_free_values(tmp_path: Path) -> None:
+    args = _parse(
+        [
+            "race",
+            "--function", "curriculum",
+            "--samplers", "random",
+            "--seeds", "2",
+            "--budget", "30",
+            "--noise", "0.2",
+            "--jobs", "1",
+            "--out", str(tmp_path),
+            "--no-progress",
+        ]
+    )  # fmt: skip
+    assert args.func(args) == 0
+    fn = get_function("curriculum")
+    with (tmp_path / "race_curriculum_noise0.2_trials.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    value = np.array([float(r["value"]) for r in rows])
+    truth = np.array([float(r["true_value"]) for r in rows])
+    best = np.array([float(r["best_z_max"]) for r in rows])
+    residual = value - truth
+    assert 0.15 < np.std(residual) < 0.25  # noise std 0.2 x range 1, 60 draws
+    assert np.all(np.isin(best, truth))  # every score is some trial's noise-free value
+    assert np.all(best <= fn.optimal_value + 1e-12)
+    markdown = (tmp_path / "race_curriculum_noise0.2.md").read_text()
+    assert "noise std 0.2 x range = 0.2" in markdown

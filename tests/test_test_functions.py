@@ -139,3 +139,19 @@ def test_objective_noise_is_seeded_per_trial() -> None:
 def test_bad_arguments_raise_value_error(call: object, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         call()  # type: ignore[operator]
+
+
+@pytest.mark.parametrize(
+    ("name", "expected"),
+    [
+        ("branin", 308.12909601160663 - 5 / (4 * np.pi)),  # max of Branin minus its min
+        ("currin", 13.798722044728432 - 1.1804),
+        ("curriculum", 1.0),
+        ("hartmann3", 3.8627),
+    ],
+)
+def test_value_range_is_the_span_at_z_max(name: str, expected: float) -> None:
+    f = get_function(name)
+    assert f.value_range() == pytest.approx(expected, rel=2e-4)
+    X = _uniform(f, 5000, np.random.default_rng(8))
+    assert np.all(f.value(X, 1.0) >= f.optimal_value - f.value_range() - 1e-9)

@@ -7,6 +7,8 @@ Test functions for samplers, kept inside the library as BoTorch keeps its own, s
   ``value``, ``make_objective``).
 - :mod:`~optuna_cmfbo.test_functions.curriculum`: ``Curriculum`` and ``Misleading``, the
   curriculum-shaped functions (SPEC section 4 and issue 2).
+- :mod:`~optuna_cmfbo.test_functions.curricula`: ``Narrowing``, ``BiasedNoisy`` and
+  ``PartialInformative``, three more curriculum shapes (issue 6).
 - :mod:`~optuna_cmfbo.test_functions.classic`: BOCA's standard functions with a continuous
   fidelity, ``CurrinExponential``, ``Branin``, ``Hartmann3``, ``Hartmann6``.
 
@@ -19,10 +21,12 @@ from typing import Any
 
 from optuna_cmfbo.test_functions.base import MultiFidelityFunction
 from optuna_cmfbo.test_functions.classic import Branin, CurrinExponential, Hartmann3, Hartmann6
+from optuna_cmfbo.test_functions.curricula import BiasedNoisy, Narrowing, PartialInformative
 from optuna_cmfbo.test_functions.curriculum import Curriculum, Misleading
 
 __all__ = [
     "FUNCTIONS",
+    "BiasedNoisy",
     "Branin",
     "Curriculum",
     "CurrinExponential",
@@ -30,12 +34,24 @@ __all__ = [
     "Hartmann6",
     "Misleading",
     "MultiFidelityFunction",
+    "Narrowing",
+    "PartialInformative",
     "get_function",
 ]
 
 FUNCTIONS: dict[str, type[MultiFidelityFunction]] = {
     cls.name: cls
-    for cls in (Curriculum, Misleading, CurrinExponential, Branin, Hartmann3, Hartmann6)
+    for cls in (
+        Curriculum,
+        Misleading,
+        Narrowing,
+        BiasedNoisy,
+        PartialInformative,
+        CurrinExponential,
+        Branin,
+        Hartmann3,
+        Hartmann6,
+    )
 }
 
 

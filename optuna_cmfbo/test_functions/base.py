@@ -58,6 +58,7 @@ class MultiFidelityFunction(ABC):
         if not (math.isfinite(noise_std) and noise_std >= 0.0):
             raise ValueError(f"noise_std must be a finite number >= 0, got noise_std={noise_std!r}")
         self.noise_std = float(noise_std)
+        self._value_range: float | None = None
 
     @abstractmethod
     def _value(self, X: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -79,15 +80,56 @@ class MultiFidelityFunction(ABC):
         z_arr = np.atleast_1d(np.asarray(z, dtype=float))
         return self._cost(self._check_z(z_arr, z_arr.shape[0]))
 
+    def fidelity_noise_std(self, z: float | np.ndarray) -> np.ndarray:
+        """The function's own observation noise std at fidelity z, shape (m,) (default: none).
+
+        A function whose low fidelities are noisy overrides ``_fidelity_noise_std``; it adds to
+        ``noise_std`` in quadrature in ``evaluate`` and ``make_objective``.
+        """
+        z_arr = np.atleast_1d(np.asarray(z, dtype=float))
+        return self._fidelity_noise_std(self._check_z(z_arr, z_arr.shape[0]))
+
+    def _fidelity_noise_std(self, z: np.ndarray) -> np.ndarray:
+        return np.zeros_like(z)
+
     def evaluate(
         self, X: np.ndarray, z: float | np.ndarray, rng: np.random.Generator | None = None
     ) -> np.ndarray:
-        """f(X, z) plus N(0, noise_std^2) noise from ``rng`` (noise-free when noise_std = 0)."""
+        """f(X, z) plus Gaussian noise from ``rng``, std sqrt(noise_std^2 + fidelity_noise_std^2).
+
+        Noise-free where both are 0.
+        """
         values = self.value(X, z)
-        if self.noise_std > 0.0:
+        std = np.hypot(self.noise_std, self._fidelity_noise_std(self._check_z(z, values.shape[0])))
+        if np.any(std > 0.0):
             generator = rng if rng is not None else np.random.default_rng()
-            values = values + generator.normal(0.0, self.noise_std, size=values.shape)
+            values = values + std * generator.normal(0.0, 1.0, size=values.shape)
         return values
+
+    def value_range(self) -> float:
+        """optimal_value - min f(., z_max) over the box, the scale of regrets and of race noise.
+
+        The minimum is searched (cached per instance): the lowest of 4096 scrambled Sobol points
+        (seed 0) polished by L-BFGS-B from the 8 lowest.
+        """
+        if self._value_range is None:
+            from scipy.optimize import minimize
+            from scipy.stats import qmc
+
+            lo, hi = self.bounds[:, 0], self.bounds[:, 1]
+            X = lo + (hi - lo) * qmc.Sobol(self.dim, seed=0).random(4096)
+            values = self.value(X, Z_MAX)
+            lowest = float(values.min())
+            for x0 in X[np.argsort(values)[:8]]:
+                res = minimize(
+                    lambda x: float(self.value(x[None, :], Z_MAX)[0]),
+                    x0,
+                    method="L-BFGS-B",
+                    bounds=self.bounds,
+                )
+                lowest = min(lowest, float(res.fun))
+            self._value_range = float(self.optimal_value - lowest)
+        return self._value_range
 
     def regret(self, value: float | np.ndarray) -> np.ndarray:
         """Simple regret optimal_value - value (>= 0 for noise-free values at z_max)."""
@@ -109,7 +151,8 @@ class MultiFidelityFunction(ABC):
 
         It asks ``z = trial.suggest_float(fidelity_name, 0.0, 1.0)`` first, then
         ``x_i = trial.suggest_float("x_i", low_i, high_i)``, sets the ``cost`` user attribute to
-        lambda(z) and returns f(x, z) plus noise. ``noise`` overrides ``noise_std``; with ``seed``
+        lambda(z) and returns f(x, z) plus noise (std sqrt(noise^2 + fidelity_noise_std(z)^2)).
+        ``noise`` overrides ``noise_std``; with ``seed``
         the noise of trial number n is drawn from ``default_rng([seed, n])``, so it does not depend
         on the order in which workers run trials.
         """
@@ -132,9 +175,10 @@ class MultiFidelityFunction(ABC):
             )
             trial.set_user_attr(COST, float(self.cost(z)[0]))
             value = float(self.value(x[None, :], z)[0])
-            if noise_std > 0.0:
+            std = math.hypot(noise_std, float(self._fidelity_noise_std(np.array([z]))[0]))
+            if std > 0.0:
                 rng = fallback_rng if seed is None else np.random.default_rng([seed, trial.number])
-                value += float(rng.normal(0.0, noise_std))
+                value += float(rng.normal(0.0, std))
             return value
 
         return objective
