@@ -14,6 +14,7 @@ distributions, so they compare across parameters of different units.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import optuna
@@ -25,7 +26,21 @@ from optuna_cmfbo._gp_sampler import _gp_dim, _gp_X, collect_observations, relat
 from optuna_cmfbo.core.gp import FidelityGP
 from optuna_cmfbo.search_space import SearchSpace
 
-__all__ = ["best_trial", "fitted_lengthscales", "full_fidelity_trials", "sensitivity_report"]
+__all__ = [
+    "LENGTHSCALE_BOUNDS",
+    "LengthScaleFit",
+    "best_trial",
+    "fitted_lengthscales",
+    "full_fidelity_trials",
+    "lengthscale_fits",
+    "sensitivity_report",
+]
+
+#: Range within which :func:`fitted_lengthscales` fits every length scale (unit-cube units).
+LENGTHSCALE_BOUNDS = (0.05, 20.0)
+# A fitted value within this factor of a bound sits at it (GPy's bounded transform only
+# approaches a bound, e.g. 19.98 for 20).
+_AT_BOUND_FACTOR = 1.02
 
 
 def _at_full_fidelity(trial: FrozenTrial, fidelity_param: str, tolerance: float) -> bool:
@@ -86,17 +101,58 @@ def best_trial(
     return trials[index]
 
 
-def fitted_lengthscales(
+@dataclass(frozen=True)
+class LengthScaleFit:
+    """One fitted length scale and the range it was fitted in.
+
+    A length scale at a bound of its range (``at_bound`` is not None) is not determined by the
+    data: at the upper bound f looks flat along the parameter with the trials so far (too few, or
+    the parameter does not matter), at the lower bound f varies faster than the trials resolve.
+    Either way it is no sensitivity finding.
+    """
+
+    name: str
+    lengthscale: float
+    lower: float
+    upper: float
+
+    @property
+    def at_bound(self) -> str | None:
+        """``"upper"`` or ``"lower"`` when the fit ended at that bound of its range, else None."""
+        if self.lengthscale >= self.upper / _AT_BOUND_FACTOR:
+            return "upper"
+        if self.lengthscale <= self.lower * _AT_BOUND_FACTOR:
+            return "lower"
+        return None
+
+    @property
+    def reading(self) -> str:
+        """What the value says, in words: a sensitivity, or that the data do not determine it."""
+        bound = self.at_bound
+        if bound == "upper":
+            return (
+                f"not determined by the data: at the fit's upper bound {self.upper:g} "
+                f"(no variation along it seen yet)"
+            )
+        if bound == "lower":
+            return (
+                f"not determined by the data: at the fit's lower bound {self.lower:g} "
+                f"(varies faster than the trials resolve)"
+            )
+        return "fitted"
+
+
+def lengthscale_fits(
     study: optuna.Study, *, fidelity_param: str = "z", seed: int | None = 0, num_restarts: int = 2
-) -> dict[str, float]:
-    """Fit the CMFBO GP on the study's observations; parameter -> fitted length scale.
+) -> list[LengthScaleFit]:
+    """Fit the CMFBO GP on the study's observations; one :class:`LengthScaleFit` per parameter.
 
     The GP is the samplers' (product SE kernel, paper eq. 7) on the relative search space of the
-    study, fitted by maximum likelihood with ``num_restarts`` extra random restarts. The result
-    is sorted from the shortest length scale (most sensitive parameter) to the longest; the
-    fidelity parameter, if any, is included with its l_z. A categorical parameter (one-hot
-    columns) reports the shortest length scale of its columns. Single-valued parameters have no
-    length scale and are left out.
+    study, fitted by maximum likelihood with ``num_restarts`` extra random restarts, every length
+    scale within :data:`LENGTHSCALE_BOUNDS`. The list is sorted from the shortest length scale
+    (most sensitive parameter) to the longest; the fidelity parameter, if any, is included with
+    its l_z. A categorical parameter (one-hot columns) reports the shortest length scale of its
+    columns. Single-valued parameters have no length scale and are left out.
 
     Raises:
         ValueError: if fewer than 2 usable observations exist.
@@ -109,37 +165,63 @@ def fitted_lengthscales(
             f"fitted_lengthscales needs at least 2 COMPLETE trials with finite values, got "
             f"{len(obs)} in study {study.study_name!r}"
         )
+    lower, upper = LENGTHSCALE_BOUNDS
     gp = FidelityGP(
-        _gp_dim(space), has_fidelity=space.has_fidelity, seed=seed, num_restarts=num_restarts
+        _gp_dim(space),
+        has_fidelity=space.has_fidelity,
+        seed=seed,
+        num_restarts=num_restarts,
+        lengthscale_bounds=LENGTHSCALE_BOUNDS,
     )
     gp.fit(_gp_X(space, obs.X), obs.z, obs.y)
     hp = gp.hyperparameters
-    scales: dict[str, float] = {}
+    fits: list[LengthScaleFit] = []
     for block in space.blocks:
         if block.width == 0:
             continue
         columns = hp.lengthscales_x[block.start : block.start + block.width]
-        scales[block.name] = float(np.min(columns))
+        fits.append(LengthScaleFit(block.name, float(np.min(columns)), lower, upper))
     if space.has_fidelity:
         assert space.fidelity_param is not None
-        scales[space.fidelity_param] = float(hp.lengthscale_z)
-    return dict(sorted(scales.items(), key=lambda item: item[1]))
+        fits.append(LengthScaleFit(space.fidelity_param, float(hp.lengthscale_z), lower, upper))
+    return sorted(fits, key=lambda fit: fit.lengthscale)
+
+
+def fitted_lengthscales(
+    study: optuna.Study, *, fidelity_param: str = "z", seed: int | None = 0, num_restarts: int = 2
+) -> dict[str, float]:
+    """Fit the CMFBO GP on the study's observations; parameter -> fitted length scale.
+
+    The values of :func:`lengthscale_fits`, shortest (most sensitive parameter) first. A value
+    at a bound of :data:`LENGTHSCALE_BOUNDS` is not determined by the data (see
+    :class:`LengthScaleFit`).
+
+    Raises:
+        ValueError: if fewer than 2 usable observations exist.
+    """
+    fits = lengthscale_fits(
+        study, fidelity_param=fidelity_param, seed=seed, num_restarts=num_restarts
+    )
+    return {fit.name: fit.lengthscale for fit in fits}
 
 
 def sensitivity_report(
     study: optuna.Study, *, fidelity_param: str = "z", seed: int | None = 0
 ) -> str:
-    """A plain-text table of :func:`fitted_lengthscales`, most sensitive parameter first."""
-    scales = fitted_lengthscales(study, fidelity_param=fidelity_param, seed=seed)
+    """A plain-text table of :func:`lengthscale_fits`, most sensitive parameter first.
+
+    A length scale at a bound of its fit range is marked "not determined by the data".
+    """
+    fits = lengthscale_fits(study, fidelity_param=fidelity_param, seed=seed)
     space = relative_search_space(study, fidelity_param)
-    width = max(len("parameter"), *(len(name) for name in scales))
+    width = max(len("parameter"), *(len(fit.name) for fit in fits))
     lines = [
-        f"{'parameter':<{width}}  length scale  encoding",
-        f"{'-' * width}  ------------  --------",
+        f"{'parameter':<{width}}  length scale  encoding    reading",
+        f"{'-' * width}  ------------  ----------  -------",
     ]
-    for name, scale in scales.items():
-        dist = space[name]
-        if name == fidelity_param:
+    for fit in fits:
+        dist = space[fit.name]
+        if fit.name == fidelity_param:
             encoding = "fidelity z"
         elif isinstance(dist, CategoricalDistribution):
             encoding = "one-hot"
@@ -147,5 +229,12 @@ def sensitivity_report(
             encoding = "log"
         else:
             encoding = "linear"
-        lines.append(f"{name:<{width}}  {scale:12.4g}  {encoding}")
+        lines.append(f"{fit.name:<{width}}  {fit.lengthscale:12.4g}  {encoding:<10}  {fit.reading}")
+    n_undetermined = sum(fit.at_bound is not None for fit in fits)
+    if n_undetermined:
+        lines.append(
+            f"{n_undetermined} of {len(fits)} length scales sit at a bound of the fit range "
+            f"[{LENGTHSCALE_BOUNDS[0]:g}, {LENGTHSCALE_BOUNDS[1]:g}]: the trials so far do not "
+            f"determine them; only the others read as sensitivities (short = sensitive)."
+        )
     return "\n".join(lines)

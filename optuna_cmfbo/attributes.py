@@ -10,6 +10,9 @@ COST = "cost"
 CHECKPOINT = "checkpoint"
 WARM_STARTED_FROM = "warm_started_from"
 FIDELITY_MODE = "fidelity_mode"
+# Optional, read by the dashboard figures and notes (optuna_cmfbo.figures) when present.
+STOP_REASON = "stop_reason"
+CONFIRMATION_OF = "cmfbo_confirmation_of"
 
 # Written by the sampler (user attributes, shown by optuna-dashboard).
 Z = "cmfbo_z"
@@ -23,10 +26,12 @@ WARM_START_CHECKPOINT = "warm_start_checkpoint"
 __all__ = [
     "ACQUISITION",
     "CHECKPOINT",
+    "CONFIRMATION_OF",
     "COST",
     "FIDELITY_MODE",
     "PHASE",
     "SIGMA",
+    "STOP_REASON",
     "WARM_STARTED_FROM",
     "WARM_START_CHECKPOINT",
     "WARM_START_TRIAL",

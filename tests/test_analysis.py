@@ -14,9 +14,12 @@ from optuna.distributions import (
 from optuna.trial import TrialState, create_trial
 
 from optuna_cmfbo.analysis import (
+    LENGTHSCALE_BOUNDS,
+    LengthScaleFit,
     best_trial,
     fitted_lengthscales,
     full_fidelity_trials,
+    lengthscale_fits,
     sensitivity_report,
 )
 
@@ -124,9 +127,24 @@ def test_sensitivity_report_lists_parameters_in_order() -> None:
     report = sensitivity_report(_sensitivity_study())
     lines = report.splitlines()
     assert lines[0].startswith("parameter")
-    names = [line.split()[0] for line in lines[2:]]
-    assert names == list(fitted_lengthscales(_sensitivity_study()))
+    scales = fitted_lengthscales(_sensitivity_study())
+    names = [line.split()[0] for line in lines[2 : 2 + len(scales)]]
+    assert names == list(scales)
     assert "log" in report and "one-hot" in report and "fidelity z" in report
+
+
+def test_a_lengthscale_at_a_bound_reads_as_not_determined() -> None:
+    fits = {fit.name: fit for fit in lengthscale_fits(_sensitivity_study())}
+    # `flat` has no effect on f: its length scale runs to the upper bound of the fit range.
+    assert fits["flat"].at_bound == "upper"
+    assert fits["fast"].at_bound is None and fits["fast"].reading == "fitted"
+    assert LengthScaleFit("p", 0.0501, *LENGTHSCALE_BOUNDS).at_bound == "lower"
+    report = sensitivity_report(_sensitivity_study())
+    flat_line = next(line for line in report.splitlines() if line.startswith("flat"))
+    assert "not determined by the data" in flat_line
+    fast_line = next(line for line in report.splitlines() if line.startswith("fast"))
+    assert "not determined" not in fast_line
+    assert "length scales sit at a bound" in report.splitlines()[-1]
 
 
 def test_fitted_lengthscales_needs_two_observations() -> None:
