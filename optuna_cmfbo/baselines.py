@@ -55,7 +55,8 @@ class GPUCBSampler(FidelityGPSampler):
         transfer: also name a warm-start source (``warm_start_*`` attributes) for every query;
             off by default, as in the paper's baseline.
         seed: seed of the sampler's RNG.
-        n_starts, n_candidates: multi-start L-BFGS-B of the acquisition (see CMFBOSampler).
+        n_starts: L-BFGS-B starts of the acquisition search (see CMFBOSampler).
+        n_candidates: random points scored to pick those starts (see CMFBOSampler).
     """
 
     _phase_name = "gp-ucb"
@@ -120,7 +121,11 @@ class BOCASampler(FidelityGPSampler):
         q: exponent of the cost ratio in gamma (dragonfly: 1/2).
         threshold_coefficient: initial coefficient c (dragonfly: 0.01).
         n_fidelities: size of the grid of candidate fidelities (>= 2).
-        n_startup_trials, transfer, seed, n_starts, n_candidates: as for GPUCBSampler.
+        n_startup_trials: random trials at z_min before the GP is used (default 5).
+        transfer: also name a warm-start source for queries above z_min (off by default).
+        seed: seed of the sampler's RNG.
+        n_starts: L-BFGS-B starts of the acquisition search (see CMFBOSampler).
+        n_candidates: random points scored to pick those starts (see CMFBOSampler).
     """
 
     _phase_name = "boca"

@@ -123,6 +123,7 @@ class FidelityAwarePruner(BasePruner):
         return result
 
     def prune(self, study: optuna.Study, trial: FrozenTrial) -> bool:
+        """Whether to prune ``trial`` now: the percentile rule among peers at its fidelity."""
         step = trial.last_step
         if step is None or step < self._n_warmup_steps:
             return False
