@@ -343,8 +343,8 @@ def best_at_full_difficulty_figure(
             text=f"answer: trial {answer.number}",
             showarrow=True,
             arrowhead=2,
-            ax=0,
-            ay=-35,
+            ax=-40,
+            ay=40,
         )
     return fig
 
@@ -748,8 +748,9 @@ def write_pngs(figures: dict[str, go.Figure], out_dir: str | Path, *, dpi: int =
     paths = []
     for key, figure in figures.items():
         path = out / f"{FIGURE_IDS.get(key, key)}.png"
-        fig = _to_matplotlib(figure, plt)
-        fig.savefig(path, dpi=dpi)
+        with plt.style.context("default"):  # not a style another library left set
+            fig = _to_matplotlib(figure, plt)
+            fig.savefig(path, dpi=dpi)
         plt.close(fig)
         paths.append(path)
     return paths
@@ -844,7 +845,7 @@ def _to_matplotlib(figure: go.Figure, plt: Any) -> Any:
             ax.annotate(
                 _plain(annotation.text),
                 xy=(annotation.x, annotation.y),
-                xytext=(0, 25),
+                xytext=(annotation.ax or 0, -(annotation.ay or 0)),
                 textcoords="offset points",
                 ha="center",
                 arrowprops={"arrowstyle": "->"},
@@ -856,8 +857,10 @@ def _to_matplotlib(figure: go.Figure, plt: Any) -> Any:
         ax.set_xscale("log")
     if layout.yaxis.range is not None:
         ax.set_ylim(*layout.yaxis.range)
-    if layout.xaxis.range is not None and layout.xaxis.type == "log":
-        ax.set_xlim(10 ** layout.xaxis.range[0], 10 ** layout.xaxis.range[1])
+    if layout.xaxis.range is not None:
+        low, high = layout.xaxis.range
+        log = layout.xaxis.type == "log"
+        ax.set_xlim(10**low if log else low, 10**high if log else high)
     handles, _ = ax.get_legend_handles_labels()
     if handles:
         ax.legend(fontsize=7, loc="best")
