@@ -56,6 +56,7 @@ __all__ = [
     "lengthscale_figure",
     "lineage_figure",
     "save_study_figures",
+    "save_trial_notes",
     "study_rows",
     "trial_note",
     "write_pngs",
@@ -620,10 +621,31 @@ def trial_note(row: TrialRow, *, cost_unit: str = "samples") -> str:
     return "\n".join(lines)
 
 
-def _save_trial_note(study: optuna.Study, trial: FrozenTrial, body: str) -> None:
-    from optuna_dashboard import save_note
+def _save_trial_note(study: optuna.Study, trial: FrozenTrial, body: str) -> bool:
+    from optuna_dashboard import get_note, save_note
 
-    save_note(optuna.Trial(study, trial._trial_id), body)
+    live = optuna.Trial(study, trial._trial_id)
+    if get_note(live) == body:
+        return False
+    save_note(live, body)
+    return True
+
+
+def save_trial_notes(
+    study: optuna.Study, *, fidelity_param: str = "z", cost_unit: str = "samples"
+) -> int:
+    """Write :func:`trial_note` on every finished trial whose note differs; how many were written.
+
+    Raises:
+        ImportError: when optuna-dashboard is not installed.
+    """
+    trials = {t.number: t for t in study.get_trials(deepcopy=False)}
+    written = 0
+    for row in study_rows(study, fidelity_param=fidelity_param):
+        trial = trials[row.number]
+        if trial.state.is_finished():
+            written += _save_trial_note(study, trial, trial_note(row, cost_unit=cost_unit))
+    return written
 
 
 def save_study_figures(
