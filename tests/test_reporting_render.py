@@ -84,3 +84,17 @@ def test_render_checkpoint_rebuilds_the_env_and_writes_png_and_gif(
         assert getattr(animation, "n_frames", 1) >= 2
     with pytest.raises(ValueError, match="out"):
         render.render_checkpoint(tmp_path / "p.pt", tmp_path / "r.bmp")
+
+
+def test_max_frames_bounds_the_frames_rendered(tmp_path: Path) -> None:
+    from objectives.tasks.morphology import train_morphology
+
+    train_morphology([1.0] * 12, z=0.5, preset="smoke", checkpoint=tmp_path / "p.pt")
+    _, every_step = render.render_checkpoint(tmp_path / "p.pt", tmp_path / "a.png", max_steps=40)
+    _, bounded = render.render_checkpoint(
+        tmp_path / "p.pt", tmp_path / "b.png", max_steps=40, max_frames=5
+    )
+    assert len(bounded.rewards) == len(every_step.rewards)  # the same rollout
+    assert len(bounded.frames) <= 5 + 2 < len(every_step.frames)  # reset and last frame added
+    with pytest.raises(ValueError, match="max_frames=0"):
+        render.render_checkpoint(tmp_path / "p.pt", tmp_path / "c.png", max_frames=0)

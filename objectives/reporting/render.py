@@ -161,6 +161,7 @@ def render_checkpoint(
     max_steps: int | None = None,
     seed: int = 0,
     frames_per_second: float = 30.0,
+    max_frames: int | None = None,
 ) -> tuple[Path, Rollout]:
     """Render a rollout of the policy saved in ``checkpoint`` to ``out`` (``.png`` or ``.gif``).
 
@@ -168,6 +169,8 @@ def render_checkpoint(
     checkpoint (objective, morphology or skill, difficulty); the episode lasts the objective's
     evaluation horizon unless ``max_steps`` says otherwise. The policy is deterministic (the
     mean action). A GIF keeps one frame per ``1 / frames_per_second`` s of simulated time.
+    ``max_frames`` bounds the frames rendered (the rendering cost): at most about that many,
+    evenly spaced (a GIF still plays at the simulated speed, with fewer frames).
     """
     import dataclasses
 
@@ -177,6 +180,8 @@ def render_checkpoint(
     suffix = Path(out).suffix.lower()
     if suffix not in (".png", ".gif"):
         raise ValueError(f"out must end in .png or .gif, got out={str(out)!r}")
+    if max_frames is not None and max_frames < 1:
+        raise ValueError(f"max_frames must be >= 1, got max_frames={max_frames!r}")
     meta = checkpoints.read_metadata(checkpoint)
     kind = meta.get("objective")
     if kind == "morphology":
@@ -195,6 +200,8 @@ def render_checkpoint(
         try:
             policy_hz = float(env.metadata.get("render_fps", frames_per_second))
             every = max(1, int(round(policy_hz / frames_per_second))) if suffix == ".gif" else 1
+            if max_frames is not None:
+                every = max(every, math.ceil(steps / max_frames))
             rollout = record_rollout(
                 env,
                 lambda obs: trainer.act(obs, deterministic=True),
