@@ -2,8 +2,9 @@
 
 Each subcommand module (:mod:`cmfbo_cli.race`, :mod:`cmfbo_cli.optimize`, :mod:`cmfbo_cli.train`,
 :mod:`cmfbo_cli.render`, :mod:`cmfbo_cli.figures`) exposes ``register(subparsers)``, which adds
-its parser and sets ``func(args) -> int``. Heavy imports (torch, pybullet, GPy) happen inside ``func``, never here, so
-``cmfbo --help`` stays fast and ``cmfbo race`` runs without the ``rl`` extra.
+its parser and sets ``func(args) -> int``. Heavy imports (torch, pybullet, GPy) happen inside
+``func``, never here, so ``cmfbo --help`` stays fast and ``cmfbo race`` runs without the ``rl``
+extra.
 """
 
 from __future__ import annotations
