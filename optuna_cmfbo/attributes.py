@@ -23,8 +23,12 @@ PHASE = "cmfbo_phase"
 WARM_START_TRIAL = "warm_start_trial"
 WARM_START_CHECKPOINT = "warm_start_checkpoint"
 
+# Study user attribute written by optuna_cmfbo.figures: the answer at full difficulty in words.
+ANSWER = "cmfbo_answer"
+
 __all__ = [
     "ACQUISITION",
+    "ANSWER",
     "CHECKPOINT",
     "CONFIRMATION_OF",
     "COST",

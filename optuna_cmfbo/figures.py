@@ -3,6 +3,8 @@
 A curriculum study mixes values measured at different difficulties z; Optuna's own plots and the
 dashboard's "best trial" compare them as if they were one scale. The figures here are z-aware:
 
+* :func:`answer_figure`: a text panel naming the answer at full difficulty, and saying why the
+  dashboard's "Best Trial" (Optuna's, over every z) may not be it;
 * :func:`best_at_full_difficulty_figure`: the best value at z_max against the cumulative cost
   spent (the answer of paper Algorithm 2 as the study went on);
 * :func:`fidelity_figure`: z of each trial against its number, coloured by phase (start-up,
@@ -49,7 +51,9 @@ __all__ = [
     "FIGURE_IDS",
     "DashboardFigures",
     "TrialRow",
+    "answer_figure",
     "answer_note",
+    "answer_summary",
     "best_at_full_difficulty_figure",
     "build_figures",
     "fidelity_figure",
@@ -66,6 +70,7 @@ _logger = logging.getLogger(__name__)
 
 #: Stable ``graph_object_id`` of each figure saved into a study (a new save replaces it).
 FIGURE_IDS = {
+    "answer": "cmfbo-answer",
     "best": "cmfbo-best-at-full-difficulty",
     "fidelity": "cmfbo-difficulty-per-trial",
     "lineage": "cmfbo-warm-start-lineage",
@@ -507,6 +512,64 @@ def lengthscale_figure(fits: Sequence[LengthScaleFit] | None) -> go.Figure:
     return fig
 
 
+def answer_summary(study: optuna.Study, rows: Sequence[TrialRow] | None = None) -> str:
+    """One line: the answer at full difficulty, and whether Optuna's best trial is another one."""
+    rows = study_rows(study) if rows is None else rows
+    answer = _answer(rows, study.direction)
+    complete = [r for r in rows if r.value is not None]
+    optuna_best = _optuna_best(study, complete)
+    if answer is None:
+        text = f"no trial at full difficulty (z = 1) yet; {len(complete)} COMPLETE at lower z"
+    else:
+        text = f"trial {answer.number}, value {_fmt(answer.value, 6)} at z = 1"
+    if optuna_best is not None and (answer is None or optuna_best.number != answer.number):
+        text += (
+            f"; Optuna's Best Trial {optuna_best.number} ran at z = {_z_text(optuna_best.z)} "
+            f"(an easier task): not comparable"
+        )
+    return text
+
+
+def answer_figure(study: optuna.Study, rows: Sequence[TrialRow] | None = None) -> go.Figure:
+    """A text panel for the study page: which trial is the answer, and why not Optuna's best."""
+    rows = study_rows(study) if rows is None else rows
+    answer = _answer(rows, study.direction)
+    complete = [r for r in rows if r.value is not None]
+    optuna_best = _optuna_best(study, complete)
+    fig = _new_figure("The answer at full difficulty (z = 1)", "", "")
+    if answer is None:
+        lines = [f"No trial has finished at z = 1 yet ({len(complete)} COMPLETE at lower z)."]
+    else:
+        lines = [
+            f"<b>Trial {answer.number}</b>: value <b>{_fmt(answer.value, 6)}</b> at z = 1,",
+            f"cost {_fmt(answer.cost)}, the best of "
+            f"{sum(r.full_difficulty for r in complete)} trials at full difficulty.",
+        ]
+    if optuna_best is not None and (answer is None or optuna_best.number != answer.number):
+        lines += [
+            "",
+            f"The 'Best Trial' card (Optuna's best, trial {optuna_best.number}, "
+            f"value {_fmt(optuna_best.value)}) ran at z = {_z_text(optuna_best.z)}:",
+            "an easier task, so its value is not comparable and it is not the answer.",
+        ]
+    lines += ["", "z of each trial: user attribute cmfbo_z (1 = the original task)."]
+    fig.add_annotation(
+        text="<br>".join(lines),
+        x=0.02,
+        y=0.5,
+        xref="paper",
+        yref="paper",
+        xanchor="left",
+        align="left",
+        showarrow=False,
+        font={"size": 15},
+    )
+    fig.update_xaxes(visible=False)
+    fig.update_yaxes(visible=False)
+    fig.update_layout(height=320)
+    return fig
+
+
 def _lengthscale_fits(study: optuna.Study, fidelity_param: str) -> list[LengthScaleFit] | None:
     from optuna_cmfbo.analysis import lengthscale_fits
 
@@ -531,6 +594,7 @@ def build_figures(
     """
     rows = study_rows(study, fidelity_param=fidelity_param)
     figures = {
+        "answer": answer_figure(study, rows),
         "best": best_at_full_difficulty_figure(study, rows, cost_unit=cost_unit),
         "fidelity": fidelity_figure(study, rows),
         "lineage": lineage_figure(study, rows),
@@ -658,8 +722,10 @@ def save_study_figures(
 ) -> dict[str, go.Figure]:
     """Save (or replace) the figures and the answer note in ``study`` for optuna-dashboard.
 
-    Each figure goes under its id in :data:`FIGURE_IDS`; saving again replaces it. The study
-    note is rewritten only when its text changed (a note edited in the dashboard is replaced).
+    Each figure goes under its id in :data:`FIGURE_IDS`; saving again replaces it. The study user
+    attribute ``cmfbo_answer`` (shown beside the dashboard's Best Trial card) gets
+    :func:`answer_summary`. The study note is rewritten only when its text changed (a note edited
+    in the dashboard is replaced).
 
     Raises:
         ImportError: when optuna-dashboard is not installed (``pip install optuna-dashboard``).
@@ -671,6 +737,9 @@ def save_study_figures(
     )
     for key, figure in figures.items():
         save_plotly_graph_object(study, figure, graph_object_id=FIGURE_IDS[key])
+    summary = answer_summary(study, study_rows(study, fidelity_param=fidelity_param))
+    if study.user_attrs.get(attrs.ANSWER) != summary:
+        study.set_user_attr(attrs.ANSWER, summary)
     if note:
         body = answer_note(study, fidelity_param=fidelity_param)
         if get_note(study) != body:
@@ -858,9 +927,9 @@ def _to_matplotlib(figure: go.Figure, plt: Any) -> Any:
             ax.text(
                 annotation.x,
                 annotation.y,
-                _plain(annotation.text),
+                _plain(annotation.text).replace("<b>", "").replace("</b>", ""),
                 transform=ax.transAxes,
-                ha="center",
+                ha="left" if annotation.xanchor == "left" else "center",
                 va="center",
             )
         elif annotation.showarrow:
@@ -875,6 +944,8 @@ def _to_matplotlib(figure: go.Figure, plt: Any) -> Any:
     for shape in layout.shapes:
         if shape.type == "line" and shape.x0 == shape.x1:
             ax.axvline(shape.x0, ls="--", color="#999999", lw=0.8)
+    if layout.xaxis.visible is False:
+        ax.set_axis_off()
     if layout.xaxis.type == "log":
         ax.set_xscale("log")
     if layout.yaxis.range is not None:

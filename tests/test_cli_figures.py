@@ -41,7 +41,7 @@ def test_figures_saves_into_the_study_and_writes_pngs(
     out = tmp_path / "png"
     assert main(["figures", "--storage", url, "--study-name", "s", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "saved 4 figures into study 's'" in printed and "4 trial notes" in printed
+    assert "saved 5 figures into study 's'" in printed and "4 trial notes" in printed
     assert f"optuna-dashboard {url}" in printed
     study = optuna.load_study(study_name="s", storage=url)
     system_attrs = study._storage.get_study_system_attrs(study._study_id)

@@ -21,7 +21,9 @@ from optuna_cmfbo.figures import (
     PHASE_STARTUP,
     PHASE_ZMAX,
     DashboardFigures,
+    answer_figure,
     answer_note,
+    answer_summary,
     best_at_full_difficulty_figure,
     build_figures,
     fidelity_figure,
@@ -181,6 +183,19 @@ def test_lengthscale_figure_shows_bound_stuck_scales_as_not_determined() -> None
     # shortest length scale (most sensitive) at the top of the chart
     assert list(fig.layout.yaxis.categoryarray) == ["clip", "z", "lr"]
     assert "too few finished trials" in lengthscale_figure(None).layout.annotations[0].text
+
+
+def test_answer_panel_and_summary_name_the_answer_on_the_study_page() -> None:
+    study = _curriculum_study()
+    panel = answer_figure(study).layout.annotations[0].text
+    assert "<b>Trial 5</b>: value <b>0.4</b> at z = 1" in panel
+    assert "Optuna's best, trial 0, value 0.9) ran at z = 0" in panel
+    assert answer_summary(study) == (
+        "trial 5, value 0.4 at z = 1; Optuna's Best Trial 0 ran at z = 0 (an easier task): "
+        "not comparable"
+    )
+    save_study_figures(study)
+    assert study.user_attrs["cmfbo_answer"] == answer_summary(study)
 
 
 def test_answer_note_names_the_answer_and_why_optunas_best_is_not_it() -> None:

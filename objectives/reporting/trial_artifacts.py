@@ -29,15 +29,16 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import optuna
 from optuna.trial import TrialState
 
 from optuna_cmfbo import attributes
 
-if TYPE_CHECKING:
-    from optuna.artifacts._protocol import ArtifactStore
+# An optuna.artifacts store (FileSystemArtifactStore, Boto3ArtifactStore, ...): Optuna keeps the
+# protocol class private, so it is typed as Any here.
+ArtifactStore = Any
 
 __all__ = ["ARTIFACT_NAMES", "is_best_at_full_difficulty", "upload_trial_artifacts"]
 
