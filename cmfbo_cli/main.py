@@ -1,8 +1,9 @@
 """The ``cmfbo`` command: a thin dispatcher over one module per subcommand.
 
-Each subcommand module (:mod:`cmfbo_cli.race`, :mod:`cmfbo_cli.optimize`, :mod:`cmfbo_cli.train`,
-:mod:`cmfbo_cli.render`, :mod:`cmfbo_cli.figures`) exposes ``register(subparsers)``, which adds
-its parser and sets ``func(args) -> int``. Heavy imports (torch, pybullet, GPy) happen inside
+Each subcommand module (:mod:`cmfbo_cli.race`, :mod:`cmfbo_cli.optimize`,
+:mod:`cmfbo_cli.compare`, :mod:`cmfbo_cli.train`, :mod:`cmfbo_cli.render`,
+:mod:`cmfbo_cli.figures`) exposes ``register(subparsers)``, which adds its parser and sets
+``func(args) -> int``. Heavy imports (torch, pybullet, GPy) happen inside
 ``func``, never here, so ``cmfbo --help`` stays fast and ``cmfbo race`` runs without the ``rl``
 extra.
 """
@@ -14,7 +15,7 @@ import logging
 import sys
 from collections.abc import Sequence
 
-from cmfbo_cli import figures, optimize, race, render, train
+from cmfbo_cli import compare, figures, optimize, race, render, train
 
 __all__ = ["build_parser", "main"]
 
@@ -26,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for command in (race, optimize, train, render, figures):
+    for command in (race, optimize, compare, train, render, figures):
         command.register(sub)
     return parser
 

@@ -16,8 +16,8 @@ worker has not beaten for the grace period is failed at the next trial start (an
 startup). A live worker's trial is never touched, so several workers may run the same
 command on one storage. The sampler then proposes afresh from what was observed; a retry of
 the same point would have to redo the lost training anyway. If the budget runs out before
-any trial ran at z = 1, one confirmation trial evaluates the best point of the highest
-difficulty reached at z = 1 (``--no-confirm`` skips it). A ``Ctrl-C`` marks the running
+any trial ran at z = 1, one confirmation trial evaluates at z = 1 the evaluated point the
+GP predicts best there (``--no-confirm`` skips it). A ``Ctrl-C`` marks the running
 trial FAIL at once (Optuna's behaviour) and the command exits with status 130. The sampler's
 seed is ``--seed`` plus the number of trials already in the study, so a resumed run does not
 replay the random start-up points.
@@ -37,7 +37,7 @@ from cmfbo_cli._common import OBJECTIVES, quiet_libraries, reporting_errors
 if TYPE_CHECKING:
     import optuna
 
-__all__ = ["default_study_name", "register", "run_optimize"]
+__all__ = ["confirmation_candidate", "default_study_name", "register", "run_optimize"]
 
 SAMPLERS = ("cmfbo", "gp-ucb", "boca")
 HEARTBEAT_INTERVAL = 30
@@ -206,11 +206,13 @@ def _confirm_at_full_difficulty(
     """If no trial ran at z = 1, evaluate the most promising point there (one more trial).
 
     A small budget can end while the progressive search is still at low fidelities, and the
-    answer must be a full-difficulty value (paper Algorithm 2). The candidate is the best
-    COMPLETE trial among those at the highest difficulty reached (values at different z are not
-    comparable); it is enqueued at z = 1, warm-started from its own checkpoint unless transfer
-    is off, and marked with the ``cmfbo_confirmation_of`` user attribute. This spends one
-    evaluation beyond the budget; the report says so.
+    answer must be a full-difficulty value (paper Algorithm 2). The candidate is the evaluated
+    x with the highest GP posterior mean at z = 1 (:func:`optuna_cmfbo.analysis.
+    predicted_best_trial`: the model's prediction at the target task, since values observed at
+    different z are not comparable); with a single COMPLETE trial, that trial. It is enqueued
+    at z = 1, warm-started from its own checkpoint unless transfer is off, and marked with the
+    ``cmfbo_confirmation_of`` user attribute. This spends one evaluation beyond the budget; the
+    report says so.
     """
     from optuna.trial import TrialState
 
@@ -227,11 +229,7 @@ def _confirm_at_full_difficulty(
         ]
         if not complete:
             return
-        top_z = max(float(t.params["z"]) for t in complete)
-        candidate = max(
-            (t for t in complete if float(t.params["z"]) >= top_z - 0.05),
-            key=lambda t: float(t.value or 0.0),
-        )
+        candidate, predicted = confirmation_candidate(study, complete)
         attrs: dict[str, Any] = {CONFIRMATION: candidate.number}
         checkpoint = candidate.user_attrs.get("checkpoint")
         if transfer and checkpoint:
@@ -239,10 +237,28 @@ def _confirm_at_full_difficulty(
         study.enqueue_trial(candidate.params | {"z": 1.0}, user_attrs=attrs)
         print(
             f"no trial at full difficulty yet: evaluating trial #{candidate.number} "
-            f"(best at z = {top_z:.3f}) at z = 1, beyond the budget",
+            f"(z = {float(candidate.params['z']):.3f}; predicted f(x, 1) = {predicted:.4g}) "
+            "at z = 1, beyond the budget",
             flush=True,
         )
     study.optimize(objective, n_trials=1, catch=(RuntimeError,))
+
+
+def confirmation_candidate(
+    study: optuna.Study, complete: list[optuna.trial.FrozenTrial]
+) -> tuple[optuna.trial.FrozenTrial, float]:
+    """The trial whose x the GP predicts best at z = 1, and the prediction (NaN: no model).
+
+    With nothing to model (one COMPLETE trial), the latest COMPLETE trial.
+    """
+    from optuna_cmfbo.analysis import predicted_best_trial
+
+    if len(complete) >= 2:
+        try:
+            return predicted_best_trial(study)
+        except ValueError:  # fewer than 2 trials share the search space: nothing to model
+            pass
+    return complete[-1], math.nan
 
 
 def _exists(storage: Any, name: str) -> bool:

@@ -1,6 +1,7 @@
 """Curriculum-based Multi-Fidelity Bayesian Optimization (CMFBO) for Optuna.
 
-Public API: the samplers :class:`CMFBOSampler`, :class:`GPUCBSampler`, :class:`BOCASampler`; the
+Public API: the samplers :class:`CMFBOSampler`, :class:`GPUCBSampler`, :class:`BOCASampler`, and
+:class:`FixedFidelitySampler` (any single-fidelity sampler run at z_max); the
 pruner :class:`FidelityAwarePruner`; the callback :class:`CostBudget`; and the study readers
 :func:`best_trial` and :func:`fitted_lengthscales`. See docs/sampler.md.
 
@@ -20,6 +21,7 @@ _EXPORTS = {
     "GPUCBSampler": "optuna_cmfbo.baselines",
     "BOCASampler": "optuna_cmfbo.baselines",
     "FidelityAwarePruner": "optuna_cmfbo.pruner",
+    "FixedFidelitySampler": "optuna_cmfbo.single_fidelity",
     "CostBudget": "optuna_cmfbo.callbacks",
     "best_trial": "optuna_cmfbo.analysis",
     "fitted_lengthscales": "optuna_cmfbo.analysis",
@@ -30,6 +32,7 @@ __all__ = [
     "CMFBOSampler",
     "CostBudget",
     "FidelityAwarePruner",
+    "FixedFidelitySampler",
     "GPUCBSampler",
     "__version__",
     "best_trial",
@@ -42,6 +45,7 @@ if TYPE_CHECKING:
     from optuna_cmfbo.callbacks import CostBudget
     from optuna_cmfbo.pruner import FidelityAwarePruner
     from optuna_cmfbo.sampler import CMFBOSampler
+    from optuna_cmfbo.single_fidelity import FixedFidelitySampler
 
 
 def __getattr__(name: str) -> Any:

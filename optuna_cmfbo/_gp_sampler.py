@@ -8,8 +8,11 @@ next query ``(x, z)`` from a fitted :class:`~optuna_cmfbo.core.gp.FidelityGP` (`
 Observations. COMPLETE trials that have every parameter of the relative search space and a
 finite value. FAIL trials (including objectives that returned NaN, which Optuna records as FAIL)
 and COMPLETE trials with an infinite value are left out with one logged warning per trial;
-PRUNED trials are left out (their intermediate values are not the objective at their z) with a
-DEBUG log. Internally every objective is maximised: ``y = value`` for ``direction="maximize"``,
+PRUNED trials are left out with a DEBUG log (``pruned_trials="exclude"``, the default: their
+intermediate values are training curves, not the objective at their z), or enter the GP with
+their last finite reported value as an observation at their z (``pruned_trials="last_value"``:
+"this x, trained this far at this z, scored this"; docs/sampler.md says which works better).
+Internally every objective is maximised: ``y = value`` for ``direction="maximize"``,
 ``y = -value`` for minimize.
 
 Parallel workers. Each proposal is saved in the trial's system attributes before the objective
@@ -135,26 +138,50 @@ def _contains(space: SearchSpace, params: dict[str, Any], names: Sequence[str]) 
     return True
 
 
+PRUNED_TRIALS = ("exclude", "last_value")
+"""What the GP samplers do with a PRUNED trial (``pruned_trials``, see the module docstring)."""
+
+
+def _last_reported(trial: FrozenTrial) -> float | None:
+    """The value of the trial's last reported step with a finite value (None if none)."""
+    for step in sorted(trial.intermediate_values, reverse=True):
+        value = float(trial.intermediate_values[step])
+        if math.isfinite(value):
+            return value
+    return None
+
+
 def collect_observations(
-    study: optuna.Study, space: SearchSpace, names: Sequence[str]
+    study: optuna.Study, space: SearchSpace, names: Sequence[str], *, pruned: str = "exclude"
 ) -> Observations:
-    """Encode the COMPLETE trials with a finite value and every parameter in ``names``."""
+    """Encode the COMPLETE trials with a finite value and every parameter in ``names``.
+
+    ``pruned="last_value"`` also encodes each PRUNED trial with its last finite reported value.
+    """
+    if pruned not in PRUNED_TRIALS:
+        raise ValueError(f"pruned must be one of {PRUNED_TRIALS}, got pruned={pruned!r}")
     sign = -1.0 if study.direction == StudyDirection.MINIMIZE else 1.0
     used: list[FrozenTrial] = []
+    values: list[float] = []
     left_out: dict[int, str] = {}
     for trial in study._get_trials(deepcopy=False, use_cache=False):
+        value: float | None = None
         if trial.state == TrialState.FAIL:
             left_out[trial.number] = "failed (an exception, or a NaN value)"
         elif trial.state == TrialState.PRUNED:
-            left_out[trial.number] = "pruned"
+            value = _last_reported(trial) if pruned == "last_value" else None
+            if value is None:
+                left_out[trial.number] = "pruned"
         elif trial.state == TrialState.COMPLETE:
             value = trial.value
             if value is None or not math.isfinite(value):
                 left_out[trial.number] = f"non-finite value {value!r}"
-            elif _contains(space, trial.params, names):
-                used.append(trial)
+                value = None
+        if value is not None and _contains(space, trial.params, names):
+            used.append(trial)
+            values.append(sign * float(value))
     X, z = space.encode([t.params for t in used])
-    y = np.array([sign * float(t.values[0]) for t in used], dtype=float)
+    y = np.array(values, dtype=float)
     return Observations(used, X, z, y, left_out)
 
 
@@ -205,7 +232,12 @@ class FidelityGPSampler(BaseSampler):
         seed: int | None = None,
         n_starts: int = 10,
         n_candidates: int = 2000,
+        pruned_trials: str = "exclude",
     ) -> None:
+        if pruned_trials not in PRUNED_TRIALS:
+            raise ValueError(
+                f"pruned_trials must be one of {PRUNED_TRIALS}, got pruned_trials={pruned_trials!r}"
+            )
         if not isinstance(fidelity_param, str) or not fidelity_param:
             raise ValueError(
                 f"fidelity_param must be a non-empty string, got fidelity_param={fidelity_param!r}"
@@ -223,6 +255,7 @@ class FidelityGPSampler(BaseSampler):
         self._transfer = bool(transfer)
         self._n_starts = int(n_starts)
         self._n_candidates = int(n_candidates)
+        self._pruned_trials = pruned_trials
         if seed is not None and (not isinstance(seed, (int, np.integer)) or seed < 0):
             raise ValueError(f"seed must be None or an int >= 0, got seed={seed!r}")
         # NOTE: every random draw of trial n comes from default_rng([seed, n, ...]): the same
@@ -273,7 +306,7 @@ class FidelityGPSampler(BaseSampler):
         with self._lock:
             space = SearchSpace(search_space, fidelity_param=self._fidelity_param)
             names = list(search_space)
-            obs = collect_observations(study, space, names)
+            obs = collect_observations(study, space, names, pruned=self._pruned_trials)
             self._warn_left_out(obs)
             if len(obs) < max(1, self._n_startup_trials):
                 return {}  # startup: sample_independent draws x at random, z at _startup_z

@@ -2,6 +2,8 @@
 
 * :func:`best_trial`: the answer of paper Algorithm 2 is the best value observed at z_max (the
   original task), never a low-fidelity value, whatever ``study.best_trial`` says.
+* :func:`predicted_best_trial`: when no trial has run at z_max yet, the evaluated x whose
+  GP posterior mean at z_max is highest (the candidate a confirmation trial re-runs at z_max).
 * :func:`fitted_lengthscales` / :func:`sensitivity_report`: the paper reads hyperparameter
   sensitivity off the GP's fitted ARD length scales (SPEC section 2, "Sensitivity"): a short
   length scale means f changes quickly along that parameter, i.e. the parameter matters.
@@ -33,6 +35,7 @@ __all__ = [
     "fitted_lengthscales",
     "full_fidelity_trials",
     "lengthscale_fits",
+    "predicted_best_trial",
     "sensitivity_report",
 ]
 
@@ -99,6 +102,48 @@ def best_trial(
         np.argmax(values) if study.direction == StudyDirection.MAXIMIZE else np.argmin(values)
     )
     return trials[index]
+
+
+def predicted_best_trial(
+    study: optuna.Study, *, fidelity_param: str = "z", seed: int | None = 0, num_restarts: int = 2
+) -> tuple[FrozenTrial, float]:
+    """The evaluated trial whose x the GP predicts best at z_max, and that prediction.
+
+    The paper's answer is the best configuration at the target task (z_max). When a budget ends
+    before any trial ran there, the best value observed at the highest z reached is a poor
+    guide (values at different z are not comparable, and a lone high-z trial wins by being
+    alone); the model that guided the search has a prediction at z_max for every evaluated x.
+    This fits the samplers' GP (as :func:`fitted_lengthscales` does) on the COMPLETE trials with
+    finite values and returns the one maximising the posterior mean mu(x_i, z_max) (minimising,
+    for ``direction="minimize"``), with mu in objective units. Several trials of one x give the
+    first of them. A study without the fidelity parameter gets the GP's smoothed best x.
+
+    Raises:
+        ValueError: for a multi-objective study, or with fewer than 2 usable observations
+            (then there is nothing to model: use the only trial, if any).
+    """
+    if study._is_multi_objective():
+        raise ValueError(
+            f"predicted_best_trial needs a single-objective study, got "
+            f"directions={[d.name for d in study.directions]}"
+        )
+    space_dists = relative_search_space(study, fidelity_param)
+    space = SearchSpace(space_dists, fidelity_param=fidelity_param)
+    obs = collect_observations(study, space, list(space_dists))
+    if len(obs) < 2:
+        raise ValueError(
+            f"predicted_best_trial needs at least 2 COMPLETE trials with finite values, got "
+            f"{len(obs)} in study {study.study_name!r}"
+        )
+    gp = FidelityGP(
+        _gp_dim(space), has_fidelity=space.has_fidelity, seed=seed, num_restarts=num_restarts
+    )
+    X = _gp_X(space, obs.X)
+    gp.fit(X, obs.z, obs.y)
+    mean, _ = gp.predict(X, 1.0 if space.has_fidelity else None)
+    index = int(np.argmax(mean))  # y is sign-adjusted: larger is better
+    sign = -1.0 if study.direction == StudyDirection.MINIMIZE else 1.0
+    return obs.trials[index], float(sign * mean[index])
 
 
 @dataclass(frozen=True)

@@ -57,6 +57,7 @@ class GPUCBSampler(FidelityGPSampler):
         seed: seed of the sampler's RNG.
         n_starts: L-BFGS-B starts of the acquisition search (see CMFBOSampler).
         n_candidates: random points scored to pick those starts (see CMFBOSampler).
+        pruned_trials: what the GP does with PRUNED trials (see CMFBOSampler).
     """
 
     _phase_name = "gp-ucb"
@@ -71,6 +72,7 @@ class GPUCBSampler(FidelityGPSampler):
         seed: int | None = None,
         n_starts: int = 10,
         n_candidates: int = 2000,
+        pruned_trials: str = "exclude",
     ) -> None:
         super().__init__(
             fidelity_param=fidelity_param,
@@ -79,6 +81,7 @@ class GPUCBSampler(FidelityGPSampler):
             seed=seed,
             n_starts=n_starts,
             n_candidates=n_candidates,
+            pruned_trials=pruned_trials,
         )
 
     def _propose(
@@ -143,6 +146,7 @@ class BOCASampler(FidelityGPSampler):
         seed: int | None = None,
         n_starts: int = 10,
         n_candidates: int = 2000,
+        pruned_trials: str = "exclude",
     ) -> None:
         if not (math.isfinite(q) and q >= 0):
             raise ValueError(f"q must be a finite number >= 0, got q={q!r}")
@@ -160,6 +164,7 @@ class BOCASampler(FidelityGPSampler):
             seed=seed,
             n_starts=n_starts,
             n_candidates=n_candidates,
+            pruned_trials=pruned_trials,
         )
         self._q = float(q)
         self._threshold_coefficient = float(threshold_coefficient)

@@ -72,6 +72,9 @@ class CMFBOSampler(FidelityGPSampler):
             ``redundant_epsilon``) by the global UCB argmax at z_max, or by a new climb at the
             most uncertain x (``progressive_acquisition(redundant_fallback=True)``).
         max_lengthscale_z: optional upper bound of the fitted l_z (None: the GP's default).
+        pruned_trials: ``"exclude"`` (default) leaves PRUNED trials out of the GP;
+            ``"last_value"`` observes each at its z with its last reported value
+            (docs/sampler.md, "Pruned trials").
 
     Raises:
         ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,
@@ -95,6 +98,7 @@ class CMFBOSampler(FidelityGPSampler):
         local_radius: float | None = None,
         avoid_redundant: bool = True,
         max_lengthscale_z: float | None = None,
+        pruned_trials: str = "exclude",
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -109,6 +113,7 @@ class CMFBOSampler(FidelityGPSampler):
             seed=seed,
             n_starts=n_starts,
             n_candidates=n_candidates,
+            pruned_trials=pruned_trials,
         )
         if local_radius is not None and not (
             isinstance(local_radius, (int, float)) and local_radius > 0

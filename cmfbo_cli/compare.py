@@ -1,0 +1,1024 @@
+"""``cmfbo compare {morphology,deepmimic}``: the paper's sampler comparison, resumable.
+
+One study per sampler and seed in one storage, every study with the same sample budget
+(``CostBudget(N_total)`` of the preset, or ``--budget``), then the outputs of the paper's
+comparison (Yang & Yin 2021, Fig. 8/9 and Table 4) in ``--out`` (docs/compare.md):
+
+* ``best_curve.png`` / ``best_curve.csv``: best f(x, 1) so far against cumulative samples,
+  median and interquartile band over seeds, one line per sampler
+  (:func:`optuna_cmfbo.comparison.best_curve`, :func:`~optuna_cmfbo.comparison.curve_band`);
+* ``fidelity_spread.md`` / ``.csv``: how each sampler's samples spread over fidelity bins
+  (:func:`optuna_cmfbo.comparison.fidelity_spread`);
+* ``trials.csv``: every trial of every study;
+* ``final_check.png`` / ``.csv`` and ``final_check/*.json``: each sampler's best configuration
+  (best f(x, 1) over its seeds; the GP's pick at z = 1 if it never ran there) re-trained at
+  z = 1 from scratch for the preset's per-trial sample cap, the same for every sampler, with
+  its learning curve (paper Fig. 8, right);
+* ``summary.md``: the command, machine, load, wall time, the final medians and the targets of
+  docs/compare.md.
+
+Samplers (``--samplers``): ``cmfbo`` (:class:`~optuna_cmfbo.CMFBOSampler`, curriculum fidelity,
+policy transfer), ``boca`` (:class:`~optuna_cmfbo.BOCASampler` on training iterations
+N(z) = a + b z at full difficulty, as in the paper's comparison), and three single-fidelity
+samplers that only ever run the original task, z = 1: ``gp-ucb``
+(:class:`~optuna_cmfbo.GPUCBSampler`), ``gp`` (Optuna's ``GPSampler``) and ``tpe`` (Optuna's
+``TPESampler``), the latter two wrapped in :class:`~optuna_cmfbo.single_fidelity.
+FixedFidelitySampler`. The objective is the same for all.
+
+Resuming: rerun the same command. Finished studies (budget spent, and for the multi-fidelity
+samplers a trial at z = 1, see the confirmation trial of ``cmfbo optimize``) get no new trial;
+an unfinished one continues (a trial left RUNNING by a kill is failed by Optuna's heartbeat as
+in ``cmfbo optimize``); finished final-check runs are kept. Studies run seed by seed, each seed
+through every sampler, so a comparison stopped early has whole seeds. One progress bar counts
+the samples spent of the whole comparison (studies and final check).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import math
+import os
+import platform
+import shlex
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from cmfbo_cli._common import OBJECTIVES, quiet_libraries, reporting_errors
+
+if TYPE_CHECKING:
+    import numpy as np
+    import optuna
+
+__all__ = ["SAMPLERS", "register", "run_compare", "study_name"]
+
+_logger = logging.getLogger(__name__)
+
+SAMPLERS = ("cmfbo", "gp", "tpe", "boca", "gp-ucb")
+#: Samplers that run the original task only (z = 1).
+SINGLE_FIDELITY = frozenset({"gp", "tpe", "gp-ucb"})
+PRUNERS = ("none", "fidelity")
+#: Line colours of the figures, one per sampler (the same in every figure).
+COLOURS = {
+    "cmfbo": "tab:red",
+    "gp": "tab:blue",
+    "tpe": "tab:green",
+    "boca": "tab:purple",
+    "gp-ucb": "tab:orange",
+}
+
+
+def register(subparsers: Any) -> None:
+    """Add ``compare`` to the ``cmfbo`` subcommands."""
+    from objectives.tasks.presets import DEEPMIMIC_SKILLS, PRESET_NAMES
+
+    cmp = subparsers.add_parser(
+        "compare",
+        help="compare samplers on an RL objective (the paper's Fig. 8/9, Table 4), resumable",
+        description=(
+            "One study per sampler and seed in one storage with the same sample budget, then "
+            "figures and tables in --out. Rerun the same command to resume."
+        ),
+    )
+    cmp.add_argument("objective", choices=OBJECTIVES)
+    cmp.add_argument("--skill", choices=DEEPMIMIC_SKILLS, default="walk", help="DeepMimic clip")
+    cmp.add_argument("--preset", choices=PRESET_NAMES, default="bench")
+    cmp.add_argument(
+        "--samplers",
+        default=",".join(SAMPLERS),
+        help=f"comma-separated, from {','.join(SAMPLERS)} (default: all)",
+    )
+    cmp.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per sampler")
+    cmp.add_argument("--storage", default="sqlite:///compare.db", help="Optuna storage URL")
+    cmp.add_argument("--out", default="compare", help="folder for figures and tables")
+    cmp.add_argument("--pruner", choices=PRUNERS, default="none", help="trial pruner")
+    cmp.add_argument("--budget", type=float, default=None, help="N_total (default: preset's)")
+    cmp.add_argument("--checkpoint-dir", default=None, help="default: next to the storage")
+    cmp.add_argument(
+        "--final-check-seeds",
+        type=int,
+        default=1,
+        help="re-training runs of each sampler's best configuration (0: no final check)",
+    )
+    cmp.add_argument(
+        "--report-only",
+        action="store_true",
+        help="write the outputs from what the storage holds; run nothing",
+    )
+    cmp.add_argument("--no-progress", action="store_true", help="no progress bar")
+    cmp.set_defaults(func=reporting_errors(run_compare, "compare"))
+
+
+# ------------------------------------------------------------------------------------------------
+# Arguments and the objective.
+# ------------------------------------------------------------------------------------------------
+
+
+def parse_samplers(text: str) -> list[str]:
+    """``"cmfbo,gp"`` -> ``["cmfbo", "gp"]``; ``ValueError`` for an unknown or repeated name."""
+    names = [part.strip() for part in text.split(",") if part.strip()]
+    if not names:
+        raise ValueError(f"--samplers needs at least one of {','.join(SAMPLERS)}, got {text!r}")
+    for name in names:
+        if name not in SAMPLERS:
+            raise ValueError(f"--samplers: unknown sampler {name!r}; known: {','.join(SAMPLERS)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"--samplers: a sampler is named twice in {text!r}")
+    return names
+
+
+def _validate(args: argparse.Namespace) -> list[str]:
+    samplers = parse_samplers(args.samplers)
+    if args.seeds < 1:
+        raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.final_check_seeds < 0:
+        raise ValueError(f"--final-check-seeds must be >= 0, got {args.final_check_seeds}")
+    if args.budget is not None and not (math.isfinite(args.budget) and args.budget > 0):
+        raise ValueError(f"--budget must be a number > 0, got {args.budget}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out must be a folder, got the file {args.out!r}")
+    return samplers
+
+
+def study_name(args: argparse.Namespace, sampler: str, seed: int) -> str:
+    """``compare-<objective>[-<skill>]-<preset>-<sampler>[-pruned]-s<seed>``."""
+    parts = ["compare", args.objective]
+    if args.objective == "deepmimic":
+        parts.append(args.skill)
+    parts += [args.preset, sampler]
+    if args.pruner != "none":
+        parts.append("pruned")
+    return "-".join([*parts, f"s{seed}"])
+
+
+def fidelity_mode(sampler: str) -> str:
+    """BOCA's fidelity is training iterations (paper 4.1.3, 4.2.3); the others' the curriculum."""
+    return "iterations" if sampler == "boca" else "curriculum"
+
+
+@dataclass(frozen=True)
+class Curve:
+    """A learning curve: training samples and the normalised return after each iteration."""
+
+    samples: list[int]
+    values: list[float]
+
+
+@dataclass
+class Task:
+    """What ``compare`` needs of an objective: its preset, objectives and a plain training run."""
+
+    label: str
+    preset: Any
+    objective: Callable[[str, str | None, int, bool], Callable[[optuna.Trial], float]]
+    """``objective(fidelity_mode, checkpoint_dir, seed, prune)``."""
+    retrain: Callable[[dict[str, Any], int], tuple[float, Curve, int]]
+    """``retrain(params, seed)`` at z = 1 from scratch -> (f(x, 1), curve, samples spent)."""
+
+
+def _curve(history: Sequence[Any], value: Callable[[Any], float]) -> Curve:
+    return Curve([int(s.samples) for s in history], [float(value(s)) for s in history])
+
+
+def make_task(args: argparse.Namespace) -> Task:
+    """The :class:`Task` of ``args.objective`` at ``args.preset``."""
+    from objectives.tasks.presets import deepmimic_preset, morphology_preset
+
+    if args.objective == "morphology":
+        from objectives.envs.morphology.env import MORPHOLOGY_NAMES
+        from objectives.tasks.morphology import make_morphology_objective, train_morphology
+
+        mp = morphology_preset(args.preset)
+
+        def morphology_objective(
+            mode: str, folder: str | None, seed: int, prune: bool
+        ) -> Callable[[optuna.Trial], float]:
+            return make_morphology_objective(mp, mode, folder, seed, prune=prune)
+
+        def morphology_retrain(params: dict[str, Any], seed: int) -> tuple[float, Curve, int]:
+            x = [float(params[name]) for name in MORPHOLOGY_NAMES]
+            result = train_morphology(x, z=1.0, preset=mp, seed=seed, early_stop=False)
+            curve = _curve(result.history, lambda s: s.mean_return / mp.episode_steps)
+            return result.value, curve, result.cost
+
+        return Task("morphology", mp, morphology_objective, morphology_retrain)
+
+    from objectives.tasks.configs import HYPERPARAMETERS
+    from objectives.tasks.deepmimic import make_deepmimic_objective, train_deepmimic
+
+    dp = deepmimic_preset(args.preset, args.skill)
+    skill = args.skill
+
+    def deepmimic_objective(
+        mode: str, folder: str | None, seed: int, prune: bool
+    ) -> Callable[[optuna.Trial], float]:
+        return make_deepmimic_objective(skill, dp, mode, folder, seed, prune=prune)
+
+    def deepmimic_retrain(params: dict[str, Any], seed: int) -> tuple[float, Curve, int]:
+        config = {k: v for k, v in params.items() if k in HYPERPARAMETERS}
+        result = train_deepmimic(config, skill=skill, z=1.0, preset=dp, seed=seed, early_stop=False)
+        return result.value, _curve(result.history, lambda s: s.mean_step_reward), result.cost
+
+    return Task(f"deepmimic {skill}", dp, deepmimic_objective, deepmimic_retrain)
+
+
+def make_sampler(name: str, seed: int, n_startup: int) -> optuna.samplers.BaseSampler:
+    """The sampler ``name`` (one of :data:`SAMPLERS`) with its seed and start-up trials."""
+    import optuna
+
+    from optuna_cmfbo import BOCASampler, CMFBOSampler, GPUCBSampler
+    from optuna_cmfbo.single_fidelity import FixedFidelitySampler
+
+    if name == "cmfbo":
+        return CMFBOSampler(seed=seed, n_startup_trials=n_startup, transfer=True)
+    if name == "boca":
+        return BOCASampler(seed=seed, n_startup_trials=n_startup)
+    if name == "gp-ucb":
+        return GPUCBSampler(seed=seed, n_startup_trials=n_startup)  # always at z_max
+    if name == "gp":
+        return FixedFidelitySampler(
+            optuna.samplers.GPSampler(seed=seed, n_startup_trials=n_startup)
+        )
+    if name == "tpe":
+        return FixedFidelitySampler(
+            optuna.samplers.TPESampler(seed=seed, n_startup_trials=n_startup)
+        )
+    raise ValueError(f"unknown sampler={name!r}; known: {', '.join(SAMPLERS)}")
+
+
+def make_pruner(name: str, preset: Any) -> optuna.pruners.BasePruner:
+    """``none``: Optuna's ``NopPruner``; ``fidelity``: the settings of docs/compare.md.
+
+    ``FidelityAwarePruner`` among peers within 0.05 of the trial's z that started the same way
+    (from scratch or warm-started), at the same samples (10 % tolerance), once 3 peers exist and
+    2 of them reported the step, after a quarter of the per-trial sample cap: a trial is pruned
+    when its best value so far is below the lower quartile of its peers' (``percentile=75``).
+    """
+    import optuna
+
+    from optuna_cmfbo import FidelityAwarePruner
+
+    if name == "none":
+        return optuna.pruners.NopPruner()
+    if name != "fidelity":
+        raise ValueError(f"unknown pruner={name!r}; known: {', '.join(PRUNERS)}")
+    return FidelityAwarePruner(
+        percentile=75.0,
+        n_startup_trials=3,
+        n_min_trials=2,
+        n_warmup_steps=int(preset.max_samples) // 4,
+        fidelity_tolerance=0.05,
+        step_tolerance=0.1,
+        match_warm_start=True,
+    )
+
+
+# ------------------------------------------------------------------------------------------------
+# Running the studies.
+# ------------------------------------------------------------------------------------------------
+
+
+class Progress:
+    """One bar over the whole comparison: samples spent of the total (capped per study)."""
+
+    def __init__(self, total: float, *, enabled: bool) -> None:
+        self.total = total
+        self._spent: dict[str, float] = {}
+        self._bar: Any = None
+        if enabled:
+            from tqdm.auto import tqdm
+
+            self._bar = tqdm(
+                total=total,
+                desc="compare",
+                bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} samples [{elapsed}<{remaining}]",
+            )
+
+    def set(self, key: str, spent: float) -> None:
+        self._spent[key] = spent
+        if self._bar is not None:
+            self._bar.n = min(sum(self._spent.values()), self.total)
+            self._bar.refresh()
+
+    def describe(self, text: str) -> None:
+        if self._bar is not None:
+            self._bar.set_description_str(text)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+@dataclass
+class Comparison:
+    """The parsed command: which studies, with what budget, where."""
+
+    args: argparse.Namespace
+    samplers: list[str]
+    task: Task
+    budget: float
+    storage: Any
+    out: Path
+    seeds: list[int] = field(default_factory=list)
+
+    def studies(self) -> Iterator[tuple[str, int, str]]:
+        """(sampler, seed, study name), seed by seed."""
+        for seed in self.seeds:
+            for sampler in self.samplers:
+                yield sampler, seed, study_name(self.args, sampler, seed)
+
+    def settings(self, sampler: str, seed: int) -> dict[str, Any]:
+        settings: dict[str, Any] = {
+            "compare_objective": self.args.objective,
+            "compare_preset": self.args.preset,
+            "compare_sampler": sampler,
+            "compare_seed": seed,
+            "compare_pruner": self.args.pruner,
+            "compare_budget": self.budget,
+            "fidelity_mode": fidelity_mode(sampler),
+        }
+        if self.args.objective == "deepmimic":
+            settings["compare_skill"] = self.args.skill
+        return settings
+
+
+def _load(comparison: Comparison, name: str) -> optuna.Study | None:
+    import optuna
+
+    from cmfbo_cli.optimize import _exists
+
+    if not _exists(comparison.storage, name):
+        return None
+    return optuna.load_study(study_name=name, storage=comparison.storage)
+
+
+def _capped_cost(study: optuna.Study | None, budget: float) -> float:
+    from optuna_cmfbo.callbacks import total_cost
+
+    return 0.0 if study is None else min(total_cost(study), budget)
+
+
+def _run_study(comparison: Comparison, sampler: str, seed: int, name: str, bar: Progress) -> None:
+    import optuna
+
+    from cmfbo_cli.optimize import _confirm_at_full_difficulty
+    from optuna_cmfbo import CostBudget
+    from optuna_cmfbo.analysis import full_fidelity_trials
+    from optuna_cmfbo.callbacks import total_cost
+
+    settings = comparison.settings(sampler, seed)
+    existing = _load(comparison, name)
+    if existing is not None:
+        saved = {k: existing.user_attrs.get(k) for k in settings}
+        if saved != settings:
+            raise ValueError(
+                f"study {name!r} in {comparison.args.storage} was created with {saved}, not "
+                f"{settings}; use another --storage"
+            )
+    budget = CostBudget(comparison.budget)
+    if (
+        existing is not None
+        and budget.exhausted(existing)
+        and (sampler in SINGLE_FIDELITY or full_fidelity_trials(existing))
+    ):
+        return  # finished: nothing to redo
+    n_existing = 0 if existing is None else len(existing.trials)
+    preset = comparison.task.preset
+    study = optuna.create_study(
+        storage=comparison.storage,
+        study_name=name,
+        direction="maximize",
+        sampler=make_sampler(sampler, seed + n_existing, preset.n_startup_trials),
+        pruner=make_pruner(comparison.args.pruner, preset),
+        load_if_exists=True,
+    )
+    for key, value in settings.items():
+        study.set_user_attr(key, value)
+    if n_existing:
+        optuna.storages.fail_stale_trials(study)
+    mode = fidelity_mode(sampler)
+    folder = comparison.args.checkpoint_dir
+    prune = comparison.args.pruner != "none"
+    objective = comparison.task.objective(mode, folder, seed, prune)
+
+    def progress(study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+        bar.set(name, min(total_cost(study), comparison.budget))
+
+    bar.describe(f"{sampler} s{seed}")
+    if not budget.exhausted(study):
+        study.optimize(objective, callbacks=[budget, progress], catch=(RuntimeError,))
+    if sampler not in SINGLE_FIDELITY:
+        # The answer must be a value at z = 1 (paper Algorithm 2): one trial there, beyond the
+        # budget, if the budget ran out before any (never pruned).
+        confirm = comparison.task.objective(mode, folder, seed, False)
+        _confirm_at_full_difficulty(study, confirm, transfer=sampler == "cmfbo")
+
+
+def _candidate(studies: Sequence[optuna.Study]) -> tuple[optuna.Study, Any, str] | None:
+    """The best trial at z = 1 over ``studies`` (one sampler's seeds), or the GP's pick."""
+    from optuna_cmfbo.analysis import best_trial, predicted_best_trial
+
+    best: tuple[optuna.Study, Any, str] | None = None
+    for study in studies:
+        try:
+            trial = best_trial(study)
+        except ValueError:
+            continue
+        if best is None or float(trial.value or 0.0) > float(best[1].value):
+            best = (study, trial, "best f(x, 1)")
+    if best is not None:
+        return best
+    for study in studies:
+        try:
+            trial, _ = predicted_best_trial(study)
+        except ValueError:
+            continue
+        return study, trial, "GP's best predicted f(x, 1)"
+    return None
+
+
+def _final_check_path(out: Path, sampler: str, k: int) -> Path:
+    return out / "final_check" / f"{sampler}-s{k}.json"
+
+
+def _run_final_check(
+    comparison: Comparison, studies: dict[str, list[optuna.Study]], bar: Progress
+) -> None:
+    cap = float(comparison.task.preset.max_samples)
+    for sampler in comparison.samplers:
+        found = _candidate(studies.get(sampler, []))
+        for k in range(comparison.args.final_check_seeds):
+            path = _final_check_path(comparison.out, sampler, k)
+            key = f"final-check-{sampler}-{k}"
+            if path.is_file():
+                bar.set(key, cap)
+                continue
+            if found is None:
+                continue
+            study, trial, why = found
+            params = {p: v for p, v in trial.params.items() if p != "z"}
+            bar.describe(f"final check {sampler} s{k}")
+            start = time.perf_counter()
+            value, curve, cost = comparison.task.retrain(params, 10_000 + k)
+            record = {
+                "sampler": sampler,
+                "seed": k,
+                "study": study.study_name,
+                "trial": trial.number,
+                "chosen_by": why,
+                "study_value": trial.value,
+                "params": params,
+                "value": value,
+                "samples": cost,
+                "seconds": time.perf_counter() - start,
+                "curve": {"samples": curve.samples, "values": curve.values},
+            }
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps(record, indent=1) + "\n")
+            tmp.replace(path)  # a killed run leaves no half-written result
+            bar.set(key, cap)
+
+
+def _make_comparison(args: argparse.Namespace, samplers: list[str]) -> Comparison:
+    from cmfbo_cli.optimize import _storage
+
+    task = make_task(args)
+    budget = float(task.preset.n_total if args.budget is None else args.budget)
+    return Comparison(
+        args=args,
+        samplers=samplers,
+        task=task,
+        budget=budget,
+        storage=_storage(args.storage),
+        out=Path(args.out),
+        seeds=list(range(args.seeds)),
+    )
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The ``cmfbo compare`` command that reruns (resumes) this comparison."""
+    parts = ["cmfbo", "compare", args.objective]
+    if args.objective == "deepmimic":
+        parts += ["--skill", args.skill]
+    parts += ["--preset", args.preset, "--samplers", args.samplers, "--seeds", str(args.seeds)]
+    parts += ["--storage", args.storage, "--out", args.out, "--pruner", args.pruner]
+    if args.budget is not None:
+        parts += ["--budget", f"{args.budget:g}"]
+    if args.checkpoint_dir is not None:
+        parts += ["--checkpoint-dir", args.checkpoint_dir]
+    if args.final_check_seeds != 1:
+        parts += ["--final-check-seeds", str(args.final_check_seeds)]
+    return shlex.join(parts)
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    samplers = _validate(args)
+    comparison = _make_comparison(args, samplers)
+    quiet_libraries(args)
+    load_start = os.getloadavg()
+    start = time.perf_counter()
+    n_studies = len(samplers) * len(comparison.seeds)
+    total = n_studies * comparison.budget
+    total += len(samplers) * args.final_check_seeds * float(comparison.task.preset.max_samples)
+    print(
+        f"compare {comparison.task.label}, preset {args.preset}: {len(samplers)} samplers x "
+        f"{len(comparison.seeds)} seeds, budget {comparison.budget:.3g} samples each, "
+        f"pruner {args.pruner}, storage {args.storage}",
+        flush=True,
+    )
+    bar = Progress(total, enabled=not (args.no_progress or args.report_only))
+    try:
+        for _, _, name in comparison.studies():
+            bar.set(name, _capped_cost(_load(comparison, name), comparison.budget))
+        if not args.report_only:
+            for sampler, seed, name in comparison.studies():
+                _run_study(comparison, sampler, seed, name, bar)
+            _run_final_check(comparison, _studies_by_sampler(comparison), bar)
+    except KeyboardInterrupt:
+        bar.close()
+        print("interrupted: rerun the same command to resume", file=sys.stderr)
+        return 130
+    bar.close()
+    wall = time.perf_counter() - start
+    written = write_outputs(comparison, load_start=load_start, wall_seconds=wall)
+    print(f"wall time this run: {wall:.0f} s; outputs in {comparison.out}:")
+    for path in written:
+        print(f"  {path}")
+    return 0
+
+
+def _studies_by_sampler(comparison: Comparison) -> dict[str, list[optuna.Study]]:
+    result: dict[str, list[optuna.Study]] = {s: [] for s in comparison.samplers}
+    for sampler, _, name in comparison.studies():
+        study = _load(comparison, name)
+        if study is not None:
+            result[sampler].append(study)
+    return result
+
+
+# ------------------------------------------------------------------------------------------------
+# Outputs.
+# ------------------------------------------------------------------------------------------------
+
+
+def write_outputs(
+    comparison: Comparison, *, load_start: tuple[float, float, float], wall_seconds: float
+) -> list[Path]:
+    """Write every output file of the module docstring from the storage; returns their paths."""
+    import numpy as np
+
+    from optuna_cmfbo.comparison import best_curve
+
+    out = comparison.out
+    out.mkdir(parents=True, exist_ok=True)
+    studies = _studies_by_sampler(comparison)
+    curves = {s: [best_curve(study) for study in studies[s]] for s in comparison.samplers}
+    grid = np.linspace(0.0, _grid_end(comparison, curves), 201)
+    written = [
+        _write_trials_csv(comparison, studies, out / "trials.csv"),
+        *_write_best_curve(comparison, curves, grid, out),
+        *_write_fidelity_spread(comparison, studies, out),
+        *_write_final_check(comparison, out),
+    ]
+    written.append(_write_summary(comparison, studies, curves, grid, out, load_start, wall_seconds))
+    return written
+
+
+def _grid_end(comparison: Comparison, curves: dict[str, list[Any]]) -> float:
+    ends = [float(c.cost[-1]) for cs in curves.values() for c in cs if len(c.cost)]
+    return max([comparison.budget, *ends])
+
+
+def _write_trials_csv(
+    comparison: Comparison, studies: dict[str, list[optuna.Study]], path: Path
+) -> Path:
+    from cmfbo_cli.optimize import CONFIRMATION
+    from optuna_cmfbo import attributes
+    from optuna_cmfbo.analysis import full_fidelity_trials
+    from optuna_cmfbo.callbacks import trial_cost
+    from optuna_cmfbo.comparison import finished_trials
+    from optuna_cmfbo.pruner import normalized_fidelity
+
+    rows: list[dict[str, Any]] = []
+    param_names: list[str] = []
+    for sampler in comparison.samplers:
+        for study in studies[sampler]:
+            full = {t.number for t in full_fidelity_trials(study)}
+            spent = 0.0
+            seed = study.user_attrs.get("compare_seed")
+            finished = finished_trials(study)
+            others = [t for t in study.get_trials(deepcopy=False) if t not in finished]
+            for trial in [*finished, *others]:
+                cost = trial_cost(trial)
+                if trial in finished:
+                    spent += 0.0 if cost is None else cost
+                for name in trial.params:
+                    if name != "z" and name not in param_names:
+                        param_names.append(name)
+                duration = trial.duration.total_seconds() if trial.duration else None
+                rows.append(
+                    {
+                        "study": study.study_name,
+                        "sampler": sampler,
+                        "seed": seed,
+                        "trial": trial.number,
+                        "state": trial.state.name,
+                        "z": normalized_fidelity(trial, "z"),
+                        "value": trial.value,
+                        "at_z1": trial.number in full,
+                        "cost": cost,
+                        "cumulative_cost": spent if trial in finished else None,
+                        "warm_started_from": trial.user_attrs.get(attributes.WARM_STARTED_FROM),
+                        "stop_reason": trial.user_attrs.get("stop_reason"),
+                        "confirmation_of": trial.user_attrs.get(CONFIRMATION),
+                        "last_step": trial.last_step,
+                        "datetime_start": trial.datetime_start,
+                        "datetime_complete": trial.datetime_complete,
+                        "duration_s": duration,
+                        **{f"param_{k}": v for k, v in trial.params.items() if k != "z"},
+                    }
+                )
+    columns = [
+        "study",
+        "sampler",
+        "seed",
+        "trial",
+        "state",
+        "z",
+        "value",
+        "at_z1",
+        "cost",
+        "cumulative_cost",
+        "warm_started_from",
+        "stop_reason",
+        "confirmation_of",
+        "last_step",
+        "datetime_start",
+        "datetime_complete",
+        "duration_s",
+        *(f"param_{n}" for n in param_names),
+    ]
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=columns)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: "" if v is None else v for k, v in row.items()})
+    return path
+
+
+def _write_best_curve(
+    comparison: Comparison, curves: dict[str, list[Any]], grid: np.ndarray, out: Path
+) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from optuna_cmfbo.comparison import curve_band
+
+    csv_path = out / "best_curve.csv"
+    png_path = out / "best_curve.png"
+    bands = {s: curve_band(cs, grid) for s, cs in curves.items() if cs}
+    with csv_path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["samples", *(f"{s}_{q}" for s in bands for q in ("median", "q25", "q75"))])
+        for i, g in enumerate(grid):
+            row: list[Any] = [f"{g:.6g}"]
+            for median, low, high in bands.values():
+                row += [_cell(v[i]) for v in (median, low, high)]
+            writer.writerow(row)
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for sampler, (median, low, high) in bands.items():
+        colour = COLOURS.get(sampler)
+        n = len(curves[sampler])
+        ax.plot(grid, median, color=colour, label=f"{sampler} ({n} seed{'s' if n != 1 else ''})")
+        ax.fill_between(grid, low, high, color=colour, alpha=0.2, linewidth=0)
+        finite = np.flatnonzero(np.isfinite(median))
+        if len(finite):  # the end of the line as a dot (a curve of one grid point shows too)
+            ax.plot(grid[finite[-1]], median[finite[-1]], "o", color=colour, markersize=4)
+    ax.axvline(comparison.budget, color="grey", linestyle=":", linewidth=1)
+    ax.set_xlabel("cumulative simulation samples")
+    ax.set_ylabel("best f(x, 1) so far")
+    ax.set_title(
+        f"{comparison.task.label}, preset {comparison.args.preset}: median and IQR over seeds"
+    )
+    if bands:
+        ax.legend(loc="lower right", fontsize="small")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)
+    return [png_path, csv_path]
+
+
+def _cell(value: float) -> str:
+    return f"{value:.6g}" if math.isfinite(value) else ""
+
+
+def _write_fidelity_spread(
+    comparison: Comparison, studies: dict[str, list[optuna.Study]], out: Path
+) -> list[Path]:
+    from optuna_cmfbo.comparison import DEFAULT_BINS, fidelity_spread
+
+    rows = []
+    labels: list[str] = []
+    for sampler in comparison.samplers:
+        spreads = [fidelity_spread(s) for s in studies[sampler]]
+        if not spreads:
+            continue
+        labels = spreads[0].labels
+        cost = [sum(sp.cost[i] for sp in spreads) for i in range(len(labels))]
+        trials = [sum(sp.trials[i] for sp in spreads) for i in range(len(labels))]
+        total = sum(cost)
+        rows.append((sampler, len(spreads), trials, cost, total))
+    if not labels:
+        labels = [*(f"< {b:g}" for b in DEFAULT_BINS[:-1]), "1"]
+    csv_path = out / "fidelity_spread.csv"
+    with csv_path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(
+            [
+                "sampler",
+                "studies",
+                "trials",
+                "samples",
+                "samples_z_below_1",
+                "fraction_z_below_1",
+                *(f"samples {label}" for label in labels),
+                *(f"trials {label}" for label in labels),
+            ]
+        )
+        for sampler, n, trials, cost, total in rows:
+            low = total - cost[-1]
+            writer.writerow(
+                [
+                    sampler,
+                    n,
+                    sum(trials),
+                    f"{total:.6g}",
+                    f"{low:.6g}",
+                    f"{low / total:.4f}" if total else "",
+                    *(f"{c:.6g}" for c in cost),
+                    *trials,
+                ]
+            )
+    md_path = out / "fidelity_spread.md"
+    lines = [
+        f"Samples per fidelity bin, summed over each sampler's studies ({comparison.task.label}, "
+        f"preset {comparison.args.preset}); z normalised, 1 = the original task. "
+        "Cells: share of the samples (trials).",
+        "",
+        "| sampler | studies | trials | samples | at z < 1 | " + " | ".join(labels) + " |",
+        "|---|---:|---:|---:|---:|" + "---:|" * len(labels),
+    ]
+    for sampler, n, trials, cost, total in rows:
+        low = total - cost[-1]
+        pairs = zip(cost, trials, strict=True)
+        share = [f"{c / total:.0%} ({t})" if total else "-" for c, t in pairs]
+        lines.append(
+            f"| {sampler} | {n} | {sum(trials)} | {total:.3g} | "
+            f"{(low / total if total else math.nan):.0%} | " + " | ".join(share) + " |"
+        )
+    md_path.write_text("\n".join(lines) + "\n")
+    return [md_path, csv_path]
+
+
+def _read_final_checks(comparison: Comparison) -> list[dict[str, Any]]:
+    records = []
+    for sampler in comparison.samplers:
+        for k in range(max(comparison.args.final_check_seeds, 0)):
+            path = _final_check_path(comparison.out, sampler, k)
+            if path.is_file():
+                records.append(json.loads(path.read_text()))
+    return records
+
+
+def _write_final_check(comparison: Comparison, out: Path) -> list[Path]:
+    records = _read_final_checks(comparison)
+    if not records:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    csv_path = out / "final_check.csv"
+    with csv_path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(
+            ["sampler", "seed", "study", "trial", "chosen_by", "study_value", "value", "samples"]
+        )
+        for r in records:
+            writer.writerow(
+                [
+                    r["sampler"],
+                    r["seed"],
+                    r["study"],
+                    r["trial"],
+                    r["chosen_by"],
+                    r["study_value"],
+                    f"{r['value']:.6g}",
+                    r["samples"],
+                ]
+            )
+    png_path = out / "final_check.png"
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for r in records:
+        colour = COLOURS.get(r["sampler"])
+        label = f"{r['sampler']} (trial {r['trial']}), f(x, 1) = {r['value']:.3f}"
+        ax.plot(r["curve"]["samples"], r["curve"]["values"], color=colour, label=label)
+    ax.set_xlabel("training samples (from scratch, z = 1)")
+    ax.set_ylabel("normalised training return")
+    ax.set_title(f"{comparison.task.label}: each sampler's best configuration re-trained")
+    ax.legend(loc="lower right", fontsize="small")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)
+    return [png_path, csv_path]
+
+
+def _machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{os.cpu_count()} cores ({cpu}), {platform.system()} {platform.release()}"
+
+
+def _fmt(value: float, spec: str = ".4g") -> str:
+    return "-" if not math.isfinite(value) else format(value, spec)
+
+
+def _write_summary(
+    comparison: Comparison,
+    studies: dict[str, list[optuna.Study]],
+    curves: dict[str, list[Any]],
+    grid: np.ndarray,
+    out: Path,
+    load_start: tuple[float, float, float],
+    wall_seconds: float,
+) -> Path:
+    import numpy as np
+    from optuna.trial import TrialState
+
+    from optuna_cmfbo.callbacks import total_cost
+    from optuna_cmfbo.comparison import BestCurve
+
+    args = comparison.args
+    load_end = os.getloadavg()
+    lines = [
+        f"# Sampler comparison: {comparison.task.label}, preset {args.preset}",
+        "",
+        "Command (rerun it to resume; `python -m cmfbo_cli` from a checkout):",
+        "",
+        "    " + command_line(args),
+        "",
+        f"- machine: {_machine()}",
+        "- load (1, 5, 15 min) at the start of this run: "
+        + ", ".join(f"{v:.2f}" for v in load_start)
+        + "; at the end: "
+        + ", ".join(f"{v:.2f}" for v in load_end),
+        f"- wall time of this run: {wall_seconds:.0f} s; summed trial time over all runs: "
+        f"{_trial_seconds(studies):.0f} s",
+        f"- budget per study: {comparison.budget:.4g} samples; pruner: {args.pruner}",
+        f"- written {time.strftime('%Y-%m-%d %H:%M:%S %Z')}",
+        "",
+        "## Best f(x, 1) at the end of the budget",
+        "",
+        "Median [25th, 75th percentile] over seeds of the best value observed at z = 1 among "
+        "the trials finished within the budget (best_curve.png); trials beyond it (a "
+        "confirmation trial at z = 1) are counted in the last column.",
+        "",
+        "| sampler | seeds done | trials | pruned | samples spent | best f(x, 1) at budget "
+        "| incl. confirmation |",
+        "|---|---:|---:|---:|---:|---|---|",
+    ]
+    finals: dict[str, float] = {}
+    for sampler in comparison.samplers:
+        cs: list[BestCurve] = curves[sampler]
+        ss = studies[sampler]
+        done = sum(1 for s in ss if total_cost(s) >= comparison.budget)
+        n_trials = sum(len(s.trials) for s in ss)
+        n_pruned = sum(len(s.get_trials(deepcopy=False, states=(TrialState.PRUNED,))) for s in ss)
+        spent = sum(total_cost(s) for s in ss)
+        at_budget = [float(c.at(np.array([comparison.budget]))[0]) for c in cs]
+        finals[sampler] = _nanmedian(at_budget)
+        lines.append(
+            f"| {sampler} | {done}/{len(comparison.seeds)} | {n_trials} | {n_pruned} | "
+            f"{spent:.4g} | {_quartiles(at_budget)} | {_quartiles([c.final for c in cs])} |"
+        )
+    lines += ["", "## Targets (docs/compare.md)", ""]
+    lines += _targets(comparison, studies, curves, grid, finals)
+    checks = _read_final_checks(comparison)
+    if checks:
+        lines += [
+            "",
+            "## Final check: best configurations re-trained at z = 1 from scratch",
+            "",
+            "| sampler | from | chosen by | value in study | f(x, 1) re-trained | samples |",
+            "|---|---|---|---|---|---:|",
+        ]
+        for r in checks:
+            lines.append(
+                f"| {r['sampler']} | {r['study']} #{r['trial']} | {r['chosen_by']} | "
+                f"{_fmt(float(r['study_value']) if r['study_value'] is not None else math.nan)}"
+                f" | {r['value']:.4f} | {r['samples']} |"
+            )
+    path = out / "summary.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _nanmedian(values: Sequence[float]) -> float:
+    import numpy as np
+
+    finite = [v for v in values if math.isfinite(v)]
+    return float(np.median(finite)) if finite else math.nan
+
+
+def _quartiles(values: Sequence[float]) -> str:
+    import numpy as np
+
+    finite = [v for v in values if math.isfinite(v)]
+    if not finite:
+        return "none at z = 1"
+    q25, q50, q75 = np.percentile(finite, [25, 50, 75])
+    missing = len(values) - len(finite)
+    note = f" ({missing} seed{'s' if missing != 1 else ''} without)" if missing else ""
+    return f"{q50:.4f} [{q25:.4f}, {q75:.4f}]{note}"
+
+
+def _trial_seconds(studies: dict[str, list[optuna.Study]]) -> float:
+    total = 0.0
+    for ss in studies.values():
+        for s in ss:
+            for t in s.get_trials(deepcopy=False):
+                if t.duration is not None:
+                    total += t.duration.total_seconds()
+    return total
+
+
+def _targets(
+    comparison: Comparison,
+    studies: dict[str, list[optuna.Study]],
+    curves: dict[str, list[Any]],
+    grid: np.ndarray,
+    finals: dict[str, float],
+) -> list[str]:
+    import numpy as np
+
+    from optuna_cmfbo.comparison import curve_band, fidelity_spread
+
+    if "cmfbo" not in finals:
+        return ["Not evaluated: the comparison has no cmfbo studies."]
+    lines = []
+    cmfbo = finals["cmfbo"]
+    others = {s: v for s, v in finals.items() if s != "cmfbo"}
+    beaten = [s for s, v in others.items() if math.isfinite(v) and not v <= cmfbo]
+    met = math.isfinite(cmfbo) and not beaten
+    lines.append(
+        f"- CMFBO's median best f(x, 1) at the budget >= every other sampler's: "
+        f"{'met' if met else 'NOT met'} (cmfbo {_fmt(cmfbo)}; "
+        + ", ".join(f"{s} {_fmt(v)}" for s, v in others.items())
+        + ")"
+    )
+    if "gp" in finals and curves["cmfbo"]:
+        target = finals["gp"]
+        median, _, _ = curve_band(curves["cmfbo"], grid)
+        reached = math.inf
+        if math.isfinite(target):
+            ok = np.isfinite(median) & (median >= target)
+            if ok.any():
+                reached = float(grid[int(np.argmax(ok))])
+        ratio = reached / comparison.budget
+        lines.append(
+            f"- samples CMFBO's median curve needs to reach GPSampler's final median "
+            f"({_fmt(target)}) <= 0.5 x budget: "
+            f"{'met' if ratio <= 0.5 else 'NOT met'} ({_fmt(reached, '.4g')} samples, "
+            f"{_fmt(ratio, '.2f')} x budget)"
+        )
+    spreads = [fidelity_spread(s) for s in studies["cmfbo"]]
+    total = sum(sp.total_cost for sp in spreads)
+    low = sum(sp.total_cost - sp.cost[-1] for sp in spreads)
+    fraction = low / total if total else math.nan
+    lines.append(
+        f"- >= 60 % of CMFBO's samples at z < 1: "
+        f"{'met' if math.isfinite(fraction) and fraction >= 0.6 else 'NOT met'} "
+        f"({_fmt(100 * fraction, '.0f')} %)"
+    )
+    return lines
