@@ -6,10 +6,16 @@ import argparse
 import sys
 import warnings
 from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["OBJECTIVES", "quiet_libraries", "reporting_errors"]
+if TYPE_CHECKING:
+    import optuna
+
+__all__ = ["OBJECTIVES", "PRUNERS", "make_pruner", "quiet_libraries", "reporting_errors"]
 
 OBJECTIVES = ("morphology", "deepmimic")
+#: ``--pruner`` of ``cmfbo optimize`` and ``cmfbo compare``.
+PRUNERS = ("none", "fidelity")
 
 
 def reporting_errors(func: Callable[[argparse.Namespace], int], name: str) -> Callable[..., int]:
@@ -37,3 +43,30 @@ def quiet_libraries(args: argparse.Namespace) -> None:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     for name in ("GP", "GPy", "paramz", "objectives.envs"):
         logging.getLogger(name).setLevel(logging.WARNING)
+
+
+def make_pruner(name: str, preset: Any) -> optuna.pruners.BasePruner:
+    """``none``: Optuna's ``NopPruner``; ``fidelity``: the settings of docs/compare.md.
+
+    ``FidelityAwarePruner`` among peers within 0.05 of the trial's z that started the same way
+    (from scratch or warm-started), at the same samples (10 % tolerance), once 3 peers exist and
+    2 of them reported the step, after a quarter of the per-trial sample cap: a trial is pruned
+    when its best value so far is below the lower quartile of its peers' (``percentile=75``).
+    """
+    import optuna
+
+    from optuna_cmfbo import FidelityAwarePruner
+
+    if name == "none":
+        return optuna.pruners.NopPruner()
+    if name != "fidelity":
+        raise ValueError(f"unknown pruner={name!r}; known: {', '.join(PRUNERS)}")
+    return FidelityAwarePruner(
+        percentile=75.0,
+        n_startup_trials=3,
+        n_min_trials=2,
+        n_warmup_steps=int(preset.max_samples) // 4,
+        fidelity_tolerance=0.05,
+        step_tolerance=0.1,
+        match_warm_start=True,
+    )

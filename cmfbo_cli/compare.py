@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from cmfbo_cli._common import OBJECTIVES, quiet_libraries, reporting_errors
+from cmfbo_cli._common import OBJECTIVES, PRUNERS, make_pruner, quiet_libraries, reporting_errors
 
 if TYPE_CHECKING:
     import numpy as np
@@ -63,7 +63,6 @@ _logger = logging.getLogger(__name__)
 SAMPLERS = ("cmfbo", "gp", "tpe", "boca", "gp-ucb")
 #: Samplers that run the original task only (z = 1).
 SINGLE_FIDELITY = frozenset({"gp", "tpe", "gp-ucb"})
-PRUNERS = ("none", "fidelity")
 #: Line colours of the figures, one per sampler (the same in every figure).
 COLOURS = {
     "cmfbo": "tab:red",
@@ -251,33 +250,6 @@ def make_sampler(name: str, seed: int, n_startup: int) -> optuna.samplers.BaseSa
             optuna.samplers.TPESampler(seed=seed, n_startup_trials=n_startup)
         )
     raise ValueError(f"unknown sampler={name!r}; known: {', '.join(SAMPLERS)}")
-
-
-def make_pruner(name: str, preset: Any) -> optuna.pruners.BasePruner:
-    """``none``: Optuna's ``NopPruner``; ``fidelity``: the settings of docs/compare.md.
-
-    ``FidelityAwarePruner`` among peers within 0.05 of the trial's z that started the same way
-    (from scratch or warm-started), at the same samples (10 % tolerance), once 3 peers exist and
-    2 of them reported the step, after a quarter of the per-trial sample cap: a trial is pruned
-    when its best value so far is below the lower quartile of its peers' (``percentile=75``).
-    """
-    import optuna
-
-    from optuna_cmfbo import FidelityAwarePruner
-
-    if name == "none":
-        return optuna.pruners.NopPruner()
-    if name != "fidelity":
-        raise ValueError(f"unknown pruner={name!r}; known: {', '.join(PRUNERS)}")
-    return FidelityAwarePruner(
-        percentile=75.0,
-        n_startup_trials=3,
-        n_min_trials=2,
-        n_warmup_steps=int(preset.max_samples) // 4,
-        fidelity_tolerance=0.05,
-        step_tolerance=0.1,
-        match_warm_start=True,
-    )
 
 
 # ------------------------------------------------------------------------------------------------

@@ -3,8 +3,10 @@
 A whole study on an Optuna storage, stopped by ``CostBudget(N_total)`` of the preset (or
 ``--budget``) with a progress bar over the budget, then a report: the best trial at full
 difficulty (``best_trial``) and the fitted length scales (``sensitivity_report``). No pruner
-(the paper's loop trains every query to its end); ``RuntimeError`` in a trial (a crashed
-rollout worker) marks that trial FAIL and the study goes on.
+by default (the paper's loop trains every query to its end; ``--pruner fidelity`` prunes a
+learning curve dominated by its peers at the same z and samples, docs/compare.md);
+``RuntimeError`` in a trial (a crashed rollout worker) marks that trial FAIL and the study
+goes on.
 
 Resuming: rerun the same command. The study name is derived from the arguments
 (``morphology-study``, ``deepmimic-walk-study-boca-iterations``, ...) unless
@@ -32,7 +34,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from cmfbo_cli._common import OBJECTIVES, quiet_libraries, reporting_errors
+from cmfbo_cli._common import OBJECTIVES, PRUNERS, make_pruner, quiet_libraries, reporting_errors
 
 if TYPE_CHECKING:
     import optuna
@@ -66,6 +68,12 @@ def register(subparsers: Any) -> None:
     opt.add_argument("--fidelity-mode", choices=FIDELITY_MODES, default="curriculum")
     opt.add_argument("--budget", type=float, default=None, help="N_total (default: preset's)")
     opt.add_argument("--checkpoint-dir", default=None, help="default: next to the storage")
+    opt.add_argument(
+        "--pruner",
+        choices=PRUNERS,
+        default="none",
+        help="fidelity: prune curves dominated by peers at the same z and samples",
+    )
     opt.add_argument("--no-progress", action="store_true", help="no progress bar")
     opt.add_argument(
         "--no-confirm",
@@ -76,7 +84,7 @@ def register(subparsers: Any) -> None:
 
 
 def default_study_name(args: argparse.Namespace) -> str:
-    """``<objective>[-<skill>]-<preset>[-<sampler>][-no-transfer][-iterations]``."""
+    """``<objective>[-<skill>]-<preset>[-<sampler>][-no-transfer][-iterations][-pruned]``."""
     parts = [args.objective]
     if args.objective == "deepmimic":
         parts.append(args.skill)
@@ -87,6 +95,8 @@ def default_study_name(args: argparse.Namespace) -> str:
         parts.append("no-transfer")
     if args.fidelity_mode != "curriculum":
         parts.append(args.fidelity_mode)
+    if getattr(args, "pruner", "none") != "none":
+        parts.append("pruned")
     return "-".join(parts)
 
 
@@ -120,29 +130,40 @@ def _study_settings(args: argparse.Namespace) -> dict[str, Any]:
     }
     if args.objective == "deepmimic":
         settings["skill"] = args.skill
+    if args.pruner != "none":  # studies made before --pruner existed have no such attribute
+        settings["pruner"] = args.pruner
     return settings
 
 
-def run_optimize(args: argparse.Namespace) -> int:
-    import optuna
-
+def _objective(
+    args: argparse.Namespace, *, prune: bool
+) -> tuple[Any, Callable[[optuna.trial.Trial], float]]:
+    """The preset and the objective of ``args`` (``prune``: ask the study's pruner)."""
     from objectives.tasks.presets import deepmimic_preset, morphology_preset
-    from optuna_cmfbo import CostBudget
 
     if args.objective == "morphology":
         from objectives.tasks.morphology import make_morphology_objective
 
         preset: Any = morphology_preset(args.preset)
         objective = make_morphology_objective(
-            preset, args.fidelity_mode, args.checkpoint_dir, args.seed
+            preset, args.fidelity_mode, args.checkpoint_dir, args.seed, prune=prune
         )
     else:
         from objectives.tasks.deepmimic import make_deepmimic_objective
 
         preset = deepmimic_preset(args.preset, args.skill)
         objective = make_deepmimic_objective(
-            args.skill, preset, args.fidelity_mode, args.checkpoint_dir, args.seed
+            args.skill, preset, args.fidelity_mode, args.checkpoint_dir, args.seed, prune=prune
         )
+    return preset, objective
+
+
+def run_optimize(args: argparse.Namespace) -> int:
+    import optuna
+
+    from optuna_cmfbo import CostBudget
+
+    preset, objective = _objective(args, prune=args.pruner != "none")
     quiet_libraries(args)
     budget = preset.n_total if args.budget is None else args.budget
     name = args.study_name or default_study_name(args)
@@ -163,7 +184,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         storage=storage,
         study_name=name,
         direction="maximize",
-        pruner=optuna.pruners.NopPruner(),
+        pruner=make_pruner(args.pruner, preset),
         sampler=_sampler(args, args.seed + n_existing, preset.n_startup_trials),
         load_if_exists=True,
     )
@@ -188,7 +209,8 @@ def run_optimize(args: argparse.Namespace) -> int:
             return 130
     if not args.no_confirm:
         try:
-            _confirm_at_full_difficulty(study, objective, transfer=settings["transfer"])
+            _, confirm = _objective(args, prune=False)  # a confirmation is never pruned
+            _confirm_at_full_difficulty(study, confirm, transfer=settings["transfer"])
         except KeyboardInterrupt:
             print("interrupted: rerun the same command to resume", file=sys.stderr)
             return 130

@@ -20,6 +20,7 @@ from optuna_cmfbo.analysis import (
     fitted_lengthscales,
     full_fidelity_trials,
     lengthscale_fits,
+    predicted_best_trial,
     sensitivity_report,
 )
 
@@ -157,3 +158,38 @@ def test_fitted_lengthscales_needs_two_observations() -> None:
 def test_full_fidelity_tolerance_must_be_non_negative() -> None:
     with pytest.raises(ValueError, match="tolerance"):
         full_fidelity_trials(optuna.create_study(), tolerance=-1.0)
+
+
+def _curriculum_study(direction: str) -> optuna.Study:
+    """f(x, z) = 1 - 4 (x - 0.7)^2 - 0.5 z (z normalised), observed up to z = 0.5 only."""
+    sign = 1.0 if direction == "maximize" else -1.0
+    study = optuna.create_study(direction=direction)
+
+    def f(x: float, z: float) -> float:
+        return sign * (1.0 - 4.0 * (x - 0.7) ** 2 - 0.5 * z)
+
+    for x in (0.0, 0.2, 0.4, 0.6, 0.7, 0.8, 1.0):
+        _add(study, 0.0, f(x, 0.0), x=x)
+    for x in (0.3, 0.65):
+        _add(study, 0.5, f(x, 0.25), x=x)  # raw z 0.5 of [0, 2]: normalised 0.25
+    _add(study, 1.0, f(0.1, 0.5), x=0.1)  # the lone trial at the highest z reached
+    return study
+
+
+@pytest.mark.parametrize("direction", ["maximize", "minimize"])
+def test_predicted_best_trial_is_the_gps_best_x_at_z_max_not_the_top_z_trial(
+    direction: str,
+) -> None:
+    study = _curriculum_study(direction)
+    trial, predicted = predicted_best_trial(study)
+    assert 0.6 <= trial.params["x"] <= 0.8  # near the optimum x = 0.7, whatever its z
+    # The prediction is in objective units, with the study's sign: about 1 - 0.5 at z = 1.
+    assert abs(predicted) == pytest.approx(0.5, abs=0.3)
+    assert (predicted > 0) == (direction == "maximize")
+
+
+def test_predicted_best_trial_needs_two_observations() -> None:
+    study = optuna.create_study(direction="maximize")
+    _add(study, 0.0, 1.0)
+    with pytest.raises(ValueError, match="at least 2"):
+        predicted_best_trial(study)

@@ -104,3 +104,36 @@ def test_optimize_fails_trials_left_running_by_a_dead_worker(
         for t in optuna.load_study(study_name="morphology-smoke", storage=url).trials
     }
     assert states[orphan.number] == TrialState.FAIL
+
+
+def test_confirmation_reruns_the_gps_best_candidate_at_z_1() -> None:
+    """Budget over before any z = 1 trial: the confirmation is the x the GP predicts best at
+    z = 1, not the best value at the highest z reached (a lone, poor x there)."""
+    from optuna.distributions import FloatDistribution
+    from optuna.trial import create_trial
+
+    study = optuna.create_study(direction="maximize")
+    dists = {"z": FloatDistribution(0.0, 1.0), "x": FloatDistribution(0.0, 1.0)}
+
+    def f(x: float, z: float) -> float:
+        return 1.0 - 4.0 * (x - 0.7) ** 2 - 0.5 * z
+
+    points = [(x, 0.0) for x in (0.0, 0.2, 0.4, 0.6, 0.7, 0.8, 1.0)] + [(0.3, 0.25), (0.1, 0.5)]
+    for x, z in points:
+        study.add_trial(create_trial(params={"z": z, "x": x}, distributions=dists, value=f(x, z)))
+    seen: list[dict[str, float]] = []
+
+    def objective(trial: optuna.Trial) -> float:
+        z = trial.suggest_float("z", 0.0, 1.0)
+        x = trial.suggest_float("x", 0.0, 1.0)
+        seen.append({"z": z, "x": x})
+        return f(x, z)
+
+    commands._confirm_at_full_difficulty(study, objective, transfer=False)
+    assert len(seen) == 1 and seen[0]["z"] == 1.0
+    assert 0.6 <= seen[0]["x"] <= 0.8  # the old rule would have re-run x = 0.1 (z = 0.5)
+    confirmation = study.trials[-1]
+    source = study.trials[confirmation.user_attrs[commands.CONFIRMATION]]
+    assert source.params["x"] == seen[0]["x"]
+    commands._confirm_at_full_difficulty(study, objective, transfer=False)
+    assert len(seen) == 1  # a trial at z = 1 exists now: nothing more to confirm

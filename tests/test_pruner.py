@@ -162,9 +162,106 @@ def test_normalized_fidelity_uses_each_trials_distribution() -> None:
         {"interval_steps": 0},
         {"n_min_trials": 0},
         {"fidelity_tolerance": -0.1},
+        {"step_tolerance": 1.0},
+        {"margin": -1.0},
     ],
 )
 def test_bad_arguments(kwargs: dict[str, float]) -> None:
     name = next(iter(kwargs))
     with pytest.raises(ValueError, match=name):
         FidelityAwarePruner(**kwargs)  # type: ignore[arg-type]
+
+
+# Learning curves as the RL objectives report them: the step is the trial's training samples.
+BATCH = 2048
+
+
+def _curve_trial(
+    study: optuna.Study, z: float, values: list[float], *, warm: bool = False, offset: int = 0
+) -> None:
+    attrs = {"warm_start_trial": 0} if warm else {}
+    study.add_trial(
+        create_trial(
+            params={"x": 0.5, "z": z},
+            distributions={"x": X, "z": Z},
+            value=values[-1],
+            intermediate_values={BATCH * (i + 1) + offset: v for i, v in enumerate(values)},
+            user_attrs=attrs,
+        )
+    )
+
+
+def _running_curve(
+    study: optuna.Study, z: float, values: list[float], *, warm: bool = False, offset: int = 0
+) -> optuna.Trial:
+    trial = study.ask({"x": X})
+    study._storage.set_trial_param(trial._trial_id, "z", z, Z)
+    trial._cached_frozen_trial.params["z"] = z
+    trial._cached_frozen_trial.distributions["z"] = Z
+    if warm:
+        trial.set_user_attr("warm_start_trial", 0)
+    for i, value in enumerate(values):
+        trial.report(value, BATCH * (i + 1) + offset)
+    return trial
+
+
+def _peers(pruner: FidelityAwarePruner) -> optuna.Study:
+    """Three peers at z = 1 (raw 2.0) learning to about 0.5, three at z = 0 learning to 0.9."""
+    study = optuna.create_study(direction="maximize", pruner=pruner)
+    for top in (0.45, 0.5, 0.55):
+        _curve_trial(study, 2.0, [0.1, 0.3, top])
+    for top in (0.85, 0.9, 0.95):
+        _curve_trial(study, 0.0, [0.5, 0.8, top])
+    return study
+
+
+def test_a_dominated_curve_at_the_same_z_and_samples_is_pruned() -> None:
+    pruner = FidelityAwarePruner(n_startup_trials=3, percentile=75.0)
+    assert _running_curve(_peers(pruner), 2.0, [0.05, 0.1]).should_prune()
+    assert not _running_curve(_peers(pruner), 2.0, [0.1, 0.35]).should_prune()  # keeps up
+    # The same curve at z = 0 is far below its peers there: pruned.
+    assert _running_curve(_peers(pruner), 0.0, [0.1, 0.35]).should_prune()
+
+
+def test_curves_at_another_z_are_never_compared() -> None:
+    pruner = FidelityAwarePruner(n_startup_trials=1, percentile=75.0)
+    study = _peers(pruner)
+    # z = 0.5 (raw 1.0): no peer within the tolerance, so even a flat curve is not pruned,
+    # however far below the z = 0 and z = 1 curves it lies.
+    trial = _running_curve(study, 1.0, [0.0, 0.0, 0.0])
+    assert not trial.should_prune()
+    assert pruner.peers(study, study._storage.get_trial(trial._trial_id)) == []
+
+
+def test_peers_count_only_at_about_the_same_samples() -> None:
+    exact = FidelityAwarePruner(n_startup_trials=3, percentile=75.0)
+    # Reported 100 samples off the peers' grid: with step_tolerance 0 no peer has the step.
+    assert not _running_curve(_peers(exact), 2.0, [0.05, 0.1], offset=100).should_prune()
+    near = FidelityAwarePruner(n_startup_trials=3, percentile=75.0, step_tolerance=0.1)
+    assert _running_curve(_peers(near), 2.0, [0.05, 0.1], offset=100).should_prune()
+    # Beyond every peer's curve (more samples than they trained): nothing to compare with.
+    late = _running_curve(_peers(near), 2.0, [0.0, 0.0, 0.0, 0.0, 0.0])
+    assert not late.should_prune()
+
+
+def test_warm_started_curves_compare_with_warm_started_peers() -> None:
+    pruner = FidelityAwarePruner(n_startup_trials=1, percentile=75.0, match_warm_start=True)
+    study = _peers(pruner)
+    _curve_trial(study, 2.0, [0.6, 0.7, 0.8], warm=True)  # a transferred policy starts high
+    # From scratch: compared with the from-scratch peers only, and keeping up with them.
+    assert not _running_curve(study, 2.0, [0.1, 0.35]).should_prune()
+    # Warm-started but far below the warm-started peer: pruned.
+    assert _running_curve(study, 2.0, [0.2, 0.3], warm=True).should_prune()
+    mixed = _peers(FidelityAwarePruner(n_startup_trials=1, percentile=50.0))
+    for _ in range(3):
+        _curve_trial(mixed, 2.0, [0.6, 0.7, 0.8], warm=True)
+    # Without matching, the warm-started curves raise the bar for a from-scratch trial.
+    assert _running_curve(mixed, 2.0, [0.1, 0.32]).should_prune()
+
+
+def test_margin_spares_a_curve_only_slightly_below() -> None:
+    plain = FidelityAwarePruner(n_startup_trials=3, percentile=75.0)
+    assert _running_curve(_peers(plain), 2.0, [0.1, 0.2]).should_prune()
+    lenient = FidelityAwarePruner(n_startup_trials=3, percentile=75.0, margin=0.1)
+    assert not _running_curve(_peers(lenient), 2.0, [0.1, 0.2]).should_prune()
+    assert _running_curve(_peers(lenient), 2.0, [0.05, 0.1]).should_prune()

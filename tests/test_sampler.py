@@ -473,3 +473,43 @@ def test_categorical_fidelity_is_a_clear_error() -> None:
     study = optuna.create_study(sampler=_sampler())
     with pytest.raises(ValueError, match="fidelity parameter must be a float or int"):
         study.optimize(objective, n_trials=2)
+
+
+@pytest.mark.parametrize("policy", ["exclude", "last_value"])
+def test_a_pruned_trial_and_the_next_proposal(policy: str) -> None:
+    """A PRUNED trial at x = 0.7 whose curve fell to -1: left out of the GP ("exclude"), or
+    observed there with its last reported value ("last_value"), which steers the next query
+    away from it."""
+    from optuna.distributions import FloatDistribution
+    from optuna.trial import TrialState, create_trial
+
+    dists = {"z": FloatDistribution(0.0, 1.0), "x": FloatDistribution(0.0, 1.0)}
+
+    def next_query(pruned_trials: str) -> tuple[list[int], float]:
+        sampler = CMFBOSampler(seed=0, n_startup_trials=1, pruned_trials=pruned_trials)
+        study = optuna.create_study(direction="maximize", sampler=sampler)
+        for x, value in [(0.1, 0.2), (0.3, 0.4), (0.5, 0.5), (0.9, 0.3)]:
+            study.add_trial(
+                create_trial(params={"z": 1.0, "x": x}, distributions=dists, value=value)
+            )
+        study.add_trial(
+            create_trial(
+                params={"z": 1.0, "x": 0.7},
+                distributions=dists,
+                state=TrialState.PRUNED,
+                intermediate_values={2048: -0.5, 4096: -1.0},
+            )
+        )
+        trial = study.ask()
+        trial.suggest_float("z", 0.0, 1.0)
+        return sampler.last_observed_trials, trial.suggest_float("x", 0.0, 1.0)
+
+    observed, x = next_query(policy)
+    if policy == "exclude":
+        assert observed == [0, 1, 2, 3]
+    else:
+        assert observed == [0, 1, 2, 3, 4]
+        _, x_excluded = next_query("exclude")
+        assert abs(x - 0.7) > abs(x_excluded - 0.7) + 0.05
+    with pytest.raises(ValueError, match="pruned_trials"):
+        CMFBOSampler(pruned_trials="mean")

@@ -1,0 +1,155 @@
+"""Tests for cmfbo_cli.compare: ``cmfbo compare`` end to end on the smoke preset, and resuming."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+from optuna.trial import TrialState
+
+from cmfbo_cli import compare
+from cmfbo_cli.main import build_parser, main
+from optuna_cmfbo.callbacks import total_cost
+
+ROOT = Path(__file__).resolve().parents[1]
+BUDGET = "300"  # two or three smoke trials (about 150 samples each)
+
+
+def _args(tmp_path: Path, *extra: str) -> list[str]:
+    return [
+        "compare",
+        "morphology",
+        "--preset",
+        "smoke",
+        "--samplers",
+        "cmfbo,tpe",
+        "--seeds",
+        "1",
+        "--budget",
+        BUDGET,
+        "--storage",
+        f"sqlite:///{tmp_path / 'compare.db'}",
+        "--out",
+        str(tmp_path / "out"),
+        "--no-progress",
+        *extra,
+    ]
+
+
+def _trial_counts(storage: str) -> dict[str, int]:
+    return {s.study_name: s.n_trials for s in optuna.get_all_study_summaries(storage)}
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_compare_smoke_end_to_end_and_a_rerun_adds_nothing(tmp_path: Path) -> None:
+    assert main(_args(tmp_path)) == 0
+    storage = f"sqlite:///{tmp_path / 'compare.db'}"
+    counts = _trial_counts(storage)
+    names = {"compare-morphology-smoke-cmfbo-s0", "compare-morphology-smoke-tpe-s0"}
+    assert set(counts) == names
+    for name in names:
+        study = optuna.load_study(study_name=name, storage=storage)
+        assert total_cost(study) >= float(BUDGET)  # the same budget for both samplers
+    tpe = optuna.load_study(study_name="compare-morphology-smoke-tpe-s0", storage=storage)
+    assert {t.params["z"] for t in tpe.trials} == {1.0}  # single fidelity: the original task
+    cmfbo = optuna.load_study(study_name="compare-morphology-smoke-cmfbo-s0", storage=storage)
+    assert any(t.params["z"] == 1.0 for t in cmfbo.get_trials(states=(TrialState.COMPLETE,)))
+
+    out = tmp_path / "out"
+    for name in ("best_curve.png", "final_check.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    trials = _rows(out / "trials.csv")
+    assert len(trials) == sum(counts.values())
+    assert {r["sampler"] for r in trials} == {"cmfbo", "tpe"}
+    assert all(r["state"] == "COMPLETE" for r in trials)
+    spread = {r["sampler"]: r for r in _rows(out / "fidelity_spread.csv")}
+    assert float(spread["tpe"]["fraction_z_below_1"]) == 0.0
+    assert float(spread["cmfbo"]["samples"]) == pytest.approx(total_cost(cmfbo))
+    curve = _rows(out / "best_curve.csv")
+    assert len(curve) == 201 and {"tpe_median", "cmfbo_q75"} <= set(curve[0])
+    best_tpe = max(t.value for t in tpe.trials if t.value is not None)
+    assert float(curve[-1]["tpe_median"]) == pytest.approx(best_tpe, rel=1e-5)
+    assert "| cmfbo |" in (out / "fidelity_spread.md").read_text()
+    summary = (out / "summary.md").read_text()
+    assert "cmfbo compare morphology --preset smoke" in summary and "load" in summary
+    checks = sorted((out / "final_check").glob("*.json"))
+    assert [p.name for p in checks] == ["cmfbo-s0.json", "tpe-s0.json"]
+    record = json.loads(checks[1].read_text())
+    assert record["params"] == {k: v for k, v in tpe.best_trial.params.items() if k != "z"}
+    assert len(record["curve"]["samples"]) == len(record["curve"]["values"]) >= 1
+    mtime = checks[0].stat().st_mtime
+
+    assert main(_args(tmp_path)) == 0  # rerun: finished studies and checks are left alone
+    assert _trial_counts(storage) == counts
+    assert checks[0].stat().st_mtime == mtime
+
+
+def test_killed_compare_loses_no_finished_trial(tmp_path: Path) -> None:
+    storage = f"sqlite:///{tmp_path / 'compare.db'}"
+    argv = [sys.executable, "-m", "cmfbo_cli", *_args(tmp_path, "--final-check-seeds", "0")]
+    argv[argv.index("cmfbo,tpe")] = "tpe"
+    argv[argv.index(BUDGET)] = "450"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        argv, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    finished: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.5)
+            try:
+                study = optuna.load_study(
+                    study_name="compare-morphology-smoke-tpe-s0", storage=storage
+                )
+            except KeyError:
+                continue
+            finished = [t.number for t in study.get_trials(states=(TrialState.COMPLETE,))]
+            if finished:
+                break
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert finished, "the command finished no trial in time"
+    assert (
+        main(_args(tmp_path, "--samplers", "tpe", "--budget", "450", "--final-check-seeds", "0"))
+        == 0
+    )
+    study = optuna.load_study(study_name="compare-morphology-smoke-tpe-s0", storage=storage)
+    complete = {t.number for t in study.get_trials(states=(TrialState.COMPLETE,))}
+    assert set(finished) <= complete
+    assert total_cost(study) >= 450
+
+
+def test_bad_arguments_end_with_status_2_before_creating_anything(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(_args(tmp_path, "--samplers", "cmfbo,nope")) == 2
+    assert "nope" in capsys.readouterr().err
+    assert main(_args(tmp_path, "--seeds", "0")) == 2
+    assert not (tmp_path / "compare.db").exists() and not (tmp_path / "out").exists()
+
+
+def test_parser_and_study_names() -> None:
+    args = build_parser().parse_args(
+        ["compare", "deepmimic", "--skill", "walk", "--preset", "smoke", "--pruner", "fidelity"]
+    )
+    assert compare.study_name(args, "gp", 2) == "compare-deepmimic-walk-smoke-gp-pruned-s2"
+    assert compare.parse_samplers("cmfbo, gp") == ["cmfbo", "gp"]
+    with pytest.raises(ValueError, match="twice"):
+        compare.parse_samplers("gp,gp")
+    assert compare.fidelity_mode("boca") == "iterations"
+    assert compare.fidelity_mode("cmfbo") == "curriculum"
+    assert "--pruner fidelity" in compare.command_line(args)
