@@ -17,6 +17,7 @@ nav:
       - Trial attributes: attributes.md
       - Dashboard and figures: dashboard.md
       - Commands: commands.md
+      - Comparing samplers: compare.md
       - Objectives and presets: objectives.md
   - How it works:
       - Algorithm: algorithm.md

@@ -167,6 +167,7 @@ class FidelitySpread:
 
     @property
     def total_cost(self) -> float:
+        """Cost summed over the bins."""
         return float(sum(self.cost))
 
     @property

@@ -57,12 +57,14 @@ class FixedFidelitySampler(BaseSampler):
     def infer_relative_search_space(
         self, study: optuna.Study, trial: FrozenTrial
     ) -> dict[str, BaseDistribution]:
+        """The wrapped sampler's relative search space without the fidelity parameter."""
         space = self._sampler.infer_relative_search_space(study, trial)
         return {k: v for k, v in space.items() if k != self._fidelity_param}
 
     def sample_relative(
         self, study: optuna.Study, trial: FrozenTrial, search_space: dict[str, BaseDistribution]
     ) -> dict[str, Any]:
+        """The wrapped sampler's relative sample, over the space without the fidelity."""
         space = {k: v for k, v in search_space.items() if k != self._fidelity_param}
         return self._sampler.sample_relative(study, trial, space)
 
@@ -73,6 +75,11 @@ class FixedFidelitySampler(BaseSampler):
         param_name: str,
         param_distribution: BaseDistribution,
     ) -> Any:
+        """The fidelity parameter's upper bound; any other parameter from the wrapped sampler.
+
+        Raises:
+            ValueError: if the fidelity distribution is not a float or int range.
+        """
         if param_name != self._fidelity_param:
             return self._sampler.sample_independent(study, trial, param_name, param_distribution)
         if not isinstance(param_distribution, (FloatDistribution, IntDistribution)):
@@ -83,6 +90,7 @@ class FixedFidelitySampler(BaseSampler):
         return param_distribution.high
 
     def before_trial(self, study: optuna.Study, trial: FrozenTrial) -> None:
+        """Forwarded to the wrapped sampler."""
         self._sampler.before_trial(study, trial)
 
     def after_trial(
@@ -92,7 +100,9 @@ class FixedFidelitySampler(BaseSampler):
         state: TrialState,
         values: Sequence[float] | None,
     ) -> None:
+        """Forwarded to the wrapped sampler."""
         self._sampler.after_trial(study, trial, state, values)
 
     def reseed_rng(self) -> None:
+        """Reseed the wrapped sampler."""
         self._sampler.reseed_rng()
