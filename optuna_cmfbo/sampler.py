@@ -75,10 +75,17 @@ class CMFBOSampler(FidelityGPSampler):
         pruned_trials: ``"exclude"`` (default) leaves PRUNED trials out of the GP;
             ``"last_value"`` observes each at its z with its last reported value
             (docs/sampler.md, "Pruned trials").
+        min_gain: in the paper's units (a fraction of the observed range of y, as
+            ``epsilon``): with ``avoid_redundant``, a z_max query whose UCB does not beat the
+            incumbent (the best posterior mean at an observed z_max point) by this much is
+            redundant as well, and once no x can (the model has converged) the trial climbs at
+            the UCB argmax from z_min and is evaluated at the first fidelity the GP does not
+            know there, instead of a full evaluation; ``None`` disables the rule. See
+            ``progressive_acquisition(min_gain=)``.
 
     Raises:
         ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,
-            ``max_lengthscale_z <= 0.05``, or a bad value of a base argument.
+            ``max_lengthscale_z <= 0.05``, ``min_gain < 0``, or a bad value of a base argument.
     """
 
     _phase_name = "cmfbo"
@@ -99,6 +106,7 @@ class CMFBOSampler(FidelityGPSampler):
         avoid_redundant: bool = True,
         max_lengthscale_z: float | None = None,
         pruned_trials: str = "exclude",
+        min_gain: float | None = 0.02,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -125,6 +133,13 @@ class CMFBOSampler(FidelityGPSampler):
         self._alpha = None if alpha is None else float(alpha)
         self._local_radius = None if local_radius is None else float(local_radius)
         self._avoid_redundant = bool(avoid_redundant)
+        if min_gain is not None and not (
+            isinstance(min_gain, (int, float)) and math.isfinite(min_gain) and min_gain >= 0
+        ):
+            raise ValueError(
+                f"min_gain must be None or a finite number >= 0, got min_gain={min_gain!r}"
+            )
+        self._min_gain = None if min_gain is None else float(min_gain)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         if max_lengthscale_z is not None:
             if not (isinstance(max_lengthscale_z, (int, float)) and max_lengthscale_z > 0.05):
@@ -170,6 +185,15 @@ class CMFBOSampler(FidelityGPSampler):
             return 0.1 * epsilon_in_objective_units(self._epsilon, y_range)
         return 0.1 * self._epsilon
 
+    def scaled_min_gain(self, gp: FidelityGP) -> float | None:
+        """``min_gain`` in objective units: min_gain * (max(y) - min(y)) (None: off)."""
+        if self._min_gain is None:
+            return None
+        y_range = gp.y_range
+        if y_range > 0 and math.isfinite(y_range):
+            return epsilon_in_objective_units(self._min_gain, y_range)
+        return self._min_gain
+
     def _propose(
         self,
         study: optuna.Study,
@@ -197,6 +221,7 @@ class CMFBOSampler(FidelityGPSampler):
             local_radius=self._local_radius,
             redundant_fallback=self._avoid_redundant,
             redundant_epsilon=self.redundant_epsilon(gp),
+            min_gain=self.scaled_min_gain(gp),
         )
         return Proposal(
             x=result.x,

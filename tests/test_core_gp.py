@@ -137,16 +137,18 @@ def test_fit_learns_relevance_and_matches_gpy_prediction() -> None:
 
 def test_fit_is_warm_started_from_previous_hyperparameters() -> None:
     X, z, y = _smooth_data(20, 1)
-    warm = FidelityGP(2, seed=0, warm_max_iters=1, cold_refit_every=0)
+    # Plain maximum likelihood: with the priors, the irrelevant column's length scale sits on a
+    # flat ridge of the posterior, where one more iteration still moves it by a few percent.
+    warm = FidelityGP(2, seed=0, warm_max_iters=1, cold_refit_every=0, priors=False)
     warm.fit(X, z, y)
     first = warm.hyperparameters
     warm.fit(X, z, y)  # one iteration from the optimum stays there
     np.testing.assert_allclose(warm.hyperparameters.lengthscales_x, first.lengthscales_x, rtol=1e-2)
 
-    cold = FidelityGP(2, seed=0, warm_start=False, max_iters=200)
+    cold = FidelityGP(2, seed=0, warm_start=False, max_iters=200, priors=False)
     cold.fit(X, z, y)
     np.testing.assert_allclose(cold.hyperparameters.lengthscales_x, first.lengthscales_x, rtol=1e-2)
-    cold_short = FidelityGP(2, seed=0, warm_start=False, max_iters=2)
+    cold_short = FidelityGP(2, seed=0, warm_start=False, max_iters=2, priors=False)
     cold_short.fit(X, z, y)
     cold_short.fit(X, z, y)  # starts again from the default, so it is still far away
     assert not np.allclose(
@@ -156,15 +158,16 @@ def test_fit_is_warm_started_from_previous_hyperparameters() -> None:
 
 def test_warm_start_leaves_a_degenerate_optimum() -> None:
     # Constant data push the signal variance to its lower bound; informative data afterwards
-    # must still reach the likelihood of a cold fit.
-    gp = FidelityGP(2, seed=0, cold_refit_every=0)
+    # must still reach the likelihood of a cold fit. (Maximum likelihood: the variance prior
+    # keeps a MAP fit off the bound.)
+    gp = FidelityGP(2, seed=0, cold_refit_every=0, priors=False)
     gp.fit(np.full((5, 2), 0.5), np.zeros(5), np.full(5, 2.0))
     assert gp.hyperparameters.variance == pytest.approx(0.05, rel=1e-3)  # at its lower bound
     X = np.random.default_rng(0).random((30, 2))
     X = np.vstack([X, X])  # repeated evaluations
     y = X[:, 0]
     gp.fit(X, np.zeros(60), y)
-    cold = FidelityGP(2, seed=0)
+    cold = FidelityGP(2, seed=0, priors=False)
     cold.fit(X, np.zeros(60), y)
     assert gp.log_marginal_likelihood() > cold.log_marginal_likelihood() - 1.0
 
@@ -258,3 +261,47 @@ def test_blas_thread_limit() -> None:
     with limit_blas_threads(1):
         inside = [info["num_threads"] for info in threadpool_info() if info["user_api"] == "blas"]
     assert inside and all(n == 1 for n in inside)
+
+
+def _hartmann6_like(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    # Hartmann-6 constants: a 6-d function with a few narrow bumps, on n random points.
+    A = np.array(
+        [[10, 3, 17, 3.5, 1.7, 8], [0.05, 10, 17, 0.1, 8, 14], [3, 3.5, 1.7, 10, 17, 8],
+         [17, 8, 0.05, 10, 0.1, 14]]
+    )  # fmt: skip
+    P = 1e-4 * np.array(
+        [[1312, 1696, 5569, 124, 8283, 5886], [2329, 4135, 8307, 3736, 1004, 9991],
+         [2348, 1451, 3522, 2883, 3047, 6650], [4047, 8828, 8732, 5743, 1091, 381]]
+    )  # fmt: skip
+    X = np.random.default_rng(seed).random((n, 6))
+    y = np.sum([1.0, 1.2, 3.0, 3.2] * np.exp(-np.sum(A * (X[:, None, :] - P) ** 2, -1)), 1)
+    return X, y
+
+
+def test_priors_keep_length_scales_off_the_bounds_with_few_points() -> None:
+    # NOTE: the failure the priors fix: by maximum likelihood on 12 points in 6-d, length
+    # scales go to the bounds [0.05, 20] (a needle in some columns, others ignored).
+    at_bounds = 0
+    for seed in range(3):
+        X, y = _hartmann6_like(12, seed)
+        ml = FidelityGP(6, has_fidelity=False, seed=0, priors=False)
+        ml.fit(X, None, y)
+        ls = ml.hyperparameters.lengthscales_x
+        at_bounds += int(np.sum((ls < 0.06) | (ls > 19.0)))
+        gp = FidelityGP(6, has_fidelity=False, seed=0)
+        gp.fit(X, None, y)
+        hp = gp.hyperparameters
+        assert np.all((hp.lengthscales_x > 0.1) & (hp.lengthscales_x < 10.0)), hp
+        assert 1e-5 < hp.noise < 0.1
+    assert at_bounds >= 3  # the maximum-likelihood fits were degenerate
+
+
+def test_map_fit_gradients_match_finite_differences() -> None:
+    X, z, y = _smooth_data(15, 4)
+    for has_fidelity in (True, False):
+        gp = FidelityGP(2, has_fidelity=has_fidelity, seed=0)
+        gp.fit(X, z if has_fidelity else None, y)
+        assert gp._model is not None
+        assert gp._model.checkgrad()
+        # The objective is the log-likelihood plus the log prior.
+        assert gp._model.log_prior() != 0.0

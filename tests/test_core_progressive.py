@@ -228,3 +228,46 @@ def test_step_landing_just_below_z_max_is_z_max() -> None:
     result = _run(gp, np.inf)
     assert result.z_path[-1] == 1.0
     assert len(result.z_path) == 3
+
+
+def _gp_known_top_unknown_half() -> FidelityGP:
+    # y = (2 - z) sin(2 pi x) on x in [0, 0.5] at every fidelity (top 1 at x = 0.25, known at
+    # z_max, where Algorithm 1 climbs); nothing observed on x > 0.5, at any fidelity.
+    x_known = np.linspace(0.0, 0.5, 11)
+    fidelities = [0.0, 0.25, 0.5, 0.75, 1.0]
+    X = np.concatenate([x_known for _ in fidelities])[:, None]
+    z = np.repeat(fidelities, x_known.size)
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.1]), L_Z, 1.0, 1e-6))
+    gp.fit(X, z, (2.0 - z) * np.sin(2 * np.pi * X[:, 0]), optimize=False)
+    return gp
+
+
+def test_min_gain_sends_a_query_that_cannot_beat_the_incumbent_to_a_cheap_fidelity() -> None:
+    gp = _gp_known_top_unknown_half()
+    epsilon = 0.02 * gp.y_range
+    # Without min_gain the fallback queries the global UCB argmax (the unknown half) at z_max.
+    old = _run(gp, epsilon, beta=1.0, redundant_fallback=True)
+    assert old.redundant and old.z == 1.0 and old.x[0] > 0.5
+    incumbent = float(gp.predict(np.array([[0.25]]), 1.0)[0][0])
+    assert old.acquisition > incumbent  # it may still beat the incumbent: kept with a small gain
+    kept = _run(gp, epsilon, beta=1.0, redundant_fallback=True, min_gain=0.01 * gp.y_range)
+    assert kept.z == 1.0 and kept.x[0] > 0.5
+    # A gain it cannot reach: the model has converged; the UCB argmax is looked at where cheap.
+    gain = old.acquisition - incumbent + 0.1
+    result = _run(gp, epsilon, beta=1.0, redundant_fallback=True, min_gain=gain)
+    assert result.redundant
+    assert result.z == 0.0 and result.z_path == [0.0]
+    assert result.x[0] > 0.5
+    assert result.sigma >= epsilon
+
+
+def test_min_gain_leaves_an_informative_climb_alone() -> None:
+    # Algorithm 1 does not reach z_max here: min_gain (a rule for z_max queries) changes nothing.
+    gp = _gp_with_data_at([0.0, 0.25])
+    epsilon = 0.1 * gp.y_range
+    plain = _run(gp, epsilon, redundant_fallback=True)
+    assert plain.z < 1.0
+    gained = _run(gp, epsilon, redundant_fallback=True, min_gain=10.0 * gp.y_range)
+    assert gained.z == plain.z and not gained.redundant
+    np.testing.assert_array_equal(gained.x, plain.x)

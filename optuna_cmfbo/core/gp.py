@@ -68,6 +68,60 @@ def limit_blas_threads(n_threads: int | None) -> contextlib.AbstractContextManag
     return _blas_controller.limit(limits=n_threads, user_api="blas")
 
 
+# Priors of the MAP fit (``FidelityGP(priors=True)``), the functional forms and constants of
+# Optuna's GPSampler (optuna/_gp/prior.py), written on the parameters GPy optimises:
+#   length scale l (theta = 1/l^2):  log p = -(0.1 / theta + 0.1 theta) = -0.1 (l^2 + 1/l^2)
+#   signal variance s^2:             Gamma(2, 1),    log p = log s^2 - s^2
+#   noise variance eta^2:            Gamma(1.1, 30), log p = 0.1 log eta^2 - 30 eta^2
+# (constants dropped). No Jacobian of GPy's bounded transforms is added: the density is that of
+# the parameter itself, as in Optuna.
+_LENGTHSCALE_PRIOR_RATE = 0.1
+_VARIANCE_PRIOR = (2.0, 1.0)  # Gamma (concentration, rate)
+_NOISE_PRIOR = (1.1, 30.0)
+
+
+def _gamma_log_prior(x: np.ndarray, shape: float, rate: float) -> tuple[float, np.ndarray]:
+    return float(np.sum((shape - 1.0) * np.log(x) - rate * x)), (shape - 1.0) / x - rate
+
+
+def _lengthscale_log_prior(ls: np.ndarray) -> tuple[float, np.ndarray]:
+    r = _LENGTHSCALE_PRIOR_RATE
+    return float(-r * np.sum(ls**2 + ls**-2)), -r * (2.0 * ls - 2.0 * ls**-3)
+
+
+class _MAPRegression(GPy.models.GPRegression):
+    """GPy's GPRegression whose objective adds the log priors above (MAP instead of ML).
+
+    ``prior_slices`` says which entries of the flat parameter array (kx.variance, kx.lengthscale
+    (d), [kz.variance, kz.lengthscale,] noise) are length scales with a prior; the variance and
+    the noise always have theirs.
+    """
+
+    prior_slices: tuple[int, np.ndarray, int]  # variance index, length-scale indices, noise index
+
+    def log_prior(self) -> float:
+        return self._prior_value_and_grad()[0]
+
+    def _log_prior_gradients(self) -> np.ndarray:
+        return self._prior_value_and_grad()[1]
+
+    def _prior_value_and_grad(self) -> tuple[float, np.ndarray]:
+        x = np.asarray(self.param_array, dtype=float)
+        i_var, i_ls, i_noise = self.prior_slices
+        grad = np.zeros_like(x)
+        total = 0.0
+        value, g = _gamma_log_prior(x[i_var : i_var + 1], *_VARIANCE_PRIOR)
+        total += value
+        grad[i_var] = g[0]
+        value, g = _lengthscale_log_prior(x[i_ls])
+        total += value
+        grad[i_ls] = g
+        value, g = _gamma_log_prior(x[i_noise : i_noise + 1], *_NOISE_PRIOR)
+        total += value
+        grad[i_noise] = g[0]
+        return total, grad
+
+
 @dataclass(frozen=True)
 class GPHyperparameters:
     """Kernel and noise hyperparameters of a FidelityGP.
@@ -123,6 +177,16 @@ class FidelityGP:
         max_noise: upper bound of the noise variance (standardised units).
         blas_threads: BLAS threads while fitting and optimising acquisitions on this GP
             (see limit_blas_threads); None leaves the BLAS threading as it is.
+        priors: fit by maximum a posteriori with the priors of Optuna's GPSampler on the x
+            length scales, the signal variance and the noise (module constants above) instead
+            of maximum likelihood. False: plain maximum likelihood (the paper's rule).
+        lengthscale_z_prior: with ``priors``, put the length-scale prior on l_z too.
+
+    NOTE (priors): by maximum likelihood on 10-40 observations of 6-d Hartmann, most x length
+    scales sat at the upper bound 20 and one or two at the lower bound 0.05 (a model that
+    ignores four columns and is a needle in the others), and 40% of GP-UCB's queries had a
+    coordinate on the boundary of the cube; the run was no better than random search
+    (docs/race.md, "GP-UCB at z_max").
     """
 
     def __init__(
@@ -142,6 +206,8 @@ class FidelityGP:
         variance_bounds: tuple[float, float] = (0.05, 20.0),
         max_noise: float = 1.0,
         blas_threads: int | None = 1,
+        priors: bool = True,
+        lengthscale_z_prior: bool = True,
     ) -> None:
         if dim_x < 1:
             raise ValueError(f"dim_x must be >= 1, got dim_x={dim_x!r}")
@@ -174,6 +240,8 @@ class FidelityGP:
                 f"blas_threads must be >= 1 or None, got blas_threads={blas_threads!r}"
             )
         self._blas_threads = blas_threads
+        self._priors = bool(priors)
+        self._lengthscale_z_prior = bool(lengthscale_z_prior)
         self._dim_x = int(dim_x)
         self._has_fidelity = bool(has_fidelity)
         self._rng = np.random.default_rng(seed)
@@ -337,7 +405,16 @@ class FidelityGP:
             kz.lengthscale.constrain_bounded(*self._lz_bounds, warning=False)
             kz.variance.fix(1.0, warning=False)  # the signal variance lives on kx only
             kernel = kx * kz
-        model = GPy.models.GPRegression(inputs, Y, kernel)
+        model: GPy.models.GPRegression
+        if self._priors:
+            model = _MAPRegression(inputs, Y, kernel)
+            ls_index = list(range(1, d + 1))
+            if self._has_fidelity and self._lengthscale_z_prior:
+                ls_index.append(d + 2)
+            n_params = d + (4 if self._has_fidelity else 2)
+            model.prior_slices = (0, np.array(ls_index), n_params - 1)
+        else:
+            model = GPy.models.GPRegression(inputs, Y, kernel)
         model.likelihood.variance.constrain_bounded(self._min_noise, self._max_noise, warning=False)
         return model
 
@@ -380,7 +457,11 @@ class FidelityGP:
         )
 
     def _run_optimizer(self, iters: int, factr: float) -> float | None:
-        """Run GPy's L-BFGS-B from the model's current state; log-likelihood, None on failure."""
+        """Run GPy's L-BFGS-B from the model's current state.
+
+        Returns the log-likelihood plus the log prior (with ``priors``; the log-likelihood
+        alone otherwise), None on failure.
+        """
         assert self._model is not None
         try:
             with warnings.catch_warnings(), np.errstate(all="ignore"):
@@ -388,7 +469,7 @@ class FidelityGP:
                 self._model.optimize(
                     optimizer="lbfgsb", max_iters=iters, messages=False, bfgs_factor=factr
                 )
-            log_lik = float(self._model.log_likelihood())
+            log_lik = -float(self._model.objective_function())
         except (np.linalg.LinAlgError, ValueError, FloatingPointError) as err:
             _logger.debug("GPy optimisation failed: %s", err)
             return None

@@ -120,6 +120,32 @@ def _projected(
     return x_p, float(acquisition(x_p[None, :])[0])
 
 
+def _incumbent(gp: FidelityGP, z_max: float) -> float:
+    """max of mu(x_i, z_max) over the training x observed at z_max; -inf if there is none."""
+    z_train = gp.z_train
+    if z_train is None:
+        return -np.inf
+    at_top = np.abs(z_train - z_max) <= _Z_TOLERANCE
+    if not np.any(at_top):
+        return -np.inf
+    return float(np.max(gp.predict(gp.X_train[at_top], z_max)[0]))
+
+
+def _climb_at(
+    gp: FidelityGP, x: np.ndarray, z_min: float, z_max: float, step: float, epsilon: float
+) -> tuple[float, float, list[float], list[np.ndarray]]:
+    """Algorithm 1's climb at a fixed x: z from z_min up while sigma(x, z) < epsilon."""
+    z = float(z_min)
+    sigma = float(gp.predict(x[None, :], z)[1][0])
+    z_path, x_path = [z], [x]
+    while z < z_max and sigma < epsilon:
+        z = _raised(z, step, z_max)
+        sigma = float(gp.predict(x[None, :], z)[1][0])
+        z_path.append(z)
+        x_path.append(x)
+    return z, sigma, z_path, x_path
+
+
 def progressive_acquisition(
     gp: FidelityGP,
     *,
@@ -138,6 +164,7 @@ def progressive_acquisition(
     local_radius: float | np.ndarray | None = None,
     redundant_fallback: bool = False,
     redundant_epsilon: float | None = None,
+    min_gain: float | None = None,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -166,6 +193,13 @@ def progressive_acquisition(
             x) and query the first fidelity it does not know.
         redundant_epsilon: the std below which a z_max query counts as known for the fallback
             (objective units); None = epsilon.
+        min_gain: with ``redundant_fallback``, a z_max query whose acquisition a(x; z_max) does
+            not exceed the incumbent (the largest posterior mean at z_max over the observed x
+            at z_max) by ``min_gain`` (objective units) counts as redundant too: even its
+            optimistic value cannot improve the answer by that much. When the global argmax of
+            a(x; z_max) cannot either (the model has converged), the query is the climb of
+            Algorithm 1 at that argmax from z_min (its first fidelity not known), which buys
+            information where it is cheap instead of a full evaluation. None: no such rule.
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -179,6 +213,12 @@ def progressive_acquisition(
     sigma(x_t, z_max) < epsilon the evaluation teaches nothing (on a function whose low
     fidelities mislead, CMFBO re-evaluated the decoy's top at z_max, sigma 1e-4, for the rest of
     the budget). Eq. 8 at z_t = z_max is GP-UCB; its global argmax is the query then.
+
+    NOTE (min_gain): after the optimum was found, the fallback's global argmax of a(x; z_max)
+    lay at corners or far-off points whose a(x; z_max) was below the best value known, and a
+    2-d study spent 44 of its 48 cost units on such full evaluations (issue 6). Their
+    optimistic value does not beat the incumbent, so a full evaluation there cannot change the
+    answer; the first fidelity the model does not know at that x can still teach it something.
 
     NOTE: without a projection on a space with discrete columns, the continuous argmax lies
     between grid points, where sigma stays above epsilon however often the grid point itself
@@ -236,11 +276,20 @@ def progressive_acquisition(
             z_path.append(z)
             x_path.append(x)
         known = epsilon if redundant_epsilon is None else redundant_epsilon
-        redundant = bool(redundant_fallback and z >= z_max and sigma < known)
+        threshold = -np.inf
+        if redundant_fallback and min_gain is not None and z >= z_max:
+            threshold = _incumbent(gp, z_max) + min_gain
+
+        redundant = bool(redundant_fallback and z >= z_max and (sigma < known or value < threshold))
         if redundant:
             acquisition, x, value, sigma = global_argmax(z)
             x_path[-1] = x
-            if sigma < known:
+            if sigma >= known and value < threshold:
+                # Converged: no x may beat the incumbent by min_gain at z_max. Look at the
+                # optimistic x at the first fidelity the model does not know there.
+                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, epsilon)
+                value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
+            elif sigma < known:
                 # Sure of its UCB argmax too: climb again, from z_min, at the most uncertain x
                 # of the original objective, and query it at the first z it does not know.
                 x, _ = optimize_acquisition(
@@ -252,14 +301,7 @@ def progressive_acquisition(
                     max_iters=max_iters,
                 )
                 x, _ = _projected(x, 0.0, acquisition, project)
-                z = float(z_min)
-                sigma = float(gp.predict(x[None, :], z)[1][0])
-                z_path, x_path = [z], [x]
-                while z < z_max and sigma < epsilon:
-                    z = _raised(z, step, z_max)
-                    sigma = float(gp.predict(x[None, :], z)[1][0])
-                    z_path.append(z)
-                    x_path.append(x)
+                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, epsilon)
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
     return ProgressiveResult(
         x=x,
