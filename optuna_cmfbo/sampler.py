@@ -82,6 +82,8 @@ class CMFBOSampler(FidelityGPSampler):
             the UCB argmax from z_min and is evaluated at the first fidelity the GP does not
             know there, instead of a full evaluation; ``None`` disables the rule. See
             ``progressive_acquisition(min_gain=)``.
+        priors: fit the GP by maximum a posteriori with the priors of Optuna's GPSampler
+            (``FidelityGP(priors=True)``, the baselines' default) instead of maximum likelihood.
 
     Raises:
         ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,
@@ -106,7 +108,8 @@ class CMFBOSampler(FidelityGPSampler):
         avoid_redundant: bool = True,
         max_lengthscale_z: float | None = None,
         pruned_trials: str = "exclude",
-        min_gain: float | None = 0.02,
+        min_gain: float | None = None,
+        priors: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -141,6 +144,7 @@ class CMFBOSampler(FidelityGPSampler):
             )
         self._min_gain = None if min_gain is None else float(min_gain)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
+        self._gp_options["priors"] = bool(priors)
         if max_lengthscale_z is not None:
             if not (isinstance(max_lengthscale_z, (int, float)) and max_lengthscale_z > 0.05):
                 raise ValueError(

@@ -513,3 +513,29 @@ def test_a_pruned_trial_and_the_next_proposal(policy: str) -> None:
         assert abs(x - 0.7) > abs(x_excluded - 0.7) + 0.05
     with pytest.raises(ValueError, match="pruned_trials"):
         CMFBOSampler(pruned_trials="mean")
+
+
+def moving_quadratic(trial: optuna.Trial) -> float:
+    """1 - |x - c(z)|^2, c(z) = (0.3 + 0.4 z, 0.6 - 0.2 z): the optimum moves with z; max 1."""
+    z = trial.suggest_float("z", 0.0, 1.0)
+    x = np.array([trial.suggest_float("x0", 0.0, 1.0), trial.suggest_float("x1", 0.0, 1.0)])
+    c = np.array([0.3 + 0.4 * z, 0.6 - 0.2 * z])
+    trial.set_user_attr(attrs.COST, 0.1 + z * z)
+    return float(1.0 - np.sum((x - c) ** 2))
+
+
+def test_after_convergence_the_budget_buys_cheap_fidelities() -> None:
+    # NOTE (issue 6): the optimum (1.0 at (0.7, 0.4)) is found within ~20 trials; without
+    # min_gain the remaining ~40 trials went to z_max at corners and far points whose UCB was
+    # below the best value known (99% of the later cost at z_max, min_gain=None, seeds 0-2).
+    study = optuna.create_study(direction="maximize", sampler=CMFBOSampler(seed=0, min_gain=0.02))
+    study.optimize(moving_quadratic, n_trials=60)
+    z = np.array([t.params["z"] for t in study.trials])
+    value = np.array([t.value for t in study.trials])
+    cost = 0.1 + z**2
+    best = np.maximum.accumulate(np.where(z == 1.0, value, -np.inf))
+    found = int(np.nonzero(best >= 0.99)[0][0])  # raises if the optimum was never found
+    assert found < 40
+    later = slice(found + 1, None)
+    assert cost[later][z[later] == 1.0].sum() <= 0.3 * cost[later].sum()
+    assert best[-1] >= 0.99

@@ -146,6 +146,21 @@ def _climb_at(
     return z, sigma, z_path, x_path
 
 
+# Fidelities a converged study may query at: z_min + k (z_max - z_min) / 20, k = 0..19.
+_CONVERGED_GRID = 20
+
+
+def _cheapest_unknown(
+    gp: FidelityGP, x: np.ndarray, z_min: float, z_max: float, epsilon: float
+) -> tuple[float, float, list[float], list[np.ndarray]]:
+    """The lowest z < z_max of a grid with sigma(x, z) >= epsilon; z_min if there is none."""
+    grid = z_min + (z_max - z_min) * np.arange(_CONVERGED_GRID) / _CONVERGED_GRID
+    sigmas = gp.predict(np.repeat(x[None, :], grid.size, axis=0), grid)[1]
+    unknown = np.nonzero(sigmas >= epsilon)[0]
+    k = int(unknown[0]) if unknown.size else 0
+    return float(grid[k]), float(sigmas[k]), [float(g) for g in grid[: k + 1]], [x] * (k + 1)
+
+
 def progressive_acquisition(
     gp: FidelityGP,
     *,
@@ -284,14 +299,9 @@ def progressive_acquisition(
         if redundant:
             acquisition, x, value, sigma = global_argmax(z)
             x_path[-1] = x
-            if sigma >= known and value < threshold:
-                # Converged: no x may beat the incumbent by min_gain at z_max. Look at the
-                # optimistic x at the first fidelity the model does not know there.
-                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, epsilon)
-                value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
-            elif sigma < known:
-                # Sure of its UCB argmax too: climb again, from z_min, at the most uncertain x
-                # of the original objective, and query it at the first z it does not know.
+            converged = value < threshold
+            if sigma < known:
+                # Sure of its UCB argmax too: the most uncertain x of the original objective.
                 x, _ = optimize_acquisition(
                     _StdAtFidelity(gp, z_max),
                     dim=gp.dim_x,
@@ -301,6 +311,13 @@ def progressive_acquisition(
                     max_iters=max_iters,
                 )
                 x, _ = _projected(x, 0.0, acquisition, project)
+            if converged:
+                # No x may beat the incumbent by min_gain at z_max: no full evaluation; the
+                # cheapest fidelity below z_max that the model does not know at x.
+                z, sigma, z_path, x_path = _cheapest_unknown(gp, x, z_min, z_max, epsilon)
+                value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
+            elif sigma < known:
+                # Climb again, from z_min, at that x; query the first z it does not know.
                 z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, epsilon)
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
     return ProgressiveResult(
