@@ -217,6 +217,7 @@ def lengthscale_fits(
         seed=seed,
         num_restarts=num_restarts,
         lengthscale_bounds=LENGTHSCALE_BOUNDS,
+        priors=False,  # maximum likelihood: an undetermined length scale runs to a bound
     )
     gp.fit(_gp_X(space, obs.X), obs.z, obs.y)
     hp = gp.hyperparameters
