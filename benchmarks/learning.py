@@ -31,7 +31,7 @@ def _untrained_morphology(seed: int) -> float:
         evaluate,
         make_morphology_env,
     )
-    from objectives.rl.ppo import PPOTrainer
+    from objectives.rl.trainer import PPOTrainer
     from objectives.tasks.morphology import morphology_ppo_config
     from objectives.tasks.presets import morphology_preset
 
@@ -47,7 +47,7 @@ def _untrained_deepmimic(config_name: str, seed: int) -> float:
     import math
 
     from objectives.envs.deepmimic.env import episode_steps
-    from objectives.rl.ppo import PPOTrainer
+    from objectives.rl.trainer import PPOTrainer
     from objectives.tasks import configs
     from objectives.tasks.deepmimic import deepmimic_ppo_config, make_env
     from objectives.tasks.presets import deepmimic_preset

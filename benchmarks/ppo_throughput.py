@@ -43,7 +43,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from objectives.rl.ppo import PPOConfig, PPOTrainer  # noqa: E402
+from objectives.rl.config import PPOConfig
+from objectives.rl.trainer import PPOTrainer  # noqa: E402
 
 EnvFn = Callable[[int], gym.Env]
 

@@ -47,7 +47,7 @@ def walk() -> Iterator[DeepMimicEnv]:
 
 @dataclass
 class _Stats:
-    """The fields of objectives.rl.ppo.IterationStats the curriculum reads (and the others)."""
+    """The fields of objectives.rl.trainer.IterationStats the curriculum reads (and the others)."""
 
     fail_rate: float
     episodes: int = 10

@@ -55,7 +55,7 @@ def test_bad_names_and_values_raise_value_error() -> None:
 
 
 def test_configs_are_ppo_config_overrides() -> None:
-    from objectives.rl.ppo import PPOConfig
+    from objectives.rl.config import PPOConfig
 
     for name in configs.config_names():
         config = PPOConfig(**configs.get_config(name))

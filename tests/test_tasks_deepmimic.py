@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import optuna
 import pytest
@@ -13,6 +14,7 @@ from optuna.trial import TrialState
 from objectives.envs.deepmimic.env import EpisodeLengthCurriculum, episode_steps
 from objectives.tasks import checkpoints, configs
 from objectives.tasks.deepmimic import (
+    EpisodeLengthStopRule,
     _resume_length,
     deepmimic_ppo_config,
     make_deepmimic_objective,
@@ -107,6 +109,19 @@ def test_warm_start_resumes_the_episode_length_but_not_past_t_z() -> None:
     curriculum = EpisodeLengthCurriculum(1.0)
     _resume_length(curriculum, {"z": 0.2, "steps": 75})
     assert curriculum.steps == 75
+
+
+def test_stop_rule_judges_each_iteration_at_the_limit_it_ran_with() -> None:
+    curriculum = EpisodeLengthCurriculum(1.0)
+    curriculum.steps = curriculum.max_steps - 1
+    rule = EpisodeLengthStopRule(curriculum, patience=5, threshold=0.5)
+    curriculum.steps = curriculum.max_steps  # the curriculum updates before the callback
+    # The iteration ran below the target length: no threshold stop, although the return would
+    # pass it at the new (target) length.
+    assert not rule(SimpleNamespace(mean_return=0.6 * (curriculum.max_steps - 1)))
+    assert rule.limit == curriculum.max_steps  # the next iteration runs at the target length
+    assert rule(SimpleNamespace(mean_return=0.6 * curriculum.max_steps))
+    assert rule.reason == "threshold"
 
 
 def test_iteration_fidelity_caps_iterations() -> None:

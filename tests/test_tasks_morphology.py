@@ -19,6 +19,7 @@ from objectives.envs.morphology.env import (
 from objectives.tasks import checkpoints
 from objectives.tasks.morphology import _resume_assist, make_morphology_objective, train_morphology
 from objectives.tasks.presets import morphology_preset
+from objectives.tasks.trial import STOP_REASON
 from optuna_cmfbo import attributes
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -113,7 +114,7 @@ def test_pruned_trial_keeps_its_cost_and_checkpoint(tmp_path: Path) -> None:
     trial = study.trials[0]
     assert trial.state == TrialState.PRUNED
     assert trial.user_attrs[attributes.COST] > 0
-    assert trial.user_attrs[checkpoints.STOP_REASON] == "stopped"
+    assert trial.user_attrs[STOP_REASON] == "stopped"
     assert Path(trial.user_attrs[attributes.CHECKPOINT]).is_file()
     # Without prune=True the pruner is not consulted (Optuna's default MedianPruner would compare
     # trials across fidelities); intermediate values are still reported.

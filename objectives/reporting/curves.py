@@ -1,6 +1,6 @@
 """Learning curves: return against training samples, as CSV and PNG.
 
-A curve is a sequence of per-iteration records, either :class:`objectives.rl.ppo.IterationStats`
+A curve is a sequence of per-iteration records, either :class:`objectives.rl.trainer.IterationStats`
 dataclasses or plain mappings with the same keys (``iteration``, ``samples``, ``mean_return``,
 ``mean_step_reward``, ``fail_rate``, ...). Records may carry extra numeric keys (say the
 curriculum's current ``kp`` or ``max_episode_steps``); they become extra CSV columns.

@@ -174,7 +174,8 @@ def render_checkpoint(
     """
     import dataclasses
 
-    from objectives.rl.ppo import PPOConfig, PPOTrainer
+    from objectives.rl.config import PPOConfig
+    from objectives.rl.trainer import PPOTrainer
     from objectives.tasks import checkpoints
 
     suffix = Path(out).suffix.lower()

@@ -1,16 +1,16 @@
 """Vectorised environments: several gymnasium environments stepped in parallel worker processes.
 
-The PPO trainer (:mod:`objectives.rl.ppo`) keeps the policy in the parent process and batches its
-inference over every environment (one forward pass per step for all of them). The environments are
-split into ``num_workers`` contiguous groups stepped by ``num_workers`` processes: the parent steps
-the first group itself and ``num_workers - 1`` spawned worker processes step the others, so that
-``num_workers`` busy processes use ``num_workers`` cores (a parent that only waited for its workers
-would be a third busy process on two cores, since it also runs the policy). One step: the parent
-sends one action array per worker, steps its own group while the workers step theirs, then reads
-each worker's answer, one stacked array (observations, final observations, rewards, termination
-and truncation flags); both travel as raw bytes over a ``multiprocessing`` pipe (no pickling on
-this path). ``num_workers=1`` (like 0) steps every environment in the parent and spawns nothing:
-a single spawned worker cannot overlap with the parent, which waits for it in lock-step.
+The PPO trainer (:mod:`objectives.rl.trainer`) keeps the policy in the parent process and batches
+its inference over every environment (one forward pass per step for all of them). The environments
+are split into ``num_workers`` contiguous groups stepped by ``num_workers`` processes: the parent
+steps the first group itself and ``num_workers - 1`` spawned worker processes step the others, so
+that ``num_workers`` busy processes use ``num_workers`` cores (a parent that only waited for its
+workers would be a third busy process on two cores, since it also runs the policy). One step: the
+parent sends one action array per worker, steps its own group while the workers step theirs, then
+reads each worker's answer, one stacked array (observations, final observations, rewards,
+termination and truncation flags); both travel as raw bytes over a ``multiprocessing`` pipe (no
+pickling on this path). ``num_workers=1`` (like 0) steps every environment in the parent and spawns
+nothing: a single spawned worker cannot overlap with the parent, which waits for it in lock-step.
 
 Design decisions
 ----------------

@@ -28,8 +28,8 @@ import os
 import re
 import tempfile
 import warnings
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -38,8 +38,6 @@ import optuna
 from optuna_cmfbo import attributes
 
 __all__ = [
-    "STOP_REASON",
-    "TrainResult",
     "WarmStartSource",
     "checkpoint_path",
     "metadata_path",
@@ -48,7 +46,6 @@ __all__ = [
     "read_ppo_config",
     "record_checkpoint",
     "record_warm_start",
-    "run_trial",
     "storage_checkpoint_root",
     "warm_start_source",
     "write_metadata",
@@ -209,100 +206,3 @@ def read_ppo_config(checkpoint: str | os.PathLike[str]) -> dict[str, Any]:
     if not isinstance(ckpt, dict) or not isinstance(ckpt.get("config"), dict):
         raise ValueError(f"checkpoint={os.fspath(checkpoint)!r} is not a PPOTrainer checkpoint")
     return dict(ckpt["config"])
-
-
-# ------------------------------------------------------------------------------------------------
-# The Optuna side of one trial, shared by the RL objectives.
-# ------------------------------------------------------------------------------------------------
-
-#: User attribute: why training ended ("threshold", "patience", "max_samples", "stopped").
-STOP_REASON = "stop_reason"
-
-
-@dataclass
-class TrainResult:
-    """What one training run of an objective produced."""
-
-    value: float
-    """f(x, z) of the trained policy."""
-    history: list[Any]
-    """Per-iteration ``objectives.rl.ppo.IterationStats`` (the learning curve)."""
-    train_samples: int
-    """Environment steps of training (N_sample)."""
-    eval_steps: int
-    """Environment steps of the evaluation episodes."""
-    stop_reason: str
-    """``"threshold"``, ``"patience"``, ``"max_samples"`` or ``"stopped"`` (by the callback)."""
-    checkpoint: Path | None = None
-    """Where the trained policy was saved (None if not asked)."""
-    warm_started: bool = False
-    """Whether training started from a warm-start checkpoint."""
-    curriculum_state: dict[str, Any] = field(default_factory=dict)
-    """The curriculum's final state (e.g. the assistance level or episode length reached)."""
-
-    @property
-    def cost(self) -> int:
-        """Simulation samples of this evaluation: training plus evaluation steps."""
-        return self.train_samples + self.eval_steps
-
-
-def run_trial(
-    trial: optuna.Trial,
-    train: Callable[..., TrainResult],
-    *,
-    fidelity_mode: str,
-    checkpoint_dir: str | os.PathLike[str] | None,
-    seed: int,
-    prune: bool = False,
-) -> float:
-    """Run one trial's training with the attribute hand-off of docs/attributes.md.
-
-    Call it after ``trial.suggest_*`` (the sampler's warm-start choice is known then).
-    ``train(seed=, checkpoint=, warm_start=, callback=)`` trains, saves to ``checkpoint`` and
-    evaluates. This function writes ``fidelity_mode``, ``cost`` (also when training raises:
-    the samples spent so far), ``checkpoint``, ``warm_started_from`` and ``stop_reason``, and
-    reports the normalised return of every iteration (``trial.report``; optuna-dashboard plots
-    them). With ``prune=True`` it also asks the study's pruner after each iteration and raises
-    ``optuna.TrialPruned`` (after saving) when told to; it is off by default because Optuna's
-    default ``MedianPruner`` compares trials across fidelities (use
-    ``optuna_cmfbo.FidelityAwarePruner``). Trial ``n`` trains with seed
-    ``seed * 1_000_000 + 1000 * n``.
-    """
-    trial.set_user_attr(attributes.FIDELITY_MODE, fidelity_mode)
-    source = warm_start_source(trial)
-    path = checkpoint_path(trial, checkpoint_dir)
-    samples = 0
-
-    def report(stats: Any) -> bool:
-        nonlocal samples
-        samples = int(stats.samples)
-        trial.report(float(stats.mean_step_reward), int(stats.iteration))
-        return prune and bool(trial.should_prune())
-
-    try:
-        result = train(
-            seed=seed * 1_000_000 + 1000 * trial.number,
-            checkpoint=path,
-            warm_start=None if source is None else source.checkpoint,
-            callback=report,
-        )
-    except BaseException:
-        trial.set_user_attr(attributes.COST, float(samples))  # a failed run spent samples too
-        raise
-    trial.set_user_attr(attributes.COST, float(result.cost))
-    if result.checkpoint is not None:
-        record_checkpoint(trial, result.checkpoint)
-    if source is not None and result.warm_started:
-        record_warm_start(trial, source)
-    trial.set_user_attr(STOP_REASON, result.stop_reason)
-    _logger.info(
-        "trial %d: value %.4f after %d samples (%s)%s",
-        trial.number,
-        result.value,
-        result.train_samples,
-        result.stop_reason,
-        "" if source is None else f", warm-started from trial {source.trial_number}",
-    )
-    if result.stop_reason == "stopped":
-        raise optuna.TrialPruned(f"pruned after {result.train_samples} samples")
-    return result.value

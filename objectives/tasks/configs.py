@@ -1,7 +1,7 @@
 """Named DeepMimic PPO configurations: the author defaults and the paper's optima.
 
-Each configuration is a mapping of :class:`objectives.rl.ppo.PPOConfig` field names to values, the
-seven hyperparameters of paper Table 1 (SPEC 4.2). The same names are the Optuna parameter
+Each configuration is a mapping of :class:`objectives.rl.config.PPOConfig` field names to values,
+the seven hyperparameters of paper Table 1 (SPEC 4.2). The same names are the Optuna parameter
 names of :func:`objectives.tasks.deepmimic.make_deepmimic_objective`, so a trial's ``params``
 (minus ``z``) is a configuration too.
 

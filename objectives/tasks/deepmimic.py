@@ -47,26 +47,29 @@ import logging
 import math
 import os
 from collections.abc import Callable, Mapping
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from objectives.tasks import checkpoints, configs
-from objectives.tasks.checkpoints import TrainResult
+from objectives.tasks import configs
 from objectives.tasks.presets import (
     DeepMimicPreset,
     StopRule,
     check_fidelity_mode,
     deepmimic_preset,
 )
+from objectives.tasks.training import TrainingTask, TrainResult, check_difficulty, train_policy
+from objectives.tasks.trial import run_trial
 
 if TYPE_CHECKING:
     import optuna
 
     from objectives.envs.deepmimic.env import DeepMimicEnv, EpisodeLengthCurriculum
-    from objectives.rl.ppo import IterationStats, PPOConfig
+    from objectives.rl.config import PPOConfig
+    from objectives.rl.trainer import IterationStats, PPOTrainer
 
 __all__ = [
+    "EpisodeLengthStopRule",
     "deepmimic_ppo_config",
+    "deepmimic_task",
     "env_fn_from_metadata",
     "make_env",
     "make_deepmimic_objective",
@@ -101,7 +104,7 @@ def deepmimic_ppo_config(
     Hyperparameters not given take the DeepMimic author defaults (``configs.get_config
     ("default")``).
     """
-    from objectives.rl.ppo import PPOConfig
+    from objectives.rl.config import PPOConfig
 
     values = configs.get_config("default") | configs.validate_params(params)
     return PPOConfig(
@@ -124,6 +127,85 @@ def _resume_length(curriculum: EpisodeLengthCurriculum, source: dict[str, Any] |
     curriculum.steps = min(max(curriculum.steps, int(source["steps"])), curriculum.max_steps)
 
 
+class EpisodeLengthStopRule(StopRule):
+    """The stop rule judged at the episode length limit each iteration ran with.
+
+    The curriculum updates before the trainer's callbacks, so at callback time its ``steps`` is
+    already the next iteration's limit; this rule keeps the one the iteration ran with (the
+    normalised return is the mean return divided by it, and the patience counter restarts when
+    it changes).
+    """
+
+    def __init__(
+        self, curriculum: EpisodeLengthCurriculum, *, patience: int, threshold: float | None
+    ) -> None:
+        self._curriculum = curriculum
+        self.limit = curriculum.steps
+        super().__init__(
+            patience=patience,
+            threshold=threshold,
+            stage=lambda: self.limit,
+            at_target=lambda: self.limit >= curriculum.max_steps,
+            value=lambda stats: stats.mean_return / self.limit,
+        )
+
+    def __call__(self, stats: Any) -> bool:
+        done = super().__call__(stats)
+        self.limit = self._curriculum.steps
+        return done
+
+
+def deepmimic_task(
+    params: Mapping[str, Any],
+    *,
+    skill: str = "walk",
+    preset: str | DeepMimicPreset = "study",
+    seed: int = 0,
+    num_workers: int | None = None,
+) -> TrainingTask:
+    """The DeepMimic parts of a training run (see the module docstring) for ``train_policy``."""
+    from objectives.envs.deepmimic.env import (
+        DeepMimicEnv,
+        EpisodeLengthCurriculum,
+        episode_steps,
+        make_deepmimic_env,
+    )
+
+    p = resolve_preset(preset, skill)
+    config = deepmimic_ppo_config(params, p, seed=seed, num_workers=num_workers)
+
+    def evaluate_policy(trainer: PPOTrainer, eval_z: float) -> tuple[float, int]:
+        horizon = episode_steps(eval_z)
+        env = DeepMimicEnv(skill=skill, z=eval_z, max_episode_steps=horizon)
+        try:
+            episodes = trainer.evaluate_episodes(
+                env, p.eval_episodes, deterministic=True, seed=seed, max_steps=horizon
+            )
+        finally:
+            env.close()
+        normalised = sum(e.episode_return for e in episodes) / (len(episodes) * horizon)
+        value = normalised * math.exp(-trainer.samples / p.c)
+        return value, sum(e.length for e in episodes)
+
+    return TrainingTask(
+        name="deepmimic",
+        preset=p,
+        config=config,
+        env_fn=lambda train_z: functools.partial(make_deepmimic_env, skill=skill, z=train_z),
+        curriculum=EpisodeLengthCurriculum,
+        resume=_resume_length,
+        stop_rule=lambda schedule: EpisodeLengthStopRule(
+            schedule, patience=p.patience, threshold=p.threshold
+        ),
+        evaluate=evaluate_policy,
+        episode_steps=episode_steps,
+        metadata={
+            "skill": skill,
+            "params": {k: getattr(config, k) for k in configs.HYPERPARAMETERS},
+        },
+    )
+
+
 def train_deepmimic(
     params: Mapping[str, Any],
     *,
@@ -143,99 +225,21 @@ def train_deepmimic(
     """Train and evaluate one hyperparameter setting at difficulty ``z`` (module docstring).
 
     ``params`` holds Table 1 hyperparameters (PPOConfig names; missing ones take the author
-    defaults). ``max_samples`` overrides the preset's cap; ``checkpoint`` is where to save the
-    trained policy (with a JSON metadata file); ``warm_start`` a checkpoint to start from;
-    ``callback(stats)`` runs after every iteration and stops training by returning True.
-    ``early_stop=False`` trains to the sample cap (no threshold or patience stop).
+    defaults). :func:`objectives.tasks.training.train_policy` on :func:`deepmimic_task`; the
+    other arguments are theirs.
     """
-    from objectives.envs.deepmimic.env import (
-        DeepMimicEnv,
-        EpisodeLengthCurriculum,
-        episode_steps,
-        make_deepmimic_env,
-    )
-    from objectives.rl.ppo import PPOTrainer
-
-    check_fidelity_mode(fidelity_mode)
-    if not 0.0 <= z <= 1.0:
-        raise ValueError(f"z must be in [0, 1], got z={z!r}")
-    p = resolve_preset(preset, skill)
-    config = deepmimic_ppo_config(params, p, seed=seed, num_workers=num_workers)
-    batch = config.steps_per_env * config.num_envs
-    if fidelity_mode == "curriculum":
-        train_z, eval_z, cap = z, z, p.max_samples
-    else:
-        train_z, eval_z, cap = 1.0, 1.0, p.iterations(z) * batch
-    if max_samples is not None:
-        if max_samples < 1:
-            raise ValueError(f"max_samples must be >= 1, got max_samples={max_samples!r}")
-        cap = max_samples
-    curriculum = EpisodeLengthCurriculum(train_z)
-    if warm_start is not None and transfer_curriculum:
-        _resume_length(curriculum, checkpoints.read_curriculum_state(warm_start))
-    env_fn = functools.partial(make_deepmimic_env, skill=skill, z=train_z)
-    # The episode length limit the iteration ran with (the curriculum updates before callbacks).
-    limit = curriculum.steps
-    stop = StopRule(
-        patience=p.patience,
-        threshold=p.threshold,
-        stage=lambda: limit,
-        at_target=lambda: limit >= curriculum.max_steps,
-        value=lambda stats: stats.mean_return / limit,
-    )
-    stopped = False
-
-    def on_iteration(stats: IterationStats) -> bool:
-        nonlocal stopped, limit
-        if callback is not None and callback(stats):
-            stopped = True
-            return True
-        done = early_stop and stop(stats)
-        limit = curriculum.steps
-        return done
-
-    horizon = episode_steps(eval_z)
-    with PPOTrainer(env_fn, config, curriculum) as trainer:
-        if warm_start is not None:
-            trainer.warm_start(warm_start)
-        history = trainer.train(cap, callback=on_iteration)
-        train_samples = trainer.samples
-        if checkpoint is not None:
-            Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
-            trainer.save(checkpoint)
-            checkpoints.write_metadata(
-                checkpoint,
-                {
-                    "objective": "deepmimic",
-                    "skill": skill,
-                    "params": {k: getattr(config, k) for k in configs.HYPERPARAMETERS},
-                    "z": float(z),
-                    "eval_z": eval_z,
-                    "fidelity_mode": fidelity_mode,
-                    "preset": p.name,
-                    "episode_steps": horizon,
-                    "samples": train_samples,
-                },
-            )
-        env = DeepMimicEnv(skill=skill, z=eval_z, max_episode_steps=horizon)
-        try:
-            episodes = trainer.evaluate_episodes(
-                env, p.eval_episodes, deterministic=True, seed=seed, max_steps=horizon
-            )
-        finally:
-            env.close()
-    normalised = sum(e.episode_return for e in episodes) / (len(episodes) * horizon)
-    value = normalised * math.exp(-train_samples / p.c)
-    reason = "stopped" if stopped else (stop.reason or "max_samples")
-    return TrainResult(
-        value=float(value),
-        history=history,
-        train_samples=train_samples,
-        eval_steps=sum(e.length for e in episodes),
-        stop_reason=reason,
-        checkpoint=None if checkpoint is None else Path(checkpoint),
-        warm_started=warm_start is not None,
-        curriculum_state=curriculum.state_dict(),
+    check_difficulty(z, fidelity_mode)
+    task = deepmimic_task(params, skill=skill, preset=preset, seed=seed, num_workers=num_workers)
+    return train_policy(
+        task,
+        z=z,
+        fidelity_mode=fidelity_mode,
+        max_samples=max_samples,
+        checkpoint=checkpoint,
+        warm_start=warm_start,
+        transfer_curriculum=transfer_curriculum,
+        early_stop=early_stop,
+        callback=callback,
     )
 
 
@@ -272,7 +276,7 @@ def make_deepmimic_objective(
     def objective(trial: optuna.Trial) -> float:
         z = trial.suggest_float("z", 0.0, 1.0)
         params = suggest_hyperparameters(trial)
-        return checkpoints.run_trial(
+        return run_trial(
             trial,
             lambda **kw: train_deepmimic(
                 params,

@@ -47,13 +47,10 @@ import functools
 import logging
 import os
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from objectives.tasks import checkpoints
-from objectives.tasks.checkpoints import TrainResult
 from objectives.tasks.presets import (
     FIDELITY_MODES,
     MorphologyPreset,
@@ -61,12 +58,15 @@ from objectives.tasks.presets import (
     check_fidelity_mode,
     morphology_preset,
 )
+from objectives.tasks.training import TrainingTask, TrainResult, check_difficulty, train_policy
+from objectives.tasks.trial import run_trial
 
 if TYPE_CHECKING:
     import optuna
 
     from objectives.envs.morphology.env import AssistCurriculum
-    from objectives.rl.ppo import IterationStats, PPOConfig
+    from objectives.rl.config import PPOConfig
+    from objectives.rl.trainer import IterationStats, PPOTrainer
 
 __all__ = [
     "env_fn_from_metadata",
@@ -74,6 +74,7 @@ __all__ = [
     "TrainResult",
     "make_morphology_objective",
     "morphology_ppo_config",
+    "morphology_task",
     "train_morphology",
 ]
 
@@ -95,7 +96,7 @@ def morphology_ppo_config(
     num_workers: int | None = None,
 ) -> PPOConfig:
     """The PPO settings of SPEC 4.1 with the preset's budgets."""
-    from objectives.rl.ppo import PPOConfig
+    from objectives.rl.config import PPOConfig
 
     p = resolve_preset(preset)
     return PPOConfig(
@@ -122,6 +123,80 @@ def _resume_assist(curriculum: AssistCurriculum, source_state: dict[str, Any] | 
     curriculum.level = int(source_state.get("level", 0))
 
 
+def morphology_task(
+    morphology: Sequence[float] | np.ndarray,
+    *,
+    preset: str | MorphologyPreset = "study",
+    seed: int = 0,
+    mirror_weight: float = DEFAULT_MIRROR_WEIGHT,
+    num_workers: int | None = None,
+) -> TrainingTask:
+    """The morphology parts of a training run (see the module docstring) for ``train_policy``."""
+    from objectives.envs.morphology.env import (
+        AssistCurriculum,
+        MorphologyHumanoidEnv,
+        evaluate,
+        make_morphology_env,
+        validate_morphology,
+    )
+
+    p = resolve_preset(preset)
+    x = validate_morphology(morphology)
+    config = morphology_ppo_config(
+        p, seed=seed, mirror_weight=mirror_weight, num_workers=num_workers
+    )
+
+    def env_fn(train_z: float) -> Callable[[int], Any]:
+        return functools.partial(
+            make_morphology_env,
+            morphology=tuple(float(v) for v in x),
+            z=train_z,
+            max_episode_steps=p.episode_steps,
+        )
+
+    def curriculum(train_z: float) -> AssistCurriculum:
+        return AssistCurriculum(train_z, max_level_iterations=p.assist_max_level_iterations)
+
+    def stop_rule(schedule: AssistCurriculum) -> StopRule:
+        return StopRule(
+            patience=p.patience,
+            threshold=p.threshold,
+            stage=lambda: schedule.kp,
+            at_target=lambda: schedule.done,
+            value=lambda stats: stats.mean_return / p.episode_steps,
+        )
+
+    def evaluate_policy(trainer: PPOTrainer, eval_z: float) -> tuple[float, int]:
+        eval_env = MorphologyHumanoidEnv(x, z=eval_z, max_episode_steps=p.episode_steps)
+        steps = 0
+
+        def act(obs: np.ndarray) -> np.ndarray:
+            nonlocal steps
+            steps += 1
+            return trainer.act(obs, deterministic=True)
+
+        try:
+            value = evaluate(
+                eval_env, act, eval_z, episodes=p.eval_episodes, steps=p.episode_steps, seed=seed
+            )
+        finally:
+            eval_env.close()
+        return value, steps
+
+    return TrainingTask(
+        name="morphology",
+        preset=p,
+        config=config,
+        env_fn=env_fn,
+        curriculum=curriculum,
+        resume=_resume_assist,
+        stop_rule=stop_rule,
+        evaluate=evaluate_policy,
+        episode_steps=lambda eval_z: p.episode_steps,
+        metadata={"morphology": [float(v) for v in x]},
+    )
+
+
 def train_morphology(
     morphology: Sequence[float] | np.ndarray,
     *,
@@ -140,107 +215,23 @@ def train_morphology(
 ) -> TrainResult:
     """Train and evaluate one morphology at difficulty ``z`` (see the module docstring).
 
-    ``max_samples`` overrides the preset's cap; ``checkpoint`` is where to save the trained
-    policy (with a JSON metadata file beside it); ``warm_start`` a checkpoint to start from;
-    ``callback(stats)`` runs after every iteration and stops training by returning True.
-    ``early_stop=False`` trains to the sample cap (no threshold or patience stop).
+    :func:`objectives.tasks.training.train_policy` on :func:`morphology_task`; the arguments
+    are theirs.
     """
-    from objectives.envs.morphology.env import (
-        AssistCurriculum,
-        MorphologyHumanoidEnv,
-        evaluate,
-        make_morphology_env,
-        validate_morphology,
+    check_difficulty(z, fidelity_mode)
+    task = morphology_task(
+        morphology, preset=preset, seed=seed, mirror_weight=mirror_weight, num_workers=num_workers
     )
-    from objectives.rl.ppo import PPOTrainer
-
-    check_fidelity_mode(fidelity_mode)
-    if not 0.0 <= z <= 1.0:
-        raise ValueError(f"z must be in [0, 1], got z={z!r}")
-    p = resolve_preset(preset)
-    x = validate_morphology(morphology)
-    config = morphology_ppo_config(
-        p, seed=seed, mirror_weight=mirror_weight, num_workers=num_workers
-    )
-    batch = config.steps_per_env * config.num_envs
-    if fidelity_mode == "curriculum":
-        train_z, eval_z, cap = z, z, p.max_samples
-    else:
-        train_z, eval_z, cap = 1.0, 1.0, p.iterations(z) * batch
-    if max_samples is not None:
-        if max_samples < 1:
-            raise ValueError(f"max_samples must be >= 1, got max_samples={max_samples!r}")
-        cap = max_samples
-    curriculum = AssistCurriculum(train_z, max_level_iterations=p.assist_max_level_iterations)
-    env_fn = functools.partial(
-        make_morphology_env,
-        morphology=tuple(float(v) for v in x),
-        z=train_z,
-        max_episode_steps=p.episode_steps,
-    )
-    stop = StopRule(
-        patience=p.patience,
-        threshold=p.threshold,
-        stage=lambda: curriculum.kp,
-        at_target=lambda: curriculum.done,
-        value=lambda stats: stats.mean_return / p.episode_steps,
-    )
-    stopped = False
-
-    def on_iteration(stats: IterationStats) -> bool:
-        nonlocal stopped
-        if callback is not None and callback(stats):
-            stopped = True
-            return True
-        return early_stop and stop(stats)
-
-    if warm_start is not None and transfer_curriculum:
-        _resume_assist(curriculum, checkpoints.read_curriculum_state(warm_start))
-    with PPOTrainer(env_fn, config, curriculum) as trainer:
-        if warm_start is not None:
-            trainer.warm_start(warm_start)
-        history = trainer.train(cap, callback=on_iteration)
-        train_samples = trainer.samples
-        if checkpoint is not None:
-            Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
-            trainer.save(checkpoint)
-            checkpoints.write_metadata(
-                checkpoint,
-                {
-                    "objective": "morphology",
-                    "morphology": [float(v) for v in x],
-                    "z": float(z),
-                    "eval_z": eval_z,
-                    "fidelity_mode": fidelity_mode,
-                    "preset": p.name,
-                    "episode_steps": p.episode_steps,
-                    "samples": train_samples,
-                },
-            )
-        eval_env = MorphologyHumanoidEnv(x, z=eval_z, max_episode_steps=p.episode_steps)
-        steps = 0
-
-        def act(obs: np.ndarray) -> np.ndarray:
-            nonlocal steps
-            steps += 1
-            return trainer.act(obs, deterministic=True)
-
-        try:
-            value = evaluate(
-                eval_env, act, eval_z, episodes=p.eval_episodes, steps=p.episode_steps, seed=seed
-            )
-        finally:
-            eval_env.close()
-    reason = "stopped" if stopped else (stop.reason or "max_samples")
-    return TrainResult(
-        value=float(value),
-        history=history,
-        train_samples=train_samples,
-        eval_steps=steps,
-        stop_reason=reason,
-        checkpoint=None if checkpoint is None else Path(checkpoint),
-        warm_started=warm_start is not None,
-        curriculum_state=curriculum.state_dict(),
+    return train_policy(
+        task,
+        z=z,
+        fidelity_mode=fidelity_mode,
+        max_samples=max_samples,
+        checkpoint=checkpoint,
+        warm_start=warm_start,
+        transfer_curriculum=transfer_curriculum,
+        early_stop=early_stop,
+        callback=callback,
     )
 
 
@@ -277,7 +268,7 @@ def make_morphology_objective(
     def objective(trial: optuna.Trial) -> float:
         z = trial.suggest_float("z", 0.0, 1.0)
         x = suggest_morphology(trial)
-        return checkpoints.run_trial(
+        return run_trial(
             trial,
             lambda **kw: train_morphology(
                 x,

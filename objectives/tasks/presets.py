@@ -63,6 +63,7 @@ __all__ = [
     "DeepMimicPreset",
     "MorphologyPreset",
     "StopRule",
+    "TrainingBudget",
     "check_fidelity_mode",
     "deepmimic_preset",
     "morphology_preset",
@@ -93,7 +94,7 @@ _PAPER_ITERATIONS: dict[str, tuple[int, int]] = {
 
 
 @dataclass(frozen=True)
-class _TrainingBudget:
+class TrainingBudget:
     """Budgets shared by both objectives."""
 
     name: str
@@ -128,7 +129,7 @@ class _TrainingBudget:
 
 
 @dataclass(frozen=True)
-class MorphologyPreset(_TrainingBudget):
+class MorphologyPreset(TrainingBudget):
     """Budgets of the morphology objective (SPEC 4.1)."""
 
     #: PPO minibatch size and epochs per iteration (paper 4.1.1: minibatch 256).
@@ -144,7 +145,7 @@ class MorphologyPreset(_TrainingBudget):
 
 
 @dataclass(frozen=True)
-class DeepMimicPreset(_TrainingBudget):
+class DeepMimicPreset(TrainingBudget):
     """Budgets of the DeepMimic objective for one skill (SPEC 4.2)."""
 
     skill: str = "walk"
@@ -171,71 +172,77 @@ def _split(total: int, base: int, slope: int) -> tuple[int, int]:
     return a, max(1, total - a)
 
 
+# The table of the presets. Each row scales the paper's budgets; the comments give the reasons.
+# What both objectives share, per preset.
+_SHARED: dict[str, dict[str, Any]] = {
+    "paper": {
+        "n_startup_trials": 5,
+        "samples_per_iteration": 4096,
+        "num_envs": 10,
+        "num_workers": 10,
+        "patience": 500,
+        "eval_episodes": 3,
+    },
+    "study": {
+        "n_startup_trials": 3,
+        "samples_per_iteration": 2048,
+        "num_envs": 4,
+        "num_workers": 2,
+        "patience": 10,
+        "eval_episodes": 1,
+    },
+    "smoke": {
+        "n_startup_trials": 1,
+        "samples_per_iteration": 64,
+        "num_envs": 2,
+        "num_workers": 0,
+        "patience": 1,
+        "eval_episodes": 1,
+    },
+}
+
+# Morphology, per preset: (N_total, iterations per trial, hidden sizes, minibatch, epochs,
+# episode steps, assist_max_level_iterations). The paper's 2000 iterations per trial (4.1.3);
+# study: 30 iterations of 2048 samples (1/67 of the paper's 2000 x 4096) per trial, about 17
+# trials: a study of 10-30 minutes on 2 cores (about 11 min on a quiet machine, 0.68 ms per
+# sample all included; 5e5 took 6.4 min quiet and 15 min at load 5).
+_MORPHOLOGY: dict[str, tuple[float, int, tuple[int, ...], int, int, int, int | None]] = {
+    "paper": (1e8, 2000, (128, 128, 128), 256, 10, 500, None),
+    "study": (9e5, 30, (128, 128, 128), 256, 10, 500, 2),
+    "smoke": (600.0, 2, (16, 16), 32, 1, 20, 1),
+}
+#: Paper 4.1.3: N(z) = 500 + 1500 z iterations of the morphology task.
+_MORPHOLOGY_PAPER_ITERATIONS = (500, 1500)
+
+# DeepMimic, per preset: (N_total, iterations per trial (None: the paper's N(1)), hidden sizes,
+# threshold as a fraction of the skill's). Study: 20 iterations of 2048 samples per trial, about
+# 10 trials. C keeps the paper's ratio cap / C in every preset.
+_DEEPMIMIC: dict[str, tuple[float, int | None, tuple[int, ...], float]] = {
+    "paper": (5e7, None, (1024, 512), 1.0),
+    "study": (4e5, 20, (256, 256), 0.6),
+    "smoke": (400.0, 2, (16, 16), 0.6),
+}
+
+
 def morphology_preset(preset: str) -> MorphologyPreset:
     """The morphology budgets of ``preset`` (one of :data:`PRESET_NAMES`)."""
     _check_name(preset)
-    if preset == "paper":
-        return MorphologyPreset(
-            name="paper",
-            n_total=1e8,
-            n_startup_trials=5,
-            samples_per_iteration=4096,
-            num_envs=10,
-            num_workers=10,
-            hidden_sizes=(128, 128, 128),
-            max_samples=2000 * 4096,
-            patience=500,
-            threshold=None,
-            iterations_base=500,
-            iterations_slope=1500,
-            eval_episodes=3,
-            minibatch_size=256,
-            policy_updates=10,
-            episode_steps=500,
-            assist_max_level_iterations=None,
-        )
-    if preset == "study":
-        # 30 iterations of 2048 samples (1/67 of the paper's 2000 x 4096) per trial, about 17
-        # trials: a study of 10-30 minutes on 2 cores (about 11 min on a quiet machine, 0.68 ms
-        # per sample all included; 5e5 took 6.4 min quiet and 15 min at load 5).
-        a, b = _split(30, 500, 1500)
-        return MorphologyPreset(
-            name="study",
-            n_total=9e5,
-            n_startup_trials=3,
-            samples_per_iteration=2048,
-            num_envs=4,
-            num_workers=2,
-            hidden_sizes=(128, 128, 128),
-            max_samples=30 * 2048,
-            patience=10,
-            threshold=None,
-            iterations_base=a,
-            iterations_slope=b,
-            eval_episodes=1,
-            minibatch_size=256,
-            policy_updates=10,
-            episode_steps=500,
-            assist_max_level_iterations=2,
-        )
+    shared = _SHARED[preset]
+    n_total, iterations, hidden, minibatch, epochs, steps, max_level = _MORPHOLOGY[preset]
+    a, b = _split(iterations, *_MORPHOLOGY_PAPER_ITERATIONS)
     return MorphologyPreset(
-        name="smoke",
-        n_total=600.0,
-        n_startup_trials=1,
-        samples_per_iteration=64,
-        num_envs=2,
-        num_workers=0,
-        hidden_sizes=(16, 16),
-        max_samples=2 * 64,
-        patience=1,
+        name=preset,
+        n_total=n_total,
+        hidden_sizes=hidden,
+        max_samples=iterations * shared["samples_per_iteration"],
         threshold=None,
-        iterations_base=1,
-        iterations_slope=1,
-        eval_episodes=1,
-        minibatch_size=32,
-        policy_updates=1,
-        episode_steps=20,
-        assist_max_level_iterations=1,
+        iterations_base=a,
+        iterations_slope=b,
+        minibatch_size=minibatch,
+        policy_updates=epochs,
+        episode_steps=steps,
+        assist_max_level_iterations=max_level,
+        **shared,
     )
 
 
@@ -244,65 +251,27 @@ def deepmimic_preset(preset: str, skill: str = "walk") -> DeepMimicPreset:
     _check_name(preset)
     if skill not in DEEPMIMIC_SKILLS:
         raise ValueError(f"unknown skill={skill!r}; known skills: {', '.join(DEEPMIMIC_SKILLS)}")
+    shared = _SHARED[preset]
+    n_total, iterations, hidden, threshold_fraction = _DEEPMIMIC[preset]
     base, slope = _PAPER_ITERATIONS[skill]
-    threshold = DEEPMIMIC_THRESHOLDS[skill]
-    paper_cap = (base + slope) * 4096
-    if preset == "paper":
-        return DeepMimicPreset(
-            name="paper",
-            skill=skill,
-            n_total=5e7,
-            n_startup_trials=5,
-            samples_per_iteration=4096,
-            num_envs=10,
-            num_workers=10,
-            hidden_sizes=(1024, 512),
-            max_samples=paper_cap,
-            patience=500,
-            threshold=threshold,
-            iterations_base=base,
-            iterations_slope=slope,
-            eval_episodes=3,
-            c=_PAPER_C[skill],
-        )
-    if preset == "study":
-        # 20 iterations of 2048 samples per trial, about 10 trials; C keeps the paper's cap / C.
-        a, b = _split(20, base, slope)
-        cap = 20 * 2048
-        return DeepMimicPreset(
-            name="study",
-            skill=skill,
-            n_total=4e5,
-            n_startup_trials=3,
-            samples_per_iteration=2048,
-            num_envs=4,
-            num_workers=2,
-            hidden_sizes=(256, 256),
-            max_samples=cap,
-            patience=10,
-            threshold=round(0.6 * threshold, 3),
-            iterations_base=a,
-            iterations_slope=b,
-            eval_episodes=1,
-            c=_PAPER_C[skill] * cap / paper_cap,
-        )
-    cap = 2 * 64
+    paper_cap = (base + slope) * _SHARED["paper"]["samples_per_iteration"]
+    if iterations is None:  # the paper's own N(z) and C
+        a, b, cap, c = base, slope, paper_cap, _PAPER_C[skill]
+    else:
+        a, b = _split(iterations, base, slope)
+        cap = iterations * shared["samples_per_iteration"]
+        c = _PAPER_C[skill] * cap / paper_cap
     return DeepMimicPreset(
-        name="smoke",
+        name=preset,
         skill=skill,
-        n_total=400.0,
-        n_startup_trials=1,
-        samples_per_iteration=64,
-        num_envs=2,
-        num_workers=0,
-        hidden_sizes=(16, 16),
+        n_total=n_total,
+        hidden_sizes=hidden,
         max_samples=cap,
-        patience=1,
-        threshold=round(0.6 * threshold, 3),
-        iterations_base=1,
-        iterations_slope=1,
-        eval_episodes=1,
-        c=_PAPER_C[skill] * cap / paper_cap,
+        threshold=round(threshold_fraction * DEEPMIMIC_THRESHOLDS[skill], 3),
+        iterations_base=a,
+        iterations_slope=b,
+        c=c,
+        **shared,
     )
 
 

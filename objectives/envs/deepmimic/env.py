@@ -982,7 +982,7 @@ def make_deepmimic_env(seed: int, skill: str = "walk", z: float = 1.0) -> DeepMi
 
 
 class _IterationStatsLike(Protocol):
-    """The fields of ``objectives.rl.ppo.IterationStats`` that the curriculum reads."""
+    """The fields of ``objectives.rl.trainer.IterationStats`` that the curriculum reads."""
 
     @property
     def fail_rate(self) -> float: ...

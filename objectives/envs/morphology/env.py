@@ -400,7 +400,7 @@ def stable_pd(
 
 
 class _StatsLike(Protocol):
-    """The fields of objectives.rl.ppo.IterationStats that AssistCurriculum reads."""
+    """The fields of objectives.rl.trainer.IterationStats that AssistCurriculum reads."""
 
     iteration: int
     mean_step_reward: float

@@ -1,4 +1,4 @@
-"""Tests for objectives/rl/ppo.py: GAE/TD(lambda), mirror loss, learning, seeding, checkpoints."""
+"""Tests for objectives/rl/trainer.py: rollouts, mirror loss, learning, seeding, checkpoints."""
 
 from __future__ import annotations
 
@@ -12,15 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from objectives.rl.ppo import (
-    Curriculum,
-    IterationStats,
-    MirrorSpec,
-    PPOConfig,
-    PPOTrainer,
-    gae_advantages,
-    mirror_symmetry_loss,
-)
+from objectives.rl.config import PPOConfig
+from objectives.rl.mirror import MirrorSpec
+from objectives.rl.trainer import CurriculumSchedule, IterationStats, PPOTrainer
 
 
 class PointMass(gym.Env):
@@ -149,67 +143,6 @@ def _stats_tuple(s: IterationStats) -> tuple[float, ...]:
 # -- GAE and TD(lambda) ----------------------------------------------------------------------------
 
 
-def test_gae_matches_hand_computation() -> None:
-    # T = 2, N = 1, no episode end; gamma = 0.9, lam = 0.8.
-    # delta_1 = 2 + 0.9 * 3.0 - 1.0 = 3.7;  A_1 = 3.7
-    # delta_0 = 1 + 0.9 * 1.0 - 0.5 = 1.4;  A_0 = 1.4 + 0.9 * 0.8 * 3.7 = 4.064
-    adv, ret = gae_advantages(
-        rewards=np.array([[1.0], [2.0]]),
-        values=np.array([[0.5], [1.0]]),
-        next_values=np.array([[1.0], [3.0]]),
-        terminated=np.zeros((2, 1), bool),
-        episode_end=np.zeros((2, 1), bool),
-        gamma=0.9,
-        lam=0.8,
-    )
-    np.testing.assert_allclose(adv[:, 0], [4.064, 3.7])
-    np.testing.assert_allclose(ret[:, 0], [4.564, 4.7])
-
-
-def _lambda_returns_by_recursion(
-    r: np.ndarray,
-    v: np.ndarray,
-    v_next: np.ndarray,
-    term: np.ndarray,
-    end: np.ndarray,
-    g: float,
-    lam: float,
-) -> np.ndarray:
-    """TD(lambda) return of one environment, written from its definition (one column)."""
-    out = np.zeros_like(r)
-    following = 0.0
-    for t in reversed(range(len(r))):
-        if term[t]:
-            out[t] = r[t]
-        elif end[t] or t == len(r) - 1:
-            out[t] = r[t] + g * v_next[t]  # truncation or rollout end: bootstrap only
-        else:
-            out[t] = r[t] + g * ((1 - lam) * v_next[t] + lam * following)
-        following = out[t]
-    return out
-
-
-def test_gae_with_termination_and_truncation_equals_lambda_returns() -> None:
-    rng = np.random.default_rng(0)
-    steps, n = 12, 3
-    r, v, v_final = rng.normal(size=(3, steps, n))
-    term = np.zeros((steps, n), bool)
-    trunc = np.zeros((steps, n), bool)
-    term[3, 0] = term[8, 1] = True
-    trunc[5, 0] = trunc[2, 2] = trunc[9, 2] = True
-    # V(s_{t+1}) is the next step's value within an episode, the final observation's value at an
-    # episode end or at the end of the rollout.
-    v_next = np.vstack([v[1:], v_final[-1:]])
-    v_next[term | trunc] = v_final[term | trunc]
-    adv, ret = gae_advantages(r, v, v_next, term, term | trunc, gamma=0.95, lam=0.9)
-    for i in range(n):
-        expected = _lambda_returns_by_recursion(
-            r[:, i], v[:, i], v_next[:, i], term[:, i], (term | trunc)[:, i], 0.95, 0.9
-        )
-        np.testing.assert_allclose(ret[:, i], expected, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(adv, ret - v)
-
-
 @pytest.mark.parametrize("terminate", [True, False])
 def test_rollout_bootstraps_on_truncation_only(terminate: bool) -> None:
     cfg = PPOConfig(num_envs=1, num_workers=0, samples_per_iteration=10, hidden_sizes=(8,))
@@ -229,15 +162,6 @@ def test_rollout_bootstraps_on_truncation_only(terminate: bool) -> None:
 
 
 # -- mirror-symmetry loss --------------------------------------------------------------------------
-
-
-def test_mirror_loss_function_with_permutation() -> None:
-    spec = MirrorSpec(np.array([1, 0]), np.ones(2), np.array([1, 0]), np.ones(2))
-    s = torch.tensor([[0.3, -0.7], [1.0, 2.0]])
-    symmetric = mirror_symmetry_loss(s, s[:, [1, 0]], spec)  # mu(s) = s commutes with swapping
-    assert float(symmetric) == 0.0
-    asymmetric = mirror_symmetry_loss(s * torch.tensor([1.0, 2.0]), s[:, [1, 0]] * 2.0, spec)
-    assert float(asymmetric) > 0.0
 
 
 def test_mirror_loss_zero_for_symmetric_policy_positive_otherwise() -> None:
@@ -432,7 +356,7 @@ def test_act_rescales_to_action_bounds_and_evaluate() -> None:
 
 def test_curriculum_reaches_envs_and_callback_stops() -> None:
     curriculum = NoiseCurriculum()
-    assert isinstance(curriculum, Curriculum)
+    assert isinstance(curriculum, CurriculumSchedule)
     seen: list[IterationStats] = []
 
     def stop_at_2(stats: IterationStats) -> bool:
@@ -446,26 +370,6 @@ def test_curriculum_reaches_envs_and_callback_stops() -> None:
         assert curriculum.level == 2
         assert trainer.vec.get_attr("pending_noise") == pytest.approx([0.04] * 3)
         assert history[1].samples == 120 and trainer.samples == 120
-
-
-@pytest.mark.parametrize(
-    ("name", "value"),
-    [
-        ("actor_lr", 0.0),
-        ("clip", -0.1),
-        ("minibatch_size", 0),
-        ("policy_updates", 0),
-        ("num_workers", -1),
-        ("gamma", 1.5),
-        ("weight_decay", -1e-3),
-        ("hidden_sizes", ()),
-        ("seed", -2),
-        ("torch_threads", 0),
-    ],
-)
-def test_config_rejects_bad_values(name: str, value: Any) -> None:
-    with pytest.raises(ValueError, match=name):
-        PPOConfig(**{name: value})
 
 
 def test_samples_per_iteration_rounds_up_to_envs() -> None:

@@ -6,8 +6,10 @@ and weight decay; PPO clip rate, maximum gradient norm, minibatch size and polic
 per iteration; GAE(lambda) advantages and TD(lambda) value targets; running observation
 normalisation; and the mirror-symmetry loss of Yu et al. 2018 (SPEC 4.1) for environments that
 declare a ``MirrorSpec``. Rollouts come from ``objectives.rl.vec_env.VecEnv`` (worker processes,
-policy inference batched here). The file reads top to bottom: configuration, statistics, the
-curriculum protocol, the numerical pieces (normaliser, networks, losses, GAE), the trainer.
+policy inference batched here). The pieces live beside it: the settings in
+:mod:`objectives.rl.config`, the normaliser and networks in :mod:`objectives.rl.networks`, the
+losses and GAE in :mod:`objectives.rl.losses`; this file holds the statistics, the curriculum
+protocol and the trainer (rollout, update, checkpoints).
 
 Notations
 ---------
@@ -50,19 +52,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from objectives.rl.config import PPOConfig
+from objectives.rl.losses import LOG_2PI, gae_advantages, gaussian_log_prob, mirror_symmetry_loss
 from objectives.rl.mirror import MirrorSpec
+from objectives.rl.networks import Actor, Critic, ObsNormalizer, linear_layers, mlp_apply
 from objectives.rl.vec_env import VecEnv
 
-__all__ = [
-    "Curriculum",
-    "EpisodeResult",
-    "IterationStats",
-    "ObsNormalizer",
-    "PPOConfig",
-    "PPOTrainer",
-    "gae_advantages",
-    "mirror_symmetry_loss",
-]
+__all__ = ["CurriculumSchedule", "EpisodeResult", "IterationStats", "PPOTrainer"]
 
 _logger = logging.getLogger(__name__)
 
@@ -71,104 +67,8 @@ EnvFn = Callable[[int], gym.Env]
 
 
 # ------------------------------------------------------------------------------------------------
-# Configuration and statistics
+# Statistics and the curriculum protocol
 # ------------------------------------------------------------------------------------------------
-
-
-@dataclass
-class PPOConfig:
-    """PPO settings. Defaults are the paper's morphology settings (SPEC 4.1)."""
-
-    actor_lr: float = 3e-4
-    """Adam learning rate of the actor (policy mean network and log std)."""
-    critic_lr: float = 3e-4
-    """Adam learning rate of the critic (value network)."""
-    weight_decay: float = 0.0
-    """L2 weight decay (Adam's coupled ``weight_decay``) on both networks' weights and biases; the
-    log std is not decayed."""
-    clip: float = 0.2
-    """PPO clip rate eps of the surrogate objective."""
-    max_grad_norm: float = 0.5
-    """Gradient norm clipping threshold, applied to actor and critic separately."""
-    minibatch_size: int = 256
-    """Samples per gradient step (the paper's "batch size"); the last minibatch of an epoch may be
-    smaller."""
-    policy_updates: int = 10
-    """Epochs over the iteration's samples (the paper's "policy updates per iteration")."""
-    samples_per_iteration: int = 4096
-    """Environment steps per iteration; rounded up to a multiple of ``num_envs``."""
-    num_envs: int = 10
-    """Parallel environments N."""
-    num_workers: int = 2
-    """Processes stepping the environments, the trainer's own included: k >= 2 steps one group
-    in this process and k - 1 groups in spawned workers; 0 and 1 step all of them in this
-    process. Results do not depend on it."""
-    gamma: float = 0.95
-    """Discount factor."""
-    lam: float = 0.95
-    """lambda of GAE(lambda) and TD(lambda)."""
-    hidden_sizes: tuple[int, ...] = (128, 128, 128)
-    """Hidden layer widths of actor and critic (tanh activations)."""
-    mirror_weight: float = 0.0
-    """Weight w of the mirror-symmetry loss; used when > 0 and the environment has a ``mirror``."""
-    init_log_std: float = -1.0
-    """Initial log standard deviation of the Gaussian policy (state independent, learned)."""
-    seed: int = 0
-    """Seeds network initialisation, the trainer's random generator and environment ``i`` with
-    ``seed + i``."""
-    ent_coef: float = 0.0
-    """Entropy bonus coefficient (0: none, as in the paper)."""
-    normalize_advantages: bool = True
-    """Standardise advantages within each minibatch."""
-    obs_clip: float = 10.0
-    """Normalised observations are clipped to [-obs_clip, obs_clip]."""
-    torch_threads: int | None = 1
-    """torch threads for the trainer's computations (set during each iteration and restored
-    afterwards; None leaves torch's setting). One thread is the default: the networks are small,
-    the workers need the cores during rollouts, and with other jobs on the machine two OpenMP
-    threads made the update 10-20 times slower here (SPEC 4.3 machine). It also makes results
-    independent of the machine's core count."""
-
-    def __post_init__(self) -> None:
-        self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
-        positive = ("actor_lr", "critic_lr", "clip", "max_grad_norm", "obs_clip")
-        for name in positive:
-            value = getattr(self, name)
-            if not value > 0:
-                raise ValueError(f"{name} must be > 0, got {name}={value!r}")
-        for name in ("weight_decay", "mirror_weight", "ent_coef"):
-            value = getattr(self, name)
-            if not value >= 0:
-                raise ValueError(f"{name} must be >= 0, got {name}={value!r}")
-        for name in ("minibatch_size", "policy_updates", "samples_per_iteration", "num_envs"):
-            value = getattr(self, name)
-            if int(value) != value or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {name}={value!r}")
-        for name in ("num_workers", "seed"):
-            value = getattr(self, name)
-            if int(value) != value or value < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {name}={value!r}")
-        if self.torch_threads is not None and (
-            int(self.torch_threads) != self.torch_threads or self.torch_threads < 1
-        ):
-            raise ValueError(
-                f"torch_threads must be None or an integer >= 1, got "
-                f"torch_threads={self.torch_threads!r}"
-            )
-        for name in ("gamma", "lam"):
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {name}={value!r}")
-        if not self.hidden_sizes or min(self.hidden_sizes) < 1:
-            raise ValueError(
-                f"hidden_sizes must be non-empty positive widths, got "
-                f"hidden_sizes={self.hidden_sizes!r}"
-            )
-
-    @property
-    def steps_per_env(self) -> int:
-        """T = ceil(samples_per_iteration / num_envs)."""
-        return -(-self.samples_per_iteration // self.num_envs)
 
 
 @dataclass
@@ -219,7 +119,7 @@ class EpisodeResult:
 
 
 @runtime_checkable
-class Curriculum(Protocol):
+class CurriculumSchedule(Protocol):
     """Schedule of environment settings over training (hand-of-God gains, episode lengths).
 
     The trainer calls ``env.set_curriculum(**env_params())`` on every environment at the start and
@@ -235,194 +135,6 @@ class Curriculum(Protocol):
     def state_dict(self) -> dict[str, Any]: ...
 
     def load_state_dict(self, state: dict[str, Any]) -> None: ...
-
-
-# ------------------------------------------------------------------------------------------------
-# Numerical pieces
-# ------------------------------------------------------------------------------------------------
-
-
-class ObsNormalizer:
-    """Running mean and variance of observations (Chan et al. parallel update, float64).
-
-    ``normalize(s) = clip((s - mean) / sqrt(var + 1e-8), -clip, clip)``, computed in float32 from
-    the float64 statistics; before any update it is the identity (mean 0, var 1). The trainer
-    updates it once per iteration, after the PPO update, so that the normalisation is constant
-    within an iteration (rollout and update see the same inputs).
-    """
-
-    def __init__(self, size: int, clip: float = 10.0) -> None:
-        self.mean = np.zeros(size, dtype=np.float64)
-        self.var = np.ones(size, dtype=np.float64)
-        self.count = 0.0
-        self.clip = float(clip)
-        self._refresh()
-
-    def _refresh(self) -> None:
-        self._mean32 = self.mean.astype(np.float32)
-        self._inv_std32 = (1.0 / np.sqrt(self.var + 1e-8)).astype(np.float32)
-
-    def update(self, obs: np.ndarray) -> None:
-        """Fold a batch (B, obs_dim) into the running statistics."""
-        batch = np.asarray(obs, dtype=np.float64).reshape(-1, self.mean.size)
-        n = batch.shape[0]
-        if n == 0:
-            return
-        b_mean, b_var = batch.mean(axis=0), batch.var(axis=0)
-        if self.count == 0:
-            self.mean, self.var, self.count = b_mean, b_var, float(n)
-        else:
-            total = self.count + n
-            delta = b_mean - self.mean
-            m2 = self.var * self.count + b_var * n + delta**2 * self.count * n / total
-            self.mean = self.mean + delta * n / total
-            self.var = m2 / total
-            self.count = total
-        self._refresh()
-
-    def normalize(self, obs: np.ndarray) -> np.ndarray:
-        """Normalised float32 observations, same shape as ``obs`` (..., obs_dim)."""
-        z = (np.asarray(obs, dtype=np.float32) - self._mean32) * self._inv_std32
-        return np.clip(z, -self.clip, self.clip, out=z)
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"mean": self.mean.copy(), "var": self.var.copy(), "count": self.count}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        mean = np.asarray(state["mean"], dtype=np.float64)
-        if mean.shape != self.mean.shape:
-            raise ValueError(
-                f"normaliser state has obs size {mean.shape}, expected {self.mean.shape}"
-            )
-        self.mean = mean.copy()
-        self.var = np.asarray(state["var"], dtype=np.float64).copy()
-        self.count = float(state["count"])
-        self._refresh()
-
-
-def _mlp(in_size: int, hidden: tuple[int, ...], out_size: int, out_gain: float) -> nn.Sequential:
-    """tanh MLP, orthogonal initialisation (gain sqrt(2) hidden, ``out_gain`` last), zero bias."""
-    layers: list[nn.Module] = []
-    sizes = (in_size, *hidden)
-    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
-        layers += [nn.Linear(a, b), nn.Tanh()]
-    layers.append(nn.Linear(sizes[-1], out_size))
-    for layer in layers:
-        if isinstance(layer, nn.Linear):
-            gain = out_gain if layer.out_features == out_size and layer is layers[-1] else 2**0.5
-            nn.init.orthogonal_(layer.weight, gain=gain)
-            nn.init.zeros_(layer.bias)
-    return nn.Sequential(*layers)
-
-
-class Actor(nn.Module):
-    """Gaussian policy: mean network mu (obs_dim -> act_dim) and a state-independent log std."""
-
-    def __init__(
-        self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], init_log_std: float
-    ) -> None:
-        super().__init__()
-        self.mean_net = _mlp(obs_dim, hidden, act_dim, out_gain=0.01)
-        self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """Policy mean (B, act_dim) of normalised observations (B, obs_dim)."""
-        out: torch.Tensor = self.mean_net(obs)
-        return out
-
-
-class Critic(nn.Module):
-    """Value network V (obs_dim -> 1)."""
-
-    def __init__(self, obs_dim: int, hidden: tuple[int, ...]) -> None:
-        super().__init__()
-        self.value_net = _mlp(obs_dim, hidden, 1, out_gain=1.0)
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """Values (B,) of normalised observations (B, obs_dim)."""
-        out: torch.Tensor = self.value_net(obs).squeeze(-1)
-        return out
-
-
-_LOG_2PI = math.log(2.0 * math.pi)
-
-
-def _linear_layers(net: nn.Sequential) -> list[tuple[torch.Tensor, torch.Tensor]]:
-    """(weight, bias) of each Linear of a ``_mlp``, detached (for inference without modules)."""
-    return [(m.weight.detach(), m.bias.detach()) for m in net if isinstance(m, nn.Linear)]
-
-
-def _mlp_apply(layers: list[tuple[torch.Tensor, torch.Tensor]], x: torch.Tensor) -> torch.Tensor:
-    """The ``_mlp`` forward with the same kernels (bitwise equal) minus nn.Module overhead."""
-    for weight, bias in layers[:-1]:
-        x = torch.tanh(nn.functional.linear(x, weight, bias))
-    weight, bias = layers[-1]
-    return nn.functional.linear(x, weight, bias)
-
-
-def gaussian_log_prob(
-    mean: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor
-) -> torch.Tensor:
-    """log pi(a|s) of a diagonal Gaussian; mean, action (B, act_dim), log_std (act_dim,) -> (B,)."""
-    z = (action - mean) * torch.exp(-log_std)
-    return (-0.5 * z.pow(2) - log_std - 0.5 * _LOG_2PI).sum(-1)
-
-
-def mirror_symmetry_loss(
-    mean: torch.Tensor, mirrored_input_mean: torch.Tensor, mirror: MirrorSpec
-) -> torch.Tensor:
-    """Mirror-symmetry loss mean_s sum_j (mu(s) - M_a(mu(M_o(s))))_j^2 (SPEC 4.1, Yu et al. 2018).
-
-    Args:
-        mean: (B, act_dim) policy means mu(s).
-        mirrored_input_mean: (B, act_dim) policy means of the mirrored observations mu(M_o(s)).
-        mirror: the environment's ``MirrorSpec`` (its action part gives M_a).
-
-    Returns:
-        A scalar tensor, zero exactly when the policy commutes with the mirror on the batch.
-    """
-    perm = torch.as_tensor(mirror.act_perm, dtype=torch.long)
-    sign = torch.as_tensor(mirror.act_sign, dtype=mean.dtype)
-    diff = mean - mirrored_input_mean[..., perm] * sign
-    return diff.pow(2).sum(-1).mean()
-
-
-def gae_advantages(
-    rewards: np.ndarray,
-    values: np.ndarray,
-    next_values: np.ndarray,
-    terminated: np.ndarray,
-    episode_end: np.ndarray,
-    gamma: float,
-    lam: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """GAE(lambda) advantages and TD(lambda) value targets (module docstring equations).
-
-    Args:
-        rewards: (T, N) r_t.
-        values: (T, N) V(s_t).
-        next_values: (T, N) V(s_{t+1}); at an episode end, the value of that episode's final
-            observation (ignored where terminated).
-        terminated: (T, N) bool, the episode ended by a failure at step t (no bootstrap).
-        episode_end: (T, N) bool, terminated or truncated at step t (advantages do not flow back
-            across it).
-        gamma, lam: discount and lambda.
-
-    Returns:
-        (advantages, returns), both (T, N) float64; returns = advantages + values are the
-        TD(lambda) targets.
-    """
-    rewards = np.asarray(rewards, dtype=np.float64)
-    values = np.asarray(values, dtype=np.float64)
-    not_term = 1.0 - np.asarray(terminated, dtype=np.float64)
-    not_end = 1.0 - np.asarray(episode_end, dtype=np.float64)
-    delta = rewards + gamma * np.asarray(next_values, dtype=np.float64) * not_term - values
-    advantages = np.zeros_like(rewards)
-    running = np.zeros(rewards.shape[1:], dtype=np.float64)
-    for t in reversed(range(rewards.shape[0])):
-        running = delta[t] + gamma * lam * not_end[t] * running
-        advantages[t] = running
-    return advantages, advantages + values
 
 
 # ------------------------------------------------------------------------------------------------
@@ -517,7 +229,7 @@ class PPOTrainer:
     """
 
     def __init__(
-        self, env_fn: EnvFn, config: PPOConfig, curriculum: Curriculum | None = None
+        self, env_fn: EnvFn, config: PPOConfig, curriculum: CurriculumSchedule | None = None
     ) -> None:
         if not isinstance(config, PPOConfig):
             raise ValueError(f"config must be a PPOConfig, got config={config!r}")
@@ -699,13 +411,13 @@ class PPOTrainer:
         ep_returns: list[float] = []
         ep_lengths: list[int] = []
         ep_fails: list[bool] = []
-        actor_layers = _linear_layers(self.actor.mean_net)
-        critic_layers = _linear_layers(self.critic.value_net)
+        actor_layers = linear_layers(self.actor.mean_net)
+        critic_layers = linear_layers(self.critic.value_net)
         with torch.no_grad():
             for t in range(steps):
                 obs = self.vec.obs
                 obs_buf[t] = obs
-                mean = _mlp_apply(actor_layers, torch.from_numpy(self.normalizer.normalize(obs)))
+                mean = mlp_apply(actor_layers, torch.from_numpy(self.normalizer.normalize(obs)))
                 action = mean.numpy() + std * noise[t]
                 act_buf[t] = action
                 res = self.vec.step(self._to_env_action(action))
@@ -728,7 +440,7 @@ class PPOTrainer:
             all_obs = np.concatenate(
                 [obs_buf.reshape(-1, self.obs_dim), self.vec.obs, *(o[None] for o in final_obs)]
             )
-            values = _mlp_apply(critic_layers, torch.from_numpy(self.normalizer.normalize(all_obs)))
+            values = mlp_apply(critic_layers, torch.from_numpy(self.normalizer.normalize(all_obs)))
         all_val = values.numpy()[:, 0].astype(np.float64)
         val_buf = all_val[: steps * n].reshape(steps, n)
         next_val = np.empty_like(val_buf)
@@ -737,7 +449,7 @@ class PPOTrainer:
         next_val[end_buf] = 0.0  # terminated: unused; truncated: set below
         for (t_end, i_end), v in zip(final_at, all_val[steps * n + n :], strict=True):
             next_val[t_end, i_end] = v
-        logp_const = -float(log_std.sum()) - 0.5 * self.act_dim * _LOG_2PI
+        logp_const = -float(log_std.sum()) - 0.5 * self.act_dim * LOG_2PI
         logp_buf = logp_const - 0.5 * np.square(noise, dtype=np.float64).sum(axis=2)
         adv, ret = gae_advantages(rew_buf, val_buf, next_val, term_buf, end_buf, cfg.gamma, cfg.lam)
         return _Rollout(
@@ -781,7 +493,7 @@ class PPOTrainer:
                 ).mean()
                 actor_loss = pg_loss
                 if cfg.ent_coef > 0:
-                    entropy = (log_std + 0.5 * (_LOG_2PI + 1.0)).sum()
+                    entropy = (log_std + 0.5 * (LOG_2PI + 1.0)).sum()
                     actor_loss = actor_loss - cfg.ent_coef * entropy
                 if b_obs_mirror is not None and self.mirror is not None:
                     m_loss = mirror_symmetry_loss(mean, self.actor(b_obs_mirror[idx]), self.mirror)
@@ -951,7 +663,7 @@ class PPOTrainer:
         cls,
         path: str | os.PathLike[str],
         env_fn: EnvFn,
-        curriculum: Curriculum | None = None,
+        curriculum: CurriculumSchedule | None = None,
         *,
         num_workers: int | None = None,
     ) -> PPOTrainer:

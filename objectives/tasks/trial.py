@@ -1,0 +1,92 @@
+"""One Optuna trial of an RL objective: seed, warm start, checkpoint and the attribute hand-off.
+
+:func:`run_trial` is what both objectives' ``objective(trial)`` call after their ``suggest``
+calls; it writes the user attributes of docs/attributes.md and :data:`STOP_REASON`.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable
+from typing import Any
+
+import optuna
+
+from objectives.tasks.checkpoints import (
+    checkpoint_path,
+    record_checkpoint,
+    record_warm_start,
+    warm_start_source,
+)
+from objectives.tasks.training import TrainResult
+from optuna_cmfbo import attributes
+
+__all__ = ["STOP_REASON", "run_trial"]
+
+_logger = logging.getLogger(__name__)
+
+#: User attribute: why training ended ("threshold", "patience", "max_samples", "stopped").
+STOP_REASON = "stop_reason"
+
+
+def run_trial(
+    trial: optuna.Trial,
+    train: Callable[..., TrainResult],
+    *,
+    fidelity_mode: str,
+    checkpoint_dir: str | os.PathLike[str] | None,
+    seed: int,
+    prune: bool = False,
+) -> float:
+    """Run one trial's training with the attribute hand-off of docs/attributes.md.
+
+    Call it after ``trial.suggest_*`` (the sampler's warm-start choice is known then).
+    ``train(seed=, checkpoint=, warm_start=, callback=)`` trains, saves to ``checkpoint`` and
+    evaluates. This function writes ``fidelity_mode``, ``cost`` (also when training raises:
+    the samples spent so far), ``checkpoint``, ``warm_started_from`` and ``stop_reason``, and
+    reports the normalised return of every iteration (``trial.report``; optuna-dashboard plots
+    them). With ``prune=True`` it also asks the study's pruner after each iteration and raises
+    ``optuna.TrialPruned`` (after saving) when told to; it is off by default because Optuna's
+    default ``MedianPruner`` compares trials across fidelities (use
+    ``optuna_cmfbo.FidelityAwarePruner``). Trial ``n`` trains with seed
+    ``seed * 1_000_000 + 1000 * n``.
+    """
+    trial.set_user_attr(attributes.FIDELITY_MODE, fidelity_mode)
+    source = warm_start_source(trial)
+    path = checkpoint_path(trial, checkpoint_dir)
+    samples = 0
+
+    def report(stats: Any) -> bool:
+        nonlocal samples
+        samples = int(stats.samples)
+        trial.report(float(stats.mean_step_reward), int(stats.iteration))
+        return prune and bool(trial.should_prune())
+
+    try:
+        result = train(
+            seed=seed * 1_000_000 + 1000 * trial.number,
+            checkpoint=path,
+            warm_start=None if source is None else source.checkpoint,
+            callback=report,
+        )
+    except BaseException:
+        trial.set_user_attr(attributes.COST, float(samples))  # a failed run spent samples too
+        raise
+    trial.set_user_attr(attributes.COST, float(result.cost))
+    if result.checkpoint is not None:
+        record_checkpoint(trial, result.checkpoint)
+    if source is not None and result.warm_started:
+        record_warm_start(trial, source)
+    trial.set_user_attr(STOP_REASON, result.stop_reason)
+    _logger.info(
+        "trial %d: value %.4f after %d samples (%s)%s",
+        trial.number,
+        result.value,
+        result.train_samples,
+        result.stop_reason,
+        "" if source is None else f", warm-started from trial {source.trial_number}",
+    )
+    if result.stop_reason == "stopped":
+        raise optuna.TrialPruned(f"pruned after {result.train_samples} samples")
+    return result.value
