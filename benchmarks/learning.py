@@ -25,12 +25,8 @@ import numpy as np
 
 
 def _untrained_morphology(seed: int) -> float:
-    from objectives.envs.morphology.env import (
-        DEFAULT_MORPHOLOGY,
-        MorphologyHumanoidEnv,
-        evaluate,
-        make_morphology_env,
-    )
+    from objectives.envs.morphology.env import MorphologyHumanoidEnv, evaluate, make_morphology_env
+    from objectives.envs.morphology.geometry import DEFAULT_MORPHOLOGY
     from objectives.rl.trainer import PPOTrainer
     from objectives.tasks.morphology import morphology_ppo_config
     from objectives.tasks.presets import morphology_preset

@@ -19,7 +19,8 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
-from objectives.envs.morphology.env import JOINT_NAMES, MorphologyHumanoidEnv
+from objectives.envs.morphology.env import MorphologyHumanoidEnv
+from objectives.envs.morphology.geometry import JOINT_NAMES
 
 
 def env_speed(kp: float, seconds: float, seed: int = 0) -> tuple[float, float]:

@@ -61,7 +61,7 @@ def _train_params(args: argparse.Namespace) -> dict[str, Any]:
         from objectives.tasks import configs
 
         return configs.get_config(args.config) | configs.validate_params(given)
-    from objectives.envs.morphology.env import MORPHOLOGY_NAMES
+    from objectives.envs.morphology.geometry import MORPHOLOGY_NAMES
 
     if args.config != "default":
         raise ValueError(f"morphology has one named config, 'default', got config={args.config!r}")

@@ -10,12 +10,8 @@ import pytest
 from optuna.pruners import BasePruner
 from optuna.trial import FrozenTrial, TrialState
 
-from objectives.envs.morphology.env import (
-    MORPHOLOGY_BOUNDS,
-    MORPHOLOGY_NAMES,
-    AssistCurriculum,
-    kp_of_z,
-)
+from objectives.envs.morphology.assistance import AssistCurriculum, kp_of_z
+from objectives.envs.morphology.geometry import MORPHOLOGY_BOUNDS, MORPHOLOGY_NAMES
 from objectives.tasks import checkpoints
 from objectives.tasks.morphology import _resume_assist, make_morphology_objective, train_morphology
 from objectives.tasks.presets import morphology_preset

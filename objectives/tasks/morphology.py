@@ -64,7 +64,7 @@ from objectives.tasks.trial import run_trial
 if TYPE_CHECKING:
     import optuna
 
-    from objectives.envs.morphology.env import AssistCurriculum
+    from objectives.envs.morphology.assistance import AssistCurriculum
     from objectives.rl.config import PPOConfig
     from objectives.rl.trainer import IterationStats, PPOTrainer
 
@@ -132,13 +132,9 @@ def morphology_task(
     num_workers: int | None = None,
 ) -> TrainingTask:
     """The morphology parts of a training run (see the module docstring) for ``train_policy``."""
-    from objectives.envs.morphology.env import (
-        AssistCurriculum,
-        MorphologyHumanoidEnv,
-        evaluate,
-        make_morphology_env,
-        validate_morphology,
-    )
+    from objectives.envs.morphology.assistance import AssistCurriculum
+    from objectives.envs.morphology.env import MorphologyHumanoidEnv, evaluate, make_morphology_env
+    from objectives.envs.morphology.geometry import validate_morphology
 
     p = resolve_preset(preset)
     x = validate_morphology(morphology)
@@ -237,7 +233,7 @@ def train_morphology(
 
 def suggest_morphology(trial: optuna.Trial) -> np.ndarray:
     """The 12 morphology numbers, suggested in paper-table order with their ranges."""
-    from objectives.envs.morphology.env import MORPHOLOGY_BOUNDS, MORPHOLOGY_NAMES
+    from objectives.envs.morphology.geometry import MORPHOLOGY_BOUNDS, MORPHOLOGY_NAMES
 
     return np.array(
         [trial.suggest_float(name, *MORPHOLOGY_BOUNDS[name]) for name in MORPHOLOGY_NAMES]
