@@ -41,13 +41,9 @@ import pybullet  # noqa: E402
 import pybullet_data  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from objectives.envs.deepmimic.env import (  # noqa: E402
-    _END_EFFECTOR_ROWS,
-    _JOINT_LINKS,
-    ACTION_DIM,
-    DeepMimicEnv,
-    _imitation_reward,
-)
+from objectives.envs.deepmimic.character import ACTION_DIM, JOINT_LINKS  # noqa: E402
+from objectives.envs.deepmimic.env import _END_EFFECTOR_ROWS, DeepMimicEnv  # noqa: E402
+from objectives.envs.deepmimic.reward import imitation_reward  # noqa: E402
 
 
 @contextlib.contextmanager
@@ -231,7 +227,7 @@ def _floor(env: DeepMimicEnv, steps: int) -> tuple[float, float]:
                 for _ in range(8):
                     c.setJointMotorControlMultiDofArray(
                         body,
-                        _JOINT_LINKS,
+                        JOINT_LINKS,
                         pybullet.STABLE_PD_CONTROL,
                         targetPositions=targets,
                         targetVelocities=env._pd_zero_vel,
@@ -256,7 +252,7 @@ def _port_style_terms(env: DeepMimicEnv) -> dict[str, float]:
     ref = env.reference_state()
     ref = ref.replace(sph_vel=np.zeros_like(ref.sph_vel), rev_vel=np.zeros_like(ref.rev_vel))
     stale = env._sim.getLinkStates(env._body, _END_EFFECTOR_ROWS)
-    return _imitation_reward(
+    return imitation_reward(
         env.sim_state(), np.array([s[0] for s in stale]), ref, env.end_effector_positions(ref)
     )
 

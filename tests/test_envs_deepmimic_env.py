@@ -10,7 +10,6 @@ import pickle
 import sys
 import types
 from collections.abc import Iterator
-from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
@@ -18,22 +17,11 @@ import pybullet
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from objectives.envs.deepmimic.env import (
-    ACTION_DIM,
-    DEFAULT_SKILLS,
-    END_EFFECTORS,
-    OBS_DIM,
-    REWARD_WEIGHTS,
-    DeepMimicEnv,
-    EpisodeLengthCurriculum,
-    MotionClip,
-    episode_steps,
-    known_skills,
-    make_deepmimic_env,
-    quat_angle,
-    quat_from_axis_angle,
-    quat_mul,
-)
+from objectives.envs.deepmimic.character import ACTION_DIM, END_EFFECTORS, OBS_DIM
+from objectives.envs.deepmimic.curriculum import episode_steps
+from objectives.envs.deepmimic.env import DeepMimicEnv, make_deepmimic_env
+from objectives.envs.deepmimic.motion import DEFAULT_SKILLS, known_skills
+from objectives.envs.deepmimic.quaternion import quat_angle, quat_from_axis_angle, quat_mul
 
 TERMS = ("pose", "velocity", "end_effector", "root")
 
@@ -43,19 +31,6 @@ def walk() -> Iterator[DeepMimicEnv]:
     env = DeepMimicEnv("walk")
     yield env
     env.close()
-
-
-@dataclass
-class _Stats:
-    """The fields of objectives.rl.trainer.IterationStats the curriculum reads (and the others)."""
-
-    fail_rate: float
-    episodes: int = 10
-    iteration: int = 0
-    samples: int = 0
-    mean_return: float = 0.0
-    mean_step_reward: float = 0.0
-    seconds: float = 0.0
 
 
 # -- gymnasium API ----------------------------------------------------------------------------
@@ -142,48 +117,6 @@ def test_render_rgb_array() -> None:
 # -- motion clip --------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("skill", DEFAULT_SKILLS)
-def test_clip_interpolation_matches_pybullet_slerp(skill: str) -> None:
-    env = DeepMimicEnv(skill)
-    try:
-        clip = env.clip
-        t = 0.37 * clip.frame_duration + 2 * clip.frame_duration
-        ref = clip.state(t)
-        f = 0.37
-        for k in range(ref.sph_rot.shape[0]):
-            expected = pybullet.getQuaternionSlerp(
-                clip.sph_rot[2, k].tolist(), clip.sph_rot[3, k].tolist(), f
-            )
-            assert abs(abs(np.dot(expected, ref.sph_rot[k])) - 1.0) < 1e-6
-        np.testing.assert_allclose(
-            ref.root_pos, clip.root_pos[2] + f * (clip.root_pos[3] - clip.root_pos[2])
-        )
-        # the clip repeats, the root advancing by the clip's displacement each cycle
-        later = clip.state(t + 2 * clip.cycle_time)
-        np.testing.assert_allclose(later.root_pos, ref.root_pos + 2 * clip.cycle_offset)
-        np.testing.assert_allclose(later.sph_rot, ref.sph_rot, atol=1e-12)
-        assert clip.phase(t + 2 * clip.cycle_time) == pytest.approx(clip.phase(t))
-    finally:
-        env.close()
-
-
-def test_clip_velocities_are_finite_differences() -> None:
-    from pybullet_data import getDataPath
-
-    clip = MotionClip(f"{getDataPath()}/data/motions/humanoid3d_walk.txt")
-    dt = 1e-4
-    t = 0.5 * clip.frame_duration + 5 * clip.frame_duration
-    a, b = clip.state(t - dt / 2), clip.state(t + dt / 2)
-    np.testing.assert_allclose(a.root_lin_vel, (b.root_pos - a.root_pos) / dt, atol=1e-6)
-    np.testing.assert_allclose(a.rev_vel, (b.rev_angle - a.rev_angle) / dt, atol=1e-6)
-    # Angular velocity of a joint in the child frame: q(t + dt) ~ q(t) * exp(w dt / 2).
-    w = a.sph_vel[2]
-    step = quat_from_axis_angle(w / np.linalg.norm(w), np.asarray(np.linalg.norm(w) * dt))
-    np.testing.assert_allclose(
-        np.abs(np.sum(quat_mul(a.sph_rot[2], step) * b.sph_rot[2])), 1.0, atol=1e-9
-    )
-
-
 # -- reward ------------------------------------------------------------------------------------
 
 
@@ -198,10 +131,6 @@ def test_reference_state_scores_one(skill: str) -> None:
                 assert terms[name] == pytest.approx(1.0, abs=1e-6), (skill, t, name)
     finally:
         env.close()
-
-
-def test_reward_weights_are_deepmimics() -> None:
-    assert REWARD_WEIGHTS == {"pose": 0.5, "velocity": 0.05, "end_effector": 0.15, "root": 0.2}
 
 
 def _perturbed(env: DeepMimicEnv, angle: float) -> dict[str, float]:
@@ -307,45 +236,6 @@ def test_truncation_at_curriculum_length_from_next_reset() -> None:
 
 
 # -- curriculum -----------------------------------------------------------------------------
-
-
-def test_episode_steps_formula() -> None:
-    assert episode_steps(0.0) == 30
-    assert episode_steps(1.0) == 600
-    assert episode_steps(0.5) == 315
-    with pytest.raises(ValueError, match="z="):
-        episode_steps(1.2)
-
-
-def test_curriculum_schedule() -> None:
-    cur = EpisodeLengthCurriculum(0.1)  # T = 87
-    assert cur.env_params() == {"max_episode_steps": 30.0}
-    cur.update(_Stats(fail_rate=0.1))
-    assert cur.env_params()["max_episode_steps"] == 45
-    cur.update(_Stats(fail_rate=0.2))  # not below 20 %: held
-    assert cur.env_params()["max_episode_steps"] == 45
-    cur.update(_Stats(fail_rate=0.5))
-    assert cur.env_params()["max_episode_steps"] == 45
-    cur.update(_Stats(fail_rate=0.0, episodes=0))  # no episode ended: no fail rate, held
-    assert cur.env_params()["max_episode_steps"] == 45
-    for expected in (60, 75, 87, 87):  # capped at T(z)
-        cur.update(_Stats(fail_rate=0.19))
-        assert cur.env_params()["max_episode_steps"] == expected
-
-
-def test_curriculum_at_z0_and_state_dict() -> None:
-    cur0 = EpisodeLengthCurriculum(0.0)
-    cur0.update(_Stats(fail_rate=0.0))
-    assert cur0.env_params()["max_episode_steps"] == 30
-    cur = EpisodeLengthCurriculum(1.0)
-    for _ in range(3):
-        cur.update(_Stats(fail_rate=0.0))
-    state = cur.state_dict()
-    other = EpisodeLengthCurriculum(1.0)
-    other.load_state_dict(state)
-    assert other.env_params() == cur.env_params() == {"max_episode_steps": 75.0}
-    with pytest.raises(ValueError, match="z="):
-        EpisodeLengthCurriculum(0.5).load_state_dict(state)
 
 
 # -- observation, actions, and the shipped port ------------------------------------------------

@@ -11,7 +11,7 @@ import pytest
 from optuna.distributions import FloatDistribution, IntDistribution
 from optuna.trial import TrialState
 
-from objectives.envs.deepmimic.env import EpisodeLengthCurriculum, episode_steps
+from objectives.envs.deepmimic.curriculum import EpisodeLengthCurriculum, episode_steps
 from objectives.tasks import checkpoints, configs
 from objectives.tasks.deepmimic import (
     EpisodeLengthStopRule,

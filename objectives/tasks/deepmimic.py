@@ -62,7 +62,8 @@ from objectives.tasks.trial import run_trial
 if TYPE_CHECKING:
     import optuna
 
-    from objectives.envs.deepmimic.env import DeepMimicEnv, EpisodeLengthCurriculum
+    from objectives.envs.deepmimic.curriculum import EpisodeLengthCurriculum
+    from objectives.envs.deepmimic.env import DeepMimicEnv
     from objectives.rl.config import PPOConfig
     from objectives.rl.trainer import IterationStats, PPOTrainer
 
@@ -164,12 +165,8 @@ def deepmimic_task(
     num_workers: int | None = None,
 ) -> TrainingTask:
     """The DeepMimic parts of a training run (see the module docstring) for ``train_policy``."""
-    from objectives.envs.deepmimic.env import (
-        DeepMimicEnv,
-        EpisodeLengthCurriculum,
-        episode_steps,
-        make_deepmimic_env,
-    )
+    from objectives.envs.deepmimic.curriculum import EpisodeLengthCurriculum, episode_steps
+    from objectives.envs.deepmimic.env import DeepMimicEnv, make_deepmimic_env
 
     p = resolve_preset(preset, skill)
     config = deepmimic_ppo_config(params, p, seed=seed, num_workers=num_workers)

@@ -5,7 +5,11 @@ The character is the DeepMimic humanoid that pybullet ships
 stable-PD servos on its 12 actuated joints (8 spherical, 4 revolute), imitating a motion clip of
 ``pybullet_data/data/motions``. The environment is written on those data files; it does not use
 the classes of pybullet's DeepMimic port (``pybullet_envs.deep_mimic``), whose reward it
-reproduces (see ``docs/deepmimic.md``).
+reproduces (see ``docs/deepmimic.md``). Its parts live beside it: the joints and action tables in
+:mod:`~objectives.envs.deepmimic.character`, quaternion maths in
+:mod:`~objectives.envs.deepmimic.quaternion`, the clips in :mod:`~objectives.envs.deepmimic.motion`,
+the reward in :mod:`~objectives.envs.deepmimic.reward` and the curriculum in
+:mod:`~objectives.envs.deepmimic.curriculum`.
 
 Physics: 240 Hz, 10 solver iterations, friction 0.9, self-collision; the policy acts at 30 Hz, so
 one ``step`` is 8 physics steps (as in the port).
@@ -49,365 +53,46 @@ Notations:
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import functools
-import json
 import logging
 import math
 import os
 import sys
 from collections.abc import Iterator
-from dataclasses import dataclass
 from itertools import chain
-from typing import Any, Protocol
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pybullet
 import pybullet_data
 
-__all__ = [
-    "DEFAULT_SKILLS",
-    "DeepMimicEnv",
-    "EpisodeLengthCurriculum",
-    "KinematicState",
-    "MotionClip",
-    "episode_steps",
-    "known_skills",
-    "make_deepmimic_env",
-]
+from objectives.envs.deepmimic.character import (
+    ACTION_DIM,
+    ACTION_MEAN,
+    ACTION_START,
+    ACTION_STD,
+    END_EFFECTORS,
+    JOINT_LINKS,
+    JOINTS,
+    NUM_LINKS,
+    OBS_DIM,
+    POLICY_HZ,
+    REV,
+    REV_ACTION,
+    SIM_HZ,
+    SPH,
+    SPH_ACTION,
+    SUBSTEPS,
+)
+from objectives.envs.deepmimic.curriculum import episode_steps
+from objectives.envs.deepmimic.motion import F_ROOT_POS, KinematicState, MotionClip, skill_files
+from objectives.envs.deepmimic.quaternion import quat_to_rotvec
+from objectives.envs.deepmimic.reward import reward_flat
+
+__all__ = ["DeepMimicEnv", "make_deepmimic_env"]
 
 _logger = logging.getLogger(__name__)
-
-POLICY_HZ = 30
-SIM_HZ = 240
-SUBSTEPS = SIM_HZ // POLICY_HZ
-MIN_EPISODE_STEPS = 30  # T(0): 1 s at 30 Hz
-MAX_EPISODE_STEPS = 600  # T(1): 20 s at 30 Hz
-DEFAULT_SKILLS = ("walk", "backflip", "run", "cartwheel")
-# Looping clips of pybullet_data that also have DeepMimic arguments (for their fall bodies).
-_LOOPING_CLIPS = DEFAULT_SKILLS + (
-    "crawl",
-    "dance_a",
-    "dance_b",
-    "jump",
-    "roll",
-    "spin",
-    "spinkick",
-)
-
-
-def known_skills() -> tuple[str, ...]:
-    """Names accepted as ``skill``: the looping humanoid3d clips shipped in pybullet_data."""
-    return _LOOPING_CLIPS
-
-
-def episode_steps(z: float) -> int:
-    """Maximum episode length ``T(z) = 30 + 570 z`` in policy steps (paper section 4.2)."""
-    if not 0.0 <= z <= 1.0:
-        raise ValueError(f"z must be in [0, 1], got z={z!r}")
-    return int(round(MIN_EPISODE_STEPS + (MAX_EPISODE_STEPS - MIN_EPISODE_STEPS) * z))
-
-
-# --------------------------------------------------------------------------------------------
-# The character: joints, PD gains, action normalisation, reward weights.
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class _Joint:
-    """One actuated joint of the humanoid (pybullet link index, DeepMimic controller data)."""
-
-    name: str
-    link: int
-    spherical: bool
-    kp: float  # PD gain (DeepMimic humanoid3d_ctrl), kd = kp / 10
-    max_force: float  # torque limit per axis
-    angle_mean: float  # action normalisation of the angle: target = a * std + mean
-    angle_std: float
-    frame_column: int  # first column of this joint in a motion frame (w, x, y, z or angle)
-
-
-# DeepMimic humanoid3d: PD gains and torque limits of humanoid3d_ctrl.txt, and the action offset
-# and scale that DeepMimic derives from the joint limits (cCtCtrlUtil), as the pybullet port uses.
-_JOINTS = (
-    _Joint("chest", 1, True, 1000.0, 200.0, 0.0, 4.8, 8),
-    _Joint("neck", 2, True, 100.0, 50.0, 0.0, 4.0, 12),
-    _Joint("right_hip", 3, True, 500.0, 200.0, 0.0, 8.28, 16),
-    _Joint("right_knee", 4, False, 500.0, 150.0, -1.57, 6.28, 20),
-    _Joint("right_ankle", 5, True, 400.0, 90.0, 0.0, 6.28, 21),
-    _Joint("right_shoulder", 6, True, 400.0, 100.0, 0.0, 12.56, 25),
-    _Joint("right_elbow", 7, False, 300.0, 60.0, 1.57, 6.28, 29),
-    _Joint("left_hip", 9, True, 500.0, 200.0, 0.0, 8.28, 30),
-    _Joint("left_knee", 10, False, 500.0, 150.0, -1.57, 6.28, 34),
-    _Joint("left_ankle", 11, True, 400.0, 90.0, 0.0, 6.28, 35),
-    _Joint("left_shoulder", 12, True, 400.0, 100.0, 0.0, 9.28, 39),
-    _Joint("left_elbow", 13, False, 300.0, 60.0, 1.57, 6.28, 43),
-)
-_AXIS_MEAN = np.array([0.0, 0.0, 0.2])  # DeepMimic's bias of the rotation axis (z)
-_JOINT_LINKS = [j.link for j in _JOINTS]
-_SPH = [i for i, j in enumerate(_JOINTS) if j.spherical]  # S = 8 positions in _JOINTS
-_REV = [i for i, j in enumerate(_JOINTS) if not j.spherical]  # R = 4
-NUM_LINKS = 15
-END_EFFECTORS = (5, 8, 11, 14)  # right ankle, right wrist, left ankle, left wrist
-ACTION_DIM = sum(4 if j.spherical else 1 for j in _JOINTS)  # 36
-OBS_DIM = 1 + 1 + NUM_LINKS * 7 + NUM_LINKS * 6  # 197
-
-# DeepMimic humanoid3d "DiffWeight" per link (root, chest, neck, right hip, knee, ankle, shoulder,
-# elbow, wrist, left ...), normalised to sum 1 (the port's mJointWeights).
-_DIFF_WEIGHT = np.array([1.0, 0.5, 0.3, 0.5, 0.3, 0.2, 0.3, 0.2, 0.0, 0.5, 0.3, 0.2, 0.3, 0.2, 0.0])
-_LINK_WEIGHT = _DIFF_WEIGHT / _DIFF_WEIGHT.sum()
-_ROOT_WEIGHT = float(_LINK_WEIGHT[0])
-_SPH_WEIGHT = _LINK_WEIGHT[[_JOINTS[i].link for i in _SPH]]  # (S,)
-_REV_WEIGHT = _LINK_WEIGHT[[_JOINTS[i].link for i in _REV]]  # (R,)
-
-# Reward weights and scales (DeepMimic's published code and the port; com term off, as in the port).
-REWARD_WEIGHTS = {"pose": 0.5, "velocity": 0.05, "end_effector": 0.15, "root": 0.2}
-REWARD_SCALES = {"pose": 2.0, "velocity": 0.1, "end_effector": 40.0, "root": 5.0}
-_ROOT_ERR_WEIGHTS = (1.0, 0.1, 0.01, 0.001)  # position, rotation, velocity, angular velocity
-
-
-def _action_tables() -> tuple[np.ndarray, np.ndarray]:
-    """Per action dimension, ``(mean, std)`` so that ``target = a * std + mean``. Shapes (36,)."""
-    mean: list[float] = []
-    std: list[float] = []
-    for j in _JOINTS:
-        mean.append(j.angle_mean)
-        std.append(j.angle_std)
-        if j.spherical:
-            mean.extend(_AXIS_MEAN.tolist())
-            std.extend([1.0, 1.0, 1.0])
-    return np.array(mean), np.array(std)
-
-
-_ACTION_MEAN, _ACTION_STD = _action_tables()
-_ACTION_START = np.cumsum([0] + [4 if j.spherical else 1 for j in _JOINTS])[:-1]  # per joint
-_SPH_ACTION = np.concatenate([np.arange(_ACTION_START[i], _ACTION_START[i] + 4) for i in _SPH])
-_REV_ACTION = _ACTION_START[_REV]
-
-
-# --------------------------------------------------------------------------------------------
-# Quaternion helpers, vectorised over leading axes, (x, y, z, w).
-# --------------------------------------------------------------------------------------------
-
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product ``a * b``. Shapes (..., 4)."""
-    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by + ay * bw + az * bx - ax * bz,
-            aw * bz + az * bw + ax * by - ay * bx,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
-
-
-def quat_conj(q: np.ndarray) -> np.ndarray:
-    """Conjugate (inverse of a unit quaternion). Shape (..., 4)."""
-    return q * np.array([-1.0, -1.0, -1.0, 1.0])
-
-
-def quat_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Shortest rotation angle in [0, pi] between unit quaternions. (..., 4), (..., 4) -> (...)."""
-    dot = np.abs(np.sum(a * b, axis=-1))
-    return 2.0 * np.arccos(np.minimum(dot, 1.0))
-
-
-def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis times angle in [0, pi]) of unit quaternions, (..., 4) -> (..., 3)."""
-    q = np.where(q[..., 3:4] < 0.0, -q, q)
-    s = np.linalg.norm(q[..., :3], axis=-1, keepdims=True)
-    angle = 2.0 * np.arctan2(s, q[..., 3:4])
-    scale = np.where(s > 1e-12, angle / np.maximum(s, 1e-12), 2.0)
-    return q[..., :3] * scale
-
-
-def quat_from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Quaternion of a rotation by ``angle`` about ``axis`` (normalised; a zero axis means x, as
-    in pybullet). Shapes (..., 3), (...) -> (..., 4)."""
-    norm = np.linalg.norm(axis, axis=-1, keepdims=True)
-    unit = np.where(norm > 1e-12, axis / np.maximum(norm, 1e-12), np.array([1.0, 0.0, 0.0]))
-    half = 0.5 * angle[..., None]
-    return np.concatenate([unit * np.sin(half), np.cos(half)], axis=-1)
-
-
-# --------------------------------------------------------------------------------------------
-# Motion clip and kinematic states.
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class KinematicState:
-    """Pose and velocity of the humanoid (the simulated one, or the clip's reference).
-
-    Attributes (world frame unless said otherwise):
-        root_pos: (3,) base position. root_rot: (4,) base orientation.
-        root_lin_vel: (3,) and root_ang_vel: (3,) base velocities.
-        sph_rot: (S, 4) rotations of the spherical joints (parent to child), in ``_JOINTS`` order.
-        sph_vel: (S, 3) their angular velocities, in the child frame (pybullet's convention).
-        rev_angle: (R,) and rev_vel: (R,) angles and velocities of the revolute joints.
-    """
-
-    root_pos: np.ndarray
-    root_rot: np.ndarray
-    root_lin_vel: np.ndarray
-    root_ang_vel: np.ndarray
-    sph_rot: np.ndarray
-    sph_vel: np.ndarray
-    rev_angle: np.ndarray
-    rev_vel: np.ndarray
-
-    def replace(self, **changes: np.ndarray) -> KinematicState:
-        """A copy with some fields replaced (e.g. a perturbed pose)."""
-        return dataclasses.replace(self, **changes)
-
-    def flat(self) -> np.ndarray:
-        """The state as one vector (STATE_DIM,), in the layout of ``_F_*``."""
-        return np.concatenate(
-            [
-                self.root_rot,
-                self.sph_rot.ravel(),
-                self.root_pos,
-                self.root_lin_vel,
-                self.root_ang_vel,
-                self.sph_vel.ravel(),
-                self.rev_angle,
-                self.rev_vel,
-            ]
-        )
-
-    @classmethod
-    def from_flat(cls, v: np.ndarray) -> KinematicState:
-        """The state of a vector (at least STATE_DIM,) in the layout of ``_F_*`` (views of it)."""
-        return cls(
-            root_pos=v[_F_ROOT_POS],
-            root_rot=v[_F_ROT][:4],
-            root_lin_vel=v[_F_ROOT_LIN],
-            root_ang_vel=v[_F_ROOT_ANG],
-            sph_rot=v[_F_ROT][4:].reshape(-1, 4),
-            sph_vel=v[_F_SPH_VEL].reshape(-1, 3),
-            rev_angle=v[_F_REV_ANGLE],
-            rev_vel=v[_F_REV_VEL],
-        )
-
-
-# Flat layout of a state (STATE_DIM,), followed by the end-effector positions (E * 3) in the
-# reward's vectors (FLAT_DIM,). Rotations come first (root, then the spherical joints), so that the
-# reward takes all their dot products at once.
-_F_ROT = slice(0, 36)  # root_rot (4) and sph_rot (S * 4)
-_F_ROOT_POS = slice(36, 39)
-_F_ROOT_LIN = slice(39, 42)
-_F_ROOT_ANG = slice(42, 45)
-_F_SPH_VEL = slice(45, 69)
-_F_REV_ANGLE = slice(69, 73)
-_F_REV_VEL = slice(73, 77)
-_F_ENDS = slice(77, 89)
-STATE_DIM = 77
-FLAT_DIM = 89
-
-
-class MotionClip:
-    """A DeepMimic motion clip (``humanoid3d_*.txt``) as a function of time.
-
-    The reference at time ``t`` interpolates the key frames (linear for positions and revolute
-    angles, slerp for rotations); velocities are the finite differences of the two key frames
-    around ``t`` (constant within a key-frame interval); the clip repeats, the root moving by
-    the clip's displacement each cycle (as in the port). Quaternions are normalised on loading
-    and aligned with the previous key frame's hemisphere.
-
-    Attributes:
-        frame_duration: seconds between key frames. num_frames: N. cycle_time: (N - 1) * duration.
-    """
-
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        with open(path) as f:
-            data = json.load(f)
-        frames = np.asarray(data["Frames"], dtype=float)  # (N, 44)
-        if frames.ndim != 2 or frames.shape[1] != 44 or len(frames) < 2:
-            raise ValueError(f"not a humanoid3d motion clip: path={os.fspath(path)!r}")
-        self.frame_duration = float(frames[0, 0])
-        self.num_frames = len(frames)
-        self.cycle_time = self.frame_duration * (self.num_frames - 1)
-        dt = self.frame_duration
-
-        def quats(col: int) -> np.ndarray:  # (N, 4) (x, y, z, w) from (w, x, y, z) columns
-            q = frames[:, [col + 1, col + 2, col + 3, col]]
-            q = q / np.linalg.norm(q, axis=1, keepdims=True)
-            for i in range(1, len(q)):
-                if np.dot(q[i], q[i - 1]) < 0.0:
-                    q[i] = -q[i]
-            return q
-
-        self.root_pos = frames[:, 1:4].copy()  # (N, 3)
-        self.root_rot = quats(4)  # (N, 4)
-        self.sph_rot = np.stack([quats(_JOINTS[i].frame_column) for i in _SPH], axis=1)  # (N,S,4)
-        self.rev_angle = frames[:, [_JOINTS[i].frame_column for i in _REV]].copy()  # (N, R)
-        self.cycle_offset = self.root_pos[-1] - self.root_pos[0]  # (3,)
-        # Finite-difference velocities of each key-frame interval: (N - 1, ...).
-        q0, q1 = self.root_rot[:-1], self.root_rot[1:]
-        self.root_lin_vel = np.diff(self.root_pos, axis=0) / dt
-        self.root_ang_vel = quat_to_rotvec(quat_mul(q1, quat_conj(q0))) / dt  # world frame
-        s0, s1 = self.sph_rot[:-1], self.sph_rot[1:]
-        self.sph_vel = quat_to_rotvec(quat_mul(quat_conj(s0), s1)) / dt  # child frame
-        self.rev_vel = np.diff(self.rev_angle, axis=0) / dt
-        # Rotations of each key frame stacked (root first): (N, 1 + S, 4), and the slerp angle
-        # of each interval (consecutive key frames are in the same hemisphere): (N - 1, 1 + S).
-        self._rot = np.concatenate([self.root_rot[:, None], self.sph_rot], axis=1)
-        dot = np.sum(self._rot[:-1] * self._rot[1:], axis=-1)
-        self._theta = np.arccos(np.clip(dot, -1.0, 1.0))
-        sin_theta = np.sin(self._theta)
-        self._small = (sin_theta < 1e-9).astype(float)  # ~equal key frames: linear weights
-        self._inv_sin = np.where(self._small > 0, 0.0, 1.0 / np.maximum(sin_theta, 1e-9))
-
-    def phase(self, t: float) -> float:
-        """Clip phase in [0, 1) at time ``t`` (seconds)."""
-        p = math.fmod(t / self.cycle_time, 1.0)
-        return p + 1.0 if p < 0.0 else p
-
-    def state(self, t: float) -> KinematicState:
-        """The reference state at time ``t`` (seconds; any real, the clip repeats)."""
-        cycle = math.floor(t / self.cycle_time)
-        local = t - cycle * self.cycle_time
-        i = min(int(local / self.frame_duration), self.num_frames - 2)
-        f = min(max((local - i * self.frame_duration) / self.frame_duration, 0.0), 1.0)
-        theta, inv_sin, small = self._theta[i], self._inv_sin[i], self._small[i]  # (1 + S,)
-        wa = np.sin((1.0 - f) * theta) * inv_sin + (1.0 - f) * small
-        wb = np.sin(f * theta) * inv_sin + f * small
-        rot = wa[:, None] * self._rot[i] + wb[:, None] * self._rot[i + 1]  # slerp, (1 + S, 4)
-        rot /= np.sqrt(np.sum(rot * rot, axis=1, keepdims=True))
-        pos = self.root_pos[i] + f * (self.root_pos[i + 1] - self.root_pos[i])
-        return KinematicState(
-            root_pos=pos + cycle * self.cycle_offset,
-            root_rot=rot[0],
-            root_lin_vel=self.root_lin_vel[i],
-            root_ang_vel=self.root_ang_vel[i],
-            sph_rot=rot[1:],
-            sph_vel=self.sph_vel[i],
-            rev_angle=self.rev_angle[i] + f * (self.rev_angle[i + 1] - self.rev_angle[i]),
-            rev_vel=self.rev_vel[i],
-        )
-
-
-def _skill_files(skill: str) -> tuple[str, list[int]]:
-    """Motion file and fall-contact links of a skill, from pybullet_data's DeepMimic arguments."""
-    if skill not in _LOOPING_CLIPS:
-        raise ValueError(f"unknown skill={skill!r}; known skills: {', '.join(_LOOPING_CLIPS)}")
-    root = pybullet_data.getDataPath()
-    motion = os.path.join(root, "data", "motions", f"humanoid3d_{skill}.txt")
-    args = os.path.join(root, "args", f"train_humanoid3d_{skill}_args.txt")
-    fall = [i for i in range(NUM_LINKS) if i not in (5, 11)]  # all but the feet
-    if os.path.exists(args):
-        with open(args) as f:
-            for line in f:
-                parts = line.split()
-                if parts and parts[0] == "--fall_contact_bodies":
-                    fall = [int(p) for p in parts[1:]]
-    return motion, fall
-
 
 # --------------------------------------------------------------------------------------------
 # pybullet worlds: the simulated character, and a kinematic copy for the reference's kinematics.
@@ -467,7 +152,7 @@ def _load_humanoid(client: _Client, flags: int = 0) -> int:
 
 
 def _joint_lists(state: KinematicState, with_velocity: bool) -> tuple[list[Any], list[Any]]:
-    """Per actuated joint (``_JOINTS`` order), position and velocity lists for pybullet."""
+    """Per actuated joint (``JOINTS`` order), position and velocity lists for pybullet."""
     sph_rot = state.sph_rot.tolist()
     rev_angle = state.rev_angle.tolist()
     positions = [sph_rot[k] if sph else [rev_angle[k]] for sph, k in _JOINT_SLOTS]
@@ -479,9 +164,7 @@ def _joint_lists(state: KinematicState, with_velocity: bool) -> tuple[list[Any],
     return positions, velocities
 
 
-_JOINT_SLOTS = [
-    (j.spherical, (_SPH if j.spherical else _REV).index(i)) for i, j in enumerate(_JOINTS)
-]
+_JOINT_SLOTS = [(j.spherical, (SPH if j.spherical else REV).index(i)) for i, j in enumerate(JOINTS)]
 
 
 class _ReferenceBody:
@@ -501,7 +184,7 @@ class _ReferenceBody:
             self.body, state.root_pos.tolist(), state.root_rot.tolist()
         )
         positions, _ = _joint_lists(state, with_velocity=False)
-        c.resetJointStatesMultiDof(self.body, _JOINT_LINKS, positions)
+        c.resetJointStatesMultiDof(self.body, JOINT_LINKS, positions)
         ls = c.getLinkStates(self.body, END_EFFECTORS, computeForwardKinematics=1)
         return np.array([s[0] for s in ls])
 
@@ -551,7 +234,7 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         render_height: int = 240,
     ) -> None:
         super().__init__()
-        motion_file, fall_links = _skill_files(skill)
+        motion_file, fall_links = skill_files(skill)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode=!r}")
         if render_width < 1 or render_height < 1:
@@ -608,7 +291,7 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         for link in range(-1, c.getNumJoints(self._body)):
             c.changeDynamics(self._body, link, lateralFriction=0.9)
         c.changeDynamics(self._body, -1, linearDamping=0, angularDamping=0)
-        for j in _JOINTS:  # switch off pybullet's default joint motors
+        for j in JOINTS:  # switch off pybullet's default joint motors
             if j.spherical:
                 c.setJointMotorControlMultiDof(
                     self._body,
@@ -622,10 +305,10 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
                 )
             else:
                 c.setJointMotorControl2(self._body, j.link, c.POSITION_CONTROL, force=0)
-        self._pd_gains = [j.kp for j in _JOINTS]
-        self._pd_damping = [j.kp / 10.0 for j in _JOINTS]
-        self._pd_forces = [[j.max_force] * (3 if j.spherical else 1) for j in _JOINTS]
-        self._pd_zero_vel = [[0.0, 0.0, 0.0] if j.spherical else [0.0] for j in _JOINTS]
+        self._pd_gains = [j.kp for j in JOINTS]
+        self._pd_damping = [j.kp / 10.0 for j in JOINTS]
+        self._pd_forces = [[j.max_force] * (3 if j.spherical else 1) for j in JOINTS]
+        self._pd_zero_vel = [[0.0, 0.0, 0.0] if j.spherical else [0.0] for j in JOINTS]
         self._initial_state = c.saveState()
 
     @property
@@ -654,7 +337,7 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         c.resetBaseVelocity(self._body, state.root_lin_vel.tolist(), state.root_ang_vel.tolist())
         positions, velocities = _joint_lists(state, with_velocity=True)
-        c.resetJointStatesMultiDof(self._body, _JOINT_LINKS, positions, velocities)
+        c.resetJointStatesMultiDof(self._body, JOINT_LINKS, positions, velocities)
 
     def sim_state(self) -> KinematicState:
         """The simulated character's current state."""
@@ -667,18 +350,18 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         c, body = self._sim, self._body
         pos, rot = c.getBasePositionAndOrientation(body)
         lin, ang = c.getBaseVelocity(body)
-        js = c.getJointStatesMultiDof(body, _JOINT_LINKS)
+        js = c.getJointStatesMultiDof(body, JOINT_LINKS)
         ls = c.getLinkStates(body, _ALL_LINKS, computeLinkVelocity=1, computeForwardKinematics=1)
         values = list(rot)
-        for i in _SPH:
+        for i in SPH:
             values += js[i][0]
         values += pos
         values += lin
         values += ang
-        for i in _SPH:
+        for i in SPH:
             values += js[i][1]
-        values += [js[i][0][0] for i in _REV]
-        values += [js[i][1][0] for i in _REV]
+        values += [js[i][0][0] for i in REV]
+        values += [js[i][1][0] for i in REV]
         for e in END_EFFECTORS:
             values += ls[e][0]
         links = chain.from_iterable(s[0] + s[1] + s[6] + s[7] for s in ls)
@@ -710,7 +393,7 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         """The four imitation terms in [0, 1] (``pose``, ``velocity``, ``end_effector``,
         ``root``) and their weighted sum ``reward``, of the simulated character's current state
         against the reference at time ``t`` (default: the current episode time)."""
-        return _reward_flat(self._read_sim()[0], self._reference_flat(t))
+        return reward_flat(self._read_sim()[0], self._reference_flat(t))
 
     def observation(self) -> np.ndarray:
         """The observation (197,) of the simulated character's current state."""
@@ -719,7 +402,7 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _observation(self, sim: np.ndarray, links: np.ndarray) -> np.ndarray:
         """DeepMimic's state (197,) from the flat state (FLAT_DIM,) and the link states (L, 13)."""
-        root_pos = sim[_F_ROOT_POS]
+        root_pos = sim[F_ROOT_POS]
         x, y, z, w = sim[0:4].tolist()  # root rotation
         # Heading: yaw of the root's x axis; removing it rotates about y by -heading. The map of
         # a link's (position, rotation, velocities) into the heading frame is linear, with
@@ -744,7 +427,7 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _pd_targets(self, action: np.ndarray) -> list[list[float]]:
         """PD targets per actuated joint (quaternion or angle) from a normalised action (36,)."""
-        target = (np.clip(action, -1.0, 1.0) * _ACTION_STD + _ACTION_MEAN).tolist()
+        target = (np.clip(action, -1.0, 1.0) * ACTION_STD + ACTION_MEAN).tolist()
         out: list[list[float]] = []
         for k, spherical in _ACTION_LAYOUT:  # plain floats: faster than numpy for 8 rotations
             if spherical:
@@ -769,9 +452,9 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
         axis[angle <= 1e-12] = [1.0, 0.0, 0.0]
         target = np.empty(ACTION_DIM)
         # Any positive multiple of the axis gives the same rotation: 0.5 keeps it in range.
-        target[_SPH_ACTION] = np.concatenate([angle[:, None], 0.5 * axis], axis=1).ravel()
-        target[_REV_ACTION] = state.rev_angle
-        return np.clip((target - _ACTION_MEAN) / _ACTION_STD, -1.0, 1.0)
+        target[SPH_ACTION] = np.concatenate([angle[:, None], 0.5 * axis], axis=1).ravel()
+        target[REV_ACTION] = state.rev_angle
+        return np.clip((target - ACTION_MEAN) / ACTION_STD, -1.0, 1.0)
 
     # -- gymnasium API ----------------------------------------------------------------
 
@@ -822,7 +505,7 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
             # (as the port does; commanding it once per policy step changes the dynamics).
             set_pd(
                 self._body,
-                _JOINT_LINKS,
+                JOINT_LINKS,
                 pybullet.STABLE_PD_CONTROL,
                 targetPositions=targets,
                 targetVelocities=self._pd_zero_vel,
@@ -839,7 +522,7 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
             self.time = self._tick / SIM_HZ
 
         sim, links = self._read_sim()
-        terms = _reward_flat(sim, self._reference_flat())
+        terms = reward_flat(sim, self._reference_flat())
         terminated = self._fell()
         truncated = not terminated and self.steps >= self.max_episode_steps
         info: dict[str, Any] = {"fail": terminated, "time": self.time, "reward_terms": terms}
@@ -884,7 +567,7 @@ class DeepMimicEnv(gym.Env[np.ndarray, np.ndarray]):
 
 _ALL_LINKS = list(range(NUM_LINKS))
 _END_EFFECTOR_ROWS = list(END_EFFECTORS)
-_ACTION_LAYOUT = [(int(k), j.spherical) for k, j in zip(_ACTION_START, _JOINTS, strict=True)]
+_ACTION_LAYOUT = [(int(k), j.spherical) for k, j in zip(ACTION_START, JOINTS, strict=True)]
 _REFERENCE_CACHE_SIZE = 20_000  # ticks (about 14 MB); a 20 s episode uses at most 5,000
 
 
@@ -913,59 +596,6 @@ def _observation_basis() -> np.ndarray:
 _OBS_BASIS = _observation_basis().reshape(5, 13 * 13)
 
 
-_TERMS = ("pose", "velocity", "end_effector", "root")
-_TERM_SCALES = np.array([REWARD_SCALES[k] for k in _TERMS])
-_TERM_WEIGHTS = np.array([REWARD_WEIGHTS[k] for k in _TERMS]) / sum(REWARD_WEIGHTS.values())
-
-
-def _reward_matrices() -> tuple[np.ndarray, np.ndarray]:
-    """The reward's errors as linear maps: ``errors = W_d2 @ d**2 + W_ang @ angle**2``, with ``d``
-    the difference of the flat vectors (FLAT_DIM,) and ``angle`` the rotation angles of the root
-    and the spherical joints (1 + S,). Rows: pose, velocity, end effector, root (module
-    docstring). Shapes (4, FLAT_DIM), (4, 1 + S)."""
-    w_d2 = np.zeros((4, FLAT_DIM))
-    w_ang = np.zeros((4, 1 + len(_SPH)))
-    w_ang[0] = np.concatenate([[_ROOT_WEIGHT], _SPH_WEIGHT])  # pose: rotations
-    w_d2[0, _F_REV_ANGLE] = _REV_WEIGHT  # pose: revolute angles
-    w_d2[1, _F_ROOT_ANG] = _ROOT_WEIGHT  # velocity
-    w_d2[1, _F_SPH_VEL] = np.repeat(_SPH_WEIGHT, 3)
-    w_d2[1, _F_REV_VEL] = _REV_WEIGHT
-    w_d2[2, _F_ENDS] = 1.0 / len(END_EFFECTORS)  # end effectors: mean squared distance
-    w_pos, w_rot, w_vel, w_ang_vel = _ROOT_ERR_WEIGHTS  # root
-    w_d2[3, _F_ROOT_POS] = w_pos
-    w_ang[3, 0] = w_rot
-    w_d2[3, _F_ROOT_LIN] = w_vel
-    w_d2[3, _F_ROOT_ANG] = w_ang_vel
-    return w_d2, w_ang
-
-
-_W_D2, _W_ANG = _reward_matrices()
-
-
-def _reward_flat(sim: np.ndarray, ref: np.ndarray) -> dict[str, float]:
-    """DeepMimic's imitation reward (module docstring; Peng et al. 2018, eq. 6-10) of the flat
-    simulated and reference vectors (FLAT_DIM,): the terms and their weighted sum ``reward``."""
-    d = sim - ref
-    dots = np.abs((sim[_F_ROT] * ref[_F_ROT]).reshape(-1, 4).sum(axis=1))
-    angle_sq = (2.0 * np.arccos(np.minimum(dots, 1.0))) ** 2  # shortest angles, (1 + S,)
-    terms = np.exp(-_TERM_SCALES * (_W_D2 @ (d * d) + _W_ANG @ angle_sq))
-    out = dict(zip(_TERMS, terms.tolist(), strict=True))
-    out["reward"] = float(_TERM_WEIGHTS @ terms)
-    return out
-
-
-def _imitation_reward(
-    sim: KinematicState, sim_ends: np.ndarray, ref: KinematicState, ref_ends: np.ndarray
-) -> dict[str, float]:
-    """DeepMimic's imitation reward of a simulated state against a reference state, given their
-    end-effector positions (E, 3): ``{"pose", "velocity", "end_effector", "root", "reward"}``,
-    all in [0, 1]."""
-    return _reward_flat(
-        np.concatenate([sim.flat(), np.ravel(sim_ends)]),
-        np.concatenate([ref.flat(), np.ravel(ref_ends)]),
-    )
-
-
 def make_deepmimic_env(seed: int, skill: str = "walk", z: float = 1.0) -> DeepMimicEnv:
     """Picklable env factory for worker processes: ``functools.partial(make_deepmimic_env,
     skill="walk", z=z)`` is an ``env_fn(seed)``. The env's RNG is seeded by its first reset
@@ -974,67 +604,3 @@ def make_deepmimic_env(seed: int, skill: str = "walk", z: float = 1.0) -> DeepMi
     env.reset(seed=seed)
     env.action_space.seed(seed)
     return env
-
-
-# --------------------------------------------------------------------------------------------
-# Curriculum.
-# --------------------------------------------------------------------------------------------
-
-
-class _IterationStatsLike(Protocol):
-    """The fields of ``objectives.rl.trainer.IterationStats`` that the curriculum reads."""
-
-    @property
-    def fail_rate(self) -> float: ...
-
-    @property
-    def episodes(self) -> int: ...
-
-
-class EpisodeLengthCurriculum:
-    """Adaptive episode-length schedule of the paper (section 4.2, after DeepMimic).
-
-    The maximum episode length starts at ``start_steps`` (1 s) and grows by ``increment_steps``
-    (0.5 s) after every training iteration whose fail rate (fraction of ended episodes that fell)
-    is below ``max_fail_rate``, up to ``T(z) = 30 + 570 z``. An iteration in which no episode
-    ended gives no fail rate and holds the length.
-    """
-
-    def __init__(
-        self,
-        z: float,
-        *,
-        start_steps: int = MIN_EPISODE_STEPS,
-        increment_steps: int = 15,
-        max_fail_rate: float = 0.2,
-    ) -> None:
-        if start_steps < 1:
-            raise ValueError(f"start_steps must be >= 1, got start_steps={start_steps!r}")
-        if increment_steps < 0:
-            raise ValueError(
-                f"increment_steps must be >= 0, got increment_steps={increment_steps!r}"
-            )
-        if not 0.0 <= max_fail_rate <= 1.0:
-            raise ValueError(
-                f"max_fail_rate must be in [0, 1], got max_fail_rate={max_fail_rate!r}"
-            )
-        self.z = float(z)
-        self.max_steps = episode_steps(z)
-        self.increment_steps = int(increment_steps)
-        self.max_fail_rate = float(max_fail_rate)
-        self.steps = min(int(start_steps), self.max_steps)
-
-    def env_params(self) -> dict[str, float]:
-        return {"max_episode_steps": float(self.steps)}
-
-    def update(self, stats: _IterationStatsLike) -> None:
-        if stats.episodes > 0 and stats.fail_rate < self.max_fail_rate:
-            self.steps = min(self.steps + self.increment_steps, self.max_steps)
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"z": self.z, "steps": self.steps}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        if float(state["z"]) != self.z:
-            raise ValueError(f"state is for z={state['z']!r}, this curriculum has z={self.z!r}")
-        self.steps = int(state["steps"])
