@@ -191,7 +191,7 @@ def make_task(args: argparse.Namespace) -> Task:
     from objectives.tasks.presets import deepmimic_preset, morphology_preset
 
     if args.objective == "morphology":
-        from objectives.envs.morphology.env import MORPHOLOGY_NAMES
+        from objectives.envs.morphology.geometry import MORPHOLOGY_NAMES
         from objectives.tasks.morphology import make_morphology_objective, train_morphology
 
         mp = morphology_preset(args.preset)
