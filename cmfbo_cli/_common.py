@@ -11,21 +11,44 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import optuna
 
-__all__ = ["OBJECTIVES", "PRUNERS", "make_pruner", "quiet_libraries", "reporting_errors"]
+__all__ = [
+    "DEFAULT_SKILL",
+    "OBJECTIVES",
+    "PRUNERS",
+    "hide_failed_trial_warnings",
+    "make_pruner",
+    "quiet_libraries",
+    "reporting_errors",
+    "resolve_skill",
+]
 
 OBJECTIVES = ("morphology", "deepmimic")
 #: ``--pruner`` of ``cmfbo optimize`` and ``cmfbo compare``.
 PRUNERS = ("none", "fidelity")
+DEFAULT_SKILL = "walk"
+
+
+def resolve_skill(args: argparse.Namespace) -> None:
+    """``--skill`` belongs to deepmimic: refuse it for morphology, default it to walk."""
+    if args.objective != "deepmimic":
+        if args.skill is not None:
+            raise ValueError(
+                f"argument --skill: applies to deepmimic only, got --skill {args.skill} for "
+                f"{args.objective} (leave it out)"
+            )
+        return
+    if args.skill is None:
+        args.skill = DEFAULT_SKILL
 
 
 def reporting_errors(func: Callable[[argparse.Namespace], int], name: str) -> Callable[..., int]:
-    """Bad arguments (``ValueError``) end the command with a message and status 2."""
+    """Bad arguments (``ValueError``) end the command with a one-line message and status 2."""
 
     def run(args: argparse.Namespace) -> int:
         try:
             return func(args)
         except ValueError as exc:
-            print(f"cmfbo {name}: error: {exc}", file=sys.stderr)
+            print(f"cmfbo {name}: error: {' '.join(str(exc).split())}", file=sys.stderr)
             return 2
 
     return run
@@ -41,7 +64,7 @@ def quiet_libraries(args: argparse.Namespace) -> None:
     if getattr(args, "verbose", False):
         return
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    for name in ("GP", "GPy", "paramz", "objectives.envs"):
+    for name in ("GP", "GPy", "paramz", "objectives.envs", "objectives.tasks"):
         logging.getLogger(name).setLevel(logging.WARNING)
 
 
@@ -70,3 +93,25 @@ def make_pruner(name: str, preset: Any) -> optuna.pruners.BasePruner:
         step_tolerance=0.1,
         match_warm_start=True,
     )
+
+
+def hide_failed_trial_warnings(args: argparse.Namespace) -> None:
+    """Drop Optuna's two warnings about a failed trial (one with the traceback) unless ``-v``.
+
+    For a command that prints its own line per failed trial (``cmfbo optimize``, with the
+    trial's ``fail_reason``).
+    """
+    import logging
+
+    if getattr(args, "verbose", False):
+        return
+    optimize_logger = logging.getLogger("optuna.study._optimize")
+    if not any(isinstance(f, _NoFailedTrialRecords) for f in optimize_logger.filters):
+        optimize_logger.addFilter(_NoFailedTrialRecords())
+
+
+class _NoFailedTrialRecords:
+    """Drops Optuna's "Trial N failed ..." log records."""
+
+    def filter(self, record: Any) -> bool:
+        return not str(record.msg).startswith("Trial ") or " failed " not in str(record.msg)

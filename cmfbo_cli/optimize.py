@@ -28,13 +28,24 @@ replay the random start-up points.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from cmfbo_cli._common import OBJECTIVES, PRUNERS, make_pruner, quiet_libraries, reporting_errors
+from cmfbo_cli import arguments, resume
+from cmfbo_cli._common import (
+    OBJECTIVES,
+    PRUNERS,
+    hide_failed_trial_warnings,
+    make_pruner,
+    quiet_libraries,
+    reporting_errors,
+    resolve_skill,
+)
+from cmfbo_cli.progress import StudyProgress, format_samples, sample_cap_of
 
 if TYPE_CHECKING:
     import optuna
@@ -55,19 +66,46 @@ def register(subparsers: Any) -> None:
         help="run a CMFBO (or baseline) study of an RL objective, resumable",
         description="Run a study end to end on an Optuna storage; rerun to resume.",
     )
-    opt.add_argument("objective", choices=OBJECTIVES)
-    opt.add_argument("--skill", choices=DEEPMIMIC_SKILLS, default="walk", help="DeepMimic clip")
-    opt.add_argument("--preset", choices=PRESET_NAMES, default="study")
-    opt.add_argument("--storage", default="sqlite:///cmfbo.db", help="Optuna storage URL")
-    opt.add_argument("--study-name", default=None, help="default: derived from the arguments")
-    opt.add_argument("--sampler", choices=SAMPLERS, default="cmfbo")
-    opt.add_argument("--seed", type=int, default=0)
+    opt.add_argument("objective", choices=OBJECTIVES, help="what to optimise")
+    opt.add_argument(
+        "--skill", choices=DEEPMIMIC_SKILLS, default=None, help="DeepMimic clip (default: walk)"
+    )
+    opt.add_argument("--preset", choices=PRESET_NAMES, default="study", help="budget preset")
+    opt.add_argument(
+        "--storage",
+        type=arguments.storage_url,
+        default="sqlite:///cmfbo.db",
+        help="Optuna storage URL",
+    )
+    opt.add_argument(
+        "--study-name",
+        type=arguments.nonempty_text,
+        default=None,
+        help="default: derived from the arguments, e.g. morphology-study",
+    )
+    opt.add_argument("--sampler", choices=SAMPLERS, default="cmfbo", help="sampler")
+    opt.add_argument("--seed", type=int, default=0, help="sampler and training seed")
     opt.add_argument(
         "--no-transfer", action="store_true", help="CMFBO without policy transfer (ablation)"
     )
-    opt.add_argument("--fidelity-mode", choices=FIDELITY_MODES, default="curriculum")
-    opt.add_argument("--budget", type=float, default=None, help="N_total (default: preset's)")
-    opt.add_argument("--checkpoint-dir", default=None, help="default: next to the storage")
+    opt.add_argument(
+        "--fidelity-mode",
+        choices=FIDELITY_MODES,
+        default="curriculum",
+        help="what z means: curriculum difficulty, or training iterations (BOCA)",
+    )
+    opt.add_argument(
+        "--budget",
+        type=arguments.positive_float,
+        default=None,
+        help="N_total in samples (default: the preset's)",
+    )
+    opt.add_argument(
+        "--checkpoint-dir",
+        type=arguments.output_folder,
+        default=None,
+        help="where trial checkpoints go (default: next to the storage)",
+    )
     opt.add_argument(
         "--pruner",
         choices=PRUNERS,
@@ -100,14 +138,16 @@ def default_study_name(args: argparse.Namespace) -> str:
     return "-".join(parts)
 
 
-def _storage(url: str) -> Any:
+def _storage(url: str, on_stale: Callable[[optuna.Study, Any], None] | None = None) -> Any:
+    """The RDB storage of ``url``, with Optuna's heartbeat (a stopped run's trials fail)."""
     import optuna
 
-    if url.split(":", 1)[0].split("+", 1)[0] in ("sqlite", "postgresql", "mysql"):
-        return optuna.storages.RDBStorage(
-            url, heartbeat_interval=HEARTBEAT_INTERVAL, grace_period=GRACE_PERIOD
-        )
-    return url
+    return optuna.storages.RDBStorage(
+        url,
+        heartbeat_interval=HEARTBEAT_INTERVAL,
+        grace_period=GRACE_PERIOD,
+        heartbeat_stale_trial_callback=on_stale,
+    )
 
 
 def _sampler(args: argparse.Namespace, seed: int, n_startup: int) -> optuna.samplers.BaseSampler:
@@ -135,47 +175,70 @@ def _study_settings(args: argparse.Namespace) -> dict[str, Any]:
     return settings
 
 
-def _objective(
-    args: argparse.Namespace, *, prune: bool
-) -> tuple[Any, Callable[[optuna.trial.Trial], float]]:
-    """The preset and the objective of ``args`` (``prune``: ask the study's pruner)."""
+def run_optimize(args: argparse.Namespace) -> int:
+    resolve_skill(args)
     from objectives.tasks.presets import deepmimic_preset, morphology_preset
 
-    if args.objective == "morphology":
-        from objectives.tasks.morphology import make_morphology_objective
+    preset: Any = (
+        morphology_preset(args.preset)
+        if args.objective == "morphology"
+        else deepmimic_preset(args.preset, args.skill)
+    )
+    start = time.perf_counter()
+    budget = preset.n_total if args.budget is None else args.budget
+    name = args.study_name or default_study_name(args)
+    settings = _study_settings(args)
+    print(
+        f"study {name!r} in {args.storage}: {args.objective}"
+        + (f" ({args.skill})" if args.objective == "deepmimic" else "")
+        + f", preset {args.preset}, sampler {args.sampler}, fidelity {args.fidelity_mode}, "
+        f"budget {format_samples(budget)} samples",
+        flush=True,
+    )
+    progress = StudyProgress(
+        budget,
+        sample_cap=sample_cap_of(preset, args.fidelity_mode),
+        workers=preset.num_workers,
+        enabled=not args.no_progress,
+    )
+    progress.start(f"starting: opening {args.storage}")
+    try:
+        return _optimize(args, preset, budget, name, settings, progress, start)
+    finally:
+        progress.close()
 
-        preset: Any = morphology_preset(args.preset)
-        objective = make_morphology_objective(
-            preset, args.fidelity_mode, args.checkpoint_dir, args.seed, prune=prune
-        )
-    else:
-        from objectives.tasks.deepmimic import make_deepmimic_objective
 
-        preset = deepmimic_preset(args.preset, args.skill)
-        objective = make_deepmimic_objective(
-            args.skill, preset, args.fidelity_mode, args.checkpoint_dir, args.seed, prune=prune
-        )
-    return preset, objective
-
-
-def run_optimize(args: argparse.Namespace) -> int:
+def _optimize(
+    args: argparse.Namespace,
+    preset: Any,
+    budget: float,
+    name: str,
+    settings: dict[str, Any],
+    progress: StudyProgress,
+    start: float,
+) -> int:
     import optuna
 
     from optuna_cmfbo import CostBudget
+    from optuna_cmfbo.callbacks import total_cost
 
-    preset, objective = _objective(args, prune=args.pruner != "none")
     quiet_libraries(args)
-    budget = preset.n_total if args.budget is None else args.budget
-    name = args.study_name or default_study_name(args)
-    storage = _storage(args.storage)
+    hide_failed_trial_warnings(args)
+    starting = True
+
+    def on_stale(study: optuna.Study, trial: Any) -> None:
+        if not starting:  # at start-up the resume line counts them
+            progress.write(resume.stale_trial_line(trial, GRACE_PERIOD))
+
+    storage = _storage(args.storage, on_stale)
     study = optuna.load_study(study_name=name, storage=storage) if _exists(storage, name) else None
-    settings = _study_settings(args)
     if study is not None:
         saved = {k: study.user_attrs.get(k) for k in settings}
         if saved != settings:
+            progress.close()
             print(
-                f"cmfbo optimize: study {name!r} in {args.storage} was created with {saved}, "
-                f"not {settings}; pass another --study-name",
+                f"cmfbo optimize: error: study {name!r} in {args.storage} was created with "
+                f"{saved}, not {settings}; pass another --study-name",
                 file=sys.stderr,
             )
             return 2
@@ -191,39 +254,110 @@ def run_optimize(args: argparse.Namespace) -> int:
     for key, value in settings.items():
         study.set_user_attr(key, value)
     if n_existing:
-        optuna.storages.fail_stale_trials(study)
-    callback = CostBudget(budget, show_progress_bar=not args.no_progress)
-    print(
-        f"study {name!r} in {args.storage}: {args.objective}"
-        + (f" ({args.skill})" if args.objective == "deepmimic" else "")
-        + f", preset {args.preset}, sampler {args.sampler}, fidelity {args.fidelity_mode}, "
-        f"budget {budget:.3g} samples, {n_existing} trials so far",
-        flush=True,
-    )
-    start = time.perf_counter()
-    if not callback.exhausted(study):
-        try:
-            study.optimize(objective, callbacks=[callback], catch=(RuntimeError,))
-        except KeyboardInterrupt:
-            print("interrupted: rerun the same command to resume", file=sys.stderr)
-            return 130
-    if not args.no_confirm:
-        try:
-            _, confirm = _objective(args, prune=False)  # a confirmation is never pruned
-            _confirm_at_full_difficulty(study, confirm, transfer=settings["transfer"])
-        except KeyboardInterrupt:
-            print("interrupted: rerun the same command to resume", file=sys.stderr)
-            return 130
+        resumed = resume.fail_trials_of_stopped_runs(study, storage)
+        progress.write(resume.describe(name, resumed, total_cost(study), budget))
+    else:
+        progress.write(f"new study {name!r}")
+    starting = False
+    progress.spent = total_cost(study)
+    progress.status("starting: loading PyTorch, PyBullet and the objective")
+    objective = _objective(args, preset, progress, prune=args.pruner != "none")
+    callback = CostBudget(budget)
+    with progress.redirect_logging():
+        if not callback.exhausted(study):
+            progress.choosing(len(study.trials))
+            try:
+                study.optimize(
+                    objective,
+                    callbacks=[progress.trial_finished, callback],
+                    catch=(RuntimeError,),
+                )
+            except KeyboardInterrupt:
+                progress.close()
+                print("interrupted: rerun the same command to resume", file=sys.stderr)
+                return 130
+        if not args.no_confirm:
+            try:
+                confirm = _objective(args, preset, progress, prune=False)  # never pruned
+                _confirm_at_full_difficulty(
+                    study, confirm, transfer=settings["transfer"], progress=progress
+                )
+            except KeyboardInterrupt:
+                progress.close()
+                print("interrupted: rerun the same command to resume", file=sys.stderr)
+                return 130
+    progress.close()
     print(f"wall time this run: {time.perf_counter() - start:.0f} s")
     _print_report(study)
     return 0
+
+
+def _objective(
+    args: argparse.Namespace, preset: Any, progress: StudyProgress, *, prune: bool
+) -> Callable[[optuna.trial.Trial], float]:
+    """The objective, recording which process runs each trial and why a trial failed
+    (``prune``: ask the study's pruner)."""
+    import optuna
+
+    if args.objective == "morphology":
+        from objectives.tasks.morphology import make_morphology_objective
+
+        inner = make_morphology_objective(
+            preset,
+            args.fidelity_mode,
+            args.checkpoint_dir,
+            args.seed,
+            prune=prune,
+            progress=progress.trial_event,
+        )
+    else:
+        from objectives.tasks.deepmimic import make_deepmimic_objective
+
+        inner = make_deepmimic_objective(
+            args.skill,
+            preset,
+            args.fidelity_mode,
+            args.checkpoint_dir,
+            args.seed,
+            prune=prune,
+            progress=progress.trial_event,
+        )
+
+    def objective(trial: optuna.trial.Trial) -> float:
+        progress.status(f"trial {trial.number}: the sampler chooses z and x")
+        try:
+            trial.set_user_attr(resume.WORKER, resume.this_worker())
+            value = inner(trial)
+        except KeyboardInterrupt:
+            _record_failure(trial, "interrupted: Ctrl-C")
+            raise
+        except optuna.TrialPruned:
+            raise
+        except Exception as exc:
+            _record_failure(trial, f"raised {type(exc).__name__}: {exc}")
+            raise
+        if not math.isfinite(value):
+            _record_failure(trial, f"returned {value}")
+        return value
+
+    return objective
+
+
+def _record_failure(trial: optuna.trial.Trial, reason: str) -> None:
+    """Write ``fail_reason`` (one line, at most 300 characters) if the storage still answers."""
+    with contextlib.suppress(Exception):  # an interrupted storage call: the trial fails anyway
+        trial.set_user_attr(resume.FAIL_REASON, " ".join(reason.split())[:300])
 
 
 CONFIRMATION = "cmfbo_confirmation_of"
 
 
 def _confirm_at_full_difficulty(
-    study: optuna.Study, objective: Callable[[optuna.trial.Trial], float], *, transfer: bool
+    study: optuna.Study,
+    objective: Callable[[optuna.trial.Trial], float],
+    *,
+    transfer: bool,
+    progress: StudyProgress | None = None,
 ) -> None:
     """If no trial ran at z = 1, evaluate the most promising point there (one more trial).
 
@@ -257,13 +391,13 @@ def _confirm_at_full_difficulty(
         if transfer and checkpoint:
             attrs |= {"warm_start_trial": candidate.number, "warm_start_checkpoint": checkpoint}
         study.enqueue_trial(candidate.params | {"z": 1.0}, user_attrs=attrs)
-        print(
+        (print if progress is None else progress.write)(
             f"no trial at full difficulty yet: evaluating trial #{candidate.number} "
             f"(z = {float(candidate.params['z']):.3f}; predicted f(x, 1) = {predicted:.4g}) "
-            "at z = 1, beyond the budget",
-            flush=True,
+            "at z = 1, beyond the budget"
         )
-    study.optimize(objective, n_trials=1, catch=(RuntimeError,))
+    callbacks = [] if progress is None else [progress.trial_finished]
+    study.optimize(objective, n_trials=1, callbacks=callbacks, catch=(RuntimeError,))
 
 
 def confirmation_candidate(

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from cmfbo_cli import arguments
 from cmfbo_cli._common import reporting_errors
 
 __all__ = ["register", "run_render"]
@@ -20,22 +21,46 @@ def register(subparsers: Any) -> None:
         help="render a rollout of a trained policy to a PNG strip or an animated GIF",
         description="Render a checkpoint written by 'cmfbo train' or 'cmfbo optimize'.",
     )
-    render.add_argument("checkpoint")
-    render.add_argument("--out", required=True, help="FILE.png (strip) or FILE.gif")
-    render.add_argument("--steps", type=int, default=None, help="default: evaluation horizon")
-    render.add_argument("--seed", type=int, default=0)
+    render.add_argument(
+        "checkpoint",
+        type=arguments.existing_file,
+        help="a policy .pt written by cmfbo train or cmfbo optimize (with its .json beside it)",
+    )
+    render.add_argument(
+        "--out",
+        type=arguments.image_file((".png", ".gif")),
+        required=True,
+        help="FILE.png (a strip of 8 frames) or FILE.gif (the whole rollout)",
+    )
+    render.add_argument(
+        "--steps",
+        type=arguments.positive_int,
+        default=None,
+        help="rollout length in policy steps (default: the evaluation horizon)",
+    )
+    render.add_argument("--seed", type=int, default=0, help="environment seed")
     render.set_defaults(func=reporting_errors(run_render, "render"))
 
 
 def run_render(args: argparse.Namespace) -> int:
     from objectives.reporting.render import render_checkpoint
+    from objectives.tasks import checkpoints
+
+    try:
+        checkpoints.read_metadata(args.checkpoint)
+    except ValueError as exc:
+        raise ValueError(f"argument checkpoint: {exc}") from None
 
     path, rollout = render_checkpoint(
         args.checkpoint, args.out, max_steps=args.steps, seed=args.seed
     )
     ending = "fell" if rollout.fell else "did not fall"
-    print(
-        f"wrote {path}: {len(rollout.frames)} frames of a {len(rollout.rewards)}-step rollout "
-        f"(return {sum(rollout.rewards):.3f}, {ending})"
-    )
+    steps = len(rollout.rewards)
+    if not rollout.fell and args.steps is not None and steps < args.steps:
+        ending += f"; the episode ends after {steps} steps"
+    if path.suffix.lower() == ".png":
+        shown = f"a strip of {min(8, len(rollout.frames))} frames from a {steps}-step rollout"
+    else:
+        shown = f"{len(rollout.frames)} frames of a {steps}-step rollout"
+    print(f"wrote {path}: {shown} (return {sum(rollout.rewards):.3f}, {ending})")
     return 0

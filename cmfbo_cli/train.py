@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from cmfbo_cli._common import OBJECTIVES, quiet_libraries, reporting_errors
+from cmfbo_cli import arguments
+from cmfbo_cli._common import OBJECTIVES, quiet_libraries, reporting_errors, resolve_skill
 
 __all__ = ["register", "run_train"]
 
@@ -29,60 +30,100 @@ def register(subparsers: Any) -> None:
         help="train one policy, write its learning curve (CSV, PNG) and checkpoint",
         description="Train one policy with a named or given configuration.",
     )
-    train.add_argument("objective", choices=OBJECTIVES)
-    train.add_argument("--skill", choices=DEEPMIMIC_SKILLS, default="walk")
+    train.add_argument("objective", choices=OBJECTIVES, help="what to train")
+    train.add_argument(
+        "--skill", choices=DEEPMIMIC_SKILLS, default=None, help="DeepMimic clip (default: walk)"
+    )
     train.add_argument(
         "--config",
         default="default",
         help="named configuration: DeepMimic 'default' (paper Table 1), 'walk-optimum', "
         "'backflip-optimum' (Table 3); morphology 'default' (all scales 1)",
     )
-    train.add_argument("--params", default=None, help="JSON object overriding the configuration")
-    train.add_argument("--samples", type=int, required=True, help="training samples")
-    train.add_argument("--out", required=True, help="output folder")
-    train.add_argument("--preset", choices=PRESET_NAMES, default="study")
-    train.add_argument("--z", type=float, default=1.0, help="difficulty in [0, 1]")
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument(
+        "--params",
+        type=arguments.json_object,
+        default=None,
+        help="""JSON object overriding the configuration, e.g. '{"actor_lr": 1e-4}'""",
+    )
+    train.add_argument(
+        "--samples", type=arguments.positive_int, required=True, help="training samples"
+    )
+    train.add_argument("--out", type=arguments.output_folder, required=True, help="output folder")
+    train.add_argument("--preset", choices=PRESET_NAMES, default="study", help="budget preset")
+    train.add_argument(
+        "--z",
+        type=arguments.unit_interval,
+        default=1.0,
+        help="difficulty in [0, 1]; 1 is the original task",
+    )
+    train.add_argument("--seed", type=int, default=0, help="training seed")
     train.add_argument(
         "--early-stop", action="store_true", help="stop on the preset's threshold / patience"
     )
-    train.add_argument("--workers", type=int, default=None, help="rollout worker processes")
+    train.add_argument(
+        "--workers",
+        type=arguments.nonnegative_int,
+        default=None,
+        help="processes stepping environments, the parent included (default: the preset's)",
+    )
     train.set_defaults(func=reporting_errors(run_train, "train"))
 
 
 def _train_params(args: argparse.Namespace) -> dict[str, Any]:
-    given: dict[str, Any] = {}
-    if args.params:
-        loaded = json.loads(args.params)
-        if not isinstance(loaded, dict):
-            raise ValueError(f"--params must be a JSON object, got params={args.params!r}")
-        given = loaded
+    """The configuration to train, checked before anything is created."""
+    given: dict[str, Any] = dict(args.params or {})
     if args.objective == "deepmimic":
         from objectives.tasks import configs
 
-        return configs.get_config(args.config) | configs.validate_params(given)
-    from objectives.envs.morphology.geometry import MORPHOLOGY_NAMES
+        if args.config not in configs.config_names():
+            raise ValueError(
+                f"argument --config: unknown DeepMimic configuration {args.config!r}; choose "
+                f"from {', '.join(configs.config_names())}"
+            )
+        try:
+            return configs.get_config(args.config) | configs.validate_params(given)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"argument --params: {exc}") from None
+    from objectives.envs.morphology.geometry import MORPHOLOGY_NAMES, validate_morphology
 
     if args.config != "default":
-        raise ValueError(f"morphology has one named config, 'default', got config={args.config!r}")
-    unknown = set(given) - set(MORPHOLOGY_NAMES)
+        raise ValueError(
+            f"argument --config: morphology has one named configuration, 'default', got "
+            f"{args.config!r}"
+        )
+    unknown = sorted(set(given) - set(MORPHOLOGY_NAMES))
     if unknown:
-        raise ValueError(f"unknown morphology params {sorted(unknown)}; known: {MORPHOLOGY_NAMES}")
-    return {name: float(given.get(name, 1.0)) for name in MORPHOLOGY_NAMES}
+        raise ValueError(
+            f"argument --params: unknown morphology parameter {unknown[0]!r}; known: "
+            f"{', '.join(MORPHOLOGY_NAMES)}"
+        )
+    try:
+        values = [float(given.get(name, 1.0)) for name in MORPHOLOGY_NAMES]
+        validate_morphology(values)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"argument --params: {exc}") from None
+    return dict(zip(MORPHOLOGY_NAMES, values, strict=True))
 
 
 def run_train(args: argparse.Namespace) -> int:
+    resolve_skill(args)
+    params = _train_params(args)
     from tqdm import tqdm
 
     from objectives.reporting import curves
 
-    if args.samples < 1:
-        raise ValueError(f"--samples must be >= 1, got samples={args.samples!r}")
     quiet_libraries(args)
-    params = _train_params(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    bar = tqdm(total=args.samples, unit="samples", unit_scale=True, dynamic_ncols=True)
+    what = args.objective + (f" {args.skill}" if args.objective == "deepmimic" else "")
+    bar = tqdm(
+        total=args.samples,
+        desc=f"training {what} at z = {args.z:g}",
+        unit="samples",
+        unit_scale=True,
+        dynamic_ncols=True,
+    )
     done = 0
 
     def progress(stats: Any) -> bool:

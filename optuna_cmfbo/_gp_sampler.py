@@ -167,7 +167,10 @@ def collect_observations(
     for trial in study._get_trials(deepcopy=False, use_cache=False):
         value: float | None = None
         if trial.state == TrialState.FAIL:
-            left_out[trial.number] = "failed (an exception, or a NaN value)"
+            reason = trial.user_attrs.get(attrs.FAIL_REASON)
+            left_out[trial.number] = (
+                str(reason) if reason else "failed (an exception, a NaN value, or a stopped run)"
+            )
         elif trial.state == TrialState.PRUNED:
             value = _last_reported(trial) if pruned == "last_value" else None
             if value is None:

@@ -13,6 +13,9 @@ FIDELITY_MODE = "fidelity_mode"
 # Optional, read by the dashboard figures and notes (optuna_cmfbo.figures) when present.
 STOP_REASON = "stop_reason"
 CONFIRMATION_OF = "cmfbo_confirmation_of"
+#: Why a FAIL trial failed, written before it is marked FAIL (by the objective before it
+#: raises, or by whatever marks an interrupted run's trial); the GP samplers' log quotes it.
+FAIL_REASON = "fail_reason"
 
 # Written by the sampler (user attributes, shown by optuna-dashboard).
 Z = "cmfbo_z"
@@ -32,6 +35,7 @@ __all__ = [
     "CHECKPOINT",
     "CONFIRMATION_OF",
     "COST",
+    "FAIL_REASON",
     "FIDELITY_MODE",
     "PHASE",
     "SIGMA",

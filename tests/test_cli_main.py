@@ -18,10 +18,14 @@ def test_every_subcommand_is_registered() -> None:
         assert info.value.code == 0
 
 
-def test_unknown_subcommand_exits_with_usage_error() -> None:
-    with pytest.raises(SystemExit) as info:
-        main(["no-such-command"])
-    assert info.value.code == 2
+def test_unknown_subcommand_ends_in_one_line_with_status_2(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["no-such-command"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "invalid choice: 'no-such-command'" in err
+    assert "'optimize'" in err
+    assert main(["optimize", "--help"]) == 0  # in-process: a status, not SystemExit
 
 
 def test_module_entry_point_runs() -> None:

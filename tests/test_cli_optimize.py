@@ -15,6 +15,84 @@ from optuna_cmfbo import attributes
 from optuna_cmfbo.analysis import best_trial
 
 
+def refuses(
+    argv: list[str], capsys: pytest.CaptureFixture[str], *expected: str, where: Path
+) -> None:
+    """``cmfbo ARGV`` ends in one line naming ``expected``, status 2, nothing new in ``where``."""
+    before = sorted(where.rglob("*"))
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.count("\n") == 1, captured.err
+    for text in expected:
+        assert text in captured.err
+    assert sorted(where.rglob("*")) == before
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [
+        (["--storage", "sqlite//bad.db"], ["--storage", "'sqlite//bad.db'", "sqlite:///bad.db"]),
+        (["--storage", "bad.db"], ["--storage", "'bad.db'", "sqlite:///bad.db"]),
+        (
+            ["--storage", "sqlite:///nonexistent_dir/x.db"],
+            ["--storage", "'sqlite:///nonexistent_dir/x.db'", "no folder 'nonexistent_dir'"],
+        ),
+        (["--storage", "sqlite:///notes.txt"], ["--storage", "some other file"]),
+        (["--budget", "-5"], ["--budget", "'-5'", "a number > 0"]),
+        (["--budget", "inf"], ["--budget", "'inf'", "a number > 0"]),
+        (["--preset", "huge"], ["--preset", "'huge'", "'study'"]),
+        (["--sampler", "tpe"], ["--sampler", "'tpe'", "'cmfbo'"]),
+        (["--fidelity-mode", "steps"], ["--fidelity-mode", "'steps'", "'curriculum'"]),
+        (["--skill", "walk"], ["--skill", "deepmimic only"]),
+        (["--study-name", " "], ["--study-name", "a non-empty name"]),
+        (["--checkpoint-dir", "notes.txt"], ["--checkpoint-dir", "'notes.txt'", "existing file"]),
+        (["--seed", "one"], ["--seed", "'one'"]),
+    ],
+)
+def test_bad_arguments_end_in_one_line_and_create_nothing(
+    extra: list[str],
+    expected: list[str],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notes.txt").write_text("not a database")
+    refuses(["optimize", "morphology", *extra], capsys, *expected, where=tmp_path)
+
+
+def test_a_server_url_without_its_driver_names_what_to_install(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import sqlalchemy.dialects.postgresql.psycopg as psycopg_dialect
+
+    def missing() -> None:
+        raise ModuleNotFoundError("No module named 'psycopg'", name="psycopg")
+
+    monkeypatch.setattr(psycopg_dialect.PGDialect_psycopg, "import_dbapi", staticmethod(missing))
+    monkeypatch.chdir(tmp_path)
+    url = "postgresql://user@localhost/cmfbo"
+    refuses(
+        ["optimize", "morphology", "--storage", url],
+        capsys,
+        "--storage",
+        repr(url),
+        "psycopg[binary]",
+        "postgresql+psycopg2://",
+        where=tmp_path,
+    )
+
+
+def test_deepmimic_skill_defaults_to_walk() -> None:
+    args = build_parser().parse_args(["optimize", "deepmimic"])
+    assert args.skill is None
+    from cmfbo_cli._common import resolve_skill
+
+    resolve_skill(args)
+    assert commands.default_study_name(args) == "deepmimic-walk-study"
+
+
 def _optimize(tmp_path: Path, *extra: str) -> int:
     storage = f"sqlite:///{tmp_path / 'cmfbo.db'}"
     return main(["optimize", "morphology", "--preset", "smoke", "--storage", storage, *extra])
@@ -51,6 +129,10 @@ def test_optimize_runs_a_cmfbo_study_and_resumes_it(
     assert _optimize(tmp_path, "--no-progress", "--budget", "300") == 0
     out = capsys.readouterr().out
     assert "fitted length scales" in out or "sensitivities" in out
+    assert "new study 'morphology-smoke'" in out
+    # One line per trial with its z, value, samples, stop reason and warm-start source.
+    assert "trial 0 at z = 0.000: value " in out and " samples (stop: " in out
+    assert "trained from scratch" in out
     storage = f"sqlite:///{tmp_path / 'cmfbo.db'}"
     study = optuna.load_study(study_name="morphology-smoke", storage=storage)
     first = study.get_trials(states=(TrialState.COMPLETE,))
@@ -82,6 +164,37 @@ def test_optimize_runs_a_cmfbo_study_and_resumes_it(
         )
         == 2
     )
+
+
+def test_resume_says_what_it_found_and_fails_a_stopped_runs_trial(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
+    import subprocess
+    import sys
+
+    from cmfbo_cli import resume
+
+    assert _optimize(tmp_path, "--no-progress", "--budget", "100") == 0
+    url = f"sqlite:///{tmp_path / 'cmfbo.db'}"
+    study = optuna.load_study(study_name="morphology-smoke", storage=url)
+    finished = len(study.trials)
+    stopped = subprocess.Popen([sys.executable, "-c", "pass"])
+    stopped.wait()
+    orphan = study.ask()  # the trial of a run killed mid-trial on this machine
+    orphan.set_user_attr(resume.WORKER, resume.this_worker() | {"pid": stopped.pid})
+    spent = sum(t.user_attrs.get(attributes.COST, 0.0) for t in study.trials)
+    capsys.readouterr()
+    with caplog.at_level("WARNING", logger="optuna_cmfbo._gp_sampler"):
+        assert _optimize(tmp_path, "--no-progress", "--budget", str(spent + 50)) == 0
+    out = capsys.readouterr().out
+    plural = "" if finished == 1 else "s"
+    assert (
+        f"resuming study 'morphology-smoke': {finished} finished trial{plural} kept "
+        f"({finished} complete), 1 trial of a stopped run marked FAIL (#{orphan.number})"
+    ) in out
+    trial = optuna.load_study(study_name="morphology-smoke", storage=url).trials[orphan.number]
+    assert trial.state == TrialState.FAIL
+    assert f"trial {orphan.number} is left out of the GP: interrupted: its run" in caplog.text
 
 
 @pytest.mark.filterwarnings("ignore:Heartbeat of storage:UserWarning")
@@ -137,3 +250,34 @@ def test_confirmation_reruns_the_gps_best_candidate_at_z_1() -> None:
     assert source.params["x"] == seen[0]["x"]
     commands._confirm_at_full_difficulty(study, objective, transfer=False)
     assert len(seen) == 1  # a trial at z = 1 exists now: nothing more to confirm
+
+
+def test_a_failing_trial_gets_one_line_with_its_reason(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from cmfbo_cli import resume
+    from objectives.tasks import morphology
+
+    real = morphology.train_morphology
+    calls = []
+
+    def crash_once(*args: object, **kwargs: object) -> object:
+        calls.append(1)
+        if len(calls) == 1:
+            raise RuntimeError("a rollout worker died")
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(morphology, "train_morphology", crash_once)
+    assert _optimize(tmp_path, "--no-progress", "--budget", "100", "--no-confirm") == 0
+    captured = capsys.readouterr()
+    assert "trial 0 at z = 0.000: FAILED, raised RuntimeError: a rollout worker died" in (
+        captured.out
+    )
+    assert "Traceback" not in captured.err and "Trial 0 failed" not in captured.err
+    study = optuna.load_study(
+        study_name="morphology-smoke", storage=f"sqlite:///{tmp_path / 'cmfbo.db'}"
+    )
+    assert study.trials[0].user_attrs[resume.FAIL_REASON] == (
+        "raised RuntimeError: a rollout worker died"
+    )
+    assert study.trials[1].state == TrialState.COMPLETE

@@ -68,25 +68,40 @@ def test_train_morphology_takes_partial_params(tmp_path: Path) -> None:
     assert params["thigh_length"] == 1.5 and params["foot_radius"] == 1.0
 
 
-def test_bad_arguments_end_with_status_2(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["morphology", "--params", "notjson"], ["--params", "'notjson'", "a JSON object"]),
+        (["morphology", "--params", "[1]"], ["--params", "a JSON list"]),
+        (["morphology", "--params", '{"arm_length": 1}'], ["--params", "'arm_length'"]),
+        (["morphology", "--params", '{"thigh_length": 9}'], ["--params", "thigh_length", "9"]),
+        (["morphology", "--config", "best"], ["--config", "'best'", "'default'"]),
+        (["morphology", "--skill", "walk"], ["--skill", "deepmimic only"]),
+        (["morphology", "--z", "2"], ["--z", "'2'", "in [0, 1]"]),
+        (["morphology", "--samples", "0"], ["--samples", "'0'", ">= 1"]),
+        (["morphology", "--workers", "-1"], ["--workers", "'-1'", ">= 0"]),
+        (["morphology", "--out", "notes.txt"], ["--out", "'notes.txt'", "existing file"]),
+        (["morphology", "--preset", "tiny"], ["--preset", "'tiny'", "'smoke'"]),
+        (["deepmimic", "--config", "best"], ["--config", "'best'", "walk-optimum"]),
+        (["deepmimic", "--params", '{"actor_lr": 5}'], ["--params", "actor_lr", "5"]),
+        (["deepmimic", "--params", '{"lr": 1}'], ["--params", "'lr'"]),
+        (["deepmimic", "--skill", "dance"], ["--skill", "'dance'", "'backflip'"]),
+    ],
+)
+def test_bad_arguments_end_in_one_line_and_create_nothing(
+    argv: list[str],
+    expected: list[str],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
-    out = str(tmp_path / "x")
-    assert main(["train", "deepmimic", "--config", "best", "--samples", "64", "--out", out]) == 2
-    assert "walk-optimum" in capsys.readouterr().err
-    assert (
-        main(
-            [
-                "train",
-                "morphology",
-                "--params",
-                '{"arm_length": 1}',
-                "--samples",
-                "64",
-                "--out",
-                out,
-            ]
-        )
-        == 2
-    )
-    assert main(["render", str(tmp_path / "none.pt"), "--out", out + ".png"]) == 2
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notes.txt").write_text("x")
+    defaults = ["--samples", "64", "--preset", "smoke", "--out", "run"]
+    assert main(["train", *argv[:1], *defaults, *argv[1:]]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1, captured.err
+    assert captured.err.startswith("cmfbo train: error: argument ")
+    for text in expected:
+        assert text in captured.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]

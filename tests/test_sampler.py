@@ -215,6 +215,7 @@ def test_nan_failed_and_pruned_trials_are_left_out_with_a_warning(
         if trial.number == 5:
             raise optuna.TrialPruned()
         if trial.number == 6:
+            trial.set_user_attr(attrs.FAIL_REASON, "interrupted: its run stopped")
             raise RuntimeError("simulation exploded")
         return value
 
@@ -225,9 +226,10 @@ def test_nan_failed_and_pruned_trials_are_left_out_with_a_warning(
     states = [t.state for t in study.trials]
     assert states[3] == TrialState.FAIL and states[6] == TrialState.FAIL
     assert states[5] == TrialState.PRUNED and states[4] == TrialState.COMPLETE
-    assert "trial 3 is left out of the GP" in caplog.text
+    assert "trial 3 is left out of the GP: failed (an exception, a NaN" in caplog.text
     assert "trial 4 is left out of the GP: non-finite value inf" in caplog.text
-    assert "trial 6 is left out of the GP" in caplog.text
+    # The reason written with the trial is quoted (an interrupted run, not an exception).
+    assert "trial 6 is left out of the GP: interrupted: its run stopped" in caplog.text
     assert sampler.last_observed_trials == [0, 1, 2, 7]
     assert study.trials[8].system_attrs[N_OBSERVATIONS_KEY] == 4
 

@@ -261,11 +261,14 @@ def make_deepmimic_objective(
     num_workers: int | None = None,
     transfer_curriculum: bool = True,
     prune: bool = False,
+    progress: Callable[[optuna.Trial, IterationStats | None], None] | None = None,
 ) -> Callable[[optuna.Trial], float]:
     """An Optuna objective (maximise) for DeepMimic ``skill``; see the module docstring.
 
     Trial ``n`` trains with seed ``seed * 1_000_000 + 1000 * n``; checkpoints go next to the
     storage (:func:`objectives.tasks.checkpoints.checkpoint_path`) or under ``checkpoint_dir``.
+    ``progress(trial, stats)`` is called when training starts (``stats=None``) and after each
+    iteration (:func:`objectives.tasks.trial.run_trial`).
     """
     p = resolve_preset(preset, skill)
     check_fidelity_mode(fidelity_mode)
@@ -289,6 +292,7 @@ def make_deepmimic_objective(
             checkpoint_dir=checkpoint_dir,
             seed=seed,
             prune=prune,
+            progress=progress,
         )
 
     return objective

@@ -250,6 +250,7 @@ def make_morphology_objective(
     num_workers: int | None = None,
     transfer_curriculum: bool = True,
     prune: bool = False,
+    progress: Callable[[optuna.Trial, IterationStats | None], None] | None = None,
 ) -> Callable[[optuna.Trial], float]:
     """An Optuna objective (maximise) for the morphology task; see the module docstring.
 
@@ -257,6 +258,8 @@ def make_morphology_objective(
     trials are reproducible and independent of the order in which workers run them.
     Checkpoints go to :func:`objectives.tasks.checkpoints.checkpoint_path` (next to the storage,
     or under ``checkpoint_dir``).
+    ``progress(trial, stats)`` is called when training starts (``stats=None``) and after each
+    iteration (:func:`objectives.tasks.trial.run_trial`).
     """
     p = resolve_preset(preset)
     check_fidelity_mode(fidelity_mode)
@@ -280,6 +283,7 @@ def make_morphology_objective(
             checkpoint_dir=checkpoint_dir,
             seed=seed,
             prune=prune,
+            progress=progress,
         )
 
     return objective

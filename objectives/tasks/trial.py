@@ -38,6 +38,7 @@ def run_trial(
     checkpoint_dir: str | os.PathLike[str] | None,
     seed: int,
     prune: bool = False,
+    progress: Callable[[optuna.Trial, Any | None], None] | None = None,
 ) -> float:
     """Run one trial's training with the attribute hand-off of docs/attributes.md.
 
@@ -50,7 +51,9 @@ def run_trial(
     ``optuna.TrialPruned`` (after saving) when told to; it is off by default because Optuna's
     default ``MedianPruner`` compares trials across fidelities (use
     ``optuna_cmfbo.FidelityAwarePruner``). Trial ``n`` trains with seed
-    ``seed * 1_000_000 + 1000 * n``.
+    ``seed * 1_000_000 + 1000 * n``. ``progress(trial, stats)``, if given, is called with
+    ``stats=None`` when training starts and with each iteration's ``IterationStats`` (what a
+    command line shows while the trial runs).
     """
     trial.set_user_attr(attributes.FIDELITY_MODE, fidelity_mode)
     source = warm_start_source(trial)
@@ -61,8 +64,12 @@ def run_trial(
         nonlocal samples
         samples = int(stats.samples)
         trial.report(float(stats.mean_step_reward), int(stats.iteration))
+        if progress is not None:
+            progress(trial, stats)
         return prune and bool(trial.should_prune())
 
+    if progress is not None:
+        progress(trial, None)
     try:
         result = train(
             seed=seed * 1_000_000 + 1000 * trial.number,
