@@ -129,7 +129,11 @@ def test_parser_errors_are_one_line_with_status_2(capsys: pytest.CaptureFixture[
 
 def test_help_shows_defaults_in_plain_text(capsys: pytest.CaptureFixture[str]) -> None:
     parser = build_parser()
-    for command in ("race", "optimize", "train", "render"):
+    commands = next(
+        a for a in parser._actions if isinstance(a, argparse._SubParsersAction)
+    ).choices
+    assert {"race", "optimize", "train", "render"} <= set(commands)
+    for command in commands:
         with pytest.raises(SystemExit):
             parser.parse_args([command, "--help"])
         text = capsys.readouterr().out
