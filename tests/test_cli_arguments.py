@@ -129,9 +129,7 @@ def test_parser_errors_are_one_line_with_status_2(capsys: pytest.CaptureFixture[
 
 def test_help_shows_defaults_in_plain_text(capsys: pytest.CaptureFixture[str]) -> None:
     parser = build_parser()
-    commands = next(
-        a for a in parser._actions if isinstance(a, argparse._SubParsersAction)
-    ).choices
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
     assert {"race", "optimize", "train", "render"} <= set(commands)
     for command in commands:
         with pytest.raises(SystemExit):
