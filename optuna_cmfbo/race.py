@@ -74,7 +74,7 @@ __all__ = [
 
 _logger = logging.getLogger(__name__)
 
-SAMPLERS = ("cmfbo", "boca", "gp-ucb", "tpe", "gp", "random")
+SAMPLERS = ("mfkg", "cmfbo", "boca", "gp-ucb", "tpe", "gp", "random")
 """Sampler names, in the order runs are submitted (the slow ones first) and tables list them."""
 
 DEFAULT_SAMPLERS = ("cmfbo", "boca", "gp-ucb", "tpe", "gp", "random")
