@@ -196,8 +196,8 @@ class RunResult:
 
     ``value`` is the observed value (NaN for a trial that did not complete); ``true_value`` the
     noise-free f(x, z) of the same trial (None: the same as ``value``, a noise-free race);
-    ``cost`` is in multiples of cost(z_max); ``seconds`` (None: unknown) each trial's time from
-    its creation to its end, the sampler's work and the (cheap, synthetic) objective.
+    ``cost`` is in multiples of cost(z_max); ``seconds`` (None: unknown) the time each trial spent
+    in the sampler's methods (NaN for the trials of an earlier session of a resumed study).
     """
 
     sampler: str
@@ -264,7 +264,7 @@ class RunResult:
     @property
     def seconds_per_trial(self) -> float:
         """Mean of ``seconds`` (NaN: unknown)."""
-        if self.seconds is None or self.seconds.size == 0:
+        if self.seconds is None or not np.any(np.isfinite(self.seconds)):
             return math.nan
         return float(np.nanmean(self.seconds))
 
@@ -320,6 +320,56 @@ def make_sampler(
         return optuna.samplers.PartialFixedSampler({_Z_NAME: _Z_MAX}, base)
 
 
+class _TimedSampler:
+    """Delegates to a sampler and adds up, per trial number, the seconds spent in its methods.
+
+    Built by ``_timed``, which makes it a subclass of Optuna's ``BaseSampler`` (imported lazily).
+    """
+
+    def __init__(self, base: optuna.samplers.BaseSampler) -> None:
+        self.base = base
+        self.seconds: dict[int, float] = {}
+
+    def _timed(self, number: int, method: Callable[..., Any], *args: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return method(*args)
+        finally:
+            spent = time.perf_counter() - start
+            self.seconds[number] = self.seconds.get(number, 0.0) + spent
+
+    def infer_relative_search_space(self, study: optuna.Study, trial: Any) -> Any:
+        method = self.base.infer_relative_search_space
+        return self._timed(trial.number, method, study, trial)
+
+    def sample_relative(self, study: optuna.Study, trial: Any, search_space: Any) -> Any:
+        return self._timed(trial.number, self.base.sample_relative, study, trial, search_space)
+
+    def sample_independent(
+        self, study: optuna.Study, trial: Any, param_name: str, distribution: Any
+    ) -> Any:
+        method = self.base.sample_independent
+        return self._timed(trial.number, method, study, trial, param_name, distribution)
+
+    def before_trial(self, study: optuna.Study, trial: Any) -> None:
+        self._timed(trial.number, self.base.before_trial, study, trial)
+
+    def after_trial(self, study: optuna.Study, trial: Any, state: Any, values: Any) -> None:
+        self._timed(trial.number, self.base.after_trial, study, trial, state, values)
+
+    def reseed_rng(self) -> None:
+        self.base.reseed_rng()
+
+
+def _timed(base: optuna.samplers.BaseSampler) -> _TimedSampler:
+    """``base`` wrapped so that its time per trial is measured (a ``BaseSampler``)."""
+    import optuna
+
+    cls = type("TimedSampler", (_TimedSampler, optuna.samplers.BaseSampler), {})
+    sampler: _TimedSampler = cls(base)
+    return sampler
+
+
 def study_name(function: str, sampler: str, seed: int, noise: float = 0.0) -> str:
     """``race-<function>-<sampler>-seed<seed>``, with ``-noise<noise>`` when noise > 0."""
     name = f"race-{function}-{sampler}-seed{seed}"
@@ -354,12 +404,13 @@ def run_one(
     # Safety net against a sampler that never spends: no run needs more trials than this.
     max_trials = int(math.ceil(max_cost / float(fn.cost(0.0)[0]))) + 1
     callback = CostBudget(max_cost)
+    timed = _timed(make_sampler(sampler, seed, cost=fn.cost))
     verbosity = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
         study = optuna.create_study(
             direction="maximize",
-            sampler=make_sampler(sampler, seed, cost=fn.cost),
+            sampler=timed,  # type: ignore[arg-type]
             storage=storage,
             study_name=study_name(function, sampler, seed, noise),
             load_if_exists=True,
@@ -386,14 +437,7 @@ def run_one(
     )
     cost = np.array([float(t.user_attrs.get(COST, 0.0)) / unit for t in trials])
     true_value = np.array([_noise_free_value(fn, t.params) for t in trials], dtype=float)
-    seconds = np.array(
-        [
-            (t.datetime_complete - t.datetime_start).total_seconds()
-            if t.datetime_complete is not None and t.datetime_start is not None
-            else math.nan
-            for t in trials
-        ]
-    )
+    seconds = np.array([timed.seconds.get(t.number, math.nan) for t in trials])
     _logger.debug("%s seed %d: %d trials in %.1f s", sampler, seed, len(trials), wall)
     return RunResult(
         sampler=sampler,
@@ -473,6 +517,12 @@ def run_race(config: RaceConfig, *, progress: bool = True) -> RaceResult:
         config.budget,
         config.jobs,
     )
+    if config.storage is not None:
+        # Create the storage's tables once here: workers that each create a new SQLite file's
+        # schema at the same time collide (UNIQUE constraint failed: alembic_version).
+        import optuna
+
+        optuna.storages.get_storage(config.storage)
     bar = tqdm(total=len(tasks), desc=f"race {config.function}", unit="run", disable=not progress)
 
     def finish(

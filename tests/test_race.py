@@ -267,3 +267,28 @@ def test_noisy_race_scores_noise_free_values(tmp_path: Path) -> None:
     assert np.all(best <= fn.optimal_value + 1e-12)
     markdown = (tmp_path / "race_curriculum_noise0.2.md").read_text()
     assert "noise std 0.2 x range = 0.2" in markdown
+
+
+def test_run_one_times_the_sampler_without_changing_its_trials() -> None:
+    import optuna
+
+    run = race.run_one("misleading", "tpe", 0, 6.0)
+    assert run.seconds is not None and np.all(run.seconds > 0) and np.all(run.seconds < 5)
+    fn = get_function("misleading")
+    study = optuna.create_study(direction="maximize", sampler=race.make_sampler("tpe", 0))
+    study.optimize(fn.make_objective(seed=0), n_trials=run.n_trials)
+    np.testing.assert_array_equal([t.params["z"] for t in study.trials], run.z)
+    np.testing.assert_array_equal([t.value for t in study.trials], run.value)
+
+
+def test_race_on_a_new_sqlite_storage_with_two_workers_resumes(tmp_path: Path) -> None:
+    storage = f"sqlite:///{tmp_path / 'race.db'}"
+    config = RaceConfig(function="misleading", samplers=("tpe", "random"), seeds=(0, 1),
+                        budget=3.0, storage=storage, jobs=2)  # fmt: skip
+    first = race.run_race(config, progress=False)
+    assert not first.failed and len(first.runs) == 4
+    again = race.run_race(config, progress=False)  # every study is finished: nothing new runs
+    assert not again.failed
+    for a, b in zip(race.summarize(first), race.summarize(again), strict=True):
+        assert a.median_trials == b.median_trials and a.final_regret == b.final_regret
+    assert all(math.isnan(r.seconds_per_trial) for r in again.runs)  # not timed in this session
