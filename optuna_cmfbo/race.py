@@ -66,6 +66,7 @@ __all__ = [
     "format_markdown",
     "make_sampler",
     "plot_race",
+    "read_trials_csv",
     "run_one",
     "run_race",
     "summarize",
@@ -79,6 +80,9 @@ SAMPLERS = ("mfkg", "cmfbo", "boca", "gp-ucb", "tpe", "gp", "random")
 
 DEFAULT_SAMPLERS = ("cmfbo", "boca", "gp-ucb", "tpe", "gp", "random")
 """What a race runs by default: every sampler but the optional, slow peer ``mfkg``."""
+
+SAMPLER_SECONDS = "race_sampler_seconds"
+"""User attribute of a race trial: seconds spent in the sampler until the objective returned."""
 
 DEFAULT_TARGET_FRACTIONS = (0.1, 0.05, 0.01)
 """Default regret targets, as fractions of the function's range at z_max."""
@@ -197,7 +201,8 @@ class RunResult:
     ``value`` is the observed value (NaN for a trial that did not complete); ``true_value`` the
     noise-free f(x, z) of the same trial (None: the same as ``value``, a noise-free race);
     ``cost`` is in multiples of cost(z_max); ``seconds`` (None: unknown) the time each trial spent
-    in the sampler's methods (NaN for the trials of an earlier session of a resumed study).
+    in the sampler's methods (a resumed study's earlier trials: their ``SAMPLER_SECONDS`` user
+    attribute, which leaves out only their ``after_trial``).
     """
 
     sampler: str
@@ -405,6 +410,14 @@ def run_one(
     max_trials = int(math.ceil(max_cost / float(fn.cost(0.0)[0]))) + 1
     callback = CostBudget(max_cost)
     timed = _timed(make_sampler(sampler, seed, cost=fn.cost))
+    function_objective = fn.make_objective(noise=noise_std, seed=seed)
+
+    def objective(trial: optuna.Trial) -> float:
+        value = function_objective(trial)
+        # The sampler's seconds so far (its after_trial comes later), kept for resumed races.
+        trial.set_user_attr(SAMPLER_SECONDS, timed.seconds.get(trial.number, math.nan))
+        return value
+
     verbosity = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
@@ -418,7 +431,7 @@ def run_one(
         start = time.perf_counter()
         if not callback.exhausted(study):
             study.optimize(
-                fn.make_objective(noise=noise_std, seed=seed),
+                objective,
                 n_trials=max_trials,
                 callbacks=[callback],
             )
@@ -437,7 +450,12 @@ def run_one(
     )
     cost = np.array([float(t.user_attrs.get(COST, 0.0)) / unit for t in trials])
     true_value = np.array([_noise_free_value(fn, t.params) for t in trials], dtype=float)
-    seconds = np.array([timed.seconds.get(t.number, math.nan) for t in trials])
+    seconds = np.array(
+        [
+            timed.seconds.get(t.number, float(t.user_attrs.get(SAMPLER_SECONDS, math.nan)))
+            for t in trials
+        ]
+    )
     _logger.debug("%s seed %d: %d trials in %.1f s", sampler, seed, len(trials), wall)
     return RunResult(
         sampler=sampler,
@@ -665,14 +683,19 @@ def summarize(result: RaceResult) -> list[SamplerSummary]:
     return summaries
 
 
-def _fmt(x: float) -> str:
+def _fmt(x: float, *, inf: str = "never") -> str:
     if math.isnan(x):
         return "n/a"
     if x == math.inf:
-        return "never"
+        return inf
     if x == -math.inf:
         return "none"
     return f"{x:.3g}"
+
+
+def _fmt_regret(q: Quartiles) -> str:
+    """Regret quartiles; an infinite regret is a run with no z_max trial yet ("none")."""
+    return f"{_fmt(q.median, inf='none')} [{_fmt(q.q25, inf='none')}, {_fmt(q.q75, inf='none')}]"
 
 
 def _fmt_ratio(x: float) -> str:
@@ -766,10 +789,10 @@ def format_markdown(result: RaceResult, summaries: Sequence[SamplerSummary] | No
             f"{s.median_trials:.0f}",
             f"{100 * s.z_max_share:.0f}%",
             *(_fmt_quartiles(s.cost_to_target[t], reached=True) for t in cfg.regret_targets),
-            *(_fmt_quartiles(q, reached=False) for q in regrets),
-            _fmt_quartiles(s.final_regret, reached=False),
+            *(_fmt_regret(q) for q in regrets),
+            _fmt_regret(s.final_regret),
             f"{s.seconds_per_trial.median:.2g}",
-            f"{s.median_wall_seconds:.1f}",
+            _fmt(s.median_wall_seconds, inf="n/a").replace("n/a", "-"),
         ]
         lines.append("| " + " | ".join(row) + " |")
     ratios = ratio_table(summaries)
@@ -848,6 +871,38 @@ def _write_trials_csv(path: Path, result: RaceResult) -> None:
                             math.nan if run.seconds is None else run.seconds[i],
                         ]
                     )
+
+
+def read_trials_csv(path: Path) -> list[RunResult]:
+    """The runs of a race from its ``race_<...>_trials.csv`` (as ``write_outputs`` wrote it).
+
+    Re-summarises a race without rerunning it: ``RaceResult(config, optimal_value,
+    read_trials_csv(path))``. The CSV has no wall time per run: ``wall_seconds`` is NaN.
+    """
+    rows: dict[tuple[str, int], list[dict[str, str]]] = {}
+    with path.open(newline="") as handle:
+        for row in csv.DictReader(handle):
+            rows.setdefault((row["sampler"], int(row["seed"])), []).append(row)
+    runs = []
+    for (sampler, seed), trials in rows.items():
+        trials.sort(key=lambda r: int(r["trial"]))
+
+        def column(name: str, trials: list[dict[str, str]] = trials) -> np.ndarray:
+            return np.array([float(r[name]) for r in trials])
+
+        runs.append(
+            RunResult(
+                sampler=sampler,
+                seed=seed,
+                z=column("z"),
+                value=column("value"),
+                cost=column("cost"),
+                wall_seconds=math.nan,
+                true_value=column("true_value"),
+                seconds=column("seconds"),
+            )
+        )
+    return runs
 
 
 def curve_quartiles(runs: Sequence[RunResult], grid: np.ndarray) -> np.ndarray:

@@ -291,4 +291,21 @@ def test_race_on_a_new_sqlite_storage_with_two_workers_resumes(tmp_path: Path) -
     assert not again.failed
     for a, b in zip(race.summarize(first), race.summarize(again), strict=True):
         assert a.median_trials == b.median_trials and a.final_regret == b.final_regret
-    assert all(math.isnan(r.seconds_per_trial) for r in again.runs)  # not timed in this session
+    # The sampler's seconds of the first session come back from the trials' user attribute.
+    first_seconds = {(r.sampler, r.seed): r.seconds_per_trial for r in first.runs}
+    for r in again.runs:
+        assert 0 < r.seconds_per_trial <= first_seconds[(r.sampler, r.seed)]
+
+
+def test_read_trials_csv_gives_back_the_race(tiny_race: Path) -> None:
+    runs = race.read_trials_csv(tiny_race / "race_misleading_trials.csv")
+    config = RaceConfig(function="misleading", samplers=TINY_SAMPLERS, seeds=(0, 1), budget=4.0,
+                        targets=(0.5, 0.1), costs=(2.0, 4.0))  # fmt: skip
+    again = race.format_markdown(RaceResult(config, 1.0, runs))
+    written = (tiny_race / "race_misleading.md").read_text()
+
+    # The same tables but the wall time per run, which the trials CSV does not hold.
+    def strip(text: str) -> list[str]:
+        return [line.rsplit("|", 2)[0] for line in text.splitlines() if line.startswith("| ")]
+
+    assert strip(again) == strip(written)
