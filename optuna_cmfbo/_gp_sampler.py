@@ -8,10 +8,12 @@ next query ``(x, z)`` from a fitted :class:`~optuna_cmfbo.core.gp.FidelityGP` (`
 Observations. COMPLETE trials that have every parameter of the relative search space and a
 finite value. FAIL trials (including objectives that returned NaN, which Optuna records as FAIL)
 and COMPLETE trials with an infinite value are left out with one logged warning per trial;
-PRUNED trials are left out with a DEBUG log (``pruned_trials="exclude"``, the default: their
-intermediate values are training curves, not the objective at their z), or enter the GP with
-their last finite reported value as an observation at their z (``pruned_trials="last_value"``:
-"this x, trained this far at this z, scored this"; docs/sampler.md says which works better).
+PRUNED trials enter the GP with their last finite reported value as an observation at their z
+(``pruned_trials="last_value"``, the default: "this x, trained this far at this z, scored
+this"), or are left out with a DEBUG log (``pruned_trials="exclude"``). NOTE: excluded, a
+pruned trial teaches the sampler nothing, so CMFBO proposes the same (x, z) again and the
+pruner prunes it again: 483 of 497 trials pruned, no z_max answer in 5 of 5 seeds
+(benchmarks/pruned_trials.py, docs/compare.md "The pruner").
 Internally every objective is maximised: ``y = value`` for ``direction="maximize"``,
 ``y = -value`` for minimize.
 
@@ -235,7 +237,7 @@ class FidelityGPSampler(BaseSampler):
         seed: int | None = None,
         n_starts: int = 10,
         n_candidates: int = 2000,
-        pruned_trials: str = "exclude",
+        pruned_trials: str = "last_value",
     ) -> None:
         if pruned_trials not in PRUNED_TRIALS:
             raise ValueError(

@@ -72,7 +72,7 @@ class GPUCBSampler(FidelityGPSampler):
         seed: int | None = None,
         n_starts: int = 10,
         n_candidates: int = 2000,
-        pruned_trials: str = "exclude",
+        pruned_trials: str = "last_value",
     ) -> None:
         super().__init__(
             fidelity_param=fidelity_param,
@@ -146,7 +146,7 @@ class BOCASampler(FidelityGPSampler):
         seed: int | None = None,
         n_starts: int = 10,
         n_candidates: int = 2000,
-        pruned_trials: str = "exclude",
+        pruned_trials: str = "last_value",
     ) -> None:
         if not (math.isfinite(q) and q >= 0):
             raise ValueError(f"q must be a finite number >= 0, got q={q!r}")

@@ -72,9 +72,9 @@ class CMFBOSampler(FidelityGPSampler):
             ``redundant_epsilon``) by the global UCB argmax at z_max, or by a new climb at the
             most uncertain x (``progressive_acquisition(redundant_fallback=True)``).
         max_lengthscale_z: optional upper bound of the fitted l_z (None: the GP's default).
-        pruned_trials: ``"exclude"`` (default) leaves PRUNED trials out of the GP;
-            ``"last_value"`` observes each at its z with its last reported value
-            (docs/sampler.md, "Pruned trials").
+        pruned_trials: ``"last_value"`` (default) observes each PRUNED trial at its z with its
+            last reported value; ``"exclude"`` leaves it out of the GP, which makes the sampler
+            repeat a pruned query (docs/compare.md, "The pruner").
         min_gain: in the paper's units (a fraction of the observed range of y, as
             ``epsilon``): with ``avoid_redundant``, a z_max query whose UCB does not beat the
             incumbent (the best posterior mean at an observed z_max point) by this much is
@@ -107,7 +107,7 @@ class CMFBOSampler(FidelityGPSampler):
         local_radius: float | None = None,
         avoid_redundant: bool = True,
         max_lengthscale_z: float | None = None,
-        pruned_trials: str = "exclude",
+        pruned_trials: str = "last_value",
         min_gain: float | None = None,
         priors: bool = False,
     ) -> None:

@@ -487,8 +487,9 @@ def test_a_pruned_trial_and_the_next_proposal(policy: str) -> None:
 
     dists = {"z": FloatDistribution(0.0, 1.0), "x": FloatDistribution(0.0, 1.0)}
 
-    def next_query(pruned_trials: str) -> tuple[list[int], float]:
-        sampler = CMFBOSampler(seed=0, n_startup_trials=1, pruned_trials=pruned_trials)
+    def next_query(pruned_trials: str | None) -> tuple[list[int], float]:
+        options = {} if pruned_trials is None else {"pruned_trials": pruned_trials}
+        sampler = CMFBOSampler(seed=0, n_startup_trials=1, **options)
         study = optuna.create_study(direction="maximize", sampler=sampler)
         for x, value in [(0.1, 0.2), (0.3, 0.4), (0.5, 0.5), (0.9, 0.3)]:
             study.add_trial(
@@ -513,6 +514,7 @@ def test_a_pruned_trial_and_the_next_proposal(policy: str) -> None:
         assert observed == [0, 1, 2, 3, 4]
         _, x_excluded = next_query("exclude")
         assert abs(x - 0.7) > abs(x_excluded - 0.7) + 0.05
+        assert next_query(None) == (observed, x)  # the default
     with pytest.raises(ValueError, match="pruned_trials"):
         CMFBOSampler(pruned_trials="mean")
 
