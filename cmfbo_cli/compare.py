@@ -462,8 +462,12 @@ def _run_final_check(
 
 def _make_comparison(args: argparse.Namespace, samplers: list[str]) -> Comparison:
     from cmfbo_cli.optimize import _storage
+    from objectives.tasks.checkpoints import storage_checkpoint_root
 
     task = make_task(args)
+    root = storage_checkpoint_root(args.storage)  # <db folder>/<stem>_checkpoints for SQLite
+    if root is not None:
+        root.parent.mkdir(parents=True, exist_ok=True)  # the database's folder
     budget = float(task.preset.n_total if args.budget is None else args.budget)
     return Comparison(
         args=args,
@@ -909,7 +913,7 @@ def _write_summary(
             lines.append(
                 f"| {r['sampler']} | {r['study']} #{r['trial']} | {r['chosen_by']} | "
                 f"{_fmt(float(r['study_value']) if r['study_value'] is not None else math.nan)}"
-                f" | {r['value']:.4f} | {r['samples']} |"
+                f" | {r['value']:.4g} | {r['samples']} |"
             )
     path = out / "summary.md"
     path.write_text("\n".join(lines) + "\n")
