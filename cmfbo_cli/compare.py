@@ -87,7 +87,7 @@ def register(subparsers: Any) -> None:
     )
     cmp.add_argument("objective", choices=OBJECTIVES)
     cmp.add_argument("--skill", choices=DEEPMIMIC_SKILLS, default="walk", help="DeepMimic clip")
-    cmp.add_argument("--preset", choices=PRESET_NAMES, default="study")
+    cmp.add_argument("--preset", choices=PRESET_NAMES, default="bench")
     cmp.add_argument(
         "--samplers",
         default=",".join(SAMPLERS),

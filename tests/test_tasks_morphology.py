@@ -117,6 +117,19 @@ def test_pruned_trial_keeps_its_cost_and_checkpoint(tmp_path: Path) -> None:
     study.optimize(make_morphology_objective("smoke", checkpoint_dir=tmp_path), n_trials=1)
     assert study.trials[1].state == TrialState.COMPLETE
     assert study.trials[1].intermediate_values
+    # The steps are training samples (comparable between trials): the smoke preset's 2
+    # iterations of 64 samples report at 64 and 128; the cost adds the evaluation steps.
+    steps = sorted(study.trials[1].intermediate_values)
+    assert steps == [64, 128]
+    cost = study.trials[1].user_attrs[attributes.COST]
+    assert steps[-1] < cost <= steps[-1] + preset_eval_steps("smoke")
+
+
+def preset_eval_steps(name: str) -> int:
+    from objectives.tasks.presets import morphology_preset
+
+    p = morphology_preset(name)
+    return p.eval_episodes * p.episode_steps
 
 
 def test_bad_arguments_raise_value_error() -> None:

@@ -52,7 +52,7 @@ def test_smaller_presets_keep_the_paper_ratio_of_cap_to_c() -> None:
 
 
 def test_budgets_shrink_from_paper_to_smoke() -> None:
-    names = ("smoke", "study", "paper")
+    names = ("smoke", "study", "bench", "paper")
     for get in (presets.morphology_preset, presets.deepmimic_preset):
         caps = [get(n).max_samples for n in names]
         totals = [get(n).n_total for n in names]
@@ -65,7 +65,7 @@ def test_presets_can_be_overridden_with_replace() -> None:
 
 
 def test_unknown_names_raise_value_error_listing_known_ones() -> None:
-    with pytest.raises(ValueError, match="smoke, study, paper"):
+    with pytest.raises(ValueError, match="smoke, study, bench, paper"):
         presets.morphology_preset("huge")
     with pytest.raises(ValueError, match="walk, backflip"):
         presets.deepmimic_preset("study", "moonwalk")
@@ -104,3 +104,15 @@ def test_stop_rule_uses_the_given_normalised_return_and_ignores_nan() -> None:
     assert not rule(_Stats(0.9))  # the value function, not mean_step_reward, is used
     assert not rule(_Stats(0.9))  # NaN: no episode ended, no improvement
     assert rule(_Stats(0.9)) and rule.reason == "patience"
+
+
+def test_bench_is_the_study_training_at_a_comparison_scale() -> None:
+    """bench: the study preset's settings with 40 iterations per trial and a larger budget."""
+    for get in (presets.morphology_preset, presets.deepmimic_preset):
+        study, bench = get("study"), get("bench")
+        assert bench.samples_per_iteration == study.samples_per_iteration
+        assert bench.num_workers == study.num_workers and bench.patience == study.patience
+        assert bench.max_samples == 40 * bench.samples_per_iteration
+        assert bench.iterations(1.0) == 40
+        assert bench.n_total > study.n_total
+    assert presets.morphology_preset("bench").n_total == 1e6

@@ -1,4 +1,4 @@
-"""Budget presets for the PyBullet objectives: ``smoke``, ``study`` and ``paper`` (SPEC 4.3).
+"""Budget presets for the RL objectives: ``smoke``, ``study``, ``bench``, ``paper`` (SPEC 4.3).
 
 A preset scales the *budgets* of an objective, never its formulas: sample counts, samples per PPO
 iteration, parallel environments, the patience and threshold that end training, the evaluation
@@ -10,6 +10,14 @@ N(z) = a + b z, f(x, z) of SPEC 4.1 / 4.2) are fixed in the objective modules.
   code path; nothing is learned.
 * ``study``: a complete CMFBO study in 10-30 minutes on 2 CPU cores (the README's main job).
   Every number is the paper's scaled down by about two orders of magnitude.
+* ``bench``: the sampler comparison of ``cmfbo compare`` (docs/compare.md): the study preset's
+  training with 40 iterations per trial instead of 30 (morphology and DeepMimic) and a budget
+  of 1e6 samples (morphology; DeepMimic 8e5). Sized from the study preset's measured 0.68 ms
+  per morphology sample, everything included, on a quiet 2-core machine (docs/commands.md):
+  1e6 samples are about 11-12 minutes per study, so the 5 samplers x 3 seeds comparison plus
+  its final check about 3 hours quiet. Whether f still separates good from bad morphologies at
+  this scale is measured by ``benchmarks/preset_spread.py`` (docs/compare.md, "The bench
+  preset").
 * ``paper``: the paper's settings (Yang & Yin 2021, section 4), for a cluster.
 
 Where each number comes from (paper = Yang & Yin 2021; DeepMimic = the agent and argument files
@@ -69,7 +77,7 @@ __all__ = [
     "morphology_preset",
 ]
 
-PRESET_NAMES: tuple[str, ...] = ("smoke", "study", "paper")
+PRESET_NAMES: tuple[str, ...] = ("smoke", "study", "bench", "paper")
 #: What the fidelity parameter z means: the curriculum difficulty (CMFBO) or training
 #: iterations N(z) at full difficulty (the BOCA baseline, SPEC section 3).
 FIDELITY_MODES: tuple[str, ...] = ("curriculum", "iterations")
@@ -191,6 +199,14 @@ _SHARED: dict[str, dict[str, Any]] = {
         "patience": 10,
         "eval_episodes": 1,
     },
+    "bench": {
+        "n_startup_trials": 3,
+        "samples_per_iteration": 2048,
+        "num_envs": 4,
+        "num_workers": 2,
+        "patience": 10,
+        "eval_episodes": 1,
+    },
     "smoke": {
         "n_startup_trials": 1,
         "samples_per_iteration": 64,
@@ -209,6 +225,9 @@ _SHARED: dict[str, dict[str, Any]] = {
 _MORPHOLOGY: dict[str, tuple[float, int, tuple[int, ...], int, int, int, int | None]] = {
     "paper": (1e8, 2000, (128, 128, 128), 256, 10, 500, None),
     "study": (9e5, 30, (128, 128, 128), 256, 10, 500, 2),
+    # bench (cmfbo compare): the study row with 40 iterations per trial and 1e6 samples, one
+    # study about 11-12 min quiet (0.68 ms per sample), 5 samplers x 3 seeds about 3 h.
+    "bench": (1e6, 40, (128, 128, 128), 256, 10, 500, 2),
     "smoke": (600.0, 2, (16, 16), 32, 1, 20, 1),
 }
 #: Paper 4.1.3: N(z) = 500 + 1500 z iterations of the morphology task.
@@ -220,6 +239,7 @@ _MORPHOLOGY_PAPER_ITERATIONS = (500, 1500)
 _DEEPMIMIC: dict[str, tuple[float, int | None, tuple[int, ...], float]] = {
     "paper": (5e7, None, (1024, 512), 1.0),
     "study": (4e5, 20, (256, 256), 0.6),
+    "bench": (8e5, 40, (256, 256), 0.6),  # bench: twice the study's iterations and budget
     "smoke": (400.0, 2, (16, 16), 0.6),
 }
 

@@ -46,8 +46,9 @@ def run_trial(
     ``train(seed=, checkpoint=, warm_start=, callback=)`` trains, saves to ``checkpoint`` and
     evaluates. This function writes ``fidelity_mode``, ``cost`` (also when training raises:
     the samples spent so far), ``checkpoint``, ``warm_started_from`` and ``stop_reason``, and
-    reports the normalised return of every iteration (``trial.report``; optuna-dashboard plots
-    them). With ``prune=True`` it also asks the study's pruner after each iteration and raises
+    reports the normalised return of every iteration (``trial.report(value, step)`` with the
+    step in training samples, comparable between trials; optuna-dashboard plots them). With
+    ``prune=True`` it also asks the study's pruner after each iteration and raises
     ``optuna.TrialPruned`` (after saving) when told to; it is off by default because Optuna's
     default ``MedianPruner`` compares trials across fidelities (use
     ``optuna_cmfbo.FidelityAwarePruner``). Trial ``n`` trains with seed
@@ -63,7 +64,10 @@ def run_trial(
     def report(stats: Any) -> bool:
         nonlocal samples
         samples = int(stats.samples)
-        trial.report(float(stats.mean_step_reward), int(stats.iteration))
+        # NOTE: the step is the trial's training samples so far, not its iteration count, so
+        # that a step means the same amount of training in every trial (a pruner compares
+        # trials at the same step; issue 7).
+        trial.report(float(stats.mean_step_reward), samples)
         if progress is not None:
             progress(trial, stats)
         return prune and bool(trial.should_prune())
