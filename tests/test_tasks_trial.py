@@ -53,7 +53,7 @@ def test_attributes_seed_and_reports(tmp_path: Path) -> None:
     assert second.user_attrs[attributes.FIDELITY_MODE] == "curriculum"
     assert second.user_attrs[STOP_REASON] == "patience"
     assert Path(second.user_attrs[attributes.CHECKPOINT]).name == "trial_1.pt"
-    assert second.intermediate_values == {1: 0.5, 2: 0.5}
+    assert second.intermediate_values == {10: 0.5, 20: 0.5}  # steps in training samples
 
 
 def test_failed_training_keeps_the_samples_it_spent(tmp_path: Path) -> None:
