@@ -50,7 +50,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from cmfbo_cli._common import OBJECTIVES, PRUNERS, make_pruner, quiet_libraries, reporting_errors
+from cmfbo_cli import arguments
+from cmfbo_cli._common import (
+    OBJECTIVES,
+    PRUNERS,
+    make_pruner,
+    quiet_libraries,
+    reporting_errors,
+    resolve_skill,
+)
 
 if TYPE_CHECKING:
     import numpy as np
@@ -85,23 +93,45 @@ def register(subparsers: Any) -> None:
             "figures and tables in --out. Rerun the same command to resume."
         ),
     )
-    cmp.add_argument("objective", choices=OBJECTIVES)
-    cmp.add_argument("--skill", choices=DEEPMIMIC_SKILLS, default="walk", help="DeepMimic clip")
-    cmp.add_argument("--preset", choices=PRESET_NAMES, default="bench")
+    cmp.add_argument("objective", choices=OBJECTIVES, help="what to optimise")
+    cmp.add_argument(
+        "--skill", choices=DEEPMIMIC_SKILLS, default=None, help="DeepMimic clip (default: walk)"
+    )
+    cmp.add_argument("--preset", choices=PRESET_NAMES, default="bench", help="budget preset")
     cmp.add_argument(
         "--samplers",
-        default=",".join(SAMPLERS),
-        help=f"comma-separated, from {','.join(SAMPLERS)} (default: all)",
+        type=arguments.comma_choices(SAMPLERS, "sampler"),
+        default=SAMPLERS,
+        help="comma-separated samplers to compare",
     )
-    cmp.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per sampler")
-    cmp.add_argument("--storage", default="sqlite:///compare.db", help="Optuna storage URL")
-    cmp.add_argument("--out", default="compare", help="folder for figures and tables")
+    cmp.add_argument(
+        "--seeds", type=arguments.positive_int, default=3, help="seeds 0..N-1 per sampler"
+    )
+    cmp.add_argument(
+        "--storage",
+        type=arguments.storage_url,
+        default="sqlite:///compare.db",
+        help="Optuna storage URL (one for all the studies)",
+    )
+    cmp.add_argument(
+        "--out", type=arguments.output_folder, default=Path("compare"), help="figures and tables"
+    )
     cmp.add_argument("--pruner", choices=PRUNERS, default="none", help="trial pruner")
-    cmp.add_argument("--budget", type=float, default=None, help="N_total (default: preset's)")
-    cmp.add_argument("--checkpoint-dir", default=None, help="default: next to the storage")
+    cmp.add_argument(
+        "--budget",
+        type=arguments.positive_float,
+        default=None,
+        help="N_total per study in samples (default: the preset's)",
+    )
+    cmp.add_argument(
+        "--checkpoint-dir",
+        type=arguments.output_folder,
+        default=None,
+        help="where trial checkpoints go (default: next to the storage)",
+    )
     cmp.add_argument(
         "--final-check-seeds",
-        type=int,
+        type=arguments.nonnegative_int,
         default=1,
         help="re-training runs of each sampler's best configuration (0: no final check)",
     )
@@ -133,17 +163,11 @@ def parse_samplers(text: str) -> list[str]:
 
 
 def _validate(args: argparse.Namespace) -> list[str]:
-    samplers = parse_samplers(args.samplers)
-    if args.seeds < 1:
-        raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
-    if args.final_check_seeds < 0:
-        raise ValueError(f"--final-check-seeds must be >= 0, got {args.final_check_seeds}")
-    if args.budget is not None and not (math.isfinite(args.budget) and args.budget > 0):
-        raise ValueError(f"--budget must be a number > 0, got {args.budget}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out must be a folder, got the file {args.out!r}")
-    return samplers
+    """Checks argparse cannot make (nothing is created before them); the samplers, in order."""
+    resolve_skill(args)
+    if isinstance(args.samplers, str):  # a Namespace built by hand
+        return parse_samplers(args.samplers)
+    return list(args.samplers)
 
 
 def study_name(args: argparse.Namespace, sampler: str, seed: int) -> str:
@@ -462,12 +486,8 @@ def _run_final_check(
 
 def _make_comparison(args: argparse.Namespace, samplers: list[str]) -> Comparison:
     from cmfbo_cli.optimize import _storage
-    from objectives.tasks.checkpoints import storage_checkpoint_root
 
     task = make_task(args)
-    root = storage_checkpoint_root(args.storage)  # <db folder>/<stem>_checkpoints for SQLite
-    if root is not None:
-        root.parent.mkdir(parents=True, exist_ok=True)  # the database's folder
     budget = float(task.preset.n_total if args.budget is None else args.budget)
     return Comparison(
         args=args,
@@ -485,12 +505,13 @@ def command_line(args: argparse.Namespace) -> str:
     parts = ["cmfbo", "compare", args.objective]
     if args.objective == "deepmimic":
         parts += ["--skill", args.skill]
-    parts += ["--preset", args.preset, "--samplers", args.samplers, "--seeds", str(args.seeds)]
-    parts += ["--storage", args.storage, "--out", args.out, "--pruner", args.pruner]
+    samplers = args.samplers if isinstance(args.samplers, str) else ",".join(args.samplers)
+    parts += ["--preset", args.preset, "--samplers", samplers, "--seeds", str(args.seeds)]
+    parts += ["--storage", args.storage, "--out", str(args.out), "--pruner", args.pruner]
     if args.budget is not None:
         parts += ["--budget", f"{args.budget:g}"]
     if args.checkpoint_dir is not None:
-        parts += ["--checkpoint-dir", args.checkpoint_dir]
+        parts += ["--checkpoint-dir", str(args.checkpoint_dir)]
     if args.final_check_seeds != 1:
         parts += ["--final-check-seeds", str(args.final_check_seeds)]
     return shlex.join(parts)

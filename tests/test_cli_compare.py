@@ -136,9 +136,12 @@ def test_killed_compare_loses_no_finished_trial(tmp_path: Path) -> None:
 def test_bad_arguments_end_with_status_2_before_creating_anything(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(_args(tmp_path, "--samplers", "cmfbo,nope")) == 2
-    assert "nope" in capsys.readouterr().err
-    assert main(_args(tmp_path, "--seeds", "0")) == 2
+    for extra in (["--samplers", "cmfbo,nope"], ["--seeds", "0"], ["--samplers", "gp,gp"]):
+        assert main(_args(tmp_path, *extra)) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and extra[0] in err
+    assert main(_args(tmp_path, "--skill", "walk")) == 2  # --skill is deepmimic's
+    assert "--skill" in capsys.readouterr().err
     assert not (tmp_path / "compare.db").exists() and not (tmp_path / "out").exists()
 
 
@@ -150,6 +153,7 @@ def test_parser_and_study_names() -> None:
     assert compare.parse_samplers("cmfbo, gp") == ["cmfbo", "gp"]
     with pytest.raises(ValueError, match="twice"):
         compare.parse_samplers("gp,gp")
+    assert args.samplers == compare.SAMPLERS and args.preset == "smoke" and args.seeds == 3
     assert compare.fidelity_mode("boca") == "iterations"
     assert compare.fidelity_mode("cmfbo") == "curriculum"
     assert "--pruner fidelity" in compare.command_line(args)
