@@ -157,3 +157,21 @@ def test_parser_and_study_names() -> None:
     assert compare.fidelity_mode("boca") == "iterations"
     assert compare.fidelity_mode("cmfbo") == "curriculum"
     assert "--pruner fidelity" in compare.command_line(args)
+
+
+def test_the_fidelity_pruner_settings_and_study_names() -> None:
+    from cmfbo_cli._common import make_pruner
+    from cmfbo_cli.optimize import default_study_name
+    from objectives.tasks.presets import morphology_preset
+    from optuna_cmfbo import FidelityAwarePruner
+
+    preset = morphology_preset("bench")
+    assert isinstance(make_pruner("none", preset), optuna.pruners.NopPruner)
+    pruner = make_pruner("fidelity", preset)
+    assert isinstance(pruner, FidelityAwarePruner)
+    # Steps are training samples: no decision in the first quarter of the per-trial cap.
+    assert pruner._n_warmup_steps == preset.max_samples // 4
+    with pytest.raises(ValueError, match="pruner"):
+        make_pruner("median", preset)
+    args = build_parser().parse_args(["optimize", "morphology", "--pruner", "fidelity"])
+    assert default_study_name(args) == "morphology-study-pruned"
