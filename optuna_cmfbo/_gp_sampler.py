@@ -46,6 +46,7 @@ from optuna.search_space import intersection_search_space
 from optuna.study import StudyDirection
 from optuna.trial import FrozenTrial, TrialState
 
+from optuna_cmfbo import _optuna_private
 from optuna_cmfbo import attributes as attrs
 from optuna_cmfbo.core.acquisition import UCB, optimize_acquisition, ucb_beta
 from optuna_cmfbo.core.gp import FidelityGP
@@ -119,7 +120,7 @@ def relative_search_space(
     Raises:
         ValueError: if the fidelity parameter has an empty range (``low == high``).
     """
-    trials = study._get_trials(deepcopy=False, states=(TrialState.COMPLETE,), use_cache=True)
+    trials = _optuna_private.cached_trials(study, states=(TrialState.COMPLETE,))
     space: dict[str, BaseDistribution] = {}
     for name, dist in intersection_search_space(trials).items():
         if name == fidelity_param:
@@ -135,7 +136,7 @@ def _contains(space: SearchSpace, params: dict[str, Any], names: Sequence[str]) 
         if name not in params:
             return False
         dist = distributions.get(name)
-        if dist is not None and not dist._contains(dist.to_internal_repr(params[name])):
+        if dist is not None and not _optuna_private.contains(dist, params[name]):
             return False
     return True
 
@@ -166,7 +167,7 @@ def collect_observations(
     used: list[FrozenTrial] = []
     values: list[float] = []
     left_out: dict[int, str] = {}
-    for trial in study._get_trials(deepcopy=False, use_cache=False):
+    for trial in study.get_trials(deepcopy=False):
         value: float | None = None
         if trial.state == TrialState.FAIL:
             reason = trial.user_attrs.get(attrs.FAIL_REASON)
@@ -192,17 +193,15 @@ def collect_observations(
 
 def _set_user_attr(study: optuna.Study, trial: FrozenTrial, key: str, value: Any) -> None:
     """Write a user attribute to the storage and into the (live) FrozenTrial's dict."""
-    study._storage.set_trial_user_attr(trial._trial_id, key, value)
+    _optuna_private.set_trial_user_attr(study, trial, key, value)
     trial.user_attrs[key] = value
 
 
 def _save_proposal(study: optuna.Study, trial: FrozenTrial, params: dict[str, Any]) -> None:
     text = json.dumps(params)
     for i in range(0, len(text), _MAX_ATTR_LENGTH):
-        study._storage.set_trial_system_attr(
-            trial._trial_id,
-            f"{PROPOSAL_KEY}:{i // _MAX_ATTR_LENGTH}",
-            text[i : i + _MAX_ATTR_LENGTH],
+        _optuna_private.set_trial_system_attr(
+            study, trial, f"{PROPOSAL_KEY}:{i // _MAX_ATTR_LENGTH}", text[i : i + _MAX_ATTR_LENGTH]
         )
 
 
@@ -295,7 +294,7 @@ class FidelityGPSampler(BaseSampler):
     def infer_relative_search_space(
         self, study: optuna.Study, trial: FrozenTrial
     ) -> dict[str, BaseDistribution]:
-        if study._is_multi_objective():
+        if len(study.directions) > 1:
             return {}
         return relative_search_space(study, self._fidelity_param)
 
@@ -375,14 +374,14 @@ class FidelityGPSampler(BaseSampler):
         return space.decode_x(rng.random(space.dim))[param_name]
 
     def _check_single_objective(self, study: optuna.Study) -> None:
-        if study._is_multi_objective():
+        if len(study.directions) > 1:
             raise ValueError(
                 f"{type(self).__name__} supports single-objective studies only, got "
                 f"directions={[d.name for d in study.directions]}"
             )
 
     def _n_complete(self, study: optuna.Study) -> int:
-        trials = study._get_trials(deepcopy=False, states=(TrialState.COMPLETE,), use_cache=True)
+        trials = _optuna_private.cached_trials(study, states=(TrialState.COMPLETE,))
         return sum(1 for t in trials if t.value is not None and math.isfinite(t.value))
 
     def _warn_left_out(self, obs: Observations) -> None:
@@ -441,7 +440,7 @@ class FidelityGPSampler(BaseSampler):
         names: Sequence[str],
         gp: FidelityGP,
     ) -> FidelityGP:
-        running = study._get_trials(deepcopy=False, states=(TrialState.RUNNING,), use_cache=False)
+        running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
         pending = []
         for other in running:
             if other.number == trial.number:
@@ -467,8 +466,8 @@ class FidelityGPSampler(BaseSampler):
     ) -> None:
         """Write the attributes of docs/attributes.md and share the proposal with other workers."""
         _save_proposal(study, trial, params)
-        study._storage.set_trial_system_attr(trial._trial_id, N_OBSERVATIONS_KEY, len(obs))
-        study._storage.set_trial_system_attr(trial._trial_id, N_PENDING_KEY, n_pending)
+        _optuna_private.set_trial_system_attr(study, trial, N_OBSERVATIONS_KEY, len(obs))
+        _optuna_private.set_trial_system_attr(study, trial, N_PENDING_KEY, n_pending)
         if space.has_fidelity:
             assert space.fidelity_param is not None
             z = space.encode_fidelity(params[space.fidelity_param])

@@ -83,7 +83,7 @@ def best_trial(
     Raises:
         ValueError: for a multi-objective study, or when no COMPLETE trial has run at z_max yet.
     """
-    if study._is_multi_objective():
+    if len(study.directions) > 1:
         raise ValueError(
             f"best_trial needs a single-objective study, got "
             f"directions={[d.name for d in study.directions]}"

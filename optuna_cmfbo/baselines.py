@@ -176,7 +176,7 @@ class BOCASampler(FidelityGPSampler):
         z_list: list[float] = []
         costs: list[float] = []
         finished = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
-        for trial in study._get_trials(deepcopy=False, states=finished, use_cache=False):
+        for trial in study.get_trials(deepcopy=False, states=finished):
             z = normalized_fidelity(trial, self._fidelity_param)
             try:
                 cost = trial_cost(trial)
@@ -200,7 +200,7 @@ class BOCASampler(FidelityGPSampler):
     def threshold_adapter(self, study: optuna.Study) -> ThresholdAdapter:
         """The adapter of the coefficient on gamma, replayed from the study's BOCA trials."""
         adapter = ThresholdAdapter(initial=self._threshold_coefficient)
-        for trial in study._get_trials(deepcopy=False, use_cache=False):
+        for trial in study.get_trials(deepcopy=False):
             if (
                 trial.user_attrs.get(attrs.PHASE) == self._phase_name
                 and attrs.Z in trial.user_attrs

@@ -8,7 +8,8 @@
         |
     optuna_cmfbo/core   the numerical core: imports no Optuna
 
-Optuna's private modules (``optuna._*``, ``optuna.<pkg>._*``) are imported nowhere.
+Optuna's private modules (``optuna._*``, ``optuna.<pkg>._*``) are imported nowhere, and only
+optuna_cmfbo/_optuna_private.py touches private attributes of objects it does not own.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ OBJECTIVES_MAY_IMPORT = frozenset(
         "optuna_cmfbo.sampler",
         "optuna_cmfbo.baselines",
         "optuna_cmfbo.test_functions",
+        "optuna_cmfbo.storage",
     }
 )
 
@@ -119,3 +121,53 @@ def test_nothing_imports_optuna_private_modules(package: str) -> None:
             if _top(m) == "optuna" and any(p.startswith("_") for p in m.split(".")[1:])
         }
         assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+
+
+_PRIVATE = "optuna_cmfbo/_optuna_private.py"
+
+# Private attributes (`obj._x`, `getattr(obj, "_x")`) read outside `self`/`cls`: allowed only in
+# optuna_cmfbo/_optuna_private.py, and here for objects of the module's own classes.
+OWN_PRIVATE_ACCESS = {
+    ("optuna_cmfbo/core/gp.py", "new"),  # FidelityGP.condition_on builds a FidelityGP copy
+    ("objectives/envs/morphology/env.py", "env"),  # evaluate() restores a MorphologyHumanoidEnv
+    ("objectives/rl/trainer.py", "trainer"),  # PPOTrainer.load checks the PPOTrainer it built
+}
+
+
+def _private_accesses(path: Path) -> list[tuple[int, str, str]]:
+    """(line, owner expression, attribute) of each private attribute read on a foreign object."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_"):
+            owner = ast.unparse(node.value)
+            if not node.attr.startswith("__") and owner not in ("self", "cls"):
+                found.append((node.lineno, owner, node.attr))
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Name)
+            and node.func.id in ("getattr", "hasattr", "setattr")
+            and len(node.args) > 1
+            and isinstance(node.args[1], ast.Constant)
+            and str(node.args[1].value).startswith("_")
+        ):
+            found.append((node.lineno, ast.unparse(node.args[0]), str(node.args[1].value)))
+    return found
+
+
+def test_the_private_access_checker_finds_attribute_and_getattr_reads() -> None:
+    found = {(owner, attr) for _, owner, attr in _private_accesses(ROOT / _PRIVATE)}
+    assert ("study", "_get_trials") in found and ("obj", "_file_path") in found
+
+
+@pytest.mark.parametrize("package", ["optuna_cmfbo", "objectives", "cmfbo_cli"])
+def test_only_optuna_private_touches_private_attributes(package: str) -> None:
+    for path in _modules(package):
+        name = path.relative_to(ROOT).as_posix()
+        if name == _PRIVATE:
+            continue
+        bad = [
+            f"{name}:{line}: {owner}.{attr}"
+            for line, owner, attr in _private_accesses(path)
+            if (name, owner) not in OWN_PRIVATE_ACCESS
+        ]
+        assert not bad, bad

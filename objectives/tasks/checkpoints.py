@@ -36,6 +36,7 @@ from typing import Any
 import optuna
 
 from optuna_cmfbo import attributes
+from optuna_cmfbo.storage import sqlite_path, storage_file
 
 __all__ = [
     "WarmStartSource",
@@ -63,44 +64,16 @@ class WarmStartSource:
     checkpoint: Path
 
 
-def _storage_url(study: optuna.Study) -> str | None:
-    # NOTE: Optuna exposes no public accessor for a study's storage URL; read it best effort
-    # (RDBStorage.url, possibly behind the _CachedStorage wrapper). None when unknown.
-    storage = getattr(study, "_storage", None)
-    backend = getattr(storage, "_backend", storage)
-    url = getattr(backend, "url", None)
-    return url if isinstance(url, str) else None
-
-
-def _journal_path(study: optuna.Study) -> str | None:
-    # NOTE: JournalStorage(JournalFileBackend(path)) keeps the path in a private attribute.
-    obj = getattr(study, "_storage", None)
-    for _ in range(3):
-        path = getattr(obj, "_file_path", None)
-        if isinstance(path, str):
-            return path
-        obj = getattr(obj, "_backend", None)
-    return None
-
-
 def storage_checkpoint_root(storage_url: str) -> Path | None:
     """``<db folder>/<db stem>_checkpoints`` for a SQLite URL; ``None`` for other URLs."""
-    match = re.fullmatch(r"sqlite:///(.+)", storage_url)
-    if match is None or match.group(1) in ("", ":memory:"):
-        return None
-    db = Path(match.group(1).split("?", 1)[0]).resolve()
-    return db.parent / f"{db.stem}_checkpoints"
+    db = sqlite_path(storage_url)
+    return None if db is None else db.parent / f"{db.stem}_checkpoints"
 
 
 def _default_root(study: optuna.Study) -> Path:
     global _temp_root
-    url = _storage_url(study)
-    root = storage_checkpoint_root(url) if url is not None else None
-    if root is not None:
-        return root
-    journal = _journal_path(study)
-    if journal is not None:
-        path = Path(journal).resolve()
+    path = storage_file(study)  # the SQLite database or the journal log
+    if path is not None:
         return path.parent / f"{path.stem}_checkpoints"
     if _temp_root is None:
         _temp_root = Path(tempfile.mkdtemp(prefix="cmfbo-checkpoints-"))
