@@ -603,7 +603,7 @@ def _write_trials_csv(
     from optuna_cmfbo.analysis import full_fidelity_trials
     from optuna_cmfbo.callbacks import trial_cost
     from optuna_cmfbo.comparison import finished_trials
-    from optuna_cmfbo.pruner import normalized_fidelity
+    from optuna_cmfbo.fidelity import normalized_fidelity
 
     rows: list[dict[str, Any]] = []
     param_names: list[str] = []

@@ -21,8 +21,9 @@ the same point would have to redo the lost training anyway. If the budget runs o
 any trial ran at z = 1, one confirmation trial evaluates at z = 1 the evaluated point the
 GP predicts best there (``--no-confirm`` skips it). A ``Ctrl-C`` marks the running
 trial FAIL at once (Optuna's behaviour) and the command exits with status 130. The sampler's
-seed is ``--seed`` plus the number of trials already in the study, so a resumed run does not
-replay the random start-up points.
+seed is ``--seed`` on every run: the samplers draw trial n's random numbers from
+``(seed, n)``, so a resumed study proposes what an uninterrupted one would, given the same
+finished trials.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ from cmfbo_cli._common import (
     resolve_skill,
 )
 from cmfbo_cli.progress import StudyProgress, format_samples, sample_cap_of
+from optuna_cmfbo import attributes
 
 if TYPE_CHECKING:
     import optuna
@@ -53,6 +55,8 @@ if TYPE_CHECKING:
 __all__ = ["confirmation_candidate", "default_study_name", "register", "run_optimize"]
 
 SAMPLERS = ("cmfbo", "gp-ucb", "boca")
+#: The fidelity parameter the RL objectives ask for (``trial.suggest_float("z", 0.0, 1.0)``).
+FIDELITY = "z"
 HEARTBEAT_INTERVAL = 30
 GRACE_PERIOD = 120
 
@@ -248,7 +252,7 @@ def _optimize(
         study_name=name,
         direction="maximize",
         pruner=make_pruner(args.pruner, preset),
-        sampler=_sampler(args, args.seed + n_existing, preset.n_startup_trials),
+        sampler=_sampler(args, args.seed, preset.n_startup_trials),
         load_if_exists=True,
     )
     for key, value in settings.items():
@@ -381,19 +385,22 @@ def _confirm_at_full_difficulty(
         complete = [
             t
             for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-            if t.value is not None and math.isfinite(t.value) and "z" in t.params
+            if t.value is not None and math.isfinite(t.value) and FIDELITY in t.params
         ]
         if not complete:
             return
         candidate, predicted = confirmation_candidate(study, complete)
         attrs: dict[str, Any] = {CONFIRMATION: candidate.number}
-        checkpoint = candidate.user_attrs.get("checkpoint")
+        checkpoint = candidate.user_attrs.get(attributes.CHECKPOINT)
         if transfer and checkpoint:
-            attrs |= {"warm_start_trial": candidate.number, "warm_start_checkpoint": checkpoint}
-        study.enqueue_trial(candidate.params | {"z": 1.0}, user_attrs=attrs)
+            attrs |= {
+                attributes.WARM_START_TRIAL: candidate.number,
+                attributes.WARM_START_CHECKPOINT: checkpoint,
+            }
+        study.enqueue_trial(candidate.params | {FIDELITY: 1.0}, user_attrs=attrs)
         (print if progress is None else progress.write)(
             f"no trial at full difficulty yet: evaluating trial #{candidate.number} "
-            f"(z = {float(candidate.params['z']):.3f}; predicted f(x, 1) = {predicted:.4g}) "
+            f"(z = {float(candidate.params[FIDELITY]):.3f}; predicted f(x, 1) = {predicted:.4g}) "
             "at z = 1, beyond the budget"
         )
     callbacks = [] if progress is None else [progress.trial_finished]
@@ -432,12 +439,13 @@ def _print_report(study: optuna.Study) -> None:
 
     from optuna_cmfbo.analysis import best_trial, sensitivity_report
     from optuna_cmfbo.callbacks import total_cost
+    from optuna_cmfbo.fidelity import at_full_fidelity
 
     states: dict[str, int] = {}
     for trial in study.trials:
         states[trial.state.name] = states.get(trial.state.name, 0) + 1
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-    at_full = [t for t in complete if t.params.get("z") == 1.0]
+    at_full = [t for t in complete if at_full_fidelity(t, FIDELITY)]
     print(f"trials: {states}; cost spent: {total_cost(study):.4g} samples")
     confirmations = [t.number for t in study.trials if CONFIRMATION in t.user_attrs]
     if confirmations:
@@ -451,7 +459,7 @@ def _print_report(study: optuna.Study) -> None:
         print(f"best trial at full difficulty: #{best.number}, value {best.value:.4f}")
         for key, value in best.params.items():
             print(f"  {key} = {value:.6g}" if isinstance(value, float) else f"  {key} = {value}")
-        checkpoint = best.user_attrs.get("checkpoint")
+        checkpoint = best.user_attrs.get(attributes.CHECKPOINT)
         if checkpoint:
             print(f"  checkpoint: {checkpoint}")
             print(f"  picture:    cmfbo render {checkpoint} --out best.gif")

@@ -26,6 +26,7 @@ from optuna.trial import FrozenTrial, TrialState
 
 from optuna_cmfbo._gp_sampler import _gp_dim, _gp_X, collect_observations, relative_search_space
 from optuna_cmfbo.core.gp import FidelityGP
+from optuna_cmfbo.fidelity import FULL_FIDELITY_TOLERANCE, at_full_fidelity
 from optuna_cmfbo.search_space import SearchSpace
 
 __all__ = [
@@ -46,18 +47,8 @@ LENGTHSCALE_BOUNDS = (0.05, 20.0)
 _AT_BOUND_FACTOR = 1.02
 
 
-def _at_full_fidelity(trial: FrozenTrial, fidelity_param: str, tolerance: float) -> bool:
-    if fidelity_param not in trial.params:
-        return True  # a trial that never asked for a fidelity ran the original task
-    dist = trial.distributions[fidelity_param]
-    if not isinstance(dist, (FloatDistribution, IntDistribution)):
-        return False
-    high = float(dist.high)
-    return float(trial.params[fidelity_param]) >= high - tolerance * max(1.0, abs(high))
-
-
 def full_fidelity_trials(
-    study: optuna.Study, *, fidelity_param: str = "z", tolerance: float = 1e-9
+    study: optuna.Study, *, fidelity_param: str = "z", tolerance: float = FULL_FIDELITY_TOLERANCE
 ) -> list[FrozenTrial]:
     """COMPLETE trials with a finite value at z_max (the fidelity parameter at its ``high``).
 
@@ -71,12 +62,12 @@ def full_fidelity_trials(
         for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
         if t.value is not None
         and math.isfinite(t.value)
-        and _at_full_fidelity(t, fidelity_param, tolerance)
+        and at_full_fidelity(t, fidelity_param, tolerance)
     ]
 
 
 def best_trial(
-    study: optuna.Study, *, fidelity_param: str = "z", tolerance: float = 1e-9
+    study: optuna.Study, *, fidelity_param: str = "z", tolerance: float = FULL_FIDELITY_TOLERANCE
 ) -> FrozenTrial:
     """The best COMPLETE trial at full difficulty z_max (paper Algorithm 2's answer).
 

@@ -35,7 +35,7 @@ from optuna_cmfbo._gp_sampler import (
 from optuna_cmfbo.callbacks import trial_cost
 from optuna_cmfbo.core.boca import CostModel, ThresholdAdapter, boca_fidelity
 from optuna_cmfbo.core.gp import FidelityGP
-from optuna_cmfbo.pruner import normalized_fidelity
+from optuna_cmfbo.fidelity import is_z_max, normalized_fidelity
 from optuna_cmfbo.search_space import SearchSpace
 
 __all__ = ["BOCASampler", "GPUCBSampler"]
@@ -205,7 +205,7 @@ class BOCASampler(FidelityGPSampler):
                 trial.user_attrs.get(attrs.PHASE) == self._phase_name
                 and attrs.Z in trial.user_attrs
             ):
-                adapter.update(float(trial.user_attrs[attrs.Z]) >= 1.0 - 1e-9)
+                adapter.update(is_z_max(float(trial.user_attrs[attrs.Z])))
         return adapter
 
     def _propose(

@@ -30,7 +30,7 @@ from optuna.trial import FrozenTrial, TrialState
 
 from optuna_cmfbo.analysis import full_fidelity_trials
 from optuna_cmfbo.callbacks import trial_cost
-from optuna_cmfbo.pruner import normalized_fidelity
+from optuna_cmfbo.fidelity import normalized_fidelity
 
 __all__ = [
     "DEFAULT_BINS",

@@ -30,27 +30,14 @@ import math
 
 import numpy as np
 import optuna
-from optuna.distributions import FloatDistribution, IntDistribution
 from optuna.pruners import BasePruner
 from optuna.study import StudyDirection
 from optuna.trial import FrozenTrial, TrialState
 
 from optuna_cmfbo import attributes
+from optuna_cmfbo.fidelity import normalized_fidelity
 
-__all__ = ["FidelityAwarePruner", "normalized_fidelity"]
-
-
-def normalized_fidelity(trial: FrozenTrial, fidelity_param: str) -> float | None:
-    """The trial's fidelity mapped to [0, 1] in its own distribution; ``None`` if it has none."""
-    if fidelity_param not in trial.params:
-        return None
-    dist = trial.distributions[fidelity_param]
-    if not isinstance(dist, (FloatDistribution, IntDistribution)) or dist.low >= dist.high:
-        return None
-    value, low, high = float(trial.params[fidelity_param]), float(dist.low), float(dist.high)
-    if dist.log:
-        value, low, high = math.log(value), math.log(low), math.log(high)
-    return (value - low) / (high - low)
+__all__ = ["FidelityAwarePruner"]
 
 
 class FidelityAwarePruner(BasePruner):

@@ -52,6 +52,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from optuna_cmfbo.fidelity import FULL_FIDELITY_TOLERANCE
+
 if TYPE_CHECKING:
     import optuna
 
@@ -108,7 +110,7 @@ _COLOURS = {
 }
 _Z_NAME = "z"
 _Z_MAX = 1.0
-_Z_TOL = 1e-9
+_Z_TOL = FULL_FIDELITY_TOLERANCE  # z_max is 1: the relative tolerance is absolute here
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 

@@ -38,3 +38,16 @@ def test_module_entry_point_runs() -> None:
     )
     assert result.returncode == 0
     assert "optimize" in result.stdout and "race" in result.stdout
+
+
+def test_building_the_parser_imports_no_heavy_library() -> None:
+    """``cmfbo --help`` and ``cmfbo race`` need neither the rl extra nor Optuna to start."""
+    code = (
+        "import sys; from cmfbo_cli.main import build_parser; build_parser(); "
+        "print(sorted({m.split('.')[0] for m in sys.modules} & "
+        "{'torch', 'pybullet', 'gymnasium', 'GPy', 'optuna', 'scipy', 'matplotlib'}))"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    )
+    assert result.stdout.strip() == "[]"

@@ -281,3 +281,37 @@ def test_a_failing_trial_gets_one_line_with_its_reason(
         "raised RuntimeError: a rollout worker died"
     )
     assert study.trials[1].state == TrialState.COMPLETE
+
+
+def test_a_resumed_study_proposes_what_an_uninterrupted_one_would(tmp_path: Path) -> None:
+    """Stopped after a few trials and resumed, the study's trials equal one run to the end."""
+
+    def run(folder: Path, budget: float) -> list[optuna.trial.FrozenTrial]:
+        url = f"sqlite:///{folder / 'cmfbo.db'}"
+        argv = ["optimize", "morphology", "--preset", "smoke", "--storage", url]
+        assert main([*argv, "--no-progress", "--no-confirm", "--budget", str(budget)]) == 0
+        return optuna.load_study(study_name="morphology-smoke", storage=url).trials
+
+    for name in ("whole", "resumed"):
+        (tmp_path / name).mkdir()
+    whole = run(tmp_path / "whole", 700)
+    first = run(tmp_path / "resumed", 250)
+    resumed = run(tmp_path / "resumed", 700)
+    assert 2 <= len(first) < len(whole) and len(whole) >= 4  # startup and GP trials
+    assert [t.params for t in resumed] == [t.params for t in whole]
+    assert [t.value for t in resumed] == [t.value for t in whole]
+
+
+def test_report_counts_full_difficulty_with_the_analysis_tolerance(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    study = optuna.create_study(direction="maximize")
+    z = optuna.distributions.FloatDistribution(0.0, 1.0)
+    for value in (1.0, 1.0 - 1e-12, 0.5):  # 1 - 1e-12 is z_max to analysis.best_trial too
+        study.add_trial(
+            optuna.trial.create_trial(params={"z": value}, distributions={"z": z}, value=value)
+        )
+    commands._print_report(study)
+    out = capsys.readouterr().out
+    assert "complete trials at full difficulty (z = 1): 2 of 3" in out
+    assert best_trial(study).number == 0

@@ -9,7 +9,7 @@ import pytest
 from optuna.distributions import BaseDistribution, FloatDistribution
 from optuna.trial import create_trial
 
-from optuna_cmfbo.pruner import FidelityAwarePruner, normalized_fidelity
+from optuna_cmfbo.pruner import FidelityAwarePruner
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -145,12 +145,6 @@ def test_inside_optimize_with_a_shifting_objective() -> None:
     assert pruned, "a median pruner should prune some trials"
     complete_hard = [t for t in study.trials if t.state.name == "COMPLETE" and t.params["z"] == 1.0]
     assert complete_hard, "trials at the hard fidelity must not all be pruned by the easy ones"
-
-
-def test_normalized_fidelity_uses_each_trials_distribution() -> None:
-    trial = create_trial(params={"z": 1.5}, distributions={"z": Z}, value=0.0)
-    assert normalized_fidelity(trial, "z") == pytest.approx(0.75)
-    assert normalized_fidelity(trial, "level") is None
 
 
 @pytest.mark.parametrize(
