@@ -23,6 +23,7 @@ __all__ = [
     "cached_trials",
     "contains",
     "journal_path",
+    "live_trial",
     "set_trial_system_attr",
     "set_trial_user_attr",
     "storage_url",
@@ -62,6 +63,17 @@ def set_trial_user_attr(study: optuna.Study, trial: FrozenTrial, key: str, value
 def set_trial_system_attr(study: optuna.Study, trial: FrozenTrial, key: str, value: Any) -> None:
     """Write a system attribute of ``trial`` from inside a sampler (as ``set_trial_user_attr``)."""
     study._storage.set_trial_system_attr(trial._trial_id, key, value)
+
+
+def live_trial(study: optuna.Study, trial: FrozenTrial) -> optuna.Trial:
+    """A ``Trial`` handle on ``trial`` (finished or not), for APIs that take one.
+
+    optuna-dashboard's ``save_note``/``get_note`` take an ``optuna.Trial``; building one from a
+    ``FrozenTrial`` needs the trial's storage id, which only the private ``_trial_id`` holds.
+    """
+    import optuna
+
+    return optuna.Trial(study, trial._trial_id)
 
 
 def _storage(study: optuna.Study) -> Any:

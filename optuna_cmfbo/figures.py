@@ -40,6 +40,7 @@ from optuna.distributions import FloatDistribution, IntDistribution
 from optuna.study import StudyDirection
 from optuna.trial import FrozenTrial, TrialState
 
+from optuna_cmfbo import _optuna_private
 from optuna_cmfbo import attributes as attrs
 
 if TYPE_CHECKING:
@@ -688,7 +689,7 @@ def trial_note(row: TrialRow, *, cost_unit: str = "samples") -> str:
 def _save_trial_note(study: optuna.Study, trial: FrozenTrial, body: str) -> bool:
     from optuna_dashboard import get_note, save_note
 
-    live = optuna.Trial(study, trial._trial_id)
+    live = _optuna_private.live_trial(study, trial)
     if get_note(live) == body:
         return False
     save_note(live, body)

@@ -74,3 +74,10 @@ def test_storage_url_and_journal_path(tmp_path: Path) -> None:
     assert _optuna_private.storage_url(_study(journal)) is None
     assert _optuna_private.storage_url(_study()) is None
     assert _optuna_private.journal_path(_study()) is None
+
+
+def test_live_trial_handles_a_finished_trial() -> None:
+    study = _study()
+    live = _optuna_private.live_trial(study, study.trials[2])
+    assert isinstance(live, optuna.Trial) and live.number == 2
+    assert live.params == {"x": study.trials[2].params["x"]}
