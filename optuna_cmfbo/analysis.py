@@ -113,7 +113,7 @@ def predicted_best_trial(
         ValueError: for a multi-objective study, or with fewer than 2 usable observations
             (then there is nothing to model: use the only trial, if any).
     """
-    if study._is_multi_objective():
+    if len(study.directions) > 1:
         raise ValueError(
             f"predicted_best_trial needs a single-objective study, got "
             f"directions={[d.name for d in study.directions]}"
