@@ -171,3 +171,34 @@ def test_only_optuna_private_touches_private_attributes(package: str) -> None:
             if (name, owner) not in OWN_PRIVATE_ACCESS
         ]
         assert not bad, bad
+
+
+def _readme_tree_folders() -> set[str]:
+    """The folders drawn in README's "What is where" tree (``name/`` lines, nested by indent)."""
+    text = (ROOT / "README.md").read_text()
+    start = text.index("```text", text.index("## What is where"))
+    tree = text[start + len("```text") : text.index("```", start + len("```text"))]
+    folders: set[str] = set()
+    stack: list[str] = []
+    for line in tree.splitlines():
+        stripped = line.lstrip(" ")
+        name = stripped.split(" ", 1)[0]
+        if not name:
+            continue
+        depth = (len(line) - len(stripped)) // 2
+        stack = [*stack[:depth], name]
+        if name.endswith("/"):
+            folders.add("".join(stack).rstrip("/"))
+        elif "/" in name:  # a file drawn with its folder, e.g. "morphology/env.py"
+            folders.add("".join(stack).rsplit("/", 1)[0])
+    return folders
+
+
+def test_readme_draws_every_package_folder() -> None:
+    drawn = _readme_tree_folders()
+    for package in ("optuna_cmfbo", "objectives", "cmfbo_cli"):
+        for init in (ROOT / package).rglob("__init__.py"):
+            folder = init.parent.relative_to(ROOT).as_posix()
+            assert folder in drawn, f"README's 'What is where' does not draw {folder}/"
+    for top in ("tests", "examples", "benchmarks", "docs", "package/samplers/cmfbo"):
+        assert top in drawn, f"README's 'What is where' does not draw {top}/"
