@@ -82,6 +82,9 @@ class CMFBOSampler(FidelityGPSampler):
             the UCB argmax from z_min and is evaluated at the first fidelity the GP does not
             know there, instead of a full evaluation; ``None`` disables the rule. See
             ``progressive_acquisition(min_gain=)``.
+        cheap_fallback: with ``avoid_redundant``, when the UCB argmax at z_max is known too,
+            query the most uncertain x of z_max at the cheapest fidelity below z_max the GP does
+            not know there, instead of a climb from z_min by alpha (which may jump to z_max).
         priors: fit the GP by maximum a posteriori with the priors of Optuna's GPSampler
             (``FidelityGP(priors=True)``, the baselines' default) instead of maximum likelihood.
 
@@ -110,6 +113,7 @@ class CMFBOSampler(FidelityGPSampler):
         pruned_trials: str = "last_value",
         min_gain: float | None = None,
         priors: bool = False,
+        cheap_fallback: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -143,6 +147,7 @@ class CMFBOSampler(FidelityGPSampler):
                 f"min_gain must be None or a finite number >= 0, got min_gain={min_gain!r}"
             )
         self._min_gain = None if min_gain is None else float(min_gain)
+        self._cheap_fallback = bool(cheap_fallback)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         if max_lengthscale_z is not None:
@@ -226,6 +231,7 @@ class CMFBOSampler(FidelityGPSampler):
             redundant_fallback=self._avoid_redundant,
             redundant_epsilon=self.redundant_epsilon(gp),
             min_gain=self.scaled_min_gain(gp),
+            cheap_fallback=self._cheap_fallback,
         )
         return Proposal(
             x=result.x,

@@ -271,3 +271,27 @@ def test_min_gain_leaves_an_informative_climb_alone() -> None:
     gained = _run(gp, epsilon, redundant_fallback=True, min_gain=10.0 * gp.y_range)
     assert gained.z == plain.z and not gained.redundant
     np.testing.assert_array_equal(gained.x, plain.x)
+
+
+def test_cheap_fallback_queries_the_cheapest_unknown_fidelity_below_z_max() -> None:
+    # As in the climb test above, but the step is alpha = 1: the climb at the most uncertain x
+    # jumps from z_min straight to z_max (a full evaluation); cheap_fallback instead takes the
+    # lowest fidelity of the grid 0, 0.05, ..., 0.95 that the model does not know at that x.
+    x_grid = np.linspace(0.0, 1.0, 21)
+    X = np.concatenate([x_grid, x_grid, x_grid[x_grid <= 0.5], x_grid, x_grid])[:, None]
+    z = np.concatenate(
+        [np.full(21, 0.0), np.full(21, 0.25), np.full(11, 0.5), np.full(21, 0.75), np.ones(21)]
+    )
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.2]), L_Z, 1.0, 1e-6))
+    gp.fit(X, z, np.sin(2 * np.pi * X[:, 0]) * (1.0 + 0.2 * z), optimize=False)
+    epsilon = 0.1 * gp.y_range
+    climb = _run(gp, epsilon, alpha=1.0, redundant_fallback=True)
+    assert climb.redundant and climb.z == 1.0
+    result = _run(gp, epsilon, alpha=1.0, redundant_fallback=True, cheap_fallback=True)
+    assert result.redundant
+    assert 0.25 < result.z < 1.0  # inside the gap at z = 0.5, below z_max
+    assert result.x[0] > 0.5
+    assert result.sigma >= epsilon
+    below = gp.predict(np.repeat(result.x[None], 1, axis=0), result.z - 0.05)[1][0]
+    assert below < epsilon  # the grid point below is known: the cheapest unknown one

@@ -528,11 +528,9 @@ def moving_quadratic(trial: optuna.Trial) -> float:
     return float(1.0 - np.sum((x - c) ** 2))
 
 
-def test_after_convergence_the_budget_buys_cheap_fidelities() -> None:
-    # NOTE (issue 6): the optimum (1.0 at (0.7, 0.4)) is found within ~20 trials; without
-    # min_gain the remaining ~40 trials went to z_max at corners and far points whose UCB was
-    # below the best value known (99% of the later cost at z_max, min_gain=None, seeds 0-2).
-    study = optuna.create_study(direction="maximize", sampler=CMFBOSampler(seed=0, min_gain=0.02))
+def _cost_after_the_optimum(sampler: CMFBOSampler) -> tuple[float, float, float]:
+    """(z_max cost, total cost) of the trials after the optimum was found, and the final best."""
+    study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(moving_quadratic, n_trials=60)
     z = np.array([t.params["z"] for t in study.trials])
     value = np.array([t.value for t in study.trials])
@@ -541,5 +539,17 @@ def test_after_convergence_the_budget_buys_cheap_fidelities() -> None:
     found = int(np.nonzero(best >= 0.99)[0][0])  # raises if the optimum was never found
     assert found < 40
     later = slice(found + 1, None)
-    assert cost[later][z[later] == 1.0].sum() <= 0.3 * cost[later].sum()
-    assert best[-1] >= 0.99
+    return float(cost[later][z[later] == 1.0].sum()), float(cost[later].sum()), float(best[-1])
+
+
+def test_after_convergence_the_budget_buys_cheap_fidelities() -> None:
+    # NOTE (issue 6): the optimum (1.0 at (0.7, 0.4)) is found within ~20 trials; with the
+    # fallback's climb (the default, cheap_fallback=False) the remaining ~40 trials went to
+    # z_max at corners and far points: 45.1 of the 45.4 cost units after the optimum (seed 0).
+    at_z_max, total, best = _cost_after_the_optimum(CMFBOSampler(seed=0, cheap_fallback=True))
+    assert at_z_max <= 0.5 * total
+    assert best >= 0.99
+    # min_gain: no full evaluation once no x can beat the incumbent by 2% of the range.
+    at_z_max, total, best = _cost_after_the_optimum(CMFBOSampler(seed=0, min_gain=0.02))
+    assert at_z_max <= 0.3 * total
+    assert best >= 0.99

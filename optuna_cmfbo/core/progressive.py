@@ -180,6 +180,7 @@ def progressive_acquisition(
     redundant_fallback: bool = False,
     redundant_epsilon: float | None = None,
     min_gain: float | None = None,
+    cheap_fallback: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -215,6 +216,10 @@ def progressive_acquisition(
             a(x; z_max) cannot either (the model has converged), the query is the climb of
             Algorithm 1 at that argmax from z_min (its first fidelity not known), which buys
             information where it is cheap instead of a full evaluation. None: no such rule.
+        cheap_fallback: with ``redundant_fallback``, when the UCB argmax at z_max is known as
+            well, query the most uncertain x of z_max at the cheapest fidelity below z_max that
+            the model does not know there (a grid of 20; z_min if it knows them all) instead of
+            Algorithm 1's climb with step alpha, which with l_z >= 1 goes straight to z_max.
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -314,6 +319,9 @@ def progressive_acquisition(
             if converged:
                 # No x may beat the incumbent by min_gain at z_max: no full evaluation; the
                 # cheapest fidelity below z_max that the model does not know at x.
+                z, sigma, z_path, x_path = _cheapest_unknown(gp, x, z_min, z_max, epsilon)
+                value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
+            elif sigma < known and cheap_fallback:
                 z, sigma, z_path, x_path = _cheapest_unknown(gp, x, z_min, z_max, epsilon)
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
             elif sigma < known:
