@@ -88,7 +88,8 @@ def report(folders: list[Path], target_fraction: float = 0.05) -> str:
             (f"Seconds per trial, {title}", "seconds_per_trial", False),
         ]
         for caption, metric, count in sections:
-            lines += [f"**{caption}** (median [25%, 75%] over seeds)", "", header, rule]
+            spread = "median" if metric == "seconds_per_trial" else "median [25%, 75%]"
+            lines += [f"**{caption}** ({spread} over seeds)", "", header, rule]
             for f in functions:
                 level = None
                 if metric == "cost_to_regret":
