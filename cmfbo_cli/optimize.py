@@ -292,6 +292,8 @@ def _optimize(
                 return 130
     progress.close()
     print(f"wall time this run: {time.perf_counter() - start:.0f} s")
+    for refresh in figures:
+        refresh.refresh(study)
     _print_report(study)
     return 0
 
@@ -354,6 +356,16 @@ def _record_failure(trial: optuna.trial.Trial, reason: str) -> None:
 
 
 CONFIRMATION = "cmfbo_confirmation_of"
+
+
+def _dashboard_figures() -> list[Any]:
+    """The study callback that keeps the dashboard figures current, if optuna-dashboard is here."""
+    try:
+        from optuna_cmfbo.figures import DashboardFigures
+
+        return [DashboardFigures(cost_unit="samples")]
+    except ImportError:  # optuna-dashboard is optional (the dashboard extra)
+        return []
 
 
 def _confirm_at_full_difficulty(

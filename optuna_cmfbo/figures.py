@@ -803,8 +803,14 @@ class DashboardFigures:
             )
 
     def refresh(self, study: optuna.Study) -> None:
-        """Save every figure and the study note now (after ``optimize``, or for a stored study)."""
+        """Save every figure, the study note and any missing or stale trial note now.
+
+        Call it after ``optimize`` (or for a stored study): trials run without the callback, or
+        finished by another worker, get their notes too.
+        """
         self._save(study, lengthscales=True)
+        if self.trial_notes:
+            save_trial_notes(study, fidelity_param=self.fidelity_param, cost_unit=self.cost_unit)
 
     def _save(self, study: optuna.Study, *, lengthscales: bool) -> None:
         save_study_figures(
