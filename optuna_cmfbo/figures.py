@@ -508,7 +508,12 @@ def lengthscale_figure(fits: Sequence[LengthScaleFit] | None) -> go.Figure:
     lower, upper = fits[0].lower, fits[0].upper
     for bound in (lower, upper):
         fig.add_vline(x=bound, line={"dash": "dash", "color": "#999999"})
-    fig.update_xaxes(range=[math.log10(lower) - 0.2, math.log10(upper) + 0.2])
+    ticks = sorted({lower, upper, *(10.0**k for k in range(-3, 4) if lower < 10.0**k < upper)})
+    fig.update_xaxes(
+        range=[math.log10(lower) - 0.2, math.log10(upper) + 0.2],
+        tickvals=ticks,
+        ticktext=[f"{t:g}" for t in ticks],
+    )
     fig.update_layout(height=max(350, 28 * len(fits) + 160), barmode="overlay")
     return fig
 
@@ -957,6 +962,9 @@ def _to_matplotlib(figure: go.Figure, plt: Any) -> Any:
         ax.set_xscale("log")
     if layout.yaxis.range is not None:
         ax.set_ylim(*layout.yaxis.range)
+    if layout.xaxis.tickvals is not None:
+        ax.set_xticks(list(layout.xaxis.tickvals), list(layout.xaxis.ticktext or ()))
+        ax.minorticks_off()
     if layout.xaxis.range is not None:
         low, high = layout.xaxis.range
         log = layout.xaxis.type == "log"
