@@ -148,6 +148,18 @@ def save_frames(
     raise ValueError(f"path must end in .png or .gif, got path={str(path)!r}")
 
 
+def _rollout_length(
+    env: Any, policy: Callable[[np.ndarray], np.ndarray], *, max_steps: int, seed: int
+) -> int:
+    """Steps of one episode of ``policy`` (as :func:`record_rollout` runs it), no rendering."""
+    obs, _ = env.reset(seed=seed)
+    for step in range(1, max_steps + 1):
+        obs, _, terminated, truncated, _ = env.step(policy(obs))
+        if terminated or truncated:
+            return step
+    return max_steps
+
+
 def _prepare(path: str | os.PathLike[str]) -> Path:
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -199,13 +211,20 @@ def render_checkpoint(
         trainer.warm_start(checkpoint)
         env = env_fn_from_metadata(meta, render_mode="rgb_array")(seed)
         try:
+
+            def policy(obs: np.ndarray) -> np.ndarray:
+                return trainer.act(obs, deterministic=True)
+
             policy_hz = float(env.metadata.get("render_fps", frames_per_second))
             every = max(1, int(round(policy_hz / frames_per_second))) if suffix == ".gif" else 1
             if max_frames is not None:
-                every = max(every, math.ceil(steps / max_frames))
+                # space the frames over the episode as it will run (a fall ends it early): one
+                # pass without rendering first, which costs steps only
+                length = _rollout_length(env, policy, max_steps=steps, seed=seed)
+                every = max(every, math.ceil(length / max_frames))
             rollout = record_rollout(
                 env,
-                lambda obs: trainer.act(obs, deterministic=True),
+                policy,
                 max_steps=steps,
                 frame_every=every,
                 seed=seed,
