@@ -358,12 +358,19 @@ def _record_failure(trial: optuna.trial.Trial, reason: str) -> None:
 CONFIRMATION = "cmfbo_confirmation_of"
 
 
+#: What the RL objectives report as intermediate values (objectives.tasks.checkpoints.run_trial).
+INTERMEDIATE_VALUES = (
+    "the reward per step of each PPO iteration while training, with the training curriculum's "
+    "help; not on the scale of the value, which evaluates the trained policy at z"
+)
+
+
 def _dashboard_figures() -> list[Any]:
     """The study callback that keeps the dashboard figures current, if optuna-dashboard is here."""
     try:
         from optuna_cmfbo.figures import DashboardFigures
 
-        return [DashboardFigures(cost_unit="samples")]
+        return [DashboardFigures(cost_unit="samples", intermediate_values=INTERMEDIATE_VALUES)]
     except ImportError:  # optuna-dashboard is optional (the dashboard extra)
         return []
 

@@ -122,6 +122,8 @@ class TrialRow:
     source_loaded: bool
     z_path: tuple[float, ...]
     stop_reason: str | None
+    n_reports: int = 0
+    """Intermediate values the trial reported (``trial.report``)."""
 
     @property
     def full_difficulty(self) -> bool:
@@ -204,6 +206,7 @@ def study_rows(study: optuna.Study, *, fidelity_param: str = "z") -> list[TrialR
                     if attrs.STOP_REASON in t.user_attrs
                     else None
                 ),
+                n_reports=len(t.intermediate_values),
             )
         )
     return rows
@@ -656,8 +659,14 @@ def _optuna_best(study: optuna.Study, complete: Sequence[TrialRow]) -> TrialRow 
     return best
 
 
-def trial_note(row: TrialRow, *, cost_unit: str = "samples") -> str:
-    """Markdown for a finished trial's note: z, cost, stop reason and warm start, in words."""
+def trial_note(
+    row: TrialRow, *, cost_unit: str = "samples", intermediate_values: str | None = None
+) -> str:
+    """Markdown for a finished trial's note: z, cost, stop reason and warm start, in words.
+
+    ``intermediate_values``: what the objective's ``trial.report`` values are, said in the note
+    of a trial that reported some (they are often on another scale than the value).
+    """
     if row.z is None:
         difficulty = "the original task (no fidelity parameter)"
     elif row.z >= _FULL_Z:
@@ -679,6 +688,8 @@ def trial_note(row: TrialRow, *, cost_unit: str = "samples") -> str:
         lines.append("- Algorithm 1 climbed z " + " -> ".join(f"{v:.2f}" for v in row.z_path) + ".")
     if row.stop_reason:
         lines.append(f"- Training stopped: {row.stop_reason}.")
+    if intermediate_values and row.n_reports:
+        lines.append(f"- Intermediate values ({row.n_reports}): {intermediate_values}.")
     if row.source is None:
         lines.append("- Trained from scratch (no warm start).")
     elif row.source_loaded:
@@ -702,7 +713,11 @@ def _save_trial_note(study: optuna.Study, trial: FrozenTrial, body: str) -> bool
 
 
 def save_trial_notes(
-    study: optuna.Study, *, fidelity_param: str = "z", cost_unit: str = "samples"
+    study: optuna.Study,
+    *,
+    fidelity_param: str = "z",
+    cost_unit: str = "samples",
+    intermediate_values: str | None = None,
 ) -> int:
     """Write :func:`trial_note` on every finished trial whose note differs; how many were written.
 
@@ -714,7 +729,8 @@ def save_trial_notes(
     for row in study_rows(study, fidelity_param=fidelity_param):
         trial = trials[row.number]
         if trial.state.is_finished():
-            written += _save_trial_note(study, trial, trial_note(row, cost_unit=cost_unit))
+            body = trial_note(row, cost_unit=cost_unit, intermediate_values=intermediate_values)
+            written += _save_trial_note(study, trial, body)
     return written
 
 
@@ -760,7 +776,8 @@ class DashboardFigures:
     writes that trial's note (:func:`trial_note`, once) and refreshes the figures and the study
     note (:func:`save_study_figures`), at most once per ``min_interval_s`` seconds; the
     length-scale figure, which fits a GP, at most once per ``lengthscale_interval_s``.
-    ``cost_unit`` names the unit of the ``cost`` attribute in the figures and notes. Call
+    ``cost_unit`` names the unit of the ``cost`` attribute in the figures and notes;
+    ``intermediate_values`` says in the trial notes what the reported values are. Call
     :meth:`refresh` after ``optimize`` to save the final state. An error while saving is logged
     as a warning and never stops the study.
 
@@ -777,6 +794,7 @@ class DashboardFigures:
         lengthscale_interval_s: float = 60.0,
         trial_notes: bool = True,
         cost_unit: str = "samples",
+        intermediate_values: str | None = None,
     ) -> None:
         for name, value in (
             ("min_interval_s", min_interval_s),
@@ -791,6 +809,7 @@ class DashboardFigures:
         self.lengthscale_interval_s = float(lengthscale_interval_s)
         self.trial_notes = trial_notes
         self.cost_unit = cost_unit
+        self.intermediate_values = intermediate_values
         self._last_save = -math.inf
         self._last_lengthscales = -math.inf
 
@@ -815,7 +834,12 @@ class DashboardFigures:
         """
         self._save(study, lengthscales=True)
         if self.trial_notes:
-            save_trial_notes(study, fidelity_param=self.fidelity_param, cost_unit=self.cost_unit)
+            save_trial_notes(
+                study,
+                fidelity_param=self.fidelity_param,
+                cost_unit=self.cost_unit,
+                intermediate_values=self.intermediate_values,
+            )
 
     def _save(self, study: optuna.Study, *, lengthscales: bool) -> None:
         save_study_figures(
@@ -832,7 +856,10 @@ class DashboardFigures:
         rows = study_rows(study, fidelity_param=self.fidelity_param)
         row = next((r for r in rows if r.number == trial.number), None)
         if row is not None:
-            _save_trial_note(study, trial, trial_note(row, cost_unit=self.cost_unit))
+            body = trial_note(
+                row, cost_unit=self.cost_unit, intermediate_values=self.intermediate_values
+            )
+            _save_trial_note(study, trial, body)
 
 
 def write_pngs(figures: dict[str, go.Figure], out_dir: str | Path, *, dpi: int = 100) -> list[Path]:

@@ -224,6 +224,7 @@ def test_trial_note_says_z_cost_stop_reason_and_source_in_words() -> None:
     answer = trial_note(rows[5])
     assert "full difficulty, z = 1" in answer and "Training stopped: patience." in answer
     assert "Trained from scratch" in trial_note(rows[0])
+    assert "Intermediate values" not in trial_note(rows[0], intermediate_values="returns")
 
 
 def _system_attrs(study: optuna.Study) -> dict[str, Any]:
@@ -259,19 +260,22 @@ def test_dashboard_figures_callback_on_a_cmfbo_study(tmp_path: Path) -> None:
         trial.set_user_attr("checkpoint", f"ckpt_{trial.number}")
         if "warm_start_trial" in trial.user_attrs:
             trial.set_user_attr("warm_started_from", trial.user_attrs["warm_start_trial"])
-        return float(np.exp(-8 * (x - 0.3) ** 2) * (1 - 0.5 * z))
+        value = float(np.exp(-8 * (x - 0.3) ** 2) * (1 - 0.5 * z))
+        trial.report(value, 0)
+        return value
 
     storage = f"sqlite:///{tmp_path / 's.db'}"
     study = optuna.create_study(
         direction="maximize", sampler=CMFBOSampler(seed=0, n_startup_trials=3), storage=storage
     )
-    callback = DashboardFigures(cost_unit="cost units")
+    callback = DashboardFigures(cost_unit="cost units", intermediate_values="f at step 0")
     study.optimize(objective, n_trials=8, callbacks=[callback])
     reloaded = optuna.load_study(study_name=study.study_name, storage=storage)
     assert sorted(list_graph_object_ids(_system_attrs(reloaded))) == sorted(FIGURE_IDS.values())
     for trial in reloaded.trials:
         note = get_note(optuna.Trial(reloaded, trial._trial_id))
         assert note.startswith(f"## Trial {trial.number}: COMPLETE") and "cost units" in note
+        assert "- Intermediate values (1): f at step 0." in note
     assert "## The answer at full difficulty" in get_note(reloaded)
 
 
