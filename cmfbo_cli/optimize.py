@@ -31,9 +31,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
+import shlex
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from cmfbo_cli import arguments, resume
@@ -356,6 +359,30 @@ def _record_failure(trial: optuna.trial.Trial, reason: str) -> None:
 
 
 CONFIRMATION = "cmfbo_confirmation_of"
+
+
+def _artifact_store(storage_url: str) -> tuple[Any, Path | None]:
+    """The study's artifact store and its folder: ``<name>_artifacts/`` next to a SQLite file.
+
+    NOTE: a stand-in until the scale-out work's artifact store lands (issue 8); other storages
+    get no store (no per-trial files). The folder is created only once the study is open.
+    """
+    prefix = "sqlite:///"
+    if not storage_url.startswith(prefix):
+        return None, None
+    from optuna.artifacts import FileSystemArtifactStore
+
+    db = Path(storage_url[len(prefix) :])
+    folder = db.parent / f"{db.stem}_artifacts"
+    return FileSystemArtifactStore(str(folder)), folder
+
+
+def dashboard_command(storage_url: str, artifact_dir: str | os.PathLike[str] | None) -> str:
+    """The optuna-dashboard command that shows the study, its figures and its trials' files."""
+    command = f"optuna-dashboard {shlex.quote(storage_url)}"
+    if artifact_dir is not None:
+        command += f" --artifact-dir {shlex.quote(os.fspath(artifact_dir))}"
+    return command
 
 
 #: What the RL objectives report as intermediate values (objectives.tasks.checkpoints.run_trial).

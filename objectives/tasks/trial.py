@@ -90,6 +90,17 @@ def run_trial(
     if source is not None and result.warm_started:
         record_warm_start(trial, source)
     trial.set_user_attr(STOP_REASON, result.stop_reason)
+    if artifact_store is not None:
+        from objectives.reporting.trial_artifacts import upload_trial_artifacts
+
+        upload_trial_artifacts(
+            trial,
+            artifact_store,
+            history=result.history,
+            checkpoint=result.checkpoint,
+            value=result.value,
+            z=float(trial.params.get("z", 1.0)),
+        )
     _logger.info(
         "trial %d: value %.4f after %d samples (%s)%s",
         trial.number,
