@@ -55,7 +55,7 @@ def _shrink(raw: Path, out: Path, width: int, limit: int = 200_000) -> Path:
     while True:
         scale = min(1.0, width / image.width)
         small = image.resize((int(image.width * scale), int(image.height * scale)))
-        small.quantize(colors=64).save(out, optimize=True)
+        small.quantize(colors=256, method=Image.Quantize.FASTOCTREE).save(out, optimize=True)
         if out.stat().st_size < limit or width < 500:
             return out
         width = int(width * 0.85)

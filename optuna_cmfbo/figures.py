@@ -80,7 +80,7 @@ FIGURE_IDS = {
 
 # Phases of the fidelity figure, in legend order, with their colours.
 PHASE_STARTUP = "start-up (random, z_min)"
-PHASE_CLIMB = "climb (z < z_max)"
+PHASE_CLIMB = "GP query, climb stopped below z_max"
 PHASE_ZMAX = "z_max query"
 PHASE_CONFIRMATION = "confirmation at z_max"
 PHASE_OTHER = "other (no sampler phase)"
@@ -539,7 +539,9 @@ def answer_summary(study: optuna.Study, rows: Sequence[TrialRow] | None = None) 
     return text
 
 
-def answer_figure(study: optuna.Study, rows: Sequence[TrialRow] | None = None) -> go.Figure:
+def answer_figure(
+    study: optuna.Study, rows: Sequence[TrialRow] | None = None, *, cost_unit: str = "samples"
+) -> go.Figure:
     """A text panel for the study page: which trial is the answer, and why not Optuna's best."""
     rows = study_rows(study) if rows is None else rows
     answer = _answer(rows, study.direction)
@@ -551,7 +553,7 @@ def answer_figure(study: optuna.Study, rows: Sequence[TrialRow] | None = None) -
     else:
         lines = [
             f"<b>Trial {answer.number}</b>: value <b>{_fmt(answer.value, 6)}</b> at z = 1,",
-            f"cost {_fmt(answer.cost)}, the best of "
+            f"cost {_fmt(answer.cost)} {cost_unit}, the best of "
             f"{sum(r.full_difficulty for r in complete)} trials at full difficulty.",
         ]
     if optuna_best is not None and (answer is None or optuna_best.number != answer.number):
@@ -603,7 +605,7 @@ def build_figures(
     """
     rows = study_rows(study, fidelity_param=fidelity_param)
     figures = {
-        "answer": answer_figure(study, rows),
+        "answer": answer_figure(study, rows, cost_unit=cost_unit),
         "best": best_at_full_difficulty_figure(study, rows, cost_unit=cost_unit),
         "fidelity": fidelity_figure(study, rows),
         "lineage": lineage_figure(study, rows),
