@@ -12,7 +12,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from cmfbo_cli._common import quiet_libraries, reporting_errors
+from cmfbo_cli._common import OBJECTIVES, quiet_libraries, reporting_errors
 
 __all__ = ["register", "run_figures"]
 
@@ -75,8 +75,15 @@ def run_figures(args: argparse.Namespace) -> int:
     )
     n_notes = 0
     if not args.no_notes:
+        from cmfbo_cli.optimize import INTERMEDIATE_VALUES
+
+        # a study of `cmfbo optimize` (it records its objective) reports what run_trial reports
+        known = study.user_attrs.get("objective") in OBJECTIVES
         n_notes = save_trial_notes(
-            study, fidelity_param=args.fidelity_param, cost_unit=args.cost_unit
+            study,
+            fidelity_param=args.fidelity_param,
+            cost_unit=args.cost_unit,
+            intermediate_values=INTERMEDIATE_VALUES if known else None,
         )
     print(
         f"saved {len(figures)} figures into study {args.study_name!r} "
