@@ -266,17 +266,24 @@ def _optimize(
     else:
         progress.write(f"new study {name!r}")
     starting = False
+    store, artifact_dir = _artifact_store(args.storage)
+    if artifact_dir is not None:
+        artifact_dir.mkdir(parents=True, exist_ok=True)
+    progress.write(f"look at it while it runs: {dashboard_command(args.storage, artifact_dir)}")
     progress.spent = total_cost(study)
     progress.status("starting: loading PyTorch, PyBullet and the objective")
-    objective = _objective(args, preset, progress, prune=args.pruner != "none")
+    objective = _objective(
+        args, preset, progress, prune=args.pruner != "none", artifact_store=store
+    )
     callback = CostBudget(budget)
+    figures = _dashboard_figures()
     with progress.redirect_logging():
         if not callback.exhausted(study):
             progress.choosing(len(study.trials))
             try:
                 study.optimize(
                     objective,
-                    callbacks=[progress.trial_finished, callback],
+                    callbacks=[progress.trial_finished, callback, *figures],
                     catch=(RuntimeError,),
                 )
             except KeyboardInterrupt:
@@ -285,7 +292,9 @@ def _optimize(
                 return 130
         if not args.no_confirm:
             try:
-                confirm = _objective(args, preset, progress, prune=False)  # never pruned
+                confirm = _objective(  # never pruned
+                    args, preset, progress, prune=False, artifact_store=store
+                )
                 _confirm_at_full_difficulty(
                     study, confirm, transfer=settings["transfer"], progress=progress
                 )
@@ -302,7 +311,12 @@ def _optimize(
 
 
 def _objective(
-    args: argparse.Namespace, preset: Any, progress: StudyProgress, *, prune: bool
+    args: argparse.Namespace,
+    preset: Any,
+    progress: StudyProgress,
+    *,
+    prune: bool,
+    artifact_store: Any = None,
 ) -> Callable[[optuna.trial.Trial], float]:
     """The objective, recording which process runs each trial and why a trial failed
     (``prune``: ask the study's pruner)."""
@@ -318,6 +332,7 @@ def _objective(
             args.seed,
             prune=prune,
             progress=progress.trial_event,
+            artifact_store=artifact_store,
         )
     else:
         from objectives.tasks.deepmimic import make_deepmimic_objective
@@ -330,6 +345,7 @@ def _objective(
             args.seed,
             prune=prune,
             progress=progress.trial_event,
+            artifact_store=artifact_store,
         )
 
     def objective(trial: optuna.trial.Trial) -> float:

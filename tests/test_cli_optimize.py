@@ -315,3 +315,32 @@ def test_report_counts_full_difficulty_with_the_analysis_tolerance(
     out = capsys.readouterr().out
     assert "complete trials at full difficulty (z = 1): 2 of 3" in out
     assert best_trial(study).number == 0
+
+
+def test_dashboard_command_names_the_storage_and_the_artifact_folder() -> None:
+    assert commands.dashboard_command("sqlite:///cmfbo.db", "cmfbo_artifacts") == (
+        "optuna-dashboard sqlite:///cmfbo.db --artifact-dir cmfbo_artifacts"
+    )
+    assert commands.dashboard_command("sqlite:///my runs/a.db", None) == (
+        "optuna-dashboard 'sqlite:///my runs/a.db'"
+    )
+
+
+def test_optimize_prints_the_dashboard_command_and_uploads_trial_files(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("optuna_dashboard")
+    from optuna.artifacts import get_all_artifact_meta
+
+    assert _optimize(tmp_path, "--no-progress", "--budget", "300") == 0
+    storage = f"sqlite:///{tmp_path / 'cmfbo.db'}"
+    artifacts = tmp_path / "cmfbo_artifacts"
+    out = capsys.readouterr().out
+    line = f"look at it while it runs: optuna-dashboard {storage} --artifact-dir {artifacts}"
+    assert line in out.splitlines()
+    assert out.index(line) < out.index("trial 0")  # at the start, before the first trial ends
+    study = optuna.load_study(study_name="morphology-smoke", storage=storage)
+    for trial in study.get_trials(states=(TrialState.COMPLETE,)):
+        names = {m.filename for m in get_all_artifact_meta(trial, storage=study._storage)}
+        assert {"learning_curve.csv", "learning_curve.png", "gait.png"} <= names
+    assert "cmfbo_answer" in study.user_attrs  # the dashboard figures were saved

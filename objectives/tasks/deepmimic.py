@@ -262,13 +262,16 @@ def make_deepmimic_objective(
     transfer_curriculum: bool = True,
     prune: bool = False,
     progress: Callable[[optuna.Trial, IterationStats | None], None] | None = None,
+    artifact_store: Any | None = None,
 ) -> Callable[[optuna.Trial], float]:
     """An Optuna objective (maximise) for DeepMimic ``skill``; see the module docstring.
 
     Trial ``n`` trains with seed ``seed * 1_000_000 + 1000 * n``; checkpoints go next to the
     storage (:func:`objectives.tasks.checkpoints.checkpoint_path`) or under ``checkpoint_dir``.
     ``progress(trial, stats)`` is called when training starts (``stats=None``) and after each
-    iteration (:func:`objectives.tasks.trial.run_trial`).
+    iteration (:func:`objectives.tasks.trial.run_trial`). With ``artifact_store`` (an
+    ``optuna.artifacts`` store) each trial uploads its learning curve and gait pictures
+    (:mod:`objectives.reporting.trial_artifacts`).
     """
     p = resolve_preset(preset, skill)
     check_fidelity_mode(fidelity_mode)
@@ -293,6 +296,7 @@ def make_deepmimic_objective(
             seed=seed,
             prune=prune,
             progress=progress,
+            artifact_store=artifact_store,
         )
 
     return objective

@@ -251,6 +251,7 @@ def make_morphology_objective(
     transfer_curriculum: bool = True,
     prune: bool = False,
     progress: Callable[[optuna.Trial, IterationStats | None], None] | None = None,
+    artifact_store: Any | None = None,
 ) -> Callable[[optuna.Trial], float]:
     """An Optuna objective (maximise) for the morphology task; see the module docstring.
 
@@ -259,7 +260,9 @@ def make_morphology_objective(
     Checkpoints go to :func:`objectives.tasks.checkpoints.checkpoint_path` (next to the storage,
     or under ``checkpoint_dir``).
     ``progress(trial, stats)`` is called when training starts (``stats=None``) and after each
-    iteration (:func:`objectives.tasks.trial.run_trial`).
+    iteration (:func:`objectives.tasks.trial.run_trial`). With ``artifact_store`` (an
+    ``optuna.artifacts`` store) each trial uploads its learning curve and gait pictures
+    (:mod:`objectives.reporting.trial_artifacts`).
     """
     p = resolve_preset(preset)
     check_fidelity_mode(fidelity_mode)
@@ -284,6 +287,7 @@ def make_morphology_objective(
             seed=seed,
             prune=prune,
             progress=progress,
+            artifact_store=artifact_store,
         )
 
     return objective

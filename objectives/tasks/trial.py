@@ -39,6 +39,7 @@ def run_trial(
     seed: int,
     prune: bool = False,
     progress: Callable[[optuna.Trial, Any | None], None] | None = None,
+    artifact_store: Any | None = None,
 ) -> float:
     """Run one trial's training with the attribute hand-off of docs/attributes.md.
 
@@ -54,7 +55,9 @@ def run_trial(
     ``optuna_cmfbo.FidelityAwarePruner``). Trial ``n`` trains with seed
     ``seed * 1_000_000 + 1000 * n``. ``progress(trial, stats)``, if given, is called with
     ``stats=None`` when training starts and with each iteration's ``IterationStats`` (what a
-    command line shows while the trial runs).
+    command line shows while the trial runs). With ``artifact_store`` (an ``optuna.artifacts``
+    store) the trial's learning curve and gait pictures are uploaded to it after training
+    (:func:`objectives.reporting.trial_artifacts.upload_trial_artifacts`).
     """
     trial.set_user_attr(attributes.FIDELITY_MODE, fidelity_mode)
     source = warm_start_source(trial)
