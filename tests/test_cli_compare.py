@@ -143,6 +143,10 @@ def test_bad_arguments_end_with_status_2_before_creating_anything(
     assert main(_args(tmp_path, "--skill", "walk")) == 2  # --skill is deepmimic's
     assert "--skill" in capsys.readouterr().err
     assert not (tmp_path / "compare.db").exists() and not (tmp_path / "out").exists()
+    capsys.readouterr()
+    assert main(_args(tmp_path, "--storage", "compare.db")) == 2  # a file name, not a URL
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "argument --storage" in err and "sqlite:///compare.db" in err
 
 
 def test_parser_and_study_names() -> None:
