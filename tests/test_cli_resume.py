@@ -81,10 +81,11 @@ def test_stopped_runs_trials_are_marked_fail_and_live_ones_kept(
     dead = _running(study, here | {"pid": _dead_pid()})
     live = _running(study, here | {"pid": live_process.pid})
     silent = _running(study, None)  # another machine's worker that stopped beating
-    trial_id = storage.get_trial_id_from_study_id_trial_number(study._study_id, silent)
+    study_id = storage.get_study_id_from_name("s")
+    trial_id = storage.get_trial_id_from_study_id_trial_number(study_id, silent)
     storage.record_heartbeat(trial_id)
     time.sleep(2.5)
-    live_id = storage.get_trial_id_from_study_id_trial_number(study._study_id, live)
+    live_id = storage.get_trial_id_from_study_id_trial_number(study_id, live)
     storage.record_heartbeat(live_id)  # the live worker beats
 
     resumed = resume.fail_trials_of_stopped_runs(study, storage)
