@@ -91,7 +91,9 @@ def register(subparsers: Any) -> None:
         help="default: derived from the arguments, e.g. morphology-study",
     )
     opt.add_argument("--sampler", choices=SAMPLERS, default="cmfbo", help="sampler")
-    opt.add_argument("--seed", type=int, default=0, help="sampler and training seed")
+    opt.add_argument(
+        "--seed", type=arguments.nonnegative_int, default=0, help="sampler and training seed"
+    )
     opt.add_argument(
         "--no-transfer", action="store_true", help="CMFBO without policy transfer (ablation)"
     )

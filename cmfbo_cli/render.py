@@ -38,7 +38,9 @@ def register(subparsers: Any) -> None:
         default=None,
         help="rollout length in policy steps (default: the evaluation horizon)",
     )
-    render.add_argument("--seed", type=int, default=0, help="environment seed")
+    render.add_argument(
+        "--seed", type=arguments.nonnegative_int, default=0, help="environment seed"
+    )
     render.set_defaults(func=reporting_errors(run_render, "render"))
 
 

@@ -57,7 +57,7 @@ def register(subparsers: Any) -> None:
         default=1.0,
         help="difficulty in [0, 1]; 1 is the original task",
     )
-    train.add_argument("--seed", type=int, default=0, help="training seed")
+    train.add_argument("--seed", type=arguments.nonnegative_int, default=0, help="training seed")
     train.add_argument(
         "--early-stop", action="store_true", help="stop on the preset's threshold / patience"
     )

@@ -48,6 +48,7 @@ def refuses(
         (["--study-name", " "], ["--study-name", "a non-empty name"]),
         (["--checkpoint-dir", "notes.txt"], ["--checkpoint-dir", "'notes.txt'", "existing file"]),
         (["--seed", "one"], ["--seed", "'one'"]),
+        (["--seed", "-1"], ["--seed", "'-1'", ">= 0"]),
     ],
 )
 def test_bad_arguments_end_in_one_line_and_create_nothing(

@@ -20,6 +20,7 @@ from cmfbo_cli.main import main
         (["policy.pt", "--out", "x.jpg"], ["--out", "'x.jpg'", ".png or .gif"]),
         (["policy.pt", "--out", "none/x.gif"], ["--out", "'none/x.gif'", "no folder"]),
         (["policy.pt", "--out", "x.png", "--steps", "0"], ["--steps", "'0'", ">= 1"]),
+        (["policy.pt", "--out", "x.png", "--seed", "-2"], ["--seed", "'-2'", ">= 0"]),
     ],
 )
 def test_bad_arguments_end_in_one_line_and_create_nothing(

@@ -80,6 +80,7 @@ def test_train_morphology_takes_partial_params(tmp_path: Path) -> None:
         (["morphology", "--z", "2"], ["--z", "'2'", "in [0, 1]"]),
         (["morphology", "--samples", "0"], ["--samples", "'0'", ">= 1"]),
         (["morphology", "--workers", "-1"], ["--workers", "'-1'", ">= 0"]),
+        (["morphology", "--seed", "-1"], ["--seed", "'-1'", ">= 0"]),
         (["morphology", "--out", "notes.txt"], ["--out", "'notes.txt'", "existing file"]),
         (["morphology", "--preset", "tiny"], ["--preset", "'tiny'", "'smoke'"]),
         (["deepmimic", "--config", "best"], ["--config", "'best'", "walk-optimum"]),
