@@ -22,18 +22,20 @@ import sys
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
+from optuna_cmfbo import attributes
+
 if TYPE_CHECKING:
     import optuna
     from optuna.trial import FrozenTrial
 
 __all__ = ["StudyProgress", "format_samples", "trial_line"]
 
-# User attributes the objectives write (docs/attributes.md; objectives.tasks.checkpoints).
-_COST = "cost"
-_STOP_REASON = "stop_reason"
-_WARM_STARTED_FROM = "warm_started_from"
-_WARM_START_TRIAL = "warm_start_trial"
-_FAIL_REASON = "fail_reason"
+# User attributes the objectives and the sampler write (docs/attributes.md).
+_COST = attributes.COST
+_STOP_REASON = attributes.STOP_REASON
+_WARM_STARTED_FROM = attributes.WARM_STARTED_FROM
+_WARM_START_TRIAL = attributes.WARM_START_TRIAL
+_FAIL_REASON = attributes.FAIL_REASON
 
 
 def format_samples(n: float) -> str:

@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from optuna_cmfbo import attributes
+
 if TYPE_CHECKING:
     import optuna
     from optuna.trial import FrozenTrial
@@ -49,7 +51,7 @@ __all__ = [
 WORKER = "worker"
 #: User attribute: why a FAIL trial failed, written before it is marked FAIL
 #: (``optuna_cmfbo.attributes.FAIL_REASON``; the GP samplers' log message quotes it).
-FAIL_REASON = "fail_reason"
+FAIL_REASON = attributes.FAIL_REASON
 
 
 def _read(path: str) -> str | None:
