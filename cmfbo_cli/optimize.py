@@ -11,19 +11,27 @@ goes on.
 Resuming: rerun the same command. The study name is derived from the arguments
 (``morphology-study``, ``deepmimic-walk-study-boca-iterations``, ...) unless
 ``--study-name`` is given, the study is opened with ``load_if_exists=True``, and the budget
-left is what the finished trials have not spent. A trial left RUNNING by a crash is marked
-FAIL, not retried: with an RDB storage (SQLite, PostgreSQL, MySQL) the command runs Optuna's
-heartbeat (``heartbeat_interval=30`` s, ``grace_period=120`` s), and a RUNNING trial whose
-worker has not beaten for the grace period is failed at the next trial start (and at
-startup). A live worker's trial is never touched, so several workers may run the same
-command on one storage. The sampler then proposes afresh from what was observed; a retry of
-the same point would have to redo the lost training anyway. If the budget runs out before
-any trial ran at z = 1, one confirmation trial evaluates at z = 1 the evaluated point the
-GP predicts best there (``--no-confirm`` skips it). A ``Ctrl-C`` marks the running
-trial FAIL at once (Optuna's behaviour) and the command exits with status 130. The sampler's
-seed is ``--seed`` on every run: the samplers draw trial n's random numbers from
-``(seed, n)``, so a resumed study proposes what an uninterrupted one would, given the same
-finished trials.
+left is what the finished trials have not spent.
+
+Several workers (docs/cluster.md): ``--workers N`` starts N worker processes on the study, and
+the same command on other machines (same ``--storage``, a PostgreSQL URL) joins it. With an RDB
+storage (SQLite, PostgreSQL, MySQL) the command runs Optuna's heartbeat
+(``--heartbeat-interval`` 30 s, ``--grace-period`` 120 s): a RUNNING trial whose worker has not
+beaten for the grace period (a crash, a dead machine) is set to FAIL at the next trial start
+(and at startup) and enqueued once more with the same parameters (one retry). A live worker's
+trial is never touched. A database server that cannot be reached is retried for
+``--db-retry-timeout`` seconds (300) before the command stops with status 3 (rerun it to
+resume). Checkpoints go to the study's artifact store (``--artifact-store DIR`` or
+``s3://bucket/prefix``; by default a folder next to a SQLite file), where warm starts on any
+machine find them.
+
+When the budget is spent, the command waits for the trials still running elsewhere; then, if
+no trial ran at z = 1, one confirmation trial evaluates at z = 1 the evaluated point the GP
+predicts best there (``--no-confirm`` skips it), once for the whole study whatever the number
+of workers and machines. A ``Ctrl-C`` marks the running trials FAIL at once (Optuna's
+behaviour) and the command exits with status 130. The sampler's seed is ``--seed`` on every run:
+the samplers draw trial n's random numbers from ``(seed, n)``, so a resumed study proposes
+what an uninterrupted one would, given the same finished trials.
 """
 
 from __future__ import annotations
@@ -55,6 +63,8 @@ from optuna_cmfbo import attributes
 if TYPE_CHECKING:
     import optuna
 
+OPTIMIZE_OBJECTIVES = (*OBJECTIVES, "synthetic")
+
 __all__ = ["confirmation_candidate", "default_study_name", "register", "run_optimize"]
 
 SAMPLERS = ("cmfbo", "gp-ucb", "boca")
@@ -73,7 +83,7 @@ def register(subparsers: Any) -> None:
         help="run a CMFBO (or baseline) study of an RL objective, resumable",
         description="Run a study end to end on an Optuna storage; rerun to resume.",
     )
-    opt.add_argument("objective", choices=OBJECTIVES, help="what to optimise")
+    opt.add_argument("objective", choices=OPTIMIZE_OBJECTIVES, help="what to optimise")
     opt.add_argument(
         "--skill", choices=DEEPMIMIC_SKILLS, default=None, help="DeepMimic clip (default: walk)"
     )
@@ -121,6 +131,49 @@ def register(subparsers: Any) -> None:
         default="none",
         help="fidelity: prune curves dominated by peers at the same z and samples",
     )
+    opt.add_argument(
+        "--artifact-store",
+        default=None,
+        help="where checkpoints are shared: a folder or s3://bucket/prefix "
+        "(default: a folder next to a SQLite file; none for a database server)",
+    )
+    opt.add_argument(
+        "--workers",
+        type=arguments.positive_int,
+        default=1,
+        help="worker processes to start on this machine",
+    )
+    opt.add_argument(
+        "--heartbeat-interval",
+        type=arguments.positive_int,
+        default=None,
+        help=f"seconds between heartbeats of a running trial (default {HEARTBEAT_INTERVAL})",
+    )
+    opt.add_argument(
+        "--grace-period",
+        type=arguments.positive_int,
+        default=None,
+        help="seconds without heartbeat after which a running trial is failed and retried "
+        f"(default {GRACE_PERIOD})",
+    )
+    opt.add_argument(
+        "--db-retry-timeout",
+        type=arguments.positive_float,
+        default=300.0,
+        help="seconds to keep retrying an unreachable database before stopping (default 300)",
+    )
+    opt.add_argument(
+        "--function",
+        default="curriculum",
+        help="synthetic objective: test function (optuna_cmfbo.test_functions)",
+    )
+    opt.add_argument(
+        "--sleep-per-cost",
+        type=float,
+        default=0.0,
+        help="synthetic objective: seconds slept per evaluation at z = 1",
+    )
+    opt.add_argument("--worker-only", action="store_true", help=argparse.SUPPRESS)
     opt.add_argument("--no-progress", action="store_true", help="no progress bar")
     opt.add_argument(
         "--no-confirm",
@@ -135,7 +188,7 @@ def default_study_name(args: argparse.Namespace) -> str:
     parts = [args.objective]
     if args.objective == "deepmimic":
         parts.append(args.skill)
-    parts.append(args.preset)
+    parts.append(args.function if args.objective == "synthetic" else args.preset)
     if args.sampler != "cmfbo":
         parts.append(args.sampler)
     if args.no_transfer:
@@ -147,16 +200,35 @@ def default_study_name(args: argparse.Namespace) -> str:
     return "-".join(parts)
 
 
-def _storage(url: str, on_stale: Callable[[optuna.Study, Any], None] | None = None) -> Any:
-    """The RDB storage of ``url``, with Optuna's heartbeat (a stopped run's trials fail)."""
-    import optuna
+def _storage(
+    url: str,
+    on_stale: Callable[[optuna.Study, Any], None] | None = None,
+    *,
+    heartbeat: int | None = None,
+    grace: int | None = None,
+    retry_timeout: float = 300.0,
+) -> Any:
+    """The RDB storage of ``url``, with Optuna's heartbeat (a stopped run's trials fail and are
+    retried once), retrying an unreachable server (:func:`optuna_cmfbo.storage.open_storage`);
+    ``on_stale`` is called after the retry is enqueued."""
+    from optuna_cmfbo.storage import open_storage
 
-    return optuna.storages.RDBStorage(
+    storage = open_storage(
         url,
-        heartbeat_interval=HEARTBEAT_INTERVAL,
-        grace_period=GRACE_PERIOD,
-        heartbeat_stale_trial_callback=on_stale,
+        heartbeat_interval=HEARTBEAT_INTERVAL if heartbeat is None else heartbeat,
+        grace_period=GRACE_PERIOD if grace is None else grace,
+        retry_timeout=retry_timeout,
     )
+    if on_stale is not None and hasattr(storage, "heartbeat_stale_trial_callback"):
+        retry = storage.heartbeat_stale_trial_callback
+
+        def both(study: optuna.Study, trial: Any) -> None:
+            if retry is not None:
+                retry(study, trial)
+            on_stale(study, trial)
+
+        storage.heartbeat_stale_trial_callback = both
+    return storage
 
 
 def _sampler(args: argparse.Namespace, seed: int, n_startup: int) -> optuna.samplers.BaseSampler:
@@ -179,40 +251,64 @@ def _study_settings(args: argparse.Namespace) -> dict[str, Any]:
     }
     if args.objective == "deepmimic":
         settings["skill"] = args.skill
+    if args.objective == "synthetic":
+        settings["function"] = args.function
     if args.pruner != "none":  # studies made before --pruner existed have no such attribute
         settings["pruner"] = args.pruner
     return settings
 
 
+#: Cost budget of the synthetic objective when --budget is not given: 30 evaluations at z = 1.
+SYNTHETIC_BUDGET = 30_000.0
+
+
 def run_optimize(args: argparse.Namespace) -> int:
     resolve_skill(args)
+    from objectives.tasks.artifacts import artifact_store_for
     from objectives.tasks.presets import deepmimic_preset, morphology_preset
+    from optuna_cmfbo.storage import StorageUnavailableError
 
-    preset: Any = (
-        morphology_preset(args.preset)
-        if args.objective == "morphology"
-        else deepmimic_preset(args.preset, args.skill)
-    )
+    if args.objective == "synthetic" and args.pruner != "none":
+        raise ValueError(f"--pruner {args.pruner} needs an RL objective, not synthetic")
+    preset: Any
+    if args.objective == "synthetic":
+        preset = None
+    elif args.objective == "morphology":
+        preset = morphology_preset(args.preset)
+    else:
+        preset = deepmimic_preset(args.preset, args.skill)
+    store = artifact_store_for(args.storage, args.artifact_store)
     start = time.perf_counter()
-    budget = preset.n_total if args.budget is None else args.budget
+    default_budget = SYNTHETIC_BUDGET if preset is None else preset.n_total
+    budget = default_budget if args.budget is None else args.budget
     name = args.study_name or default_study_name(args)
     settings = _study_settings(args)
-    print(
-        f"study {name!r} in {args.storage}: {args.objective}"
-        + (f" ({args.skill})" if args.objective == "deepmimic" else "")
-        + f", preset {args.preset}, sampler {args.sampler}, fidelity {args.fidelity_mode}, "
-        f"budget {format_samples(budget)} samples",
-        flush=True,
-    )
+    if not args.worker_only:
+        print(
+            f"study {name!r} in {args.storage}: {args.objective}"
+            + (f" ({args.skill})" if args.objective == "deepmimic" else "")
+            + (f" ({args.function})" if args.objective == "synthetic" else "")
+            + f", preset {args.preset}, sampler {args.sampler}, fidelity {args.fidelity_mode}, "
+            f"budget {format_samples(budget)} samples"
+            + (f", {args.workers} workers" if args.workers > 1 else ""),
+            flush=True,
+        )
     progress = StudyProgress(
         budget,
-        sample_cap=sample_cap_of(preset, args.fidelity_mode),
-        workers=preset.num_workers,
+        sample_cap=None if preset is None else sample_cap_of(preset, args.fidelity_mode),
+        workers=1 if preset is None else preset.num_workers,
         enabled=not args.no_progress,
     )
     progress.start(f"starting: opening {args.storage}")
     try:
-        return _optimize(args, preset, budget, name, settings, progress, start)
+        return _optimize(args, preset, store, budget, name, settings, progress, start)
+    except StorageUnavailableError as exc:
+        progress.close()
+        print(
+            f"cmfbo optimize: {exc}; finished trials are stored, rerun the same command to resume",
+            file=sys.stderr,
+        )
+        return 3
     finally:
         progress.close()
 
@@ -220,6 +316,7 @@ def run_optimize(args: argparse.Namespace) -> int:
 def _optimize(
     args: argparse.Namespace,
     preset: Any,
+    store: Any,
     budget: float,
     name: str,
     settings: dict[str, Any],
@@ -239,7 +336,18 @@ def _optimize(
         if not starting:  # at start-up the resume line counts them
             progress.write(resume.stale_trial_line(trial, GRACE_PERIOD))
 
-    storage = _storage(args.storage, on_stale)
+    storage = _storage(
+        args.storage,
+        on_stale,
+        heartbeat=args.heartbeat_interval,
+        grace=args.grace_period,
+        retry_timeout=args.db_retry_timeout,
+    )
+    if store is None and not args.storage.startswith("sqlite") and not args.worker_only:
+        progress.write(
+            "no --artifact-store: checkpoints stay on the machine that trained them, so warm "
+            "starts work only between workers of one machine"
+        )
     study = optuna.load_study(study_name=name, storage=storage) if _exists(storage, name) else None
     if study is not None:
         saved = {k: study.user_attrs.get(k) for k in settings}
@@ -252,35 +360,39 @@ def _optimize(
             )
             return 2
     n_existing = 0 if study is None else len(study.trials)
+    n_startup = 5 if preset is None else preset.n_startup_trials
     study = optuna.create_study(
         storage=storage,
         study_name=name,
         direction="maximize",
         pruner=make_pruner(args.pruner, preset),
-        sampler=_sampler(args, args.seed, preset.n_startup_trials),
+        sampler=_sampler(args, args.seed, n_startup),
         load_if_exists=True,
     )
     for key, value in settings.items():
-        study.set_user_attr(key, value)
+        if study.user_attrs.get(key) != value:
+            study.set_user_attr(key, value)
     if n_existing:
         resumed = resume.fail_trials_of_stopped_runs(study, storage)
         progress.write(resume.describe(name, resumed, total_cost(study), budget))
     else:
         progress.write(f"new study {name!r}")
     starting = False
-    store, artifact_dir = _artifact_store(args.storage)
-    if artifact_dir is not None:
-        artifact_dir.mkdir(parents=True, exist_ok=True)
-    progress.write(f"look at it while it runs: {dashboard_command(args.storage, artifact_dir)}")
+    artifact_dir = _artifact_dir(args)
+    if not args.worker_only:
+        progress.write(f"look at it while it runs: {dashboard_command(args.storage, artifact_dir)}")
     progress.spent = total_cost(study)
     progress.status("starting: loading PyTorch, PyBullet and the objective")
-    objective = _objective(
-        args, preset, progress, prune=args.pruner != "none", artifact_store=store
-    )
+    objective = _objective(args, preset, store, progress, prune=args.pruner != "none")
     callback = CostBudget(budget)
     figures = _dashboard_figures()
     with progress.redirect_logging():
-        if not callback.exhausted(study):
+        if args.workers > 1:
+            progress.close()
+            code = _run_workers(args)
+            if code != 0:
+                return code
+        elif not callback.exhausted(study):
             progress.choosing(len(study.trials))
             try:
                 study.optimize(
@@ -292,13 +404,19 @@ def _optimize(
                 progress.close()
                 print("interrupted: rerun the same command to resume", file=sys.stderr)
                 return 130
+        if args.worker_only:
+            return 0
         if not args.no_confirm:
             try:
-                confirm = _objective(  # never pruned
-                    args, preset, progress, prune=False, artifact_store=store
-                )
+                heartbeat = args.heartbeat_interval or HEARTBEAT_INTERVAL
+                _wait_for_running_trials(study, storage, poll=min(5.0, float(heartbeat)))
+                confirm = _objective(args, preset, store, progress, prune=False)  # never pruned
                 _confirm_at_full_difficulty(
-                    study, confirm, transfer=settings["transfer"], progress=progress
+                    study,
+                    confirm,
+                    transfer=settings["transfer"],
+                    progress=progress,
+                    study_storage=storage,
                 )
             except KeyboardInterrupt:
                 progress.close()
@@ -313,18 +431,24 @@ def _optimize(
 
 
 def _objective(
-    args: argparse.Namespace,
-    preset: Any,
-    progress: StudyProgress,
-    *,
-    prune: bool,
-    artifact_store: Any = None,
+    args: argparse.Namespace, preset: Any, store: Any, progress: StudyProgress, *, prune: bool
 ) -> Callable[[optuna.trial.Trial], float]:
     """The objective, recording which process runs each trial and why a trial failed
-    (``prune``: ask the study's pruner)."""
+    (``prune``: ask the study's pruner; ``store``: the study's artifact store)."""
     import optuna
 
-    if args.objective == "morphology":
+    inner: Callable[[optuna.trial.Trial], float]
+    if args.objective == "synthetic":
+        from objectives.tasks.synthetic import make_synthetic_objective
+
+        inner = make_synthetic_objective(
+            args.function,
+            sleep_per_cost=args.sleep_per_cost,
+            checkpoint_dir=args.checkpoint_dir,
+            seed=args.seed,
+            artifact_store=store,
+        )
+    elif args.objective == "morphology":
         from objectives.tasks.morphology import make_morphology_objective
 
         inner = make_morphology_objective(
@@ -334,7 +458,7 @@ def _objective(
             args.seed,
             prune=prune,
             progress=progress.trial_event,
-            artifact_store=artifact_store,
+            artifact_store=store,
         )
     else:
         from objectives.tasks.deepmimic import make_deepmimic_objective
@@ -347,7 +471,7 @@ def _objective(
             args.seed,
             prune=prune,
             progress=progress.trial_event,
-            artifact_store=artifact_store,
+            artifact_store=store,
         )
 
     def objective(trial: optuna.trial.Trial) -> float:
@@ -376,23 +500,100 @@ def _record_failure(trial: optuna.trial.Trial, reason: str) -> None:
         trial.set_user_attr(resume.FAIL_REASON, " ".join(reason.split())[:300])
 
 
+def _worker_main(options: dict[str, Any], index: int) -> None:
+    """Entry point of a worker process started by ``--workers N`` (spawned, so picklable)."""
+    import logging
+
+    args = argparse.Namespace(**options)
+    args.workers = 1
+    args.worker_only = True
+    args.no_progress = args.no_progress or index > 0
+    logging.basicConfig(
+        level=logging.DEBUG if getattr(args, "verbose", False) else logging.INFO,
+        format=f"%(asctime)s %(levelname)s worker {index}: %(name)s: %(message)s",
+    )
+    try:
+        code = reporting_errors(run_optimize, "optimize")(args)
+    except KeyboardInterrupt:
+        code = 130
+    sys.exit(code)
+
+
+def _run_workers(args: argparse.Namespace) -> int:
+    """Start ``args.workers`` worker processes on the study and wait for them."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    options = {k: v for k, v in vars(args).items() if k != "func"}
+    processes = []
+    for index in range(args.workers):
+        process = ctx.Process(target=_worker_main, args=(options, index), daemon=False)
+        process.start()
+        processes.append(process)
+        print(f"worker {index + 1} of {args.workers}: pid {process.pid}", flush=True)
+    try:
+        for process in processes:
+            process.join()
+    except KeyboardInterrupt:
+        for process in processes:
+            process.join(timeout=30)
+            if process.is_alive():
+                process.terminate()
+        print("interrupted: rerun the same command to resume", file=sys.stderr)
+        return 130
+    codes = [process.exitcode for process in processes]
+    for index, code in enumerate(codes):
+        if code is not None and code < 0:
+            print(
+                f"worker {index + 1} (pid {processes[index].pid}) was killed by signal {-code}; "
+                "its trial is failed by the heartbeat and retried once",
+                file=sys.stderr,
+                flush=True,
+            )
+    if 130 in codes:
+        return 130
+    bad = [c for c in codes if c is not None and c > 0]
+    return max(bad) if bad else 0
+
+
+def _wait_for_running_trials(study: optuna.Study, storage: Any, *, poll: float) -> None:
+    """Wait until no trial of the study is RUNNING (other workers, other machines).
+
+    Only with a heartbeat (an RDB storage): a trial of a dead worker then turns FAIL after the
+    grace period instead of being waited for forever.
+    """
+    import optuna
+    from optuna.trial import TrialState
+
+    if not isinstance(storage, optuna.storages.RDBStorage) or not storage.get_heartbeat_interval():
+        return
+    announced = False
+    while True:
+        optuna.storages.fail_stale_trials(study)
+        running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+        if not running:
+            return
+        if not announced:
+            print(
+                f"waiting for {len(running)} running trial(s) of other workers to finish",
+                flush=True,
+            )
+            announced = True
+        time.sleep(poll)
+
+
 CONFIRMATION = "cmfbo_confirmation_of"
 
 
-def _artifact_store(storage_url: str) -> tuple[Any, Path | None]:
-    """The study's artifact store and its folder: ``<name>_artifacts/`` next to a SQLite file.
+def _artifact_dir(args: argparse.Namespace) -> Path | None:
+    """The folder of the study's ``FileSystemArtifactStore`` (None for S3 or no store)."""
+    from objectives.tasks.artifacts import default_artifact_dir
 
-    NOTE: a stand-in until the scale-out work's artifact store lands (issue 8); other storages
-    get no store (no per-trial files). The folder is created only once the study is open.
-    """
-    prefix = "sqlite:///"
-    if not storage_url.startswith(prefix):
-        return None, None
-    from optuna.artifacts import FileSystemArtifactStore
-
-    db = Path(storage_url[len(prefix) :])
-    folder = db.parent / f"{db.stem}_artifacts"
-    return FileSystemArtifactStore(str(folder)), folder
+    if args.artifact_store is None:
+        return default_artifact_dir(args.storage)
+    if args.artifact_store.startswith("s3://"):
+        return None
+    return Path(args.artifact_store).expanduser().resolve()
 
 
 def dashboard_command(storage_url: str, artifact_dir: str | os.PathLike[str] | None) -> str:
@@ -426,6 +627,7 @@ def _confirm_at_full_difficulty(
     *,
     transfer: bool,
     progress: StudyProgress | None = None,
+    study_storage: Any = None,
 ) -> None:
     """If no trial ran at z = 1, evaluate the most promising point there (one more trial).
 
@@ -438,14 +640,19 @@ def _confirm_at_full_difficulty(
     ``cmfbo_confirmation_of`` user attribute. This spends one evaluation beyond the budget; the
     report says so.
     """
+    import uuid
+
     from optuna.trial import TrialState
 
     from optuna_cmfbo.analysis import full_fidelity_trials
 
     if full_fidelity_trials(study):
         return
-    waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
-    if not any(CONFIRMATION in t.user_attrs for t in waiting):
+    confirmations = [t for t in study.get_trials(deepcopy=False) if CONFIRMATION in t.user_attrs]
+    if any(t.state in (TrialState.RUNNING, TrialState.COMPLETE) for t in confirmations):
+        return  # run (or being run) by another process
+    token = None
+    if not any(t.state == TrialState.WAITING for t in confirmations):
         complete = [
             t
             for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
@@ -454,7 +661,8 @@ def _confirm_at_full_difficulty(
         if not complete:
             return
         candidate, predicted = confirmation_candidate(study, complete)
-        attrs: dict[str, Any] = {CONFIRMATION: candidate.number}
+        token = uuid.uuid4().hex
+        attrs: dict[str, Any] = {CONFIRMATION: candidate.number, _CONFIRMATION_TOKEN: token}
         checkpoint = candidate.user_attrs.get(attributes.CHECKPOINT)
         if transfer and checkpoint:
             attrs |= {
@@ -467,8 +675,40 @@ def _confirm_at_full_difficulty(
             f"(z = {float(candidate.params[FIDELITY]):.3f}; predicted f(x, 1) = {predicted:.4g}) "
             "at z = 1, beyond the budget"
         )
+    # Several processes may have enqueued one at the same moment: the lowest number is run, the
+    # others are withdrawn (set to FAIL while still WAITING) by the process that enqueued them.
+    waiting = sorted(
+        (
+            t
+            for t in study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+            if CONFIRMATION in t.user_attrs
+        ),
+        key=lambda t: t.number,
+    )
+    for trial in waiting[1:]:
+        if token is not None and trial.user_attrs.get(_CONFIRMATION_TOKEN) == token:
+            if study_storage is None:  # no handle to withdraw it: run the lowest anyway
+                break
+            trial_id = study_storage.get_trial_id_from_study_id_trial_number(
+                study_storage.get_study_id_from_name(study.study_name), trial.number
+            )
+            study_storage.set_trial_user_attr(trial_id, "cmfbo_withdrawn", True)
+            study_storage.set_trial_state_values(trial_id, TrialState.FAIL)
+            (print if progress is None else progress.write)(
+                f"another worker runs the confirmation trial #{waiting[0].number}"
+            )
+            return
     callbacks = [] if progress is None else [progress.trial_finished]
-    study.optimize(objective, n_trials=1, callbacks=callbacks, catch=(RuntimeError,))
+    for _ in range(5):  # retries of failed trials (WAITING too) may be popped first
+        study.optimize(objective, n_trials=1, callbacks=callbacks, catch=(RuntimeError,))
+        if not any(
+            CONFIRMATION in t.user_attrs
+            for t in study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+        ):
+            return
+
+
+_CONFIRMATION_TOKEN = "cmfbo_confirmation_token"
 
 
 def confirmation_candidate(

@@ -20,7 +20,11 @@ Internally every objective is maximised: ``y = value`` for ``direction="maximize
 Parallel workers. Each proposal is saved in the trial's system attributes before the objective
 receives it; a RUNNING trial of another worker is a pending point (its saved proposal merged with
 the parameters it has already set), and the GP is conditioned on it by kriging believer
-(``FidelityGP.with_pending``) so that another worker does not get the same proposal.
+(``FidelityGP.with_pending``) so that another worker does not get the same proposal. Two
+workers that sample at the same moment cannot see each other that way: after the acquisition
+optimisation a trial re-reads the settled proposals of the other RUNNING trials (waiting for
+lower-numbered ones still sampling) and proposes again, conditioned on any within
+``_DUPLICATE_TOL`` (:mod:`optuna_cmfbo._proposals`).
 
 Notations:
     n: observations, p: pending points, d: columns of x (``SearchSpace.dim``).
@@ -33,6 +37,7 @@ import json
 import logging
 import math
 import threading
+import time
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -46,7 +51,7 @@ from optuna.search_space import intersection_search_space
 from optuna.study import StudyDirection
 from optuna.trial import FrozenTrial, TrialState
 
-from optuna_cmfbo import _optuna_private
+from optuna_cmfbo import _optuna_private, _proposals
 from optuna_cmfbo import attributes as attrs
 from optuna_cmfbo.core.acquisition import UCB, optimize_acquisition, ucb_beta
 from optuna_cmfbo.core.gp import FidelityGP
@@ -74,6 +79,13 @@ PROPOSAL_KEY = "cmfbo:proposal"
 # pending points (other workers' RUNNING trials) it was conditioned on.
 N_OBSERVATIONS_KEY = "cmfbo:n_observations"
 N_PENDING_KEY = "cmfbo:n_pending"
+# System attribute: {"moves": re-proposals, "wait_s", "seconds"} of the duplicate check.
+DEDUPLICATION_KEY = "cmfbo:deduplication"
+# Two proposals closer than this (max-norm in the unit cube of (x, z)) are one point; at most
+# _MAX_REPROPOSALS new proposals; wait at most _PROPOSAL_WAIT_S for lower trials still sampling.
+_DUPLICATE_TOL = 1e-3
+_MAX_REPROPOSALS = 3
+_PROPOSAL_WAIT_S = 10.0
 # RDBStorage limits a system attribute value to 2045 characters (as Optuna's GPSampler notes).
 _MAX_ATTR_LENGTH = 2045
 _Z_MIN_TOL = 1e-9
@@ -205,6 +217,10 @@ def _save_proposal(study: optuna.Study, trial: FrozenTrial, params: dict[str, An
         )
 
 
+def _has_proposal(trial: FrozenTrial) -> bool:
+    return f"{PROPOSAL_KEY}:0" in trial.system_attrs
+
+
 def _load_proposal(trial: FrozenTrial) -> dict[str, Any]:
     """A running trial's known parameters: its saved proposal updated by what it has set."""
     chunks = []
@@ -213,6 +229,7 @@ def _load_proposal(trial: FrozenTrial) -> dict[str, Any]:
         chunks.append(chunk)
         i += 1
     params: dict[str, Any] = json.loads("".join(chunks)) if chunks else {}
+    params.update(trial.system_attrs.get("fixed_params") or {})  # enqueued (a retry)
     params.update(trial.params)
     return params
 
@@ -314,12 +331,16 @@ class FidelityGPSampler(BaseSampler):
             self._warn_left_out(obs)
             if len(obs) < max(1, self._n_startup_trials):
                 return {}  # startup: sample_independent draws x at random, z at _startup_z
+            _proposals.mark_sampling(study, trial)
             gp = self._fit(space, obs)
             gp_pending = self._condition_on_pending(study, trial, space, names, gp)
             n_pending = gp_pending.n_pending
             t = len(obs) + 1
             proposal = self._propose(study, gp_pending, space, obs, t, self._trial_rng(trial))
             params = space.decode(proposal.x[: space.dim], proposal.z)
+            proposal, params = self._avoid_earlier_proposals(
+                study, trial, space, names, gp_pending, obs, t, proposal, params
+            )
             self._last_observations = [tr.number for tr in obs.trials]
             self._record(study, trial, space, obs, gp, proposal, params, n_pending)
         return params
@@ -452,6 +473,44 @@ class FidelityGPSampler(BaseSampler):
             return gp
         X_p, z_p = space.encode(pending)
         return gp.with_pending(_gp_X(space, X_p), z_p)
+
+    def _avoid_earlier_proposals(
+        self,
+        study: optuna.Study,
+        trial: FrozenTrial,
+        space: SearchSpace,
+        names: Sequence[str],
+        gp: FidelityGP,
+        obs: Observations,
+        t: int,
+        proposal: Proposal,
+        params: dict[str, Any],
+    ) -> tuple[Proposal, dict[str, Any]]:
+        """Propose again while a settled proposal of another trial is this one (_proposals)."""
+        start = time.perf_counter()
+        waited = 0.0
+        moves = 0
+        for moves in range(_MAX_REPROPOSALS + 1):  # noqa: B007
+            earlier, wait = _proposals.settled_proposals(
+                study, trial, _load_proposal, _has_proposal, timeout=_PROPOSAL_WAIT_S
+            )
+            waited += wait
+            close = _proposals.close_proposals(space, names, params, earlier, _DUPLICATE_TOL)
+            if not close or moves == _MAX_REPROPOSALS:
+                break
+            X_c, z_c = space.encode(close)
+            gp = gp.with_pending(_gp_X(space, X_c), z_c)
+            rng = self._trial_rng(trial, moves + 1)
+            proposal = self._propose(study, gp, space, obs, t, rng)
+            params = space.decode(proposal.x[: space.dim], proposal.z)
+        seconds = time.perf_counter() - start
+        _optuna_private.set_trial_system_attr(
+            study,
+            trial,
+            DEDUPLICATION_KEY,
+            {"moves": moves, "wait_s": round(waited, 4), "seconds": round(seconds, 4)},
+        )
+        return proposal, params
 
     def _record(
         self,

@@ -27,6 +27,7 @@ __all__ = [
     "set_trial_system_attr",
     "set_trial_user_attr",
     "storage_url",
+    "uncached_trials",
 ]
 
 
@@ -40,6 +41,18 @@ def cached_trials(
     trials at every ``suggest`` call. Optuna's samplers use it for the same reason.
     """
     return study._get_trials(deepcopy=False, states=states, use_cache=True)
+
+
+def uncached_trials(
+    study: optuna.Study, states: Container[TrialState] | None = None
+) -> list[FrozenTrial]:
+    """The study's trials read from the storage now (not copied: do not mutate).
+
+    ``Study.get_trials(deepcopy=False)`` may serve a trial from the per-trial cache of an
+    optimize loop; the duplicate check of ``optuna_cmfbo._proposals`` needs what other workers
+    have written since (their proposals, their parameters).
+    """
+    return study._get_trials(deepcopy=False, states=states, use_cache=False)
 
 
 def contains(distribution: BaseDistribution, value: Any) -> bool:

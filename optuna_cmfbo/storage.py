@@ -1,21 +1,57 @@
-"""Where a study's storage keeps its data on disk, for files kept next to it (e.g. checkpoints).
+"""Storages for studies shared by many workers: heartbeat, one retry of a dead worker's trial,
+and reconnecting to a database server that went away.
 
-Optuna has no public accessor for a study's storage; :mod:`optuna_cmfbo._optuna_private` reads
-it, and this module is the public face objectives use.
+:func:`open_storage` turns a storage URL into what ``optuna.create_study(storage=...)`` takes:
+
+* ``sqlite:///...``, ``postgresql+psycopg2://...`` (or ``postgresql://``), ``mysql+...://``: a
+  :class:`RetryingRDBStorage` with Optuna's heartbeat (``heartbeat_interval``, ``grace_period``)
+  and ``RetryHeartbeatStaleTrialCallback(max_retry)`` (``RetryFailedTrialCallback`` before
+  Optuna 4.9): a RUNNING trial whose worker has not beaten for ``grace_period`` seconds (a
+  machine that died, a worker killed with SIGKILL) is set to FAIL by the next worker that starts
+  a trial, and enqueued once more with the same parameters and attributes. A missing database
+  driver is a ``ValueError`` that says what to install.
+* anything else (a journal file path, ...) is returned unchanged.
+
+:class:`RetryingRDBStorage` retries a storage call that failed because the database server could
+not be reached (SQLAlchemy ``OperationalError`` / ``InterfaceError``: a server restart, a network
+cut): it waits 1, 2, 4, ... (at most 10) seconds between tries and gives up after
+``retry_timeout`` seconds (default 300) with :class:`StorageUnavailableError`. Connections are
+checked before use (``pool_pre_ping``), so after a server restart the first call reconnects.
+Errors of another kind (bad data, a finished trial) are raised at once. Workers that start
+together on an empty database race to create Optuna's tables; the loser tries again.
+
+:func:`sqlite_path` and :func:`storage_file` say where a study's data lives on disk, for files
+kept next to it (e.g. checkpoints).
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
+import logging
 import re
+import time
+import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any, TypeVar
+
+import optuna
+from optuna.storages import RDBStorage, RetryFailedTrialCallback
 
 from optuna_cmfbo import _optuna_private
 
-if TYPE_CHECKING:
-    import optuna
+__all__ = [
+    "sqlite_path",
+    "storage_file",
+    "RDB_SCHEMES",
+    "RetryingRDBStorage",
+    "StorageUnavailableError",
+    "is_rdb_url",
+    "open_storage",
+]
 
-__all__ = ["sqlite_path", "storage_file"]
+_logger = logging.getLogger(__name__)
 
 
 def sqlite_path(url: str) -> Path | None:
@@ -38,3 +74,243 @@ def storage_file(study: optuna.Study) -> Path | None:
         return database
     journal = _optuna_private.journal_path(study)
     return None if journal is None else Path(journal).resolve()
+
+
+RDB_SCHEMES = ("sqlite", "postgresql", "postgres", "mysql", "mariadb", "oracle", "mssql")
+"""URL schemes (before any ``+driver``) that :func:`open_storage` opens as an RDB storage."""
+
+# Drivers SQLAlchemy loads for a URL without "+driver", and what to install for each.
+_DRIVER_HINTS = {
+    "postgresql": ("psycopg2", "pip install 'optuna-cmfbo[postgres]' (psycopg2-binary)"),
+    "postgres": ("psycopg2", "pip install 'optuna-cmfbo[postgres]' (psycopg2-binary)"),
+    "psycopg2": ("psycopg2", "pip install 'optuna-cmfbo[postgres]' (psycopg2-binary)"),
+    "psycopg": ("psycopg", "pip install 'psycopg[binary]'"),
+    "mysql": ("MySQLdb", "pip install mysqlclient (or use mysql+pymysql:// with pymysql)"),
+    "pymysql": ("pymysql", "pip install pymysql"),
+}
+
+_RETRIED = (
+    "create_new_study",
+    "delete_study",
+    "set_study_user_attr",
+    "set_study_system_attr",
+    "get_study_id_from_name",
+    "get_study_name_from_id",
+    "get_study_directions",
+    "get_study_user_attrs",
+    "get_study_system_attrs",
+    "get_all_studies",
+    "create_new_trial",
+    "set_trial_param",
+    "get_trial_id_from_study_id_trial_number",
+    "get_trial_number_from_id",
+    "get_trial_param",
+    "set_trial_state_values",
+    "set_trial_intermediate_value",
+    "set_trial_user_attr",
+    "set_trial_system_attr",
+    "get_trial",
+    "get_all_trials",
+    "get_n_trials",
+    "get_best_trial",
+    "record_heartbeat",
+    "_get_stale_trial_ids",
+    # NOTE: Optuna's _CachedStorage calls these private methods of its backend directly.
+    "_create_new_trial",
+    "_get_best_trial_id",
+    "_get_trials",
+    "_set_trial_param",
+)
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+class StorageUnavailableError(optuna.exceptions.StorageInternalError):
+    """The database server could not be reached for ``retry_timeout`` seconds."""
+
+
+def is_rdb_url(url: str) -> bool:
+    """Whether ``url`` names an SQLAlchemy database (``scheme[+driver]://...``)."""
+    scheme = url.split("://", 1)[0] if "://" in url else ""
+    return scheme.split("+", 1)[0].lower() in RDB_SCHEMES
+
+
+def _connection_lost(exc: BaseException) -> bool:
+    """Whether ``exc`` (or what it wraps) says the server could not be reached."""
+    import sqlalchemy.exc
+
+    if isinstance(exc, StorageUnavailableError):  # an inner call already gave up
+        return False
+    seen: BaseException | None = exc
+    for _ in range(4):
+        if seen is None:
+            return False
+        if isinstance(seen, (sqlalchemy.exc.OperationalError, sqlalchemy.exc.InterfaceError)):
+            return True
+        if isinstance(seen, sqlalchemy.exc.DBAPIError) and seen.connection_invalidated:
+            return True
+        seen = seen.__cause__ or seen.__context__
+    return False
+
+
+def _creation_race(exc: BaseException) -> bool:
+    """Whether ``exc`` is another process creating the same tables at the same moment."""
+    import sqlalchemy.exc
+
+    seen: BaseException | None = exc
+    for _ in range(4):
+        if seen is None:
+            return False
+        if isinstance(seen, (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError)):
+            return "already exists" in str(seen) or "duplicate key" in str(seen)
+        seen = seen.__cause__ or seen.__context__
+    return False
+
+
+def _retrying(method: _F) -> _F:
+    @functools.wraps(method)
+    def call(self: RetryingRDBStorage, *args: Any, **kwargs: Any) -> Any:
+        deadline = time.monotonic() + self.retry_timeout
+        wait = 1.0
+        while True:
+            try:
+                return method(self, *args, **kwargs)
+            except Exception as exc:
+                if not _connection_lost(exc):
+                    raise
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise StorageUnavailableError(
+                        f"the database of the study could not be reached for "
+                        f"{self.retry_timeout:.0f} s (retry_timeout); last error: {exc}"
+                    ) from exc
+                _logger.warning(
+                    "storage call %s failed, the database server is unreachable (%s); "
+                    "retrying in %.0f s (giving up in %.0f s)",
+                    method.__name__,
+                    type(exc).__name__,
+                    min(wait, left),
+                    left,
+                )
+                time.sleep(min(wait, left))
+                wait = min(2 * wait, 10.0)
+
+    return call  # type: ignore[return-value]
+
+
+class RetryingRDBStorage(RDBStorage):
+    """``RDBStorage`` whose calls wait for an unreachable database server (module docstring).
+
+    Args:
+        url: SQLAlchemy database URL.
+        retry_timeout: seconds a call keeps retrying before ``StorageUnavailableError``; > 0.
+        **kwargs: passed to ``RDBStorage`` (``heartbeat_interval``, ``grace_period``,
+            ``engine_kwargs`` (``pool_pre_ping=True`` is added), ...).
+    """
+
+    def __init__(self, url: str, *, retry_timeout: float = 300.0, **kwargs: Any) -> None:
+        if not (isinstance(retry_timeout, (int, float)) and retry_timeout > 0):
+            raise ValueError(f"retry_timeout must be > 0, got retry_timeout={retry_timeout!r}")
+        self.retry_timeout = float(retry_timeout)
+        engine_kwargs = dict(kwargs.pop("engine_kwargs", None) or {})
+        engine_kwargs.setdefault("pool_pre_ping", True)
+        deadline = time.monotonic() + self.retry_timeout
+        wait = 1.0
+        while True:  # the server may also be down when a worker starts
+            try:
+                super().__init__(url, engine_kwargs=engine_kwargs, **kwargs)
+                return
+            except Exception as exc:
+                if _creation_race(exc) and time.monotonic() < deadline:
+                    # NOTE: workers starting together on an empty PostgreSQL database race to
+                    # create Optuna's tables and types ("CREATE TYPE ... already exists"); the
+                    # loser finds them made on the next try.
+                    _logger.info("another worker is creating the tables; trying again")
+                    time.sleep(0.5)
+                    continue
+                if not _connection_lost(exc) or time.monotonic() + wait > deadline:
+                    raise
+                _logger.warning("cannot reach the database (%s); retrying in %.0f s", exc, wait)
+                time.sleep(wait)
+                wait = min(2 * wait, 10.0)
+
+
+for _name in _RETRIED:
+    if hasattr(RDBStorage, _name):
+        setattr(RetryingRDBStorage, _name, _retrying(getattr(RDBStorage, _name)))
+
+
+def _check_driver(url: str) -> None:
+    scheme = url.split("://", 1)[0].lower()
+    dialect, _, driver = scheme.partition("+")
+    key = driver or dialect
+    hint = _DRIVER_HINTS.get(key)
+    if hint is None:
+        return
+    module, install = hint
+    try:
+        __import__(module)
+    except ImportError:
+        raise ValueError(
+            f"a storage URL {scheme}://... needs the database driver {module!r}, which is not "
+            f"installed: {install}"
+        ) from None
+
+
+def open_storage(
+    url: str,
+    *,
+    heartbeat_interval: int | None = 30,
+    grace_period: int | None = 120,
+    max_retry: int | None = 1,
+    retry_timeout: float = 300.0,
+) -> optuna.storages.BaseStorage | str:
+    """The storage for ``url``: see the module docstring.
+
+    Args:
+        url: an Optuna storage URL.
+        heartbeat_interval: seconds between a running trial's heartbeats (None: no heartbeat,
+            so no stale-trial detection).
+        grace_period: seconds without a heartbeat after which a RUNNING trial is failed.
+        max_retry: how many times a trial failed by the heartbeat is enqueued again (0: never).
+        retry_timeout: see :class:`RetryingRDBStorage`.
+
+    Raises:
+        ValueError: a missing database driver, or bad heartbeat settings.
+    """
+    if not is_rdb_url(url):
+        return url
+    if heartbeat_interval is not None and heartbeat_interval < 1:
+        raise ValueError(
+            "heartbeat_interval must be None or >= 1, got "
+            f"heartbeat_interval={heartbeat_interval!r}"
+        )
+    if grace_period is not None and grace_period < 1:
+        raise ValueError(f"grace_period must be None or >= 1, got grace_period={grace_period!r}")
+    if max_retry is not None and max_retry < 0:
+        raise ValueError(f"max_retry must be None or >= 0, got max_retry={max_retry!r}")
+    _check_driver(url)
+    if url.lower().startswith("postgresql://") or url.lower().startswith("postgres://"):
+        url = "postgresql+psycopg2://" + url.split("://", 1)[1]
+    callback = None
+    if heartbeat_interval is not None and max_retry != 0:
+        retry = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None)
+        if retry is None:  # NOTE: Optuna < 4.9
+            retry = RetryFailedTrialCallback
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            callback = retry(max_retry=max_retry)
+    # NOTE: Optuna 4.9 renamed failed_trial_callback to heartbeat_stale_trial_callback.
+    params = inspect.signature(RDBStorage.__init__).parameters
+    key = (
+        "heartbeat_stale_trial_callback"
+        if "heartbeat_stale_trial_callback" in params
+        else "failed_trial_callback"
+    )
+    return RetryingRDBStorage(
+        url,
+        retry_timeout=retry_timeout,
+        heartbeat_interval=heartbeat_interval,
+        grace_period=grace_period,
+        **{key: callback},
+    )

@@ -345,3 +345,31 @@ def test_optimize_prints_the_dashboard_command_and_uploads_trial_files(
         names = {m.filename for m in get_all_artifact_meta(trial, storage=study._storage)}
         assert {"learning_curve.csv", "learning_curve.png", "gait.png"} <= names
     assert "cmfbo_answer" in study.user_attrs  # the dashboard figures were saved
+
+
+def test_workers_share_one_sqlite_study_budget_and_one_confirmation(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    budget = 1500.0  # 1.5 evaluations at z = 1 (a synthetic evaluation costs 100-1000)
+    argv = ["optimize", "synthetic", "--storage", url, "--no-progress", "--budget", str(budget)]
+    assert main([*argv, "--workers", "2", "--sleep-per-cost", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert out.count(": pid ") == 2
+    study = optuna.load_study(study_name="synthetic-curriculum", storage=url)
+    trials = study.trials
+    assert {t.state for t in trials} == {TrialState.COMPLETE}
+    confirmations = [t for t in trials if commands.CONFIRMATION in t.user_attrs]
+    in_budget = [t for t in trials if commands.CONFIRMATION not in t.user_attrs]
+    spent = sum(t.user_attrs[attributes.COST] for t in in_budget)
+    # The budget holds across workers: over by at most one running trial per worker.
+    assert budget <= spent <= budget + 2 * 1000
+    assert len(confirmations) <= 1
+    assert len({t.user_attrs["worker"]["pid"] for t in in_budget}) == 2
+    store = tmp_path / "s_artifacts"
+    for t in trials:
+        assert (store / t.user_attrs["checkpoint_artifact"]).is_file()
+    # Rerunning the finished study starts no workers' trials and no second confirmation.
+    assert main([*argv, "--workers", "2"]) == 0
+    again = optuna.load_study(study_name="synthetic-curriculum", storage=url).trials
+    assert len(again) == len(trials)

@@ -27,7 +27,7 @@ from optuna.testing.pytest_samplers import (
 from optuna.trial import TrialState
 
 from optuna_cmfbo import attributes as attrs
-from optuna_cmfbo._gp_sampler import N_OBSERVATIONS_KEY, N_PENDING_KEY
+from optuna_cmfbo._gp_sampler import DEDUPLICATION_KEY, N_OBSERVATIONS_KEY, N_PENDING_KEY
 from optuna_cmfbo.core.gp import FidelityGP
 from optuna_cmfbo.sampler import CMFBOSampler
 from optuna_cmfbo.search_space import SearchSpace
@@ -329,6 +329,86 @@ def test_two_workers_on_one_sqlite_study_get_different_proposals(tmp_path: Path)
     p_free = np.array([again["z"], again["x"], again["y"]])
     assert not np.allclose(p_free, p_b, atol=1e-3)
     assert np.linalg.norm(p_free - p_a) < np.linalg.norm(p_b - p_a)
+
+
+def _simultaneous_proposals(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> tuple[list[np.ndarray], list[dict[str, Any]]]:
+    """Two same-seed workers whose acquisition optimisations overlap: each has read the pending
+    points before the other saved its proposal (a barrier at the end of _propose)."""
+    import threading
+
+    storage = f"sqlite:///{tmp_path / 'workers.db'}"
+    seeding = optuna.create_study(storage=storage, study_name="w", direction="maximize")
+    seeding.sampler = _sampler(seed=1)
+    seeding.optimize(curriculum, n_trials=4)
+    barrier = threading.Barrier(2, timeout=60)
+    original = CMFBOSampler._propose
+    calls: list[int] = []
+
+    def propose_then_wait(self: CMFBOSampler, *args: Any) -> Any:
+        proposal = original(self, *args)
+        calls.append(1)
+        if len(calls) <= 2:
+            barrier.wait()
+        return proposal
+
+    monkeypatch.setattr(CMFBOSampler, "_propose", propose_then_wait)
+    workers = [
+        optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+        for _ in range(2)
+    ]
+    trials = [w.ask() for w in workers]  # numbers 4 and 5, both RUNNING without parameters
+    out: list[np.ndarray] = [np.zeros(3), np.zeros(3)]
+
+    def run(i: int) -> None:
+        t = trials[i]
+        x = t.suggest_float("x", 0.0, 1.0)
+        out[i] = np.array([t.suggest_float("z", 0.0, 1.0), x, t.suggest_float("y", 0.0, 1.0)])
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    frozen = [workers[0]._storage.get_trial(t._trial_id).system_attrs for t in trials]
+    return out, frozen
+
+
+def test_simultaneous_workers_do_not_propose_the_same_point(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (p_a, p_b), (attrs_a, attrs_b) = _simultaneous_proposals(tmp_path, monkeypatch)
+    assert attrs_a[N_PENDING_KEY] == 0 and attrs_b[N_PENDING_KEY] == 0  # blind to each other
+    assert attrs_a[DEDUPLICATION_KEY]["moves"] == 0  # the lower number keeps its proposal
+    assert attrs_b[DEDUPLICATION_KEY]["moves"] >= 1  # the higher one saw it and moved
+    assert not np.allclose(p_a, p_b, atol=1e-3)
+
+
+def test_without_the_check_simultaneous_workers_propose_the_same_point(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from optuna_cmfbo import _gp_sampler
+
+    monkeypatch.setattr(_gp_sampler, "_MAX_REPROPOSALS", 0)
+    (p_a, p_b), _ = _simultaneous_proposals(tmp_path, monkeypatch)
+    assert np.max(np.abs(p_a - p_b)) < 1e-3  # one point (the check's tolerance): what it prevents
+
+
+def test_a_failed_trial_is_no_longer_a_pending_point(tmp_path: Path) -> None:
+    storage = f"sqlite:///{tmp_path / 'workers.db'}"
+    study = optuna.create_study(storage=storage, study_name="w", direction="maximize")
+    study.sampler = _sampler(seed=1)
+    study.optimize(curriculum, n_trials=4)
+    dead = study.ask()
+    dead.suggest_float("x", 0.0, 1.0)  # proposes and saves the proposal, then its worker dies
+    nxt = study.ask()
+    nxt.suggest_float("x", 0.0, 1.0)
+    assert study._storage.get_trial(nxt._trial_id).system_attrs[N_PENDING_KEY] == 1
+    study._storage.set_trial_state_values(dead._trial_id, TrialState.FAIL)  # the heartbeat
+    later = study.ask()
+    later.suggest_float("x", 0.0, 1.0)
+    assert study._storage.get_trial(later._trial_id).system_attrs[N_PENDING_KEY] == 1  # nxt only
 
 
 # ---------------------------------------------------------------- crash and resume

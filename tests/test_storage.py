@@ -1,12 +1,120 @@
-"""Tests for optuna_cmfbo/storage.py: the file a study's data lives in."""
+"""Tests for optuna_cmfbo.storage: opening storages, driver messages, retrying a lost server."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import optuna
+import pytest
+import sqlalchemy.exc
 
+from optuna_cmfbo import storage as st
 from optuna_cmfbo.storage import sqlite_path, storage_file
+
+
+def test_non_rdb_urls_pass_through_and_rdb_urls_get_heartbeat_and_retry(tmp_path: Path) -> None:
+    assert st.open_storage(str(tmp_path / "log.jsonl")) == str(tmp_path / "log.jsonl")
+    assert st.is_rdb_url("postgresql+psycopg2://u@h/db") and not st.is_rdb_url("s3://b/x")
+    storage = st.open_storage(
+        f"sqlite:///{tmp_path / 'a.db'}", heartbeat_interval=2, grace_period=5
+    )
+    assert isinstance(storage, st.RetryingRDBStorage)
+    assert storage.get_heartbeat_interval() == 2
+    callback = storage.get_heartbeat_stale_trial_callback()
+    assert callback is not None and type(callback).__name__.startswith("Retry")
+    assert callback._max_retry == 1  # type: ignore[attr-defined]
+    with pytest.raises(ValueError, match="heartbeat_interval"):
+        st.open_storage("sqlite:///x.db", heartbeat_interval=0)
+    with pytest.raises(ValueError, match="max_retry"):
+        st.open_storage("sqlite:///x.db", max_retry=-1)
+
+
+def test_a_missing_driver_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_psycopg2(name: str, *args: object, **kwargs: object) -> object:
+        if name == "psycopg2":
+            raise ImportError("No module named 'psycopg2'")
+        return real_import(name, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(builtins, "__import__", no_psycopg2)
+    for url in ("postgresql://u@localhost/db", "postgresql+psycopg2://u:secret@localhost/db"):
+        with pytest.raises(ValueError, match=r"optuna-cmfbo\[postgres\]") as info:
+            st.open_storage(url)
+        assert "secret" not in str(info.value)
+
+
+def _flaky(times: int) -> tuple[list[int], object]:
+    calls = [0]
+    original = optuna.storages.RDBStorage.get_all_studies
+
+    def flaky(self: optuna.storages.RDBStorage) -> object:
+        calls[0] += 1
+        if calls[0] <= times:
+            error = sqlalchemy.exc.OperationalError("SELECT", {}, Exception("server closed"))
+            raise optuna.exceptions.StorageInternalError("commit failed") from error
+        return original(self)
+
+    return calls, flaky
+
+
+def test_calls_are_retried_while_the_server_is_unreachable(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    storage = st.RetryingRDBStorage(f"sqlite:///{tmp_path / 'a.db'}", retry_timeout=30)
+    monkeypatch.setattr(st.time, "sleep", lambda s: None)
+    calls, flaky = _flaky(2)
+    monkeypatch.setattr(
+        st.RetryingRDBStorage,
+        "get_all_studies",
+        st._retrying(flaky),  # type: ignore[arg-type]
+    )
+    assert storage.get_all_studies() == []
+    assert calls[0] == 3
+
+
+def test_retrying_gives_up_after_the_timeout_and_other_errors_are_not_retried(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    storage = st.RetryingRDBStorage(f"sqlite:///{tmp_path / 'a.db'}", retry_timeout=0.2)
+    calls, flaky = _flaky(10**6)
+    monkeypatch.setattr(
+        st.RetryingRDBStorage,
+        "get_all_studies",
+        st._retrying(flaky),  # type: ignore[arg-type]
+    )
+    with pytest.raises(st.StorageUnavailableError, match="retry_timeout"):
+        storage.get_all_studies()
+    assert calls[0] >= 1
+    study = optuna.create_study(storage=storage)
+    trial = study.ask()
+    study.tell(trial, 1.0)
+    with pytest.raises(RuntimeError):  # a finished trial: raised at once, not retried
+        storage.set_trial_user_attr(trial._trial_id, "k", 1)
+
+
+def test_workers_starting_together_on_an_empty_postgres_database_all_connect(
+    postgres_url: str,
+) -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from optuna_cmfbo.storage import open_storage; "
+        "import optuna; s = open_storage(sys.argv[1]); "
+        "optuna.create_study(storage=s, study_name='race', load_if_exists=True)"
+    )
+    root = Path(__file__).resolve().parents[1]
+    processes = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, postgres_url], cwd=root, stderr=subprocess.PIPE
+        )
+        for _ in range(6)
+    ]
+    errors = [p.communicate(timeout=120)[1].decode() for p in processes]
+    assert [p.returncode for p in processes] == [0] * 6, "\n".join(errors)
 
 
 def test_sqlite_path_parses_urls(tmp_path: Path) -> None:

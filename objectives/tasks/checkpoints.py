@@ -5,19 +5,24 @@ Layout: one folder per study next to the storage,
 * ``sqlite:///path/cmfbo.db``           -> ``path/cmfbo_checkpoints/<study>/trial_<n>.pt``
 * a journal file ``path/log.jsonl``     -> ``path/log_checkpoints/<study>/trial_<n>.pt``
 * an explicit ``checkpoint_dir``        -> ``checkpoint_dir/<study>/trial_<n>.pt``
-* any other storage (in-memory, a database server) -> a per-process temporary folder, with a
-  warning: pass ``checkpoint_dir`` (a shared file system) when workers on several machines share
-  the study.
+* any other storage (in-memory, a database server) -> a per-process temporary folder (with a
+  warning when the study has no artifact store either).
 
-A plain folder (rather than an ``optuna.artifacts`` store) keeps the ``checkpoint`` user attribute
-a path that ``cmfbo render`` and ``PPOTrainer.load`` open directly. Paths are stored absolute.
+This folder is the training worker's local copy: the ``checkpoint`` user attribute is its
+absolute path, which ``cmfbo render`` and ``PPOTrainer.load`` open directly on that machine.
+With an artifact store (:mod:`objectives.tasks.artifacts`, the default next to a SQLite file),
+:func:`run_trial` also uploads the checkpoint and its metadata there, and a warm start on any
+machine downloads the source trial's checkpoint into ``<folder>/<study>/warm_starts/``.
 
 Warm starts (policy transfer, paper 3.4): the sampler writes ``warm_start_trial`` and
 ``warm_start_checkpoint`` while the objective runs its first ``suggest`` call
-(docs/attributes.md). :func:`warm_start_source` reads them after ``suggest_float("z", ...)``;
-the objective loads the file and calls :func:`record_warm_start`, which writes
-``warm_started_from``. A named checkpoint that no longer exists is skipped with a warning and the
-trial trains from scratch (and records no ``warm_started_from``).
+(docs/attributes.md). :func:`warm_start_source` reads them after ``suggest_float("z", ...)``
+(and fetches the source's checkpoint from the artifact store); the objective loads the file and
+calls :func:`record_warm_start`, which writes ``warm_started_from``. A named checkpoint that is
+missing (no file, not in the store) or corrupt (its SHA-256 differs from the one recorded at
+upload) is skipped with a warning and the trial trains from scratch (and records no
+``warm_started_from``). Studies written before the artifact store (a ``checkpoint`` path and no
+``checkpoint_artifact``) warm-start from the path as before.
 """
 
 from __future__ import annotations
@@ -31,16 +36,21 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import optuna
 
+from objectives.tasks import artifacts
 from optuna_cmfbo import attributes
 from optuna_cmfbo.storage import sqlite_path, storage_file
+
+if TYPE_CHECKING:
+    from objectives.tasks.artifacts import ArtifactStore
 
 __all__ = [
     "WarmStartSource",
     "checkpoint_path",
+    "is_temporary_copy",
     "metadata_path",
     "read_curriculum_state",
     "read_metadata",
@@ -70,18 +80,19 @@ def storage_checkpoint_root(storage_url: str) -> Path | None:
     return None if db is None else db.parent / f"{db.stem}_checkpoints"
 
 
-def _default_root(study: optuna.Study) -> Path:
+def _default_root(study: optuna.Study, *, warn: bool = True) -> Path:
     global _temp_root
     path = storage_file(study)  # the SQLite database or the journal log
     if path is not None:
         return path.parent / f"{path.stem}_checkpoints"
     if _temp_root is None:
         _temp_root = Path(tempfile.mkdtemp(prefix="cmfbo-checkpoints-"))
-        warnings.warn(
-            f"the study's storage has no file next to which to keep checkpoints; writing them "
-            f"to the temporary folder {_temp_root} (pass checkpoint_dir to keep them)",
-            stacklevel=3,
-        )
+        if warn:
+            warnings.warn(
+                f"the study's storage has no file next to which to keep checkpoints; writing them "
+                f"to the temporary folder {_temp_root} (pass checkpoint_dir to keep them)",
+                stacklevel=3,
+            )
     return _temp_root
 
 
@@ -90,12 +101,19 @@ def _safe_name(name: str) -> str:
 
 
 def checkpoint_path(
-    trial: optuna.Trial, checkpoint_dir: str | os.PathLike[str] | None = None
+    trial: optuna.Trial,
+    checkpoint_dir: str | os.PathLike[str] | None = None,
+    *,
+    warn: bool = True,
 ) -> Path:
-    """Absolute path where ``trial`` saves its checkpoint; the parent folder is created."""
+    """Absolute path where ``trial`` saves its checkpoint; the parent folder is created.
+
+    ``warn=False``: no warning when the checkpoint goes to a temporary folder (the caller
+    uploads it to an artifact store).
+    """
     root = Path(checkpoint_dir).resolve() if checkpoint_dir is not None else None
     if root is None:
-        root = _default_root(trial.study)
+        root = _default_root(trial.study, warn=warn)
     folder = root / _safe_name(trial.study.study_name)
     folder.mkdir(parents=True, exist_ok=True)
     return folder / f"trial_{trial.number}.pt"
@@ -106,24 +124,66 @@ def record_checkpoint(trial: optuna.Trial, path: str | os.PathLike[str]) -> None
     trial.set_user_attr(attributes.CHECKPOINT, str(Path(path).resolve()))
 
 
-def warm_start_source(trial: optuna.Trial) -> WarmStartSource | None:
-    """The warm-start source the sampler named for ``trial``, if any and if its file exists.
+def warm_start_source(
+    trial: optuna.Trial,
+    artifact_store: ArtifactStore | None = None,
+    checkpoint_dir: str | os.PathLike[str] | None = None,
+) -> WarmStartSource | None:
+    """The warm-start source the sampler named for ``trial``, if any and if its file is sound.
 
     Call it after ``trial.suggest_float("z", ...)``: the sampler writes the attributes then.
+    With ``artifact_store``, a source that uploaded its checkpoint is used from its local path
+    when that file has the recorded SHA-256 (same machine), and otherwise downloaded into
+    ``<checkpoint folder>/<study>/warm_starts/trial_<n>.pt``. A source without an artifact (an
+    old study, or no store) is used from its path. Missing or corrupt: a warning, ``None``.
     """
     attrs = trial.user_attrs
     number = attrs.get(attributes.WARM_START_TRIAL)
     path = attrs.get(attributes.WARM_START_CHECKPOINT)
-    if number is None or path is None:
+    if number is None or (path is None and artifact_store is None):
         return None
-    if not Path(path).is_file():
+    number = int(number)
+    source_attrs = _user_attrs_of(trial.study, number)
+    expected = source_attrs.get(artifacts.CHECKPOINT_SHA256)
+    local = Path(path) if isinstance(path, str) and Path(path).is_file() else None
+    if local is not None and (
+        not isinstance(expected, str) or artifacts.sha256_of(local) == expected
+    ):
+        _logger.debug("trial %d warm-starts from trial %d (%s)", trial.number, number, path)
+        return WarmStartSource(trial_number=number, checkpoint=local)
+    if artifact_store is not None and artifacts.CHECKPOINT_ARTIFACT in source_attrs:
+        folder = checkpoint_path(trial, checkpoint_dir, warn=False).parent / "warm_starts"
+        fetched = artifacts.fetch_checkpoint(
+            source_attrs, artifact_store, folder / f"trial_{number}.pt", source_number=number
+        )
+        if fetched is not None:
+            _logger.debug("trial %d warm-starts from trial %d (artifact)", trial.number, number)
+            return WarmStartSource(trial_number=number, checkpoint=fetched)
+        warnings.warn(
+            f"warm-start checkpoint of trial {number} is missing from the artifact store or "
+            "corrupt; training from scratch",
+            stacklevel=2,
+        )
+        return None
+    if isinstance(path, str) and Path(path).is_file():
+        warnings.warn(
+            f"warm-start checkpoint {path!r} of trial {number} is corrupt (its SHA-256 differs "
+            "from the one recorded); training from scratch",
+            stacklevel=2,
+        )
+    else:
         warnings.warn(
             f"warm-start checkpoint {path!r} of trial {number} not found; training from scratch",
             stacklevel=2,
         )
-        return None
-    _logger.debug("trial %d warm-starts from trial %s (%s)", trial.number, number, path)
-    return WarmStartSource(trial_number=int(number), checkpoint=Path(path))
+    return None
+
+
+def _user_attrs_of(study: optuna.Study, number: int) -> dict[str, Any]:
+    for other in study.get_trials(deepcopy=False):
+        if other.number == number:
+            return dict(other.user_attrs)
+    return {}
 
 
 def record_warm_start(trial: optuna.Trial, source: WarmStartSource) -> None:
@@ -179,3 +239,8 @@ def read_ppo_config(checkpoint: str | os.PathLike[str]) -> dict[str, Any]:
     if not isinstance(ckpt, dict) or not isinstance(ckpt.get("config"), dict):
         raise ValueError(f"checkpoint={os.fspath(checkpoint)!r} is not a PPOTrainer checkpoint")
     return dict(ckpt["config"])
+
+
+def is_temporary_copy(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` lies in this process's temporary checkpoint folder."""
+    return _temp_root is not None and Path(path).resolve().is_relative_to(_temp_root.resolve())

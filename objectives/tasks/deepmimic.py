@@ -66,6 +66,7 @@ if TYPE_CHECKING:
     from objectives.envs.deepmimic.env import DeepMimicEnv
     from objectives.rl.config import PPOConfig
     from objectives.rl.trainer import IterationStats, PPOTrainer
+    from objectives.tasks.artifacts import ArtifactStore
 
 __all__ = [
     "EpisodeLengthStopRule",
@@ -262,7 +263,7 @@ def make_deepmimic_objective(
     transfer_curriculum: bool = True,
     prune: bool = False,
     progress: Callable[[optuna.Trial, IterationStats | None], None] | None = None,
-    artifact_store: Any | None = None,
+    artifact_store: ArtifactStore | None = None,
 ) -> Callable[[optuna.Trial], float]:
     """An Optuna objective (maximise) for DeepMimic ``skill``; see the module docstring.
 

@@ -67,6 +67,7 @@ if TYPE_CHECKING:
     from objectives.envs.morphology.assistance import AssistCurriculum
     from objectives.rl.config import PPOConfig
     from objectives.rl.trainer import IterationStats, PPOTrainer
+    from objectives.tasks.artifacts import ArtifactStore
 
 __all__ = [
     "env_fn_from_metadata",
@@ -251,7 +252,7 @@ def make_morphology_objective(
     transfer_curriculum: bool = True,
     prune: bool = False,
     progress: Callable[[optuna.Trial, IterationStats | None], None] | None = None,
-    artifact_store: Any | None = None,
+    artifact_store: ArtifactStore | None = None,
 ) -> Callable[[optuna.Trial], float]:
     """An Optuna objective (maximise) for the morphology task; see the module docstring.
 

@@ -9,18 +9,25 @@ from __future__ import annotations
 import logging
 import os
 from collections.abc import Callable
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import optuna
 
+from objectives.tasks import artifacts
 from objectives.tasks.checkpoints import (
     checkpoint_path,
+    is_temporary_copy,
+    metadata_path,
     record_checkpoint,
     record_warm_start,
     warm_start_source,
 )
 from objectives.tasks.training import TrainResult
 from optuna_cmfbo import attributes
+
+if TYPE_CHECKING:
+    from objectives.tasks.artifacts import ArtifactStore
 
 __all__ = ["STOP_REASON", "run_trial"]
 
@@ -39,7 +46,7 @@ def run_trial(
     seed: int,
     prune: bool = False,
     progress: Callable[[optuna.Trial, Any | None], None] | None = None,
-    artifact_store: Any | None = None,
+    artifact_store: ArtifactStore | None = None,
 ) -> float:
     """Run one trial's training with the attribute hand-off of docs/attributes.md.
 
@@ -56,12 +63,14 @@ def run_trial(
     ``seed * 1_000_000 + 1000 * n``. ``progress(trial, stats)``, if given, is called with
     ``stats=None`` when training starts and with each iteration's ``IterationStats`` (what a
     command line shows while the trial runs). With ``artifact_store`` (an ``optuna.artifacts``
-    store) the trial's learning curve and gait pictures are uploaded to it after training
+    store) the warm-start source is fetched from it, the new checkpoint is uploaded to it
+    (docs/cluster.md; an upload that fails is logged, and the trial keeps its value and its local
+    copy), and so are the trial's learning curve and gait pictures
     (:func:`objectives.reporting.trial_artifacts.upload_trial_artifacts`).
     """
     trial.set_user_attr(attributes.FIDELITY_MODE, fidelity_mode)
-    source = warm_start_source(trial)
-    path = checkpoint_path(trial, checkpoint_dir)
+    source = warm_start_source(trial, artifact_store, checkpoint_dir)
+    path = checkpoint_path(trial, checkpoint_dir, warn=artifact_store is None)
     samples = 0
 
     def report(stats: Any) -> bool:
@@ -90,6 +99,8 @@ def run_trial(
     trial.set_user_attr(attributes.COST, float(result.cost))
     if result.checkpoint is not None:
         record_checkpoint(trial, result.checkpoint)
+        if artifact_store is not None:
+            _upload(trial, artifact_store, Path(result.checkpoint))
     if source is not None and result.warm_started:
         record_warm_start(trial, source)
     trial.set_user_attr(STOP_REASON, result.stop_reason)
@@ -115,3 +126,24 @@ def run_trial(
     if result.stop_reason == "stopped":
         raise optuna.TrialPruned(f"pruned after {result.train_samples} samples")
     return result.value
+
+
+def _upload(trial: optuna.Trial, store: ArtifactStore, checkpoint: Path) -> None:
+    """Upload; a copy in the per-process temporary folder is then removed (the store has it),
+    and ``checkpoint`` becomes ``artifact:<id>``."""
+    try:
+        artifact_id = artifacts.upload_checkpoint(
+            trial, store, checkpoint, metadata_path(checkpoint)
+        )
+    except Exception as exc:  # a store that cannot be reached must not lose the trial's value
+        _logger.warning(
+            "trial %d: could not upload its checkpoint to the artifact store (%s); other "
+            "machines cannot warm-start from it",
+            trial.number,
+            exc,
+        )
+        return
+    if is_temporary_copy(checkpoint):
+        checkpoint.unlink(missing_ok=True)
+        metadata_path(checkpoint).unlink(missing_ok=True)
+        trial.set_user_attr(attributes.CHECKPOINT, f"{artifacts.ARTIFACT_PREFIX}{artifact_id}")
