@@ -18,6 +18,7 @@ nav:
       - Dashboard and figures: dashboard.md
       - Commands: commands.md
       - Comparing samplers: compare.md
+      - Several machines: cluster.md
       - Objectives and presets: objectives.md
   - How it works:
       - Algorithm: algorithm.md
