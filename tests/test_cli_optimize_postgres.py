@@ -195,3 +195,23 @@ def test_workers_ride_out_a_server_restart_and_lose_no_trial(
         if t.state == TrialState.FAIL:  # a trial cut by the restart is retried
             assert any(r.system_attrs.get("failed_trial") == t.number for r in trials)
     assert _in_budget_cost(trials) >= 4000
+
+
+def test_two_machines_run_one_confirmation_trial(postgres_url: str) -> None:
+    # A budget that ends below z = 1: both commands want the confirmation at z = 1.
+    processes = [
+        _cli(postgres_url, "--budget", "600", "--sleep-per-cost", "1", "--seed", str(k))
+        for k in range(2)
+    ]
+    outs = [p.communicate(timeout=300)[0] for p in processes]
+    assert [p.returncode for p in processes] == [0, 0], outs
+    trials = optuna.load_study(study_name=STUDY, storage=postgres_url).trials
+    assert not any(t.state == TrialState.RUNNING for t in trials)
+    if any(t.params.get("z") == 1.0 for t in trials if commands.CONFIRMATION not in t.user_attrs):
+        pytest.skip("a trial reached z = 1 within the budget: no confirmation was needed")
+    confirmations = [t for t in trials if commands.CONFIRMATION in t.user_attrs]
+    ran = [t for t in confirmations if t.state == TrialState.COMPLETE]
+    assert len(ran) == 1, [(t.number, t.state) for t in confirmations]
+    for t in confirmations:
+        if t.state != TrialState.COMPLETE:
+            assert t.state == TrialState.FAIL and t.user_attrs.get("cmfbo_withdrawn") is True
