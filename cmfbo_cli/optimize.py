@@ -379,12 +379,14 @@ def _optimize(
         progress.write(f"new study {name!r}")
     starting = False
     artifact_dir = _artifact_dir(args)
-    if not args.worker_only:
-        progress.write(f"look at it while it runs: {dashboard_command(args.storage, artifact_dir)}")
     progress.spent = total_cost(study)
+    progress.show_spent()
+    callback = CostBudget(budget)
+    if not args.worker_only:
+        look = "look at it while it runs" if not callback.exhausted(study) else "look at it"
+        progress.write(f"{look}: {dashboard_command(args.storage, artifact_dir)}")
     progress.status("starting: loading PyTorch, PyBullet and the objective")
     objective = _objective(args, preset, store, progress, prune=args.pruner != "none")
-    callback = CostBudget(budget)
     figures = _dashboard_figures()
     with progress.redirect_logging():
         if args.workers > 1:
@@ -675,39 +677,54 @@ def _confirm_at_full_difficulty(
             f"(z = {float(candidate.params[FIDELITY]):.3f}; predicted f(x, 1) = {predicted:.4g}) "
             "at z = 1, beyond the budget"
         )
-    # Several processes may have enqueued one at the same moment: the lowest number is run, the
-    # others are withdrawn (set to FAIL while still WAITING) by the process that enqueued them.
-    waiting = sorted(
-        (
-            t
-            for t in study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
-            if CONFIRMATION in t.user_attrs
-        ),
-        key=lambda t: t.number,
-    )
-    for trial in waiting[1:]:
-        if token is not None and trial.user_attrs.get(_CONFIRMATION_TOKEN) == token:
-            if study_storage is None:  # no handle to withdraw it: run the lowest anyway
-                break
-            trial_id = study_storage.get_trial_id_from_study_id_trial_number(
-                study_storage.get_study_id_from_name(study.study_name), trial.number
-            )
-            study_storage.set_trial_user_attr(trial_id, "cmfbo_withdrawn", True)
-            study_storage.set_trial_state_values(trial_id, TrialState.FAIL)
-            (print if progress is None else progress.write)(
-                f"another worker runs the confirmation trial #{waiting[0].number}"
-            )
-            return
+
+    # Several processes may have enqueued one at the same moment. The lowest-numbered live
+    # confirmation (any state, not withdrawn) is the one: a process whose own is higher withdraws
+    # it (FAIL while still WAITING). Looking at every state, not only WAITING, matters: the lowest
+    # may already be RUNNING in another process when this one looks.
+    def live() -> list[optuna.trial.FrozenTrial]:
+        return sorted(
+            (
+                t
+                for t in study.get_trials(deepcopy=False)
+                if CONFIRMATION in t.user_attrs
+                and not t.user_attrs.get(_WITHDRAWN)
+                and t.state in (TrialState.WAITING, TrialState.RUNNING, TrialState.COMPLETE)
+            ),
+            key=lambda t: t.number,
+        )
+
+    confirmations = live()
+    if not confirmations:
+        return
+    chosen = confirmations[0]
+    mine = [
+        t
+        for t in confirmations[1:]
+        if token is not None and t.user_attrs.get(_CONFIRMATION_TOKEN) == token
+    ]
+    for trial in mine:
+        if trial.state != TrialState.WAITING:
+            continue  # already popped by some process: it runs
+        if study_storage is None:  # no handle to withdraw it: it stays WAITING for a later run
+            break
+        trial_id = study_storage.get_trial_id_from_study_id_trial_number(
+            study_storage.get_study_id_from_name(study.study_name), trial.number
+        )
+        study_storage.set_trial_user_attr(trial_id, _WITHDRAWN, True)
+        study_storage.set_trial_state_values(trial_id, TrialState.FAIL)
+        (print if progress is None else progress.write)(
+            f"another worker runs the confirmation trial #{chosen.number}"
+        )
     callbacks = [] if progress is None else [progress.trial_finished]
     for _ in range(5):  # retries of failed trials (WAITING too) may be popped first
+        now = study.get_trials(deepcopy=False)
+        if chosen.number >= len(now) or now[chosen.number].state != TrialState.WAITING:
+            return  # run, or being run, by this process or another
         study.optimize(objective, n_trials=1, callbacks=callbacks, catch=(RuntimeError,))
-        if not any(
-            CONFIRMATION in t.user_attrs
-            for t in study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
-        ):
-            return
 
 
+_WITHDRAWN = "cmfbo_withdrawn"
 _CONFIRMATION_TOKEN = "cmfbo_confirmation_token"
 
 

@@ -122,6 +122,10 @@ class StudyProgress:
         if self._bar is not None:
             self._bar.set_description_str(what, refresh=True)
 
+    def show_spent(self) -> None:
+        """Show :attr:`spent` on the bar now (a resumed study's samples, before any event)."""
+        self._show(self.spent)
+
     def _show(self, spent: float) -> None:
         if self._bar is None:
             return

@@ -253,6 +253,41 @@ def test_confirmation_reruns_the_gps_best_candidate_at_z_1() -> None:
     assert len(seen) == 1  # a trial at z = 1 exists now: nothing more to confirm
 
 
+def test_a_second_process_withdraws_its_confirmation_when_a_lower_one_already_runs() -> None:
+    """The race CI once hit: process A enqueued confirmation #n and popped it (RUNNING) while
+    process B enqueued #n+1. B must withdraw its own and run nothing, not run a second one."""
+    from optuna.distributions import FloatDistribution
+    from optuna.trial import create_trial
+
+    study = optuna.create_study(direction="maximize")
+    dists = {"z": FloatDistribution(0.0, 1.0), "x": FloatDistribution(0.0, 1.0)}
+    for x in (0.1, 0.5, 0.9):
+        study.add_trial(create_trial(params={"z": 0.0, "x": x}, distributions=dists, value=x))
+    enqueue = study.enqueue_trial
+
+    def enqueue_after_process_a(params: dict[str, float], **kwargs: object) -> None:
+        # Process A gets in first: its confirmation is enqueued and popped before B's is written.
+        enqueue(params, user_attrs={commands.CONFIRMATION: 2, "cmfbo_confirmation_token": "a"})
+        study.ask()  # A's trial: now RUNNING
+        enqueue(params, **kwargs)  # type: ignore[arg-type]
+
+    study.enqueue_trial = enqueue_after_process_a  # type: ignore[method-assign]
+    seen: list[float] = []
+
+    def objective(trial: optuna.Trial) -> float:
+        seen.append(trial.suggest_float("z", 0.0, 1.0))
+        return trial.suggest_float("x", 0.0, 1.0)
+
+    commands._confirm_at_full_difficulty(
+        study, objective, transfer=False, study_storage=study._storage
+    )
+    assert seen == []  # B ran nothing: A's runs
+    a, b = study.trials[3], study.trials[4]
+    assert a.state == TrialState.RUNNING and b.state == TrialState.FAIL
+    assert b.user_attrs.get("cmfbo_withdrawn") is True
+    assert len(study.trials) == 5  # and sampled no new trial either
+
+
 def test_a_failing_trial_gets_one_line_with_its_reason(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -345,6 +380,10 @@ def test_optimize_prints_the_dashboard_command_and_uploads_trial_files(
         names = {m.filename for m in get_all_artifact_meta(trial, storage=study._storage)}
         assert {"learning_curve.csv", "learning_curve.png", "gait.png"} <= names
     assert "cmfbo_answer" in study.user_attrs  # the dashboard figures were saved
+    assert _optimize(tmp_path, "--no-progress", "--budget", "300") == 0  # budget spent: no trial
+    again = capsys.readouterr().out.splitlines()
+    assert f"look at it: optuna-dashboard {storage} --artifact-dir {artifacts}" in again
+    assert not any("while it runs" in line or line.startswith("trial ") for line in again)
 
 
 def test_workers_share_one_sqlite_study_budget_and_one_confirmation(

@@ -76,6 +76,18 @@ def test_the_bar_says_what_runs_and_counts_the_running_trials_samples(
     shown.close()
 
 
+def test_a_resumed_studys_spent_samples_show_before_any_trial_event(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    shown = StudyProgress(900_000, workers=1)
+    shown.start()  # the bar opens before the storage is read: nothing spent known yet
+    capsys.readouterr()
+    shown.spent = 900_231.0  # the resumed study has spent its budget
+    shown.show_spent()
+    assert "900k/900k samples" in capsys.readouterr().err
+    shown.close()
+
+
 def test_iteration_fidelity_caps_at_n_of_z_iterations() -> None:
     preset = morphology_preset("study")
     cap = sample_cap_of(preset, "iterations")
