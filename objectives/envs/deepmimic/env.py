@@ -25,20 +25,11 @@ each of the 15 links its centre-of-mass position relative to the root and its or
 quaternion (w, x, y, z with w >= 0), both in the heading frame (the root's yaw removed), then for
 each link its linear and angular velocity in the heading frame.
 
-Reward (DeepMimic, Peng et al. 2018, eq. 6-10, with the constants of its published code and of the
-port), each term ``exp(-k * error)`` between the simulated character and the reference pose of the
-clip at the same time::
-
-    r = (0.5 r_pose + 0.05 r_vel + 0.15 r_end + 0.2 r_root) / 0.9
-    r_pose = exp(-2 * sum_j w_j * angle(q_j, q_ref_j)^2)            (root orientation included)
-    r_vel  = exp(-0.1 * sum_j w_j * |qdot_j - qdot_ref_j|^2)        (root angular velocity included)
-    r_end  = exp(-40 * mean_e |x_e - x_ref_e|^2)                    (ankles and wrists, world frame)
-    r_root = exp(-5 * (|p - p_ref|^2 + 0.1 angle^2 + 0.01 |v - v_ref|^2 + 0.001 |w - w_ref|^2))
-
-with the joint weights ``w_j`` of the DeepMimic humanoid (its ``DiffWeight`` values normalised to
-sum 1). The reference pose scores 1. Early termination: a link other than the feet (the clip's
-``fall_contact_bodies``) touches the ground. Reference state initialisation: each episode starts in
-the reference state at a uniformly random physics step (1/240 s) of the clip's first cycle.
+Reward: DeepMimic's imitation reward (Peng et al. 2018, eq. 6-10), formulas in
+:mod:`~objectives.envs.deepmimic.reward`; the reference pose scores 1. Early termination: a link
+other than the feet (the clip's ``fall_contact_bodies``) touches the ground. Reference state
+initialisation: each episode starts in the reference state at a uniformly random physics step
+(1/240 s) of the clip's first cycle.
 
 Curriculum (paper section 4.2): the maximum episode length is ``T(z) = 30 + 570 z`` policy steps;
 ``EpisodeLengthCurriculum`` starts at 30 steps (1 s) and adds 15 steps (0.5 s) per training

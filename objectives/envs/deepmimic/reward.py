@@ -11,14 +11,7 @@ clip at the same time::
     r_root = exp(-5 * (|p - p_ref|^2 + 0.1 angle^2 + 0.01 |v - v_ref|^2 + 0.001 |w - w_ref|^2))
 
 with the joint weights ``w_j`` of the DeepMimic humanoid (its ``DiffWeight`` values normalised to
-sum 1). The reference pose scores 1. Early termination: a link other than the feet (the clip's
-``fall_contact_bodies``) touches the ground. Reference state initialisation: each episode starts in
-the reference state at a uniformly random physics step (1/240 s) of the clip's first cycle.
-
-Notations:
-    quaternions are (x, y, z, w) (pybullet's order) unless said otherwise;
-    ``S = 8`` spherical joints, ``R = 4`` revolute joints, ``L = 15`` links,
-    ``E = 4`` end effectors.
+sum 1). The reference pose scores 1.
 """
 
 from __future__ import annotations
