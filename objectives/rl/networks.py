@@ -13,6 +13,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from objectives.rl.rollout import normalize_obs
+
 __all__ = ["Actor", "Critic", "ObsNormalizer", "linear_layers", "mlp_apply"]
 
 
@@ -33,8 +35,10 @@ class ObsNormalizer:
         self._refresh()
 
     def _refresh(self) -> None:
-        self._mean32 = self.mean.astype(np.float32)
-        self._inv_std32 = (1.0 / np.sqrt(self.var + 1e-8)).astype(np.float32)
+        self.mean32 = self.mean.astype(np.float32)
+        """float32 mean used by ``normalize``."""
+        self.inv_std32 = (1.0 / np.sqrt(self.var + 1e-8)).astype(np.float32)
+        """float32 1 / sqrt(var + 1e-8) used by ``normalize``."""
 
     def update(self, obs: np.ndarray) -> None:
         """Fold a batch (B, obs_dim) into the running statistics."""
@@ -56,8 +60,7 @@ class ObsNormalizer:
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         """Normalised float32 observations, same shape as ``obs`` (..., obs_dim)."""
-        z = (np.asarray(obs, dtype=np.float32) - self._mean32) * self._inv_std32
-        return np.clip(z, -self.clip, self.clip, out=z)
+        return normalize_obs(obs, self.mean32, self.inv_std32, self.clip)
 
     def state_dict(self) -> dict[str, Any]:
         return {"mean": self.mean.copy(), "var": self.var.copy(), "count": self.count}

@@ -56,6 +56,7 @@ from objectives.rl.config import PPOConfig
 from objectives.rl.losses import LOG_2PI, gae_advantages, gaussian_log_prob, mirror_symmetry_loss
 from objectives.rl.mirror import MirrorSpec
 from objectives.rl.networks import Actor, Critic, ObsNormalizer, linear_layers, mlp_apply
+from objectives.rl.rollout import GaussianMlpPolicy, to_env_action
 from objectives.rl.vec_env import VecEnv
 
 __all__ = ["CurriculumSchedule", "EpisodeResult", "IterationStats", "PPOTrainer"]
@@ -308,10 +309,7 @@ class PPOTrainer:
 
     def _to_env_action(self, action: np.ndarray) -> np.ndarray:
         """Clip policy actions to [-1, 1] and rescale to the action space bounds."""
-        a = np.clip(action, -1.0, 1.0)
-        if self._rescale:
-            a = self._act_low + (a + 1.0) * 0.5 * (self._act_high - self._act_low)
-        return a.astype(np.float32)
+        return to_env_action(action, self._act_low, self._act_high, self._rescale)
 
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         """Environment action(s) for raw observation(s) (obs_dim,) or (n, obs_dim).
@@ -388,57 +386,60 @@ class PPOTrainer:
             self.vec.call("set_curriculum", **params)
             self._curriculum_params = params
 
+    def _rollout_policy(self, noise: np.ndarray) -> GaussianMlpPolicy:
+        """The current actor as a numpy policy acting with the pre-drawn ``noise`` (T, N, act)."""
+        layers = linear_layers(self.actor.mean_net)
+        log_std = self.actor.log_std.detach().numpy().astype(np.float64)
+        return GaussianMlpPolicy(
+            weights_t=tuple(np.ascontiguousarray(w.numpy().T) for w, _b in layers),
+            biases=tuple(b.numpy().copy() for _w, b in layers),
+            obs_mean32=self.normalizer.mean32,
+            obs_inv_std32=self.normalizer.inv_std32,
+            obs_clip=self.normalizer.clip,
+            std=np.exp(log_std).astype(np.float32),
+            noise=noise,
+            act_low=self._act_low,
+            act_high=self._act_high,
+            rescale=self._rescale,
+        )
+
     def _rollout(self) -> _Rollout:
         """Collect T steps of every environment with the current policy (no gradients).
 
-        The per-step loop is the parent's share of every environment step, so it only runs the
-        actor (one batched forward for all N envs); the critic evaluates all observations, final
-        observations of truncated episodes and the last observations in one batch afterwards.
+        Every process stepping environments runs the actor on its own environments
+        (``VecEnv.rollout`` with a numpy copy of the actor, :mod:`objectives.rl.rollout`); the
+        critic then evaluates all observations, the final observations of truncated episodes and
+        the last observations in one batch here.
         """
         cfg = self.config
         n, steps = cfg.num_envs, cfg.steps_per_env
-        obs_buf = np.empty((steps, n, self.obs_dim), dtype=np.float32)
-        act_buf = np.empty((steps, n, self.act_dim), dtype=np.float32)
-        rew_buf = np.empty((steps, n), dtype=np.float64)
-        term_buf = np.empty((steps, n), dtype=bool)
-        end_buf = np.empty((steps, n), dtype=bool)
-        final_obs: list[np.ndarray] = []  # observations ending a truncated episode
-        final_at: list[tuple[int, int]] = []  # their (t, env)
         log_std = self.actor.log_std.detach().numpy().astype(np.float64)
-        std = np.exp(log_std).astype(np.float32)
         # All the iteration's Gaussian noise at once (same stream as step-by-step draws).
         noise = self._rng.standard_normal((steps, n, self.act_dim), dtype=np.float32)
         ep_returns: list[float] = []
         ep_lengths: list[int] = []
         ep_fails: list[bool] = []
-        actor_layers = linear_layers(self.actor.mean_net)
+        res = self.vec.rollout(self._rollout_policy(noise), steps)
+        obs_buf, act_buf, rew_buf, term_buf = res.obs, res.actions, res.reward, res.terminated
+        end_buf = res.terminated | res.truncated
+        ended_at = np.zeros(steps + 1, dtype=np.int64)  # episodes ended before step t
+        np.add.at(ended_at, res.final_t + 1, 1)
+        ended_at = np.cumsum(ended_at)
+        for t in range(steps):
+            self._episode_return += rew_buf[t]
+            self._episode_length += 1
+            for i in res.final_env[ended_at[t] : ended_at[t + 1]]:
+                ep_returns.append(float(self._episode_return[i]))
+                ep_lengths.append(int(self._episode_length[i]))
+                ep_fails.append(bool(term_buf[t, i]))
+                self._episode_return[i] = 0.0
+                self._episode_length[i] = 0
+        bootstrap = ~term_buf[res.final_t, res.final_env]  # truncated: V(final obs) is needed
         critic_layers = linear_layers(self.critic.value_net)
         with torch.no_grad():
-            for t in range(steps):
-                obs = self.vec.obs
-                obs_buf[t] = obs
-                mean = mlp_apply(actor_layers, torch.from_numpy(self.normalizer.normalize(obs)))
-                action = mean.numpy() + std * noise[t]
-                act_buf[t] = action
-                res = self.vec.step(self._to_env_action(action))
-                rew_buf[t] = res.reward
-                term_buf[t] = res.terminated
-                ended = res.terminated | res.truncated
-                end_buf[t] = ended
-                self._episode_return += res.reward
-                self._episode_length += 1
-                for i in np.flatnonzero(ended):
-                    if not res.terminated[i]:
-                        final_obs.append(res.final_obs[i])
-                        final_at.append((t, int(i)))
-                    ep_returns.append(float(self._episode_return[i]))
-                    ep_lengths.append(int(self._episode_length[i]))
-                    ep_fails.append(bool(res.terminated[i]))
-                    self._episode_return[i] = 0.0
-                    self._episode_length[i] = 0
             # V of s_0..s_{T-1}, of s_T and of the final observations, in one forward pass.
             all_obs = np.concatenate(
-                [obs_buf.reshape(-1, self.obs_dim), self.vec.obs, *(o[None] for o in final_obs)]
+                [obs_buf.reshape(-1, self.obs_dim), self.vec.obs, res.final_obs[bootstrap]]
             )
             values = mlp_apply(critic_layers, torch.from_numpy(self.normalizer.normalize(all_obs)))
         all_val = values.numpy()[:, 0].astype(np.float64)
@@ -447,8 +448,7 @@ class PPOTrainer:
         next_val[:-1] = val_buf[1:]
         next_val[-1] = all_val[steps * n : steps * n + n]
         next_val[end_buf] = 0.0  # terminated: unused; truncated: set below
-        for (t_end, i_end), v in zip(final_at, all_val[steps * n + n :], strict=True):
-            next_val[t_end, i_end] = v
+        next_val[res.final_t[bootstrap], res.final_env[bootstrap]] = all_val[steps * n + n :]
         logp_const = -float(log_std.sum()) - 0.5 * self.act_dim * LOG_2PI
         logp_buf = logp_const - 0.5 * np.square(noise, dtype=np.float64).sum(axis=2)
         adv, ret = gae_advantages(rew_buf, val_buf, next_val, term_buf, end_buf, cfg.gamma, cfg.lam)

@@ -62,16 +62,17 @@ import sys
 import traceback
 import warnings
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import gymnasium as gym
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-__all__ = ["START_METHOD", "StepResult", "VecEnv", "episode_seed"]
+__all__ = ["START_METHOD", "RolloutPolicy", "RolloutResult", "StepResult", "VecEnv", "episode_seed"]
 
 _logger = logging.getLogger(__name__)
 
@@ -114,6 +115,48 @@ class StepResult:
     final_obs: np.ndarray
 
 
+class RolloutPolicy(Protocol):
+    """What ``VecEnv.rollout`` acts with; picklable (it is sent to every worker once per rollout).
+
+    ``objectives.rl.rollout.GaussianMlpPolicy`` is the trainer's.
+    """
+
+    def select(self, envs: slice) -> RolloutPolicy:
+        """The policy of the environments ``envs`` (what one process needs)."""
+        ...
+
+    def __call__(self, t: int, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(action to record (k, ...), environment action (k, *act_dim)) at step ``t`` for the
+        observations (k, *obs_dim) of the selected environments."""
+        ...
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """``steps`` steps of every environment (``VecEnv.rollout``); leading dims (T, N).
+
+    Attributes:
+        obs: (T, N, *obs_dim) float32, the observation acted on at each step.
+        actions: (T, N, ...) float32, what the policy returned to record (e.g. the raw sample).
+        env_actions: (T, N, *act_dim), the actions the environments were stepped with.
+        reward: (T, N) float64.
+        terminated, truncated: (T, N) bool.
+        final_t, final_env: (M,) int64, the (step, environment) of each ended episode, sorted by
+            step, then environment.
+        final_obs: (M, *obs_dim) float32, the last observation of each of those episodes.
+    """
+
+    obs: np.ndarray
+    actions: np.ndarray
+    env_actions: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    final_t: np.ndarray
+    final_env: np.ndarray
+    final_obs: np.ndarray
+
+
 def _env_attr(env: gym.Env, name: str) -> Any:
     """Attribute ``name`` of ``env`` or of the first wrapped environment that has it."""
     if hasattr(env, name):
@@ -138,6 +181,8 @@ class _EnvGroup:
         if not isinstance(space, gym.spaces.Box):
             raise ValueError(f"observation_space must be a gymnasium Box, got {space!r}")
         self.obs_shape = space.shape
+        self.obs = np.zeros((len(self.envs), *space.shape), dtype=np.float32)
+        """(k, *obs_dim) the observations to act on next (after reset, step, restore)."""
 
     def spaces(self) -> tuple[gym.Space, gym.Space]:
         return self.envs[0].observation_space, self.envs[0].action_space
@@ -148,7 +193,10 @@ class _EnvGroup:
         return obs
 
     def reset(self) -> np.ndarray:
-        return np.stack([np.asarray(self._reset_one(j), dtype=np.float32) for j in self._range()])
+        self.obs = np.stack(
+            [np.asarray(self._reset_one(j), dtype=np.float32) for j in self._range()]
+        )
+        return self.obs
 
     def _range(self) -> range:
         return range(len(self.envs))
@@ -169,7 +217,48 @@ class _EnvGroup:
             terminated[j] = te
             truncated[j] = tr
             obs[j] = self._reset_one(j) if (te or tr) else o
+        self.obs = obs
         return obs, reward, terminated, truncated, final_obs
+
+    def rollout(self, policy: RolloutPolicy, steps: int) -> dict[str, np.ndarray]:
+        """``steps`` steps of every environment acting with ``policy``; arrays of ``RolloutResult``
+        for this group (final observations indexed by (t, j) within the group)."""
+        k = len(self.envs)
+        obs_buf = np.empty((steps, k, *self.obs_shape), dtype=np.float32)
+        reward = np.empty((steps, k), dtype=np.float64)
+        terminated = np.empty((steps, k), dtype=bool)
+        truncated = np.empty((steps, k), dtype=bool)
+        act_buf: np.ndarray | None = None
+        env_act_buf: np.ndarray | None = None
+        final_t: list[int] = []
+        final_j: list[int] = []
+        final_obs: list[np.ndarray] = []
+        for t in range(steps):
+            obs_buf[t] = self.obs
+            action, env_action = policy(t, self.obs)
+            if act_buf is None or env_act_buf is None:
+                act_buf = np.empty((steps, *action.shape), dtype=np.float32)
+                env_act_buf = np.empty((steps, *env_action.shape), dtype=env_action.dtype)
+            act_buf[t] = action
+            env_act_buf[t] = env_action
+            _obs, reward[t], terminated[t], truncated[t], final = self.step(env_action)
+            for j in np.flatnonzero(terminated[t] | truncated[t]):
+                final_t.append(t)
+                final_j.append(int(j))
+                final_obs.append(final[j])
+        assert act_buf is not None and env_act_buf is not None  # steps >= 1
+        return {
+            "obs": obs_buf,
+            "actions": act_buf,
+            "env_actions": env_act_buf,
+            "reward": reward,
+            "terminated": terminated,
+            "truncated": truncated,
+            "final_t": np.asarray(final_t, dtype=np.int64),
+            "final_env": np.asarray(final_j, dtype=np.int64),
+            "final_obs": np.asarray(final_obs, dtype=np.float32).reshape(-1, *self.obs_shape),
+            "last_obs": self.obs,
+        }
 
     def call(self, method: str, kwargs: dict[str, Any]) -> list[Any]:
         return [_env_attr(env, method)(**kwargs) for env in self.envs]
@@ -215,7 +304,8 @@ class _EnvGroup:
                     _env_attr(env, method)(**kwargs)
             obs_list.append(np.asarray(obs, dtype=np.float32))
             diverged.append(ended)
-        return np.stack(obs_list), diverged
+        self.obs = np.stack(obs_list)
+        return self.obs, diverged
 
     def close(self) -> None:
         for env in self.envs:
@@ -254,6 +344,25 @@ def _pack_step(
         dtype=np.float64,
     )
     return _OK + packed.tobytes()
+
+
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Spawned children see one-thread BLAS / OpenMP settings (read when numpy loads, which is
+    before ``_worker`` runs); this process's environment is restored afterwards."""
+    saved = {name: os.environ.get(name) for name in _THREAD_VARIABLES}
+    os.environ.update(dict.fromkeys(_THREAD_VARIABLES, "1"))
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def _worker(conn: Connection, env_fn_bytes: bytes, base_seeds: list[int]) -> None:
@@ -298,6 +407,8 @@ def _worker(conn: Connection, env_fn_bytes: bytes, base_seeds: list[int]) -> Non
                     result = group.get_attr(payload[0], payload[1])
                 elif cmd == "restore":
                     result = group.restore(payload)
+                elif cmd == "rollout":
+                    result = group.rollout(payload[0], payload[1])
                 else:
                     raise ValueError(f"unknown worker command cmd={cmd!r}")
                 conn.send_bytes(_OK + pickle.dumps(result))
@@ -432,18 +543,19 @@ class VecEnv:
     def _start_workers(self, env_fn_bytes: bytes, base_seeds: list[int]) -> None:
         """Spawn one worker per remote group; their spaces are received later (``_recv``)."""
         ctx: Any = mp.get_context(START_METHOD)
-        for w, sl in enumerate(self._slices):
-            parent_conn, child_conn = ctx.Pipe()
-            proc = ctx.Process(
-                target=_worker,
-                args=(child_conn, env_fn_bytes, base_seeds[sl]),
-                name=f"vec_env-worker-{w}",
-                daemon=True,
-            )
-            proc.start()
-            child_conn.close()
-            self._procs.append(proc)
-            self._conns.append(parent_conn)
+        with _single_threaded_children():
+            for w, sl in enumerate(self._slices):
+                parent_conn, child_conn = ctx.Pipe()
+                proc = ctx.Process(
+                    target=_worker,
+                    args=(child_conn, env_fn_bytes, base_seeds[sl]),
+                    name=f"vec_env-worker-{w}",
+                    daemon=True,
+                )
+                proc.start()
+                child_conn.close()
+                self._procs.append(proc)
+                self._conns.append(parent_conn)
 
     def _local_part(self, fn: Callable[[_EnvGroup], _T]) -> _T:
         """``fn(local group)`` while the workers work on the same command.
@@ -572,6 +684,62 @@ class VecEnv:
                 rec.actions.append(actions[i])
         self.obs = obs
         return StepResult(obs, reward, terminated, truncated, final_obs)
+
+    def rollout(self, policy: RolloutPolicy, steps: int) -> RolloutResult:
+        """``steps`` steps of every environment, each process acting with its part of ``policy``.
+
+        Every process (this one and each worker) receives ``policy.select(its environments)``,
+        runs all ``steps`` steps of its group on its own (policy, step, auto-reset) and sends the
+        whole slice back at the end: one round trip per rollout instead of one per step. The
+        result equals stepping with ``step`` and the same actions, whatever ``num_workers``.
+        """
+        self._check_open()
+        if self._needs_reset:
+            raise RuntimeError("call reset() before the first rollout()")
+        if int(steps) != steps or steps < 1:
+            raise ValueError(f"steps must be an integer >= 1, got steps={steps!r}")
+        steps = int(steps)
+        for w, sl in enumerate(self._slices):
+            self._send(w, "rollout", (policy.select(sl), steps))
+        local_policy = policy.select(self._local_slice)
+
+        def local_rollout(g: _EnvGroup) -> dict[str, np.ndarray]:
+            with threadpool_limits(1):
+                return g.rollout(local_policy, steps)
+
+        parts = [self._local_part(local_rollout)]
+        parts += [self._recv(w) for w in range(len(self._slices))]
+        starts = [self._local_slice.start, *(sl.start for sl in self._slices)]
+
+        def cat(key: str) -> np.ndarray:
+            return np.concatenate([p[key] for p in parts], axis=1)
+
+        final_t = np.concatenate([p["final_t"] for p in parts])
+        final_env = np.concatenate(
+            [p["final_env"] + start for p, start in zip(parts, starts, strict=True)]
+        )
+        final_obs = np.concatenate([p["final_obs"] for p in parts])
+        order = np.lexsort((final_env, final_t))
+        result = RolloutResult(
+            obs=cat("obs"),
+            actions=cat("actions"),
+            env_actions=cat("env_actions"),
+            reward=cat("reward"),
+            terminated=cat("terminated"),
+            truncated=cat("truncated"),
+            final_t=final_t[order],
+            final_env=final_env[order],
+            final_obs=final_obs[order],
+        )
+        ended = result.terminated | result.truncated
+        env_actions = result.env_actions.astype(self.action_space.dtype)  # a copy: kept for replay
+        for i, rec in enumerate(self._records):
+            ends = np.flatnonzero(ended[:, i])
+            for _ in range(ends.size):
+                rec.new_episode()
+            rec.actions.extend(env_actions[ends[-1] + 1 if ends.size else 0 :, i])
+        self.obs = np.concatenate([p["last_obs"] for p in parts])
+        return result
 
     def call(self, method: str, **kwargs: Any) -> list[Any]:
         """Call ``env.method(**kwargs)`` on every environment; returns the N results.
