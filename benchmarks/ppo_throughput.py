@@ -155,6 +155,148 @@ def ppo_speed(env_fn: EnvFn, config: PPOConfig, iterations: int) -> dict[str, fl
     }
 
 
+def cleanrl_update(trainer: PPOTrainer, batch: Any) -> dict[str, float]:
+    """The reference: the trainer's update written plainly in the CleanRL style.
+
+    One flattened batch, a minibatch index permutation per epoch (the trainer's generator, so the
+    minibatches are the same as ``PPOTrainer._update``'s), ``torch.distributions.Normal`` for the
+    log-likelihood, separate forward passes, ``.item()`` per statistic, the actor (with the mirror
+    loss) and the critic each stepped with their own optimizer, as the trainer's settings ask
+    (CleanRL's ``ppo_continuous_action.py`` shares one optimizer; the trainer's are separate).
+    Kept here, not in the library: it is what ``_update`` is measured against.
+    """
+    import torch
+
+    cfg, actor, critic = trainer.config, trainer.actor, trainer.critic
+    norm = trainer.normalizer
+    obs_raw = batch.obs.reshape(-1, trainer.obs_dim)
+    b_obs = torch.tensor(norm.normalize(obs_raw))
+    mirror = trainer.mirror if cfg.mirror_weight > 0 else None
+    b_obs_m = None if mirror is None else torch.tensor(norm.normalize(mirror.mirror_obs(obs_raw)))
+    b_actions = torch.tensor(batch.actions.reshape(-1, trainer.act_dim))
+    b_logprobs = torch.tensor(batch.log_probs.reshape(-1), dtype=torch.float32)
+    b_advantages = torch.tensor(batch.advantages.reshape(-1), dtype=torch.float32)
+    b_returns = torch.tensor(batch.returns.reshape(-1), dtype=torch.float32)
+    batch_size = b_obs.shape[0]
+    pg_losses, v_losses = [], []
+    for _epoch in range(cfg.policy_updates):
+        b_inds = trainer._rng.permutation(batch_size)
+        for start in range(0, batch_size, cfg.minibatch_size):
+            mb_inds = torch.as_tensor(b_inds[start : start + cfg.minibatch_size])
+            action_mean = actor(b_obs[mb_inds])
+            probs = torch.distributions.Normal(action_mean, actor.log_std.exp())
+            newlogprob = probs.log_prob(b_actions[mb_inds]).sum(1)
+            logratio = newlogprob - b_logprobs[mb_inds]
+            ratio = logratio.exp()
+            mb_advantages = b_advantages[mb_inds]
+            if cfg.normalize_advantages and len(mb_inds) > 1:
+                mb_advantages = (mb_advantages - mb_advantages.mean()) / (
+                    mb_advantages.std() + 1e-8
+                )
+            pg_loss1 = -mb_advantages * ratio
+            pg_loss2 = -mb_advantages * torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip)
+            pg_loss = torch.max(pg_loss1, pg_loss2).mean()
+            loss = pg_loss - cfg.ent_coef * probs.entropy().sum(1).mean()
+            if mirror is not None and b_obs_m is not None:
+                mirrored = actor(b_obs_m[mb_inds])[:, torch.as_tensor(mirror.act_perm)]
+                sign = torch.as_tensor(mirror.act_sign, dtype=torch.float32)
+                loss = (
+                    loss + cfg.mirror_weight * ((action_mean - mirrored * sign) ** 2).sum(1).mean()
+                )
+            trainer.actor_optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(actor.parameters(), cfg.max_grad_norm)
+            trainer.actor_optimizer.step()
+            newvalue = critic(b_obs[mb_inds])
+            v_loss = 0.5 * ((newvalue - b_returns[mb_inds]) ** 2).mean()
+            trainer.critic_optimizer.zero_grad()
+            v_loss.backward()
+            torch.nn.utils.clip_grad_norm_(critic.parameters(), cfg.max_grad_norm)
+            trainer.critic_optimizer.step()
+            pg_losses.append(pg_loss.item())
+            v_losses.append(v_loss.item())
+    return {"pg_loss": float(np.mean(pg_losses)), "v_loss": float(np.mean(v_losses))}
+
+
+def compare_updates(env_fn: EnvFn, config: PPOConfig, repeats: int) -> dict[str, float]:
+    """CPU seconds of ``PPOTrainer._update`` and of ``cleanrl_update`` on the same batches.
+
+    One rollout, then ``repeats`` rounds, each timing both updates from the same starting state
+    (networks, optimizers, generator restored), in alternating order. Also the largest absolute
+    difference of the parameters they reach (the two are the same update up to rounding).
+    """
+    import copy
+
+    import torch
+
+    with PPOTrainer(env_fn, config) as trainer:
+        trainer.train_iteration()  # a trained normaliser and warm torch
+        batch = trainer._rollout()
+        start = copy.deepcopy(
+            (
+                trainer.actor.state_dict(),
+                trainer.critic.state_dict(),
+                trainer.actor_optimizer.state_dict(),
+                trainer.critic_optimizer.state_dict(),
+                trainer._rng.bit_generator.state,
+            )
+        )
+
+        ours = (trainer.actor_optimizer, trainer.critic_optimizer)
+        plain = (  # the reference steps torch's default (per-tensor) Adam, as CleanRL does
+            torch.optim.Adam(
+                [{"params": g["params"]} for g in trainer.actor_optimizer.param_groups]
+            ),
+            torch.optim.Adam(trainer.critic.parameters()),
+        )
+
+        def restore(optimizers: tuple[Any, Any]) -> None:
+            state = copy.deepcopy(start)
+            trainer.actor.load_state_dict(state[0])
+            trainer.critic.load_state_dict(state[1])
+            for opt, saved in zip(optimizers, state[2:4], strict=True):
+                opt.load_state_dict(saved)
+                for group in opt.param_groups:
+                    group["fused"] = opt is ours[0] or opt is ours[1]
+                    group["foreach"] = False
+            trainer.actor_optimizer, trainer.critic_optimizer = optimizers
+            trainer._rng.bit_generator.state = state[4]
+
+        def params() -> list[Any]:
+            return [
+                p.detach().clone()
+                for p in (*trainer.actor.parameters(), *trainer.critic.parameters())
+            ]
+
+        times: dict[str, list[float]] = {"ours": [], "cleanrl": []}
+        ends: dict[str, list[Any]] = {}
+        previous = torch.get_num_threads()
+        torch.set_num_threads(config.torch_threads or previous)
+        try:
+            for r in range(repeats):
+                order = ("ours", "cleanrl") if r % 2 == 0 else ("cleanrl", "ours")
+                for name in order:
+                    restore(ours if name == "ours" else plain)
+                    c0 = time.process_time()
+                    if name == "ours":
+                        trainer._update(batch)
+                    else:
+                        cleanrl_update(trainer, batch)
+                    times[name].append(time.process_time() - c0)
+                    ends[name] = params()
+        finally:
+            torch.set_num_threads(previous)
+            trainer.actor_optimizer, trainer.critic_optimizer = ours
+        diff = max(
+            float((a - b).abs().max()) for a, b in zip(ends["ours"], ends["cleanrl"], strict=True)
+        )
+    return {
+        "ours_s": float(np.median(times["ours"])),
+        "cleanrl_s": float(np.median(times["cleanrl"])),
+        "max_param_diff": diff,
+    }
+
+
 def uptime() -> str:
     try:
         return subprocess.run(["uptime"], capture_output=True, text=True, check=True).stdout.strip()

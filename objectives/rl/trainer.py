@@ -282,9 +282,10 @@ class PPOTrainer:
                 {"params": [self.actor.log_std], "weight_decay": 0.0},
             ],
             lr=cfg.actor_lr,
+            fused=True,
         )
         self.critic_optimizer = torch.optim.Adam(
-            self.critic.parameters(), lr=cfg.critic_lr, weight_decay=cfg.weight_decay
+            self.critic.parameters(), lr=cfg.critic_lr, weight_decay=cfg.weight_decay, fused=True
         )
         self.normalizer = ObsNormalizer(self.obs_dim, clip=cfg.obs_clip)
         self._episode_return = np.zeros(cfg.num_envs, dtype=np.float64)
@@ -463,8 +464,15 @@ class PPOTrainer:
         size = b_obs_raw.shape[0]
         b_obs = torch.from_numpy(self.normalizer.normalize(b_obs_raw))
         use_mirror = self.mirror is not None and cfg.mirror_weight > 0
-        b_obs_mirror = (
-            torch.from_numpy(self.normalizer.normalize(self.mirror.mirror_obs(b_obs_raw)))
+        # With the mirror loss the actor sees each minibatch and its mirror image in one pass:
+        # rows [0, m) are the observations, rows [m, 2m) their mirrors.
+        b_obs_pair = (
+            torch.stack(
+                [
+                    b_obs,
+                    torch.from_numpy(self.normalizer.normalize(self.mirror.mirror_obs(b_obs_raw))),
+                ]
+            )
             if use_mirror and self.mirror is not None
             else None
         )
@@ -472,16 +480,23 @@ class PPOTrainer:
         b_logp_old = torch.from_numpy(batch.log_probs.reshape(-1).astype(np.float32))
         b_adv = torch.from_numpy(batch.advantages.reshape(-1).astype(np.float32))
         b_ret = torch.from_numpy(batch.returns.reshape(-1).astype(np.float32))
-        sums = {"pg_loss": 0.0, "v_loss": 0.0, "mirror_loss": 0.0, "approx_kl": 0.0}
-        clipped = 0.0
+        actor_params = list(self.actor.parameters())
+        critic_params = list(self.critic.parameters())
+        # Sums over minibatches of pg_loss, v_loss, mirror_loss, approx_kl, clipped samples.
+        sums = torch.zeros(5, dtype=torch.float64)
         steps = 0
         for _epoch in range(cfg.policy_updates):
-            perm = self._rng.permutation(size)
-            for start in range(0, size, cfg.minibatch_size):
-                idx = torch.from_numpy(perm[start : start + cfg.minibatch_size])
+            perm = torch.from_numpy(self._rng.permutation(size))
+            for idx in perm.split(cfg.minibatch_size):
                 # Actor: clipped surrogate (+ mirror-symmetry loss) (- entropy bonus).
-                mean = self.actor(b_obs[idx])
                 log_std = self.actor.log_std
+                if b_obs_pair is not None and self.mirror is not None:
+                    both = self.actor(b_obs_pair[:, idx].reshape(-1, self.obs_dim))
+                    mean, mirrored_mean = both[: idx.numel()], both[idx.numel() :]
+                    m_loss = mirror_symmetry_loss(mean, mirrored_mean, self.mirror)
+                else:
+                    mean = self.actor(b_obs[idx])
+                    m_loss = torch.zeros(())
                 logp = gaussian_log_prob(mean, log_std, b_actions[idx])
                 log_ratio = logp - b_logp_old[idx]
                 ratio = log_ratio.exp()
@@ -495,28 +510,35 @@ class PPOTrainer:
                 if cfg.ent_coef > 0:
                     entropy = (log_std + 0.5 * (LOG_2PI + 1.0)).sum()
                     actor_loss = actor_loss - cfg.ent_coef * entropy
-                if b_obs_mirror is not None and self.mirror is not None:
-                    m_loss = mirror_symmetry_loss(mean, self.actor(b_obs_mirror[idx]), self.mirror)
+                if use_mirror:
                     actor_loss = actor_loss + cfg.mirror_weight * m_loss
-                    sums["mirror_loss"] += float(m_loss.detach())
                 self.actor_optimizer.zero_grad(set_to_none=True)
                 actor_loss.backward()
-                nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.max_grad_norm)
+                nn.utils.clip_grad_norm_(actor_params, cfg.max_grad_norm, foreach=True)
                 self.actor_optimizer.step()
                 # Critic: regression on the TD(lambda) targets.
                 v_loss = 0.5 * (self.critic(b_obs[idx]) - b_ret[idx]).pow(2).mean()
                 self.critic_optimizer.zero_grad(set_to_none=True)
                 v_loss.backward()
-                nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.max_grad_norm)
+                nn.utils.clip_grad_norm_(critic_params, cfg.max_grad_norm, foreach=True)
                 self.critic_optimizer.step()
                 with torch.no_grad():
-                    sums["pg_loss"] += float(pg_loss)
-                    sums["v_loss"] += float(v_loss)
-                    sums["approx_kl"] += float(((ratio - 1.0) - log_ratio).mean())
-                    clipped += float(((ratio - 1.0).abs() > cfg.clip).float().sum())
+                    sums += torch.stack(
+                        [
+                            pg_loss,
+                            v_loss,
+                            m_loss,
+                            ((ratio - 1.0) - log_ratio).mean(),
+                            ((ratio - 1.0).abs() > cfg.clip).sum(dtype=torch.float32),
+                        ]
+                    )
                 steps += 1
-        out = {k: v / steps for k, v in sums.items()}
-        out["clip_fraction"] = clipped / (size * cfg.policy_updates)
+        totals = sums.tolist()
+        out = {
+            k: v / steps
+            for k, v in zip(("pg_loss", "v_loss", "mirror_loss", "approx_kl"), totals, strict=False)
+        }
+        out["clip_fraction"] = totals[4] / (size * cfg.policy_updates)
         if not use_mirror:
             out["mirror_loss"] = math.nan
         return out
