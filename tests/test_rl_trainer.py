@@ -232,9 +232,21 @@ def test_same_seed_same_run_and_other_seed_differs() -> None:
     assert not all(torch.equal(a, b) for a, b in zip(runs[0][1], runs[2][1], strict=True))
 
 
+def test_same_seed_same_run_with_two_workers() -> None:
+    runs = []
+    for _ in range(2):
+        cfg = PPOConfig(**{**SMALL, "num_workers": 2, "mirror_weight": 0.1})
+        with PPOTrainer(POINT, cfg, NoiseCurriculum()) as trainer:
+            assert len(trainer.vec.worker_pids) == 1
+            history = trainer.train(3 * 60)
+            runs.append(([_stats_tuple(s) for s in history], _params(trainer)))
+    assert runs[0][0] == runs[1][0]
+    assert all(torch.equal(a, b) for a, b in zip(runs[0][1], runs[1][1], strict=True))
+
+
 def test_results_do_not_depend_on_workers() -> None:
     out = []
-    for workers in (0, 2):
+    for workers in (0, 2, 3):
         with PPOTrainer(POINT, PPOConfig(**{**SMALL, "num_workers": workers})) as trainer:
             out.append(([_stats_tuple(s) for s in trainer.train(2 * 60)], _params(trainer)))
     assert out[0][0] == out[1][0]

@@ -223,3 +223,76 @@ def test_bad_arguments() -> None:
         with pytest.raises(ValueError, match="actions must have shape"):
             vec.step(np.zeros((3, 1), dtype=np.float32))
     assert VecEnv(ENV_FN, 1, num_workers=0).num_workers == 0
+
+
+class TablePolicy:
+    """A ``RolloutPolicy`` acting from a fixed table (T, N, 1); records the action times 2."""
+
+    def __init__(self, table: np.ndarray) -> None:
+        self.table = table
+
+    def select(self, envs: slice) -> TablePolicy:
+        return TablePolicy(self.table[:, envs])
+
+    def __call__(self, t: int, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        assert obs.shape == (self.table.shape[1], 2)
+        return 2.0 * self.table[t], self.table[t]
+
+
+@pytest.mark.parametrize("num_workers", [0, 2, 3])
+def test_rollout_equals_stepping_and_its_record_replays(num_workers: int) -> None:
+    actions = _random_actions(3, 40, seed=16)
+    with VecEnv(ENV_FN, 3, num_workers=0, seed=4) as ref:
+        ref.reset()
+        _run(ref, actions[:5])
+        expected = _run(ref, actions[5:30])
+        state_ref = ref.state_dict()
+        after = _run(ref, actions[30:])
+    with VecEnv(ENV_FN, 3, num_workers=num_workers, seed=4) as vec:
+        vec.reset()
+        _run(vec, actions[:5])
+        obs_before = vec.obs.copy()
+        res = vec.rollout(TablePolicy(actions[5:30]), 25)
+        np.testing.assert_array_equal(res.obs[0], obs_before)
+        np.testing.assert_array_equal(res.obs[1:], np.stack([e[0] for e in expected[:-1]]))
+        np.testing.assert_array_equal(vec.obs, expected[-1][0])
+        np.testing.assert_array_equal(res.reward, np.stack([e[1] for e in expected]))
+        np.testing.assert_array_equal(res.terminated, np.stack([e[2] for e in expected]))
+        np.testing.assert_array_equal(res.truncated, np.stack([e[3] for e in expected]))
+        np.testing.assert_array_equal(res.env_actions, actions[5:30])
+        np.testing.assert_array_equal(res.actions, 2.0 * actions[5:30])
+        ended = res.terminated | res.truncated
+        assert res.terminated.any() and res.truncated.any()
+        t_end, i_end = np.nonzero(ended)  # row-major: sorted by step, then environment
+        np.testing.assert_array_equal(res.final_t, t_end)
+        np.testing.assert_array_equal(res.final_env, i_end)
+        final = np.stack([e[4] for e in expected])
+        np.testing.assert_array_equal(res.final_obs, final[t_end, i_end])
+        state = vec.state_dict()
+    # The replay record after a rollout is the one stepping writes.
+    for a, b in zip(state["envs"], state_ref["envs"], strict=True):
+        assert a["episode"] == b["episode"]
+        np.testing.assert_array_equal(a["actions"], b["actions"])
+    with VecEnv(ENV_FN, 3, num_workers=num_workers, seed=4) as resumed:
+        resumed.reset()
+        assert not resumed.load_state_dict(state).any()
+        _assert_same(after, _run(resumed, actions[30:]))
+
+
+def test_rollout_policy_error_in_a_worker_raises() -> None:
+    table = _random_actions(2, 5)
+    table[2, 1, 0] = np.nan  # env 1 is stepped by the spawned worker
+    vec = VecEnv(ENV_FN, 2, num_workers=2, seed=0)
+    vec.reset()
+    procs = list(vec._procs)
+    with pytest.raises(RuntimeError, match="FloatingPointError"):
+        vec.rollout(TablePolicy(table), 5)
+    assert all(not p.is_alive() for p in procs)
+    with pytest.raises(RuntimeError, match="closed"):
+        vec.rollout(TablePolicy(table), 5)
+    with VecEnv(ENV_FN, 2, num_workers=0) as vec0:
+        with pytest.raises(RuntimeError, match="reset"):
+            vec0.rollout(TablePolicy(table), 5)
+        vec0.reset()
+        with pytest.raises(ValueError, match="steps"):
+            vec0.rollout(TablePolicy(table), 0)
