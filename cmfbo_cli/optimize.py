@@ -144,6 +144,13 @@ def register(subparsers: Any) -> None:
         help="worker processes to start on this machine",
     )
     opt.add_argument(
+        "--rollout-workers",
+        type=arguments.nonnegative_int,
+        default=None,
+        help="processes stepping one trial's environments (default: the cores available "
+        "divided by --workers, at most the preset's environments)",
+    )
+    opt.add_argument(
         "--heartbeat-interval",
         type=arguments.positive_int,
         default=None,
@@ -283,6 +290,12 @@ def run_optimize(args: argparse.Namespace) -> int:
     budget = default_budget if args.budget is None else args.budget
     name = args.study_name or default_study_name(args)
     settings = _study_settings(args)
+    if preset is not None and not args.worker_only:  # worker processes get this choice
+        from objectives.tasks.training import rollout_workers
+
+        args.rollout_workers = rollout_workers(
+            preset, args.rollout_workers, study_workers=args.workers
+        )
     if not args.worker_only:
         print(
             f"study {name!r} in {args.storage}: {args.objective}"
@@ -290,13 +303,14 @@ def run_optimize(args: argparse.Namespace) -> int:
             + (f" ({args.function})" if args.objective == "synthetic" else "")
             + f", preset {args.preset}, sampler {args.sampler}, fidelity {args.fidelity_mode}, "
             f"budget {format_samples(budget)} samples"
-            + (f", {args.workers} workers" if args.workers > 1 else ""),
+            + (f", {args.workers} workers" if args.workers > 1 else "")
+            + ("" if preset is None else f", rollout workers per trial: {args.rollout_workers}"),
             flush=True,
         )
     progress = StudyProgress(
         budget,
         sample_cap=None if preset is None else sample_cap_of(preset, args.fidelity_mode),
-        workers=1 if preset is None else preset.num_workers,
+        workers=1 if preset is None else (args.rollout_workers or 1),
         enabled=not args.no_progress,
     )
     progress.start(f"starting: opening {args.storage}")
@@ -461,6 +475,7 @@ def _objective(
             prune=prune,
             progress=progress.trial_event,
             artifact_store=store,
+            num_workers=args.rollout_workers,
         )
     else:
         from objectives.tasks.deepmimic import make_deepmimic_objective
@@ -474,6 +489,7 @@ def _objective(
             prune=prune,
             progress=progress.trial_event,
             artifact_store=store,
+            num_workers=args.rollout_workers,
         )
 
     def objective(trial: optuna.trial.Trial) -> float:

@@ -65,7 +65,8 @@ def register(subparsers: Any) -> None:
         "--workers",
         type=arguments.nonnegative_int,
         default=None,
-        help="processes stepping environments, the parent included (default: the preset's)",
+        help="processes stepping environments, the trainer's included (default: one per "
+        "available core, at most the preset's environments; 0 or 1: all in the trainer)",
     )
     train.set_defaults(func=reporting_errors(run_train, "train"))
 
@@ -106,6 +107,16 @@ def _train_params(args: argparse.Namespace) -> dict[str, Any]:
     return dict(zip(MORPHOLOGY_NAMES, values, strict=True))
 
 
+def _auto_note(preset: Any) -> str:
+    """Why the default rollout worker count is what it is."""
+    from objectives.rl.config import available_cores
+
+    return (
+        f"default: {available_cores()} cores available, {preset.num_envs} environments, "
+        f"preset {preset.name!r} allows {preset.num_workers}"
+    )
+
+
 def run_train(args: argparse.Namespace) -> int:
     resolve_skill(args)
     params = _train_params(args)
@@ -133,6 +144,17 @@ def run_train(args: argparse.Namespace) -> int:
         bar.set_postfix(ret=f"{stats.mean_return:.3g}", step_r=f"{stats.mean_step_reward:.3f}")
         return False
 
+    from objectives.tasks.presets import deepmimic_preset, morphology_preset
+    from objectives.tasks.training import rollout_workers
+
+    preset = (
+        morphology_preset(args.preset)
+        if args.objective == "morphology"
+        else deepmimic_preset(args.preset, args.skill)
+    )
+    workers = rollout_workers(preset, args.workers)
+    chosen = "given" if args.workers is not None else _auto_note(preset)
+    tqdm.write(f"rollout workers: {workers} ({chosen}; --workers to choose)")
     common: dict[str, Any] = {
         "z": args.z,
         "preset": args.preset,
@@ -141,7 +163,7 @@ def run_train(args: argparse.Namespace) -> int:
         "checkpoint": out / "policy.pt",
         "early_stop": args.early_stop,
         "callback": progress,
-        "num_workers": args.workers,
+        "num_workers": workers,
     }
     start = time.perf_counter()
     try:

@@ -131,6 +131,7 @@ def test_optimize_runs_a_cmfbo_study_and_resumes_it(
     out = capsys.readouterr().out
     assert "fitted length scales" in out or "sensitivities" in out
     assert "new study 'morphology-smoke'" in out
+    assert ", rollout workers per trial: 0" in out  # smoke: environments in the trial's process
     # One line per trial with its z, value, samples, stop reason and warm-start source.
     assert "trial 0 at z = 0.000: value " in out and " samples (stop: " in out
     assert "trained from scratch" in out

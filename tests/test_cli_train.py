@@ -39,7 +39,9 @@ def test_train_writes_curve_and_checkpoint_and_render_draws_it(
     assert (out / "curve.png").read_bytes()[:4] == b"\x89PNG"
     params = json.loads((out / "params.json").read_text())
     assert params["clip"] == 0.1 and params["minibatch_size"] == 172
-    assert "f(x, z=0.2)" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "f(x, z=0.2)" in printed
+    assert "rollout workers: 0 (default: " in printed  # the smoke preset keeps envs in-process
     assert (
         main(["render", str(out / "policy.pt"), "--out", str(tmp_path / "w.png"), "--steps", "10"])
         == 0

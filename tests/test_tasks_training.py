@@ -15,7 +15,7 @@ from objectives.rl.config import PPOConfig
 from objectives.rl.trainer import PPOTrainer
 from objectives.tasks import checkpoints
 from objectives.tasks.presets import StopRule, morphology_preset
-from objectives.tasks.training import TrainingTask, train_policy
+from objectives.tasks.training import TrainingTask, rollout_workers, train_policy
 
 CONFIG = PPOConfig(
     samples_per_iteration=16,
@@ -175,3 +175,20 @@ def test_callback_and_stop_rule_end_training() -> None:
 def test_bad_arguments_raise_value_error(kwargs: dict[str, Any], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         train_policy(_task(_calls()), **kwargs)
+
+
+def test_rollout_workers_default_divides_the_cores_and_is_logged(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    from objectives.rl import config
+
+    monkeypatch.setattr(config, "available_cores", lambda: 8)
+    study = morphology_preset("study")  # 4 envs, at most 4 processes
+    assert rollout_workers(study, 3) == 3  # given: used as it is
+    with caplog.at_level("INFO", logger="objectives.tasks.training"):
+        assert rollout_workers(study, None) == 4
+    assert "rollout workers: 4 (8 cores available, 1 study worker(s)" in caplog.text
+    assert rollout_workers(study, None, study_workers=2) == 4
+    assert rollout_workers(study, None, study_workers=3) == 2
+    assert rollout_workers(study, None, study_workers=8) == 1
+    assert rollout_workers(morphology_preset("smoke"), None) == 0  # smoke keeps envs in-process

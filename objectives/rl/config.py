@@ -6,9 +6,43 @@ Defaults are the paper's morphology settings (SPEC 4.1); the objectives build th
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
-__all__ = ["PPOConfig"]
+__all__ = ["PPOConfig", "auto_num_workers", "available_cores"]
+
+
+def available_cores() -> int:
+    """Cores this process may run on (``os.sched_getaffinity``; ``os.cpu_count`` elsewhere)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def auto_num_workers(
+    num_envs: int, *, study_workers: int = 1, cap: int | None = None, cores: int | None = None
+) -> int:
+    """The rollout worker count to use by default: one process stepping environments per core.
+
+    ``max(1, cores // study_workers)``, the cores this trial may use when ``study_workers``
+    trials run at once on the machine (``cmfbo optimize --workers``), at most ``num_envs`` (a
+    process needs an environment) and at most ``cap`` (a preset's ``num_workers``; 0 keeps 0,
+    every environment in the trainer's process). ``cores`` defaults to ``available_cores()``.
+    1 means every environment in the trainer's process, like 0.
+    """
+    for name, value in (("num_envs", num_envs), ("study_workers", study_workers)):
+        if int(value) != value or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {name}={value!r}")
+    if cap is not None and (int(cap) != cap or cap < 0):
+        raise ValueError(f"cap must be None or an integer >= 0, got cap={cap!r}")
+    if cap == 0:
+        return 0
+    have = available_cores() if cores is None else int(cores)
+    if have < 1:
+        raise ValueError(f"cores must be >= 1, got cores={cores!r}")
+    k = min(max(1, have // int(study_workers)), int(num_envs))
+    return k if cap is None else min(k, int(cap))
 
 
 @dataclass

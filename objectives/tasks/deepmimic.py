@@ -56,7 +56,13 @@ from objectives.tasks.presets import (
     check_fidelity_mode,
     deepmimic_preset,
 )
-from objectives.tasks.training import TrainingTask, TrainResult, check_difficulty, train_policy
+from objectives.tasks.training import (
+    TrainingTask,
+    TrainResult,
+    check_difficulty,
+    rollout_workers,
+    train_policy,
+)
 from objectives.tasks.trial import run_trial
 
 if TYPE_CHECKING:
@@ -113,7 +119,7 @@ def deepmimic_ppo_config(
         **values,
         samples_per_iteration=preset.samples_per_iteration,
         num_envs=preset.num_envs,
-        num_workers=preset.num_workers if num_workers is None else num_workers,
+        num_workers=rollout_workers(preset, num_workers),
         gamma=0.95,
         lam=0.95,
         hidden_sizes=preset.hidden_sizes,

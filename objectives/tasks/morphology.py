@@ -58,7 +58,13 @@ from objectives.tasks.presets import (
     check_fidelity_mode,
     morphology_preset,
 )
-from objectives.tasks.training import TrainingTask, TrainResult, check_difficulty, train_policy
+from objectives.tasks.training import (
+    TrainingTask,
+    TrainResult,
+    check_difficulty,
+    rollout_workers,
+    train_policy,
+)
 from objectives.tasks.trial import run_trial
 
 if TYPE_CHECKING:
@@ -107,7 +113,7 @@ def morphology_ppo_config(
         policy_updates=p.policy_updates,
         samples_per_iteration=p.samples_per_iteration,
         num_envs=p.num_envs,
-        num_workers=p.num_workers if num_workers is None else num_workers,
+        num_workers=rollout_workers(p, num_workers),
         gamma=0.95,
         lam=0.95,
         hidden_sizes=p.hidden_sizes,

@@ -112,8 +112,11 @@ class TrainingBudget:
     n_startup_trials: int
     #: PPO samples per iteration (``PPOConfig.samples_per_iteration``).
     samples_per_iteration: int
-    #: Parallel environments and rollout worker processes (0: step them in the parent process).
+    #: Parallel environments.
     num_envs: int
+    #: At most this many processes step the environments, the trainer's included; the default
+    #: count is one per core available to the trial (``objectives.tasks.training.
+    #: rollout_workers``). 0: always in the trainer's process.
     num_workers: int
     #: Hidden layer sizes of actor and critic.
     hidden_sizes: tuple[int, ...]
@@ -195,7 +198,7 @@ _SHARED: dict[str, dict[str, Any]] = {
         "n_startup_trials": 3,
         "samples_per_iteration": 2048,
         "num_envs": 4,
-        "num_workers": 2,
+        "num_workers": 4,
         "patience": 10,
         "eval_episodes": 1,
     },
@@ -203,7 +206,7 @@ _SHARED: dict[str, dict[str, Any]] = {
         "n_startup_trials": 3,
         "samples_per_iteration": 2048,
         "num_envs": 4,
-        "num_workers": 2,
+        "num_workers": 4,
         "patience": 10,
         "eval_episodes": 1,
     },

@@ -18,6 +18,7 @@ The shared part:
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -34,7 +35,39 @@ if TYPE_CHECKING:
     from objectives.rl.trainer import CurriculumSchedule, IterationStats, PPOTrainer
     from objectives.tasks.presets import StopRule, TrainingBudget
 
-__all__ = ["TrainResult", "TrainingTask", "train_policy"]
+__all__ = ["TrainResult", "TrainingTask", "rollout_workers", "train_policy"]
+
+_logger = logging.getLogger(__name__)
+
+
+def rollout_workers(
+    preset: TrainingBudget, num_workers: int | None, *, study_workers: int = 1
+) -> int:
+    """``num_workers`` if given, else the default (``objectives.rl.config.auto_num_workers``).
+
+    The default: the cores available divided by the study's trials running at once on this
+    machine (``study_workers``, ``cmfbo optimize --workers``), at most the preset's ``num_envs``
+    and its ``num_workers`` (0 stays 0). The choice is logged (INFO).
+    """
+    from objectives.rl.config import auto_num_workers, available_cores
+
+    if num_workers is not None:
+        return num_workers
+    cores = available_cores()
+    k = auto_num_workers(
+        preset.num_envs, study_workers=study_workers, cap=preset.num_workers, cores=cores
+    )
+    _logger.info(
+        "rollout workers: %d (%d cores available, %d study worker(s) on this machine, %d envs, "
+        "preset %s allows %d)",
+        k,
+        cores,
+        study_workers,
+        preset.num_envs,
+        preset.name,
+        preset.num_workers,
+    )
+    return k
 
 
 @dataclass
