@@ -1,4 +1,4 @@
-"""Throughput of PPO training against the environment's own speed (issue 3 figure).
+"""Throughput of PPO training against the environment's own speed (issues 3 and 12).
 
 Measures, for a named environment:
 
@@ -7,19 +7,23 @@ Measures, for a named environment:
 2. for k workers, the machine's capacity right now: k processes stepping one environment each at
    the same time (sum of their steps/s; equals k x env speed on an idle machine);
 3. PPO samples/s with k = 1 and 2 processes stepping envs (``num_workers=k``: the trainer's
-   process steps one group of envs itself, k - 1 spawned workers the others), full iterations
-   (rollout + update), as
-   - rollout-only rate: samples / time collecting them (env steps + batched policy inference),
+   process steps one group of envs itself, k - 1 spawned workers the others, each process runs
+   the policy on its own envs), full iterations (rollout + update), as
+   - rollout-only rate: samples / time collecting them (env steps + policy inference),
    - overall rate: samples / whole iteration time (the PPO update included),
-   with the ratio of each to ``env speed x k`` (the issue's figure asks for >= 0.70) and to the
-   capacity of step 2 (the same figure, corrected for other jobs on the machine).
+   with the ratio of each to ``env speed x k`` (issue 12 asks >= 0.85 for the rollout and >= 0.75
+   overall at k = 2) and to the capacity of step 2 (the same figure, corrected for other jobs);
+4. the PPO update (``PPOTrainer._update``) against the same update written plainly in the CleanRL
+   style (``cleanrl_update``, kept here as the reference), CPU seconds on the same batch;
+5. a PROJECTION to 1-16 workers from the measured CPU costs (``projection``): a model, not a
+   measurement, labelled as such in the output.
 
 The first PPO iteration (torch warm-up) is not counted. Worker start-up is reported separately.
 
 Usage::
 
     python benchmarks/ppo_throughput.py pendulum
-    python benchmarks/ppo_throughput.py morphology --iterations 3
+    python benchmarks/ppo_throughput.py morphology --iterations 3 --mirror-weight 4
     python benchmarks/ppo_throughput.py deepmimic --policy-updates 1
 
 Other jobs on the machine change the figures: the script prints ``uptime``'s load average.
@@ -32,6 +36,7 @@ import concurrent.futures
 import functools
 import multiprocessing as mp
 import os
+import pickle
 import subprocess
 import sys
 import time
@@ -125,6 +130,16 @@ def ppo_speed(env_fn: EnvFn, config: PPOConfig, iterations: int) -> dict[str, fl
             return out
 
         trainer._update = timed_update  # type: ignore[method-assign]
+        vec_cpu = [0.0]
+        vec_rollout = trainer.vec.rollout
+
+        def timed_rollout(policy: Any, steps: int) -> Any:
+            c0 = time.process_time()
+            out = vec_rollout(policy, steps)
+            vec_cpu[0] += time.process_time() - c0
+            return out
+
+        trainer.vec.rollout = timed_rollout  # type: ignore[method-assign]
         pids = trainer.vec.worker_pids
         workers_cpu0 = [_cpu_seconds(pid) for pid in pids]
         parent_cpu0 = time.process_time()
@@ -152,6 +167,13 @@ def ppo_speed(env_fn: EnvFn, config: PPOConfig, iterations: int) -> dict[str, fl
         "parent_ms_per_step": 1e3 * parent_rollout_cpu / steps,
         "worker_ms_per_step": 1e3 * slowest_worker / steps,
         "update_cpu_s_per_iter": update_cpu[0] / iterations,
+        # This process's CPU in VecEnv.rollout (its envs and their inference; with workers also
+        # the transfers) and outside it (critic pass, GAE, policy copy), per iteration.
+        "vec_rollout_cpu_s_per_iter": vec_cpu[0] / iterations,
+        "serial_cpu_s_per_iter": (parent_rollout_cpu - vec_cpu[0]) / iterations,
+        "obs_dim": trainer.obs_dim,
+        "act_dim": trainer.act_dim,
+        "policy_bytes": len(pickle.dumps(trainer._rollout_policy(np.zeros((1, 1, 1))))),
     }
 
 
@@ -297,6 +319,59 @@ def compare_updates(env_fn: EnvFn, config: PPOConfig, repeats: int) -> dict[str,
     }
 
 
+def copy_seconds_per_byte() -> float:
+    """CPU seconds per byte to pickle and unpickle a float32 array (4 MB), twice over: a stand-in
+    for one pipe transfer (the writer's copy and the reader's)."""
+    data = {"obs": np.random.default_rng(0).standard_normal(1 << 20, dtype=np.float32)}
+    c0 = time.process_time()
+    for _ in range(10):
+        pickle.loads(pickle.dumps(data, protocol=pickle.HIGHEST_PROTOCOL))
+    return 2.0 * (time.process_time() - c0) / (10 * data["obs"].nbytes)
+
+
+def projection(
+    one: dict[str, float],
+    cpu_rate: float,
+    config: PPOConfig,
+    workers: list[int],
+    num_envs: int,
+    per_byte: float,
+) -> list[tuple[int, float, float, float, float]]:
+    """CPU-time model of an idle node with one core per rollout process (labelled projection).
+
+    From the 1-worker run: ``c`` = CPU per environment step inside ``VecEnv.rollout`` (physics
+    and the policy's inference), ``s`` = the trainer's serial CPU per iteration outside it
+    (critic pass, GAE), ``u`` = the update's CPU per iteration; ``x`` = bytes each worker moves
+    per iteration (policy in, samples out) times ``per_byte``. With ``num_envs`` environments,
+    T = ceil(samples / num_envs) steps and k processes, one iteration takes
+    ``ceil(num_envs / k) T c + s + (k - 1) x`` to collect and ``u`` more to update. Rows:
+    (k, rollout samples/s, its ratio to k x env speed, overall samples/s, its ratio).
+    """
+    samples = config.steps_per_env * config.num_envs
+    c = one["vec_rollout_cpu_s_per_iter"] / samples
+    s, u = one["serial_cpu_s_per_iter"], one["update_cpu_s_per_iter"]
+    steps = -(-config.samples_per_iteration // num_envs)
+    rows = []
+    for k in workers:
+        k_envs = -(-num_envs // k)
+        result_bytes = steps * k_envs * (4 * (2 * one["obs_dim"] + 2 * one["act_dim"]) + 10)
+        noise_bytes = 4 * steps * k_envs * one["act_dim"]
+        x = (one["policy_bytes"] + noise_bytes + result_bytes) * per_byte
+        collect = k_envs * steps * c + s + (k - 1) * x
+        total = steps * num_envs
+        ideal = k * cpu_rate
+        rows.append(
+            (
+                k,
+                total / collect,
+                total / collect / ideal,
+                total / (collect + u),
+                total / (collect + u) / ideal,
+            )
+        )
+    return rows
+
+
 def uptime() -> str:
     try:
         return subprocess.run(["uptime"], capture_output=True, text=True, check=True).stdout.strip()
@@ -314,7 +389,21 @@ def main() -> None:
     parser.add_argument("--minibatch-size", type=int, default=256)
     parser.add_argument("--policy-updates", type=int, default=10)
     parser.add_argument("--mirror-weight", type=float, default=0.0)
+    parser.add_argument("--hidden", type=int, nargs="+", default=[128, 128, 128])
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument(
+        "--update-repeats", type=int, default=3, help="update vs CleanRL-style reference (0: skip)"
+    )
+    parser.add_argument(
+        "--scaling",
+        type=int,
+        nargs="*",
+        default=[1, 2, 4, 8, 16],
+        help="worker counts of the projection (needs --workers 1)",
+    )
+    parser.add_argument(
+        "--scaling-envs", type=int, default=16, help="environments in the projection"
+    )
     args = parser.parse_args()
 
     env_fn = env_factory(args.env)
@@ -327,7 +416,7 @@ def main() -> None:
     print(
         f"PPO: {args.samples_per_iteration} samples/iteration, {args.num_envs} envs, minibatch "
         f"{args.minibatch_size}, {args.policy_updates} policy updates, mirror weight "
-        f"{args.mirror_weight}, {args.iterations} timed iterations"
+        f"{args.mirror_weight}, hidden {tuple(args.hidden)}, {args.iterations} timed iterations"
     )
     rows = []
     for workers in args.workers:
@@ -338,6 +427,7 @@ def main() -> None:
             minibatch_size=args.minibatch_size,
             policy_updates=args.policy_updates,
             mirror_weight=args.mirror_weight,
+            hidden_sizes=tuple(args.hidden),
         )
         cap = capacity(env_fn, max(workers, 1), args.env_seconds)
         rows.append((workers, cap, ppo_speed(env_fn, config, args.iterations)))
@@ -377,13 +467,58 @@ def main() -> None:
             f"{r['model_overall_rate'] / ideal:>6.2f}"
         )
     print(
-        "\nratio = rate / (env speed x workers), the issue's figure (>= 0.70); cap.ratio = rate / "
-        "capacity (k processes stepping envs at once, just before); workers=k: the trainer's "
-        "process steps one group of envs and k - 1 spawned workers the others (0 and 1: all in "
-        "the trainer's process). parent ms/step includes its envs and the policy inference; "
-        "worker = the slowest spawned worker. Model: a vectorised step costs the busier of the "
-        "two (they overlap); the update runs while the workers wait."
+        "\nratio = rate / (env speed x workers), issue 12's figure (>= 0.85 rollout, >= 0.75 "
+        "overall at 2 workers); cap.ratio = rate / capacity (k processes stepping envs at once, "
+        "just before); workers=k: the trainer's process steps one group of envs and k - 1 spawned "
+        "workers the others (0 and 1: all in the trainer's process), each running the policy on "
+        "its own envs. parent ms/step: its envs, their inference, the critic pass and GAE; "
+        "worker = the slowest spawned worker. Model: the rollout costs the busier process (they "
+        "run side by side); the update runs while the workers wait."
     )
+    base = PPOConfig(
+        samples_per_iteration=args.samples_per_iteration,
+        num_envs=args.num_envs,
+        num_workers=1,
+        minibatch_size=args.minibatch_size,
+        policy_updates=args.policy_updates,
+        mirror_weight=args.mirror_weight,
+        hidden_sizes=tuple(args.hidden),
+    )
+    for workers, _cap, r in rows:
+        share = r["update_s_per_iter"] / (r["rollout_s_per_iter"] + r["update_s_per_iter"])
+        print(f"update share of an iteration, {workers} worker(s): {share:.2f} (wall)")
+    if args.update_repeats > 0:
+        cmp = compare_updates(env_fn, base, args.update_repeats)
+        print(
+            f"\nPPO update, CPU s per iteration (median of {args.update_repeats}, same batch and "
+            f"start): ours {cmp['ours_s']:.3f}, CleanRL-style reference {cmp['cleanrl_s']:.3f}, "
+            f"ours / reference {cmp['ours_s'] / cmp['cleanrl_s']:.2f}; largest parameter "
+            f"difference after the update {cmp['max_param_diff']:.1e}"
+        )
+    one = next((r for w, _c, r in rows if w == 1), None)
+    if args.scaling and one is not None:
+        per_byte = copy_seconds_per_byte()
+        step_ms = 1e3 * one["vec_rollout_cpu_s_per_iter"] / (base.steps_per_env * base.num_envs)
+        print(
+            f"\nPROJECTION (CPU-time model, not measured beyond {max(args.workers)} workers): "
+            f"an idle node with one core per process, {args.scaling_envs} envs, from the "
+            f"1-worker run: {step_ms:.3f} ms CPU per env step (physics + inference), serial "
+            f"{one['serial_cpu_s_per_iter']:.3f} s/it, update {one['update_cpu_s_per_iter']:.3f} "
+            f"s/it, transfer {1e9 * per_byte:.2f} s/GB, policy {one['policy_bytes'] / 1e6:.2f} MB"
+        )
+        print(f"{'workers':>7} {'rollout/s':>10} {'ratio':>6} {'overall/s':>10} {'ratio':>6}")
+        check = projection(one, cpu_rate, base, args.workers, args.num_envs, per_byte)
+        for k, roll, roll_ratio, overall, overall_ratio in projection(
+            one, cpu_rate, base, args.scaling, args.scaling_envs, per_byte
+        ):
+            print(
+                f"{k:>7} {roll:>10,.0f} {roll_ratio:>6.2f} {overall:>10,.0f} {overall_ratio:>6.2f}"
+            )
+        print(f"the model at the measured worker counts ({args.num_envs} envs), for comparison:")
+        for k, roll, roll_ratio, overall, overall_ratio in check:
+            print(
+                f"{k:>7} {roll:>10,.0f} {roll_ratio:>6.2f} {overall:>10,.0f} {overall_ratio:>6.2f}"
+            )
     print(uptime())
 
 
