@@ -87,6 +87,11 @@ class CMFBOSampler(FidelityGPSampler):
             not know there, instead of a climb from z_min by alpha (which may jump to z_max).
         priors: fit the GP by maximum a posteriori with the priors of Optuna's GPSampler
             (``FidelityGP(priors=True)``, the baselines' default) instead of maximum likelihood.
+        fidelity_lengthscales: x length scales that depend on z, l_x(z) = l_x0 (1 + a (1 - z))
+            with a fitted (``FidelityGP(fidelity_lengthscales=True)``).
+        fidelity_noise: a noise variance that depends on z, eta + c (1 - z)^2 with c fitted
+            (``FidelityGP(fidelity_noise=True)``); the noise floor of epsilon is then the
+            fitted noise std at each fidelity Algorithm 1 looks at.
 
     Raises:
         ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,
@@ -114,6 +119,8 @@ class CMFBOSampler(FidelityGPSampler):
         min_gain: float | None = None,
         priors: bool = False,
         cheap_fallback: bool = False,
+        fidelity_lengthscales: bool = False,
+        fidelity_noise: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -150,6 +157,8 @@ class CMFBOSampler(FidelityGPSampler):
         self._cheap_fallback = bool(cheap_fallback)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
+        self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
+        self._gp_options["fidelity_noise"] = bool(fidelity_noise)
         if max_lengthscale_z is not None:
             if not (isinstance(max_lengthscale_z, (int, float)) and max_lengthscale_z > 0.05):
                 raise ValueError(
@@ -232,6 +241,7 @@ class CMFBOSampler(FidelityGPSampler):
             redundant_epsilon=self.redundant_epsilon(gp),
             min_gain=self.scaled_min_gain(gp),
             cheap_fallback=self._cheap_fallback,
+            epsilon_floor=gp.noise_std if self._gp_options["fidelity_noise"] else None,
         )
         return Proposal(
             x=result.x,

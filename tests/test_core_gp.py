@@ -305,3 +305,128 @@ def test_map_fit_gradients_match_finite_differences() -> None:
         assert gp._model.checkgrad()
         # The objective is the log-likelihood plus the log prior.
         assert gp._model.log_prior() != 0.0
+
+
+# ---------------------------------------------------------------- fidelity-dependent model
+HP_Z = GPHyperparameters(np.array([0.3, 0.6]), 0.4, 1.5, 0.01, 1.5, 0.2)
+
+
+def _gibbs_closed_form(
+    X: np.ndarray, z: np.ndarray, y: np.ndarray, Xq: np.ndarray, zq: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior with l_x(z) = l0 (1 + a (1 - z)) and noise eta + c (1 - z)^2, written out."""
+    hp = HP_Z
+    d = X.shape[1]
+
+    def k(A: np.ndarray, za: np.ndarray, B: np.ndarray, zb: np.ndarray) -> np.ndarray:
+        out = np.empty((len(A), len(B)))
+        for i in range(len(A)):
+            for j in range(len(B)):
+                li = hp.lengthscales_x * (1 + hp.lengthscale_slope * (1 - za[i]))
+                lj = hp.lengthscales_x * (1 + hp.lengthscale_slope * (1 - zb[j]))
+                s = li**2 + lj**2
+                pref = np.prod(np.sqrt(2 * li * lj / s))
+                kx = pref * np.exp(-np.sum((A[i] - B[j]) ** 2 / s))
+                out[i, j] = hp.variance * kx * np.exp(-0.5 * (za[i] - zb[j]) ** 2 / 0.4**2)
+        assert d == 2
+        return out
+
+    y_mean, y_scale = y.mean(), y.std()
+    y_s = (y - y_mean) / y_scale
+    noise = hp.noise + hp.noise_slope * (1 - z) ** 2
+    K_inv = np.linalg.inv(k(X, z, X, z) + np.diag(noise))
+    ks = k(X, z, Xq, zq)
+    mean = y_mean + y_scale * (ks.T @ K_inv @ y_s)
+    var = hp.variance - np.einsum("im,ij,jm->m", ks, K_inv, ks)
+    return mean, y_scale * np.sqrt(var)
+
+
+def test_fidelity_dependent_posterior_matches_closed_form() -> None:
+    rng = np.random.default_rng(3)
+    X, z, y = rng.random((8, 2)), rng.random(8), rng.standard_normal(8)
+    gp = _fixed_gp(X, z, y, HP_Z)
+    Xq, zq = rng.random((5, 2)), rng.random(5)
+    mean, std = gp.predict(Xq, zq)
+    mean_cf, std_cf = _gibbs_closed_form(X, z, y, Xq, zq)
+    np.testing.assert_allclose(mean, mean_cf, rtol=1e-8)
+    np.testing.assert_allclose(std, std_cf, rtol=1e-7)
+    # k(p, p) / s^2 = 1 and the correlation is symmetric
+    c = gp.correlation(Xq, zq, Xq, zq)
+    np.testing.assert_allclose(np.diag(c), 1.0)
+    np.testing.assert_allclose(c, c.T)
+    assert gp.noise_std(0.0) == pytest.approx(np.sqrt(0.01 + 0.2) * y.std())
+    assert gp.noise_std(1.0) == pytest.approx(np.sqrt(0.01) * y.std())
+
+
+@pytest.mark.parametrize(("z_mean", "z_std"), [(0.3, 0.3), (0.0, 1.0)])
+def test_fidelity_dependent_gradients_match_finite_differences(z_mean: float, z_std: float) -> None:
+    rng = np.random.default_rng(1)
+    X, z, y = rng.random((9, 2)), rng.random(9), rng.standard_normal(9)
+    gp = _fixed_gp(X, z, y, HP_Z)
+    Xq = rng.random((4, 2))
+    _, _, dmean, dstd = gp.mean_and_std(Xq, z_mean, z_std, with_grad=True)
+    assert dmean is not None and dstd is not None
+    h = 1e-6
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = h
+        mp, sp, _, _ = gp.mean_and_std(Xq + e, z_mean, z_std)
+        mm, sm, _, _ = gp.mean_and_std(Xq - e, z_mean, z_std)
+        np.testing.assert_allclose(dmean[:, j], (mp - mm) / (2 * h), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(dstd[:, j], (sp - sm) / (2 * h), rtol=1e-5, atol=1e-7)
+
+
+def _narrowing_data(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """f = exp(-0.5 (x - 0.5)^2 / w(z)^2), w from 0.4 (z = 0) to 0.08 (z = 1), no noise."""
+    rng = np.random.default_rng(seed)
+    X = rng.random((n, 1))
+    z = np.concatenate([np.zeros(n // 2), rng.random(n - n // 2)])
+    w = 0.4 - 0.32 * z
+    return X, z, np.exp(-0.5 * (X[:, 0] - 0.5) ** 2 / w**2)
+
+
+def test_fidelity_lengthscales_fit_a_width_that_shrinks_with_z() -> None:
+    X, z, y = _narrowing_data(60, 0)
+    product = FidelityGP(1, seed=0, priors=False)
+    product.fit(X, z, y)
+    varying = FidelityGP(1, seed=0, priors=False, fidelity_lengthscales=True)
+    varying.fit(X, z, y)
+    assert varying.hyperparameters.lengthscale_slope > 0.5  # broader at low z
+    assert varying.log_marginal_likelihood() > product.log_marginal_likelihood()
+    # and it predicts the narrow z = 1 function better
+    Xq = np.linspace(0, 1, 201)[:, None]
+    truth = np.exp(-0.5 * (Xq[:, 0] - 0.5) ** 2 / 0.08**2)
+    err_v = np.abs(varying.predict(Xq, 1.0)[0] - truth).mean()
+    err_p = np.abs(product.predict(Xq, 1.0)[0] - truth).mean()
+    assert err_v < err_p
+
+
+def test_fidelity_noise_fits_noise_that_falls_with_z() -> None:
+    rng = np.random.default_rng(2)
+    n = 80
+    X = rng.random((n, 2))
+    z = rng.random(n)
+    y = np.sin(3 * X[:, 0]) + X[:, 1] + rng.standard_normal(n) * 0.3 * (1 - z)
+    gp = FidelityGP(2, seed=0, priors=False, fidelity_noise=True)
+    gp.fit(X, z, y)
+    assert gp.hyperparameters.noise_slope > 0
+    assert gp.noise_std(0.0) > 3 * gp.noise_std(1.0)
+    assert gp.noise_std(0.0) == pytest.approx(0.3, rel=0.5)
+    # warm refit on one more point keeps a valid model; pending points still shrink sigma
+    gp.fit(np.vstack([X, [[0.5, 0.5]]]), np.append(z, 0.9), np.append(y, 1.0))
+    Xp = np.array([[0.2, 0.8]])
+    assert gp.with_pending(Xp, 1.0).predict(Xp, 1.0)[1][0] < gp.predict(Xp, 1.0)[1][0]
+
+
+def test_fidelity_options_off_is_the_product_kernel() -> None:
+    # a = c = 0: the same posterior as the product kernel of eq. 7
+    rng = np.random.default_rng(4)
+    X, z, y = rng.random((7, 2)), rng.random(7), rng.standard_normal(7)
+    hp0 = GPHyperparameters(HP.lengthscales_x, HP.lengthscale_z, HP.variance, HP.noise, 0.0, 0.0)
+    a = _fixed_gp(X, z, y, hp0)
+    Xq, zq = rng.random((5, 2)), rng.random(5)
+    np.testing.assert_allclose(a.predict(Xq, zq), _closed_form(X, z, y, Xq, zq, HP), rtol=1e-8)
+    with pytest.raises(ValueError, match="lengthscale_slope"):
+        a.set_hyperparameters(GPHyperparameters(HP.lengthscales_x, 0.4, 1.0, 0.1, -1.5, 0.0))
+    with pytest.raises(ValueError, match="noise_slope"):
+        a.set_hyperparameters(GPHyperparameters(HP.lengthscales_x, 0.4, 1.0, 0.1, 0.0, -0.1))

@@ -89,3 +89,23 @@ def test_bad_arguments_raise(lengthscales: np.ndarray, variance: float) -> None:
 def test_bad_fidelity_lengthscale_raises() -> None:
     with pytest.raises(ValueError, match="lengthscale_z"):
         fidelity_kernel(np.zeros(1), np.zeros(1), 0.0)
+
+
+def test_fidelity_x_kernel_is_the_se_kernel_at_equal_factors_and_positive_definite() -> None:
+    from optuna_cmfbo.core.kernel import fidelity_x_kernel, lengthscale_factor
+
+    rng = np.random.default_rng(0)
+    X, z = rng.random((30, 3)), rng.random(30)
+    ls = np.array([0.2, 0.5, 1.0])
+    D = scaled_sqdist(X, X, ls)
+    ones = np.ones(30)
+    k, factor = fidelity_x_kernel(D, ones, ones, 3)
+    np.testing.assert_allclose(k, np.exp(-0.5 * D))
+    np.testing.assert_allclose(factor, 1.0)
+    r = lengthscale_factor(z, 3.0)
+    np.testing.assert_allclose(r, 1 + 3 * (1 - z))
+    k, _ = fidelity_x_kernel(D, r, r, 3)
+    assert np.linalg.eigvalsh(k).min() > -1e-10
+    np.testing.assert_allclose(np.diag(k), 1.0)
+    with pytest.raises(ValueError, match="slope"):
+        lengthscale_factor(np.array([0.0]), -1.0)

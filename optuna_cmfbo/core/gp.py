@@ -29,8 +29,16 @@ from typing import Any
 import GPy
 import numpy as np
 from scipy.linalg import solve_triangular
+from scipy.optimize import minimize
 
-from optuna_cmfbo.core.kernel import fidelity_kernel, kernel_correlation, scaled_sqdist
+from optuna_cmfbo.core.kernel import (
+    fidelity_kernel,
+    fidelity_x_kernel,
+    kernel_correlation,
+    lengthscale_factor,
+    scaled_sqdist,
+)
+from optuna_cmfbo.core.likelihood import Layout, negative_log_likelihood
 
 _logger = logging.getLogger(__name__)
 
@@ -41,6 +49,12 @@ _MIN_VARIANCE = 1e-12
 # the loose tolerance halves its iterations and changes the log-likelihood by ~1e-3.
 _COLD_FACTR = 1e7
 _WARM_FACTR = 1e10
+
+# Bounds of the fidelity-dependent parts (``fidelity_lengthscales``, ``fidelity_noise``): the
+# slope a of r(z) = 1 + a (1 - z) (l_x at z_min is l_x0 (1 + a)) and the coefficient c of the
+# noise variance eta + c (1 - z)^2 (standardised units).
+_SLOPE_BOUNDS = (-0.5, 10.0)
+_NOISE_SLOPE_BOUNDS = (0.0, 10.0)
 
 _blas_controller: Any = None  # threadpoolctl.ThreadpoolController, created on first use
 
@@ -129,13 +143,20 @@ class GPHyperparameters:
     lengthscales_x: (d,) ARD length scales on x (inputs scaled to [0,1]).
     lengthscale_z: length scale on z; inf when the GP has no fidelity dimension.
     variance: signal variance s^2, in standardised output units.
-    noise: observation-noise variance, in standardised output units.
+    noise: observation-noise variance, in standardised output units (at z_max when
+        noise_slope > 0).
+    lengthscale_slope: a of the x length scales l_x(z) = lengthscales_x (1 + a (1 - z))
+        (``FidelityGP(fidelity_lengthscales=True)``); 0: the same l_x at every fidelity.
+    noise_slope: c of the noise variance noise + c (1 - z)^2 (``fidelity_noise=True``);
+        0: homoscedastic.
     """
 
     lengthscales_x: np.ndarray
     lengthscale_z: float
     variance: float
     noise: float
+    lengthscale_slope: float = 0.0
+    noise_slope: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -149,6 +170,7 @@ class _Posterior:
     y_s: np.ndarray  # (n,) standardised targets (pending points at their believed mean)
     L: np.ndarray  # (n, n)
     alpha: np.ndarray  # (n,)
+    r: np.ndarray | None = None  # (n,) length-scale factors r(z) when lengthscale_slope != 0
 
 
 class FidelityGP:
@@ -181,6 +203,11 @@ class FidelityGP:
             length scales, the signal variance and the noise (module constants above) instead
             of maximum likelihood. False: plain maximum likelihood (the paper's rule).
         lengthscale_z_prior: with ``priors``, put the length-scale prior on l_z too.
+        fidelity_lengthscales: x length scales that depend on z, l_x(z) = l_x0 (1 + a (1 - z))
+            with a fitted (a Gibbs kernel in x; ``core.likelihood``), z_max = 1.
+        fidelity_noise: a noise variance that depends on z, eta + c (1 - z)^2, c fitted.
+            With either option the hyperparameters are fitted by ``core.likelihood`` (scipy
+            L-BFGS-B, analytic gradient) instead of GPy; both False: GPy, the kernel of eq. 7.
 
     NOTE (priors): by maximum likelihood on 10-40 observations of 6-d Hartmann, most x length
     scales sat at the upper bound 20 and one or two at the lower bound 0.05 (a model that
@@ -208,6 +235,8 @@ class FidelityGP:
         blas_threads: int | None = 1,
         priors: bool = True,
         lengthscale_z_prior: bool = True,
+        fidelity_lengthscales: bool = False,
+        fidelity_noise: bool = False,
     ) -> None:
         if dim_x < 1:
             raise ValueError(f"dim_x must be >= 1, got dim_x={dim_x!r}")
@@ -244,6 +273,15 @@ class FidelityGP:
         self._lengthscale_z_prior = bool(lengthscale_z_prior)
         self._dim_x = int(dim_x)
         self._has_fidelity = bool(has_fidelity)
+        self._fidelity_lengthscales = bool(fidelity_lengthscales) and self._has_fidelity
+        self._fidelity_noise = bool(fidelity_noise) and self._has_fidelity
+        self._layout = Layout(
+            self._dim_x,
+            self._fidelity_lengthscales,
+            self._fidelity_noise,
+            self._priors,
+            self._lengthscale_z_prior,
+        )
         self._rng = np.random.default_rng(seed)
         self._warm_start = bool(warm_start)
         self._max_iters = int(max_iters)
@@ -357,6 +395,9 @@ class FidelityGP:
     def _optimize_hyperparameters(
         self, X: np.ndarray, z: np.ndarray | None, y_s: np.ndarray
     ) -> None:
+        if z is not None and (self._fidelity_lengthscales or self._fidelity_noise):
+            self._optimize_numpy(X, z, y_s)
+            return
         inputs = X if z is None else np.column_stack([X, z])
         Y = y_s[:, None]
         cold = not (self._warm_start and self._hp_fitted)
@@ -383,6 +424,91 @@ class FidelityGP:
             )
             if log_lik is not None and (best is None or log_lik > best[0]):
                 best = (log_lik, self._pull_from_model())
+        if best is None:
+            warnings.warn(
+                "GP hyperparameter fit failed; keeping the previous hyperparameters",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return
+        self._hp = best[1]
+        self._hp_fitted = True
+        _logger.debug("fitted GP hyperparameters %s (log-lik %.4g)", self._hp, best[0])
+
+    def _optimize_numpy(self, X: np.ndarray, z: np.ndarray, y_s: np.ndarray) -> None:
+        """The fit of the fidelity-dependent model (``core.likelihood``), same starts as GPy's."""
+        cold = not (self._warm_start and self._hp_fitted)
+        self._n_fits += 1
+        starts: list[GPHyperparameters] = []
+        if cold:
+            starts.append(self._hp if self._hp_fitted else self._default_hyperparameters())
+            starts.extend(self._random_hyperparameters() for _ in range(self._num_restarts))
+        else:
+            starts.append(self._hp)
+            if self._cold_refit_every and self._n_fits % self._cold_refit_every == 0:
+                starts.append(self._default_hyperparameters())
+        lay = self._layout
+        log = np.log
+        bounds = [(log(self._ls_bounds[0]), log(self._ls_bounds[1]))] * self._dim_x
+        bounds += [
+            (log(self._lz_bounds[0]), log(self._lz_bounds[1])),
+            (log(self._var_bounds[0]), log(self._var_bounds[1])),
+            (log(self._min_noise), log(self._max_noise)),
+        ]
+        if lay.slope:
+            bounds.append(_SLOPE_BOUNDS)
+        if lay.noise_slope:
+            bounds.append(_NOISE_SLOPE_BOUNDS)
+        lo = np.array([b[0] for b in bounds])
+        hi = np.array([b[1] for b in bounds])
+        span = hi - lo
+        best: tuple[float, GPHyperparameters] | None = None
+        for i, start in enumerate(starts):
+            warm_run = not cold and i == 0
+            theta0 = lay.pack(
+                start.lengthscales_x,
+                start.lengthscale_z,
+                start.variance,
+                start.noise,
+                start.lengthscale_slope,
+                start.noise_slope,
+            )
+            theta0 = np.clip(theta0, lo + 1e-4 * span, hi - 1e-4 * span)
+            if lay.slope:  # 0 (the product kernel) stays exactly 0: not a bound
+                theta0[self._dim_x + 3] = start.lengthscale_slope
+            factr = _WARM_FACTR if warm_run else _COLD_FACTR
+            options = {
+                "maxiter": self._warm_max_iters if warm_run else self._max_iters,
+                "ftol": factr * np.finfo(float).eps,
+            }
+            # NOTE: from a cold start the fidelity-dependent parameters free at once led to a
+            # worse optimum than the product kernel's own (log-likelihood 33.0 against 39.6 on
+            # 80 points of `curriculum`): a cold start first fits the product kernel (a = c = 0),
+            # then frees them.
+            stages = [bounds] if warm_run else [_pinned(bounds, lay), bounds]
+            try:
+                with np.errstate(all="ignore"):
+                    for stage in stages:
+                        res = minimize(
+                            negative_log_likelihood,
+                            theta0,
+                            args=(X, z, y_s, lay),
+                            jac=True,
+                            method="L-BFGS-B",
+                            bounds=stage,
+                            options=options,
+                        )
+                        theta0 = np.clip(res.x, lo, hi)
+            except (np.linalg.LinAlgError, ValueError, FloatingPointError) as err:
+                _logger.debug("GP likelihood optimisation failed: %s", err)
+                continue
+            log_lik = -float(res.fun)
+            if not np.isfinite(log_lik) or res.fun >= 1e24:
+                continue
+            l0, lz, s2, eta, a, c = lay.unpack(res.x)
+            hp = GPHyperparameters(l0, lz, s2, eta, a, c if lay.noise_slope else 0.0)
+            if best is None or log_lik > best[0]:
+                best = (log_lik, hp)
         if best is None:
             warnings.warn(
                 "GP hyperparameter fit failed; keeping the previous hyperparameters",
@@ -481,6 +607,8 @@ class FidelityGP:
             lengthscale_z=0.5 if self._has_fidelity else np.inf,
             variance=1.0,
             noise=0.1,
+            lengthscale_slope=0.0,
+            noise_slope=0.01 if self._fidelity_noise else 0.0,
         )
 
     def _random_hyperparameters(self) -> GPHyperparameters:
@@ -492,6 +620,10 @@ class FidelityGP:
             lengthscale_z=float(log_uniform(0.1, 2.0)) if self._has_fidelity else np.inf,
             variance=float(log_uniform(0.3, 3.0)),
             noise=float(log_uniform(max(self._min_noise, 1e-4), min(self._max_noise, 0.3))),
+            lengthscale_slope=float(self._rng.uniform(0.0, 2.0))
+            if self._fidelity_lengthscales
+            else 0.0,
+            noise_slope=float(log_uniform(1e-4, 0.3)) if self._fidelity_noise else 0.0,
         )
 
     def _validated(self, hp: GPHyperparameters) -> GPHyperparameters:
@@ -508,7 +640,17 @@ class FidelityGP:
             raise ValueError(f"variance must be > 0, got variance={hp.variance!r}")
         if not hp.noise > 0:
             raise ValueError(f"noise must be > 0, got noise={hp.noise!r}")
-        return GPHyperparameters(ls_x.copy(), ls_z, float(hp.variance), float(hp.noise))
+        slope = float(hp.lengthscale_slope) if self._has_fidelity else 0.0
+        if not (np.isfinite(slope) and slope > -1.0):
+            raise ValueError(
+                f"lengthscale_slope must be > -1, got lengthscale_slope={hp.lengthscale_slope!r}"
+            )
+        noise_slope = float(hp.noise_slope) if self._has_fidelity else 0.0
+        if not (np.isfinite(noise_slope) and noise_slope >= 0):
+            raise ValueError(f"noise_slope must be >= 0, got noise_slope={hp.noise_slope!r}")
+        return GPHyperparameters(
+            ls_x.copy(), ls_z, float(hp.variance), float(hp.noise), slope, noise_slope
+        )
 
     def _check_data(
         self, X: np.ndarray, z: np.ndarray | None, y: np.ndarray
@@ -543,26 +685,65 @@ class FidelityGP:
         hp = self._hp
         X_scaled = X / hp.lengthscales_x
         sq_norms = (X_scaled**2).sum(1)
-        K = hp.variance * np.exp(-0.5 * scaled_sqdist(X, X, hp.lengthscales_x))
+        D = scaled_sqdist(X, X, hp.lengthscales_x)
+        r = None
+        if z is not None and hp.lengthscale_slope != 0.0:
+            r = lengthscale_factor(z, hp.lengthscale_slope)
+            K = hp.variance * fidelity_x_kernel(D, r, r, self._dim_x)[0]
+        else:
+            K = hp.variance * np.exp(-0.5 * D)
         if z is not None:
             K *= fidelity_kernel(z, z, hp.lengthscale_z)
-        K[np.diag_indices_from(K)] += hp.noise
+        K[np.diag_indices_from(K)] += self._noise_at(z, X.shape[0])
         L = _robust_cholesky(K)
         alpha = solve_triangular(L.T, solve_triangular(L, y_s, lower=True), lower=False)
         z_copy = None if z is None else z.copy()
-        return _Posterior(X.copy(), z_copy, X_scaled, sq_norms, y_s.copy(), L, alpha)
+        return _Posterior(X.copy(), z_copy, X_scaled, sq_norms, y_s.copy(), L, alpha, r)
+
+    def _noise_at(self, z: np.ndarray | None, n: int) -> np.ndarray:
+        """Noise variance (standardised units) of n observations at z: noise + c (1 - z)^2."""
+        hp = self._hp
+        if z is None or hp.noise_slope == 0.0:
+            return np.full(n, hp.noise)
+        return hp.noise + hp.noise_slope * (1.0 - z) ** 2
+
+    def noise_std(self, z: float) -> float:
+        """Fitted observation-noise std at fidelity z, objective units."""
+        hp = self._hp
+        u = 1.0 - float(z) if self._has_fidelity else 0.0
+        return float(np.sqrt(hp.noise + hp.noise_slope * u * u) * self._y_scale)
 
     def _require_posterior(self) -> _Posterior:
         if self._post is None:
             raise RuntimeError("the GP has no data: call fit() first")
         return self._post
 
-    def _cross_kx(self, Xq: np.ndarray) -> np.ndarray:
-        """exp(-0.5 |(x_i - xq_j)/l|^2), shape (n, m)."""
+    def _cross_sqdist(self, Xq: np.ndarray) -> np.ndarray:
+        """|(x_i - xq_j)/l|^2, shape (n, m)."""
         post = self._require_posterior()
         Xq_s = Xq / self._hp.lengthscales_x
         sq = post.sq_norms[:, None] + (Xq_s**2).sum(1)[None, :] - 2.0 * (post.X_scaled @ Xq_s.T)
-        return np.exp(-0.5 * np.maximum(sq, 0.0))
+        return np.maximum(sq, 0.0)
+
+    def _cross_kx(self, Xq: np.ndarray) -> np.ndarray:
+        """exp(-0.5 |(x_i - xq_j)/l|^2), shape (n, m)."""
+        return np.exp(-0.5 * self._cross_sqdist(Xq))
+
+    def _cross_k(
+        self, D: np.ndarray, zq: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """k(train, (xq, zq)) (n, m) from the cross distances D, and the gradient factor 2 / R
+        of the fidelity-dependent x length scales (None when they do not depend on z)."""
+        post = self._require_posterior()
+        hp = self._hp
+        if post.z is None or zq is None:
+            return hp.variance * np.exp(-0.5 * D), None
+        kz = fidelity_kernel(post.z, zq, hp.lengthscale_z)
+        if post.r is None:
+            return hp.variance * np.exp(-0.5 * D) * kz, None
+        rq = lengthscale_factor(zq, hp.lengthscale_slope)
+        kx, factor = fidelity_x_kernel(D, post.r, rq, self._dim_x)
+        return hp.variance * kx * kz, factor
 
     def _check_query(self, Xq: np.ndarray) -> np.ndarray:
         Xq = np.asarray(Xq, dtype=float)
@@ -590,16 +771,26 @@ class FidelityGP:
         m = Xq.shape[0]
         post = self._require_posterior()
         hp = self._hp
-        kx = hp.variance * self._cross_kx(Xq)  # (n, m)
         zm = self._check_z(z_mean, m, "z_mean")
         zs = self._check_z(z_std, m, "z_std")
-        if post.z is None or zm is None or zs is None:
-            k_mean = kx
-            k_std = kx
+        f_mean: np.ndarray | None = None
+        f_std: np.ndarray | None = None
+        if post.r is not None and zm is not None and zs is not None:
+            D = self._cross_sqdist(Xq)
+            k_mean, f_mean = self._cross_k(D, zm)
+            if np.array_equal(zm, zs):
+                k_std, f_std = k_mean, f_mean
+            else:
+                k_std, f_std = self._cross_k(D, zs)
         else:
-            k_mean = kx * fidelity_kernel(post.z, zm, hp.lengthscale_z)
-            same = np.array_equal(zm, zs)
-            k_std = k_mean if same else kx * fidelity_kernel(post.z, zs, hp.lengthscale_z)
+            kx = hp.variance * self._cross_kx(Xq)  # (n, m)
+            if post.z is None or zm is None or zs is None:
+                k_mean = kx
+                k_std = kx
+            else:
+                k_mean = kx * fidelity_kernel(post.z, zm, hp.lengthscale_z)
+                same = np.array_equal(zm, zs)
+                k_std = k_mean if same else kx * fidelity_kernel(post.z, zs, hp.lengthscale_z)
         mean_s = k_mean.T @ post.alpha
         v = solve_triangular(post.L, k_std, lower=True)  # (n, m)
         var_s = np.maximum(hp.variance - np.einsum("ij,ij->j", v, v), _MIN_VARIANCE)
@@ -609,11 +800,16 @@ class FidelityGP:
         if not with_grad:
             return mean, std, None, None
         inv_l2 = 1.0 / hp.lengthscales_x**2
-        # d k_i / d x = -k_i (x - X_i) / l^2, contracted with weights w_i (no (n, m, d) tensor).
+        # d k_i / d x = -k_i (x - X_i) / l^2, contracted with weights w_i (no (n, m, d) tensor);
+        # with z-dependent x length scales each k_i carries the factor 2 / (r_i^2 + r_q^2).
         w_mean = post.alpha[:, None] * k_mean
+        if f_mean is not None:
+            w_mean = w_mean * f_mean
         dmean_s = -(Xq * w_mean.sum(0)[:, None] - w_mean.T @ post.X) * inv_l2
         u = solve_triangular(post.L.T, v, lower=False)  # (K + noise I)^-1 k_std
         w_std = u * k_std
+        if f_std is not None:
+            w_std = w_std * f_std
         dvar_s = 2.0 * (Xq * w_std.sum(0)[:, None] - w_std.T @ post.X) * inv_l2
         dstd_s = dvar_s / (2.0 * std_s[:, None])
         return mean, std, self._y_scale * dmean_s, self._y_scale * dstd_s
@@ -644,7 +840,13 @@ class FidelityGP:
         za = self._check_z(z1, X1.shape[0], "z1")
         zb = self._check_z(z2, X2.shape[0], "z2")
         hp = self._hp
-        return kernel_correlation(X1, za, X2, zb, hp.lengthscales_x, hp.lengthscale_z)
+        if za is None or zb is None or hp.lengthscale_slope == 0.0:
+            return kernel_correlation(X1, za, X2, zb, hp.lengthscales_x, hp.lengthscale_z)
+        D = scaled_sqdist(X1, X2, hp.lengthscales_x)
+        r1 = lengthscale_factor(za, hp.lengthscale_slope)
+        r2 = lengthscale_factor(zb, hp.lengthscale_slope)
+        kx = fidelity_x_kernel(D, r1, r2, self._dim_x)[0]
+        return kx * fidelity_kernel(za, zb, hp.lengthscale_z)
 
     def with_pending(self, X_pend: np.ndarray, z_pend: np.ndarray | float | None) -> FidelityGP:
         """Kriging believer: a copy conditioned on pending points at their posterior mean.
@@ -674,6 +876,18 @@ class FidelityGP:
         n = post.y_s.size
         log_det_half = np.log(np.diag(post.L)).sum()
         return float(-0.5 * post.y_s @ post.alpha - log_det_half - 0.5 * n * np.log(2 * np.pi))
+
+
+def _pinned(bounds: list[tuple[float, float]], layout: Layout) -> list[tuple[float, float]]:
+    """``bounds`` with the fidelity-dependent entries pinned at 0 (the product kernel)."""
+    pinned = list(bounds)
+    i = layout.dim + 3
+    if layout.slope:
+        pinned[i] = (0.0, 0.0)
+        i += 1
+    if layout.noise_slope:
+        pinned[i] = (0.0, 0.0)
+    return pinned
 
 
 def _inside(values: np.ndarray, bounds: tuple[float, float]) -> np.ndarray:

@@ -100,3 +100,31 @@ def kernel_correlation(
     Used to pick the policy-transfer source (paper 3.4) and for BOCA's information gap xi.
     """
     return product_kernel(X1, z1, X2, z2, ls_x, ls_z, 1.0)
+
+
+def lengthscale_factor(z: np.ndarray, slope: float) -> np.ndarray:
+    """r(z) = 1 + a (1 - z): the factor of the x length scales at fidelity z (z_max = 1).
+
+    l_x(z) = l_x0 r(z); a > 0 makes the kernel broader in x at low fidelity, r(z_max) = 1.
+    """
+    z = np.asarray(z, dtype=float).reshape(-1)
+    r = 1.0 + slope * (1.0 - z)
+    if not np.all(r > 0):
+        raise ValueError(f"slope must keep 1 + slope (1 - z) > 0, got slope={slope!r}")
+    return r
+
+
+def fidelity_x_kernel(
+    sqdist: np.ndarray, r1: np.ndarray, r2: np.ndarray, dim: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gibbs SE kernel on x with length scales l_x0 r(z), and 2 / (r1^2 + r2^2), both (n, m).
+
+    sqdist: sum_j ((x_j - x'_j) / l_x0_j)^2, shape (n, m); r1 (n,), r2 (m,): r(z) of each row.
+    k_x = (2 r r' / (r^2 + r'^2))^(d/2) exp(-sqdist / (r^2 + r'^2))   (Gibbs 1997, Paciorek 2004)
+    is positive definite for any positive r (each dimension's length scale l_x0_j r(z)), and is
+    exp(-sqdist / 2) when r = r' = 1. The second output is the factor of the x gradients
+    (d k_x / d x = -k_x (x - x') / l_x0^2 times it).
+    """
+    R = r1[:, None] ** 2 + r2[None, :] ** 2
+    pref = (2.0 * r1[:, None] * r2[None, :] / R) ** (0.5 * dim)
+    return pref * np.exp(-sqdist / R), 2.0 / R

@@ -131,14 +131,22 @@ def _incumbent(gp: FidelityGP, z_max: float) -> float:
     return float(np.max(gp.predict(gp.X_train[at_top], z_max)[0]))
 
 
+EpsilonAt = Callable[[float], float]
+"""z -> the std threshold at fidelity z (objective units)."""
+
+
+def _constant(epsilon: float) -> EpsilonAt:
+    return lambda z: epsilon
+
+
 def _climb_at(
-    gp: FidelityGP, x: np.ndarray, z_min: float, z_max: float, step: float, epsilon: float
+    gp: FidelityGP, x: np.ndarray, z_min: float, z_max: float, step: float, epsilon: EpsilonAt
 ) -> tuple[float, float, list[float], list[np.ndarray]]:
-    """Algorithm 1's climb at a fixed x: z from z_min up while sigma(x, z) < epsilon."""
+    """Algorithm 1's climb at a fixed x: z from z_min up while sigma(x, z) < epsilon(z)."""
     z = float(z_min)
     sigma = float(gp.predict(x[None, :], z)[1][0])
     z_path, x_path = [z], [x]
-    while z < z_max and sigma < epsilon:
+    while z < z_max and sigma < epsilon(z):
         z = _raised(z, step, z_max)
         sigma = float(gp.predict(x[None, :], z)[1][0])
         z_path.append(z)
@@ -151,12 +159,13 @@ _CONVERGED_GRID = 20
 
 
 def _cheapest_unknown(
-    gp: FidelityGP, x: np.ndarray, z_min: float, z_max: float, epsilon: float
+    gp: FidelityGP, x: np.ndarray, z_min: float, z_max: float, epsilon: EpsilonAt
 ) -> tuple[float, float, list[float], list[np.ndarray]]:
-    """The lowest z < z_max of a grid with sigma(x, z) >= epsilon; z_min if there is none."""
+    """The lowest z < z_max of a grid with sigma(x, z) >= epsilon(z); z_min if there is none."""
     grid = z_min + (z_max - z_min) * np.arange(_CONVERGED_GRID) / _CONVERGED_GRID
     sigmas = gp.predict(np.repeat(x[None, :], grid.size, axis=0), grid)[1]
-    unknown = np.nonzero(sigmas >= epsilon)[0]
+    thresholds = np.array([epsilon(float(g)) for g in grid])
+    unknown = np.nonzero(sigmas >= thresholds)[0]
     k = int(unknown[0]) if unknown.size else 0
     return float(grid[k]), float(sigmas[k]), [float(g) for g in grid[: k + 1]], [x] * (k + 1)
 
@@ -181,6 +190,7 @@ def progressive_acquisition(
     redundant_epsilon: float | None = None,
     min_gain: float | None = None,
     cheap_fallback: bool = False,
+    epsilon_floor: EpsilonAt | None = None,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -220,6 +230,9 @@ def progressive_acquisition(
             well, query the most uncertain x of z_max at the cheapest fidelity below z_max that
             the model does not know there (a grid of 20; z_min if it knows them all) instead of
             Algorithm 1's climb with step alpha, which with l_z >= 1 goes straight to z_max.
+        epsilon_floor: z -> a lower bound of the threshold at fidelity z (objective units),
+            e.g. the fitted noise std at z of a GP whose noise depends on z: sigma(x_t, z_t)
+            is compared with max(epsilon, epsilon_floor(z_t)). None: epsilon at every z.
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -283,11 +296,19 @@ def progressive_acquisition(
         x, value = _projected(x, value, acquisition, project)
         return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
 
+    if epsilon_floor is None:
+        eps_at = _constant(float(epsilon))
+    else:
+        floor = epsilon_floor
+
+        def eps_at(z: float) -> float:
+            return max(float(epsilon), float(floor(z)))
+
     with gp.blas_limit():
         z = float(z_min)
         acquisition, x, value, sigma = global_argmax(z)
         z_path, x_path = [z], [x]
-        while z < z_max and sigma < epsilon:
+        while z < z_max and sigma < eps_at(z):
             z = _raised(z, step, z_max)
             acquisition = UCB(gp, z, beta_t, z_max)
             x, value = local(acquisition, x.copy())
@@ -319,14 +340,14 @@ def progressive_acquisition(
             if converged:
                 # No x may beat the incumbent by min_gain at z_max: no full evaluation; the
                 # cheapest fidelity below z_max that the model does not know at x.
-                z, sigma, z_path, x_path = _cheapest_unknown(gp, x, z_min, z_max, epsilon)
+                z, sigma, z_path, x_path = _cheapest_unknown(gp, x, z_min, z_max, eps_at)
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
             elif sigma < known and cheap_fallback:
-                z, sigma, z_path, x_path = _cheapest_unknown(gp, x, z_min, z_max, epsilon)
+                z, sigma, z_path, x_path = _cheapest_unknown(gp, x, z_min, z_max, eps_at)
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
             elif sigma < known:
                 # Climb again, from z_min, at that x; query the first z it does not know.
-                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, epsilon)
+                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at)
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
     return ProgressiveResult(
         x=x,

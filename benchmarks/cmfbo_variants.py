@@ -1,0 +1,107 @@
+"""Screen CMFBOSampler options on the race functions: the race's own studies, a few seeds.
+
+Each (function, noise, variant, seed) is one study run by ``optuna_cmfbo.race.run_one`` (the
+code of ``cmfbo race``: same objective, noise, budget and scoring), with
+``CMFBOSampler(seed=seed, **options)``, where ``options`` is the variant's. The study is named
+``race-<function>-cmfbo~<variant>-seed<seed>[-noise<noise>]`` in ``--storage``, so an
+interrupted screen resumes where it stopped and a finished run is read back, not rerun. Prints,
+per variant, the cost to regret <= 5 % of the range at z_max per seed, its median, the runs that
+reached it, the final regret (median) and the sampler's seconds per trial (median).
+
+Usage::
+
+    python benchmarks/cmfbo_variants.py --function curriculum --variants base,ls,noise,ls+noise \
+        --seeds 3 --storage sqlite:////work/runs/race/variants-curriculum.db
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+from typing import Any
+
+import numpy as np
+
+from optuna_cmfbo import race
+from optuna_cmfbo.test_functions import get_function
+
+# Variant name -> CMFBOSampler options; "+" joins variants ("ls+noise").
+OPTIONS: dict[str, dict[str, Any]] = {
+    "base": {},
+    "ls": {"fidelity_lengthscales": True},
+    "noise": {"fidelity_noise": True},
+    "priors": {"priors": True},
+}
+
+
+def options_of(variant: str) -> dict[str, Any]:
+    merged: dict[str, Any] = {}
+    for part in variant.split("+"):
+        if part not in OPTIONS:
+            raise ValueError(f"variant parts must be in {sorted(OPTIONS)}, got variant={variant!r}")
+        merged.update(OPTIONS[part])
+    return merged
+
+
+def _make_sampler(name: str, seed: int, *, cost: Any = None) -> Any:
+    if name.startswith("cmfbo~"):
+        from optuna_cmfbo import CMFBOSampler
+
+        return CMFBOSampler(seed=seed, **options_of(name.split("~", 1)[1]))
+    return _original(name, seed, cost=cost)
+
+
+_original = race.make_sampler
+race.make_sampler = _make_sampler  # type: ignore[assignment]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--function", required=True)
+    parser.add_argument("--variants", default="base")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--budget", type=float, default=40.0)
+    parser.add_argument("--noise", type=float, default=0.0)
+    parser.add_argument("--storage", default=None)
+    args = parser.parse_args()
+    fn = get_function(args.function)
+    target = fn.optimal_value - 0.05 * fn.value_range()
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    print(f"{args.function}, noise {args.noise:g}, budget {args.budget:g}, seeds {list(seeds)}")
+    print(
+        "| variant | cost to 5 % per seed | median (reached) | final regret (median) | "
+        "z_max share | s / trial |"
+    )
+    print("|---|---|---|---|---|---|")
+    for variant in args.variants.split(","):
+        options_of(variant)  # fail early on a bad name
+        costs, finals, shares, secs = [], [], [], []
+        for seed in seeds:
+            run = race.run_one(
+                args.function,
+                f"cmfbo~{variant}",
+                seed,
+                args.budget,
+                noise=args.noise,
+                storage=args.storage,
+            )
+            costs.append(run.cost_to_reach(target))
+            finals.append(fn.optimal_value - float(run.best[-1]))
+            shares.append(float(np.mean(run.at_z_max)))
+            secs.append(run.seconds_per_trial)
+        reached = sum(math.isfinite(c) for c in costs)
+        median = statistics.median(costs)
+        per_seed = ", ".join("never" if not math.isfinite(c) else f"{c:.1f}" for c in costs)
+        med = "never" if not math.isfinite(median) else f"{median:.1f}"
+        print(
+            f"| {variant} | {per_seed} | {med} ({reached}/{len(costs)}) | "
+            f"{statistics.median(finals):.3g} | {statistics.median(shares):.0%} | "
+            f"{statistics.median(secs):.2f} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()

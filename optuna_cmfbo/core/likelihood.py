@@ -1,0 +1,139 @@
+"""Log marginal likelihood, and its gradient, of the fidelity GP with z-dependent x length scales
+and z-dependent noise (``FidelityGP(fidelity_lengthscales=True)`` / ``fidelity_noise=True``).
+
+The model (z in [0, 1], z_max = 1, u = 1 - z):
+
+    k((x, z), (x', z')) = s^2 k_x(x, x'; z, z') exp(-0.5 (z - z')^2 / l_z^2)
+    k_x = (2 r r' / (r^2 + r'^2))^(d/2) exp(-D / (r^2 + r'^2)),  D = sum_j ((x_j - x'_j) / l0_j)^2
+    r(z) = 1 + a u                  x length scales l0 r(z): l0 at z_max, l0 (1 + a) at z_min
+    noise variance at z: eta + c u^2      (eta at z_max; c = 0: homoscedastic)
+
+With a = 0 and c = 0 it is the product SE kernel of paper eq. 7 (core.kernel.product_kernel).
+GPy has no such kernel, so the fit is done here with scipy's L-BFGS-B on
+
+    theta = (log l0 (d), log l_z, log s^2, log eta, [a], [c])
+
+([a] with fidelity_lengthscales, [c] with fidelity_noise; a and c linear, so that 0 is inside
+their bounds and has a gradient), returning the negative log
+marginal likelihood (minus the log priors with ``priors``) and its analytic gradient:
+d nll / d theta = -0.5 sum_ij (alpha alpha^T - K^-1)_ij dK_ij / d theta.
+
+Notations: n training rows, d dimension of x; X (n, d) in [0, 1]^d, z (n,), y (n,) standardised.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import cho_solve
+
+from optuna_cmfbo.core.kernel import fidelity_x_kernel, scaled_sqdist
+
+# Priors with ``priors=True``: those of core.gp (Optuna GPSampler's), on the parameter values.
+_LENGTHSCALE_PRIOR_RATE = 0.1
+_VARIANCE_PRIOR = (2.0, 1.0)
+_NOISE_PRIOR = (1.1, 30.0)
+# A failed Cholesky factorisation returns this value (and a zero gradient) so that L-BFGS-B
+# backs off instead of stopping.
+_BAD_VALUE = 1e25
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Which entries theta has: d log length scales, log l_z, log s^2, log eta, [a], [c]."""
+
+    dim: int
+    slope: bool
+    noise_slope: bool
+    priors: bool = False
+    lengthscale_z_prior: bool = True
+
+    @property
+    def size(self) -> int:
+        return self.dim + 3 + int(self.slope) + int(self.noise_slope)
+
+    def unpack(self, theta: np.ndarray) -> tuple[np.ndarray, float, float, float, float, float]:
+        """(l0 (d,), l_z, s^2, eta, a, c); a = 0 and c = 0 where the layout has no entry."""
+        d = self.dim
+        l0 = np.exp(theta[:d])
+        lz, s2, eta = (float(v) for v in np.exp(theta[d : d + 3]))
+        i = d + 3
+        a = float(theta[i]) if self.slope else 0.0
+        i += int(self.slope)
+        c = float(theta[i]) if self.noise_slope else 0.0
+        return l0, lz, s2, eta, a, c
+
+    def pack(
+        self, l0: np.ndarray, lz: float, s2: float, eta: float, a: float, c: float
+    ) -> np.ndarray:
+        parts = [np.log(np.asarray(l0, dtype=float)), np.log([lz, s2, eta])]
+        if self.slope:
+            parts.append(np.array([a]))
+        if self.noise_slope:
+            parts.append(np.array([c]))
+        return np.concatenate(parts)
+
+
+def negative_log_likelihood(
+    theta: np.ndarray, X: np.ndarray, z: np.ndarray, y: np.ndarray, layout: Layout
+) -> tuple[float, np.ndarray]:
+    """(-log p(y | X, z, theta) [- log prior], its gradient (layout.size,)) at theta."""
+    n, d = X.shape
+    l0, lz, s2, eta, a, c = layout.unpack(theta)
+    u = 1.0 - z
+    D = scaled_sqdist(X, X, l0)
+    if layout.slope:
+        r = 1.0 + a * u
+        if not np.all(r > 0):
+            return _BAD_VALUE, np.zeros(layout.size)
+        kx, two_over_R = fidelity_x_kernel(D, r, r, d)
+    else:
+        r = np.ones(n)
+        kx, two_over_R = np.exp(-0.5 * D), np.ones((n, n))
+    dz2 = (z[:, None] - z[None, :]) ** 2
+    Ks = s2 * kx * np.exp(-0.5 * dz2 / lz**2)
+    noise = eta + c * u**2
+    K = Ks.copy()
+    K[np.diag_indices(n)] += noise
+    try:
+        L = np.linalg.cholesky(K)
+    except np.linalg.LinAlgError:
+        return _BAD_VALUE, np.zeros(layout.size)
+    alpha = cho_solve((L, True), y)
+    nll = 0.5 * float(y @ alpha) + float(np.log(np.diag(L)).sum()) + 0.5 * n * np.log(2 * np.pi)
+    W = np.outer(alpha, alpha) - cho_solve((L, True), np.eye(n))
+    WK = W * Ks
+    grad_ll = np.empty(layout.size)  # d log p / d theta = 0.5 sum(W * dK)
+    # length scales of x: dK/dlog l0_j = Ks (2 / R) (x_j - x'_j)^2 / l0_j^2
+    M = WK * two_over_R
+    Xs = X / l0
+    grad_ll[:d] = 0.5 * (2.0 * (M.sum(1) @ Xs**2) - 2.0 * np.sum(Xs * (M @ Xs), axis=0))
+    grad_ll[d] = 0.5 * float(np.sum(WK * dz2)) / lz**2  # dK/dlog l_z = Ks dz^2 / l_z^2
+    grad_ll[d + 1] = 0.5 * float(WK.sum())  # dK/dlog s^2 = Ks
+    w_diag = np.diag(W)
+    grad_ll[d + 2] = 0.5 * float(w_diag.sum()) * eta  # dK/dlog eta = eta I
+    i = d + 3
+    if layout.slope:
+        # log k_x = (d/2)(log 2 + log r + log r' - log R) - D / R, R = r^2 + r'^2
+        R = r[:, None] ** 2 + r[None, :] ** 2
+        dR = 2.0 * (r * u)[:, None] + 2.0 * (r * u)[None, :]
+        q = u / r
+        dlog = 0.5 * d * (q[:, None] + q[None, :] - dR / R) + D * dR / R**2
+        grad_ll[i] = 0.5 * float(np.sum(WK * dlog))
+        i += 1
+    if layout.noise_slope:
+        grad_ll[i] = 0.5 * float(np.sum(w_diag * u**2))
+    if layout.priors:
+        ls_index = list(range(d)) + ([d] if layout.lengthscale_z_prior else [])
+        ls = np.exp(theta[ls_index])
+        rate = _LENGTHSCALE_PRIOR_RATE
+        nll += rate * float(np.sum(ls**2 + ls**-2))
+        grad_ll[ls_index] -= rate * (2.0 * ls**2 - 2.0 * ls**-2)
+        shape, b = _VARIANCE_PRIOR
+        nll -= (shape - 1.0) * np.log(s2) - b * s2
+        grad_ll[d + 1] += (shape - 1.0) - b * s2
+        shape, b = _NOISE_PRIOR
+        nll -= (shape - 1.0) * np.log(eta) - b * eta
+        grad_ll[d + 2] += (shape - 1.0) - b * eta
+    return float(nll), -grad_ll
