@@ -32,6 +32,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "ls": {"fidelity_lengthscales": True},
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},
+    "ei": {"z_max_acquisition": "logei"},
 }
 
 

@@ -92,6 +92,8 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_noise: a noise variance that depends on z, eta + c (1 - z)^2 with c fitted
             (``FidelityGP(fidelity_noise=True)``); the noise floor of epsilon is then the
             fitted noise std at each fidelity Algorithm 1 looks at.
+        z_max_acquisition: ``"ucb"`` (paper eq. 8) or ``"logei"``: a step at z_max chooses
+            its x by log EI at z_max (``progressive_acquisition(z_max_acquisition=)``).
 
     Raises:
         ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,
@@ -121,6 +123,7 @@ class CMFBOSampler(FidelityGPSampler):
         cheap_fallback: bool = False,
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = False,
+        z_max_acquisition: str = "ucb",
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -159,6 +162,12 @@ class CMFBOSampler(FidelityGPSampler):
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
         self._gp_options["fidelity_noise"] = bool(fidelity_noise)
+        if z_max_acquisition not in ("ucb", "logei"):
+            raise ValueError(
+                "z_max_acquisition must be 'ucb' or 'logei', got "
+                f"z_max_acquisition={z_max_acquisition!r}"
+            )
+        self._z_max_acquisition = z_max_acquisition
         if max_lengthscale_z is not None:
             if not (isinstance(max_lengthscale_z, (int, float)) and max_lengthscale_z > 0.05):
                 raise ValueError(
@@ -242,6 +251,7 @@ class CMFBOSampler(FidelityGPSampler):
             min_gain=self.scaled_min_gain(gp),
             cheap_fallback=self._cheap_fallback,
             epsilon_floor=gp.noise_std if self._gp_options["fidelity_noise"] else None,
+            z_max_acquisition=self._z_max_acquisition,
         )
         return Proposal(
             x=result.x,

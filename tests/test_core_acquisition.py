@@ -128,3 +128,29 @@ def test_optimize_acquisition_on_gp_mean_finds_peak() -> None:
     acq = UCB(gp, None, 0.0, None)
     x, _ = optimize_acquisition(acq, dim=2, rng=np.random.default_rng(4), n_candidates=100)
     np.testing.assert_allclose(x, [0.6, 0.6], atol=0.02)
+
+
+def test_log_ei_is_stable_and_its_gradient_is_right() -> None:
+    from scipy.stats import norm
+
+    from optuna_cmfbo.core.acquisition import LogEI, log_h
+
+    u = np.array([-3.0, -1.0, 0.0, 0.5, 4.0])
+    np.testing.assert_allclose(log_h(u)[0], np.log(u * norm.cdf(u) + norm.pdf(u)), rtol=1e-10)
+    far = log_h(np.array([-40.0, -5.0 - 1e-9, -5.0]))[0]
+    assert np.all(np.isfinite(far)) and far[1] == pytest.approx(far[2], abs=1e-6)
+    rng = np.random.default_rng(0)
+    X, z, y = rng.random((10, 2)), rng.random(10), rng.standard_normal(10)
+    gp = FidelityGP(2)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.3, 0.4]), 0.5, 1.0, 0.01))
+    gp.fit(X, z, y, optimize=False)
+    acq = LogEI(gp, 1.0, float(y.max()) + 1.0)
+    Xq = rng.random((4, 2))
+    _, grad = acq.value_and_grad(Xq)
+    h = 1e-6
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = h
+        np.testing.assert_allclose(
+            grad[:, j], (acq(Xq + e) - acq(Xq - e)) / (2 * h), rtol=1e-5, atol=1e-6
+        )

@@ -295,3 +295,28 @@ def test_cheap_fallback_queries_the_cheapest_unknown_fidelity_below_z_max() -> N
     assert result.sigma >= epsilon
     below = gp.predict(np.repeat(result.x[None], 1, axis=0), result.z - 0.05)[1][0]
     assert below < epsilon  # the grid point below is known: the cheapest unknown one
+
+
+def test_epsilon_floor_raises_the_threshold_per_fidelity() -> None:
+    # Data at z = 0 and 0.25: with epsilon = 0.1 range z stops at 0.5 (first test). A floor
+    # above sigma at 0.5 only lets it climb further, a floor of 0 changes nothing.
+    gp = _gp_with_data_at([0.0, 0.25])
+    epsilon = 0.1 * gp.y_range
+    assert _run(gp, epsilon, epsilon_floor=lambda z: 0.0).z_path == pytest.approx([0, 0.25, 0.5])
+    high = _run(gp, epsilon, epsilon_floor=lambda z: 1e9 if z >= 0.5 else 0.0)
+    assert high.z_path[-1] > 0.5
+
+
+def test_log_ei_chooses_the_z_max_step() -> None:
+    from optuna_cmfbo.core.acquisition import LogEI
+
+    gp = _gp_with_data_at([0.0, 0.25, 0.5, 0.75, 1.0])
+    epsilon = 1e9  # everything known: climb to z_max, then the z_max step decides x
+    ucb = _run(gp, epsilon, local_radius=np.inf)
+    ei = _run(gp, epsilon, local_radius=np.inf, z_max_acquisition="logei")
+    assert ucb.z == ei.z == 1.0
+    best = float(np.max(gp.predict(gp.X_train[gp.z_train == 1.0], 1.0)[0]))
+    log_ei = LogEI(gp, 1.0, best)
+    assert log_ei(ei.x[None])[0] >= log_ei(ucb.x[None])[0] - 1e-9
+    with pytest.raises(ValueError, match="z_max_acquisition"):
+        _run(gp, epsilon, z_max_acquisition="ei")

@@ -21,6 +21,7 @@ from typing import Any, Protocol
 
 import numpy as np
 from scipy.optimize import minimize
+from scipy.special import erfcx, log_ndtr
 
 from optuna_cmfbo.core.gp import FidelityGP
 
@@ -83,6 +84,52 @@ def ucb(
     For GP-UCB use z_mean = z_std = 1 (z_max); for a GP without fidelity pass None.
     """
     return UCB(gp, z_mean, beta, z_std)(X)
+
+
+_LOG_SQRT_2PI = 0.5 * float(np.log(2.0 * np.pi))
+
+
+def log_h(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """log h(u) with h(u) = u Phi(u) + phi(u) (EI / sigma), and Phi(u) / h(u) = d log h / du.
+
+    For u < -5 h(u) = phi(u) (1 + u sqrt(pi/2) erfcx(-u / sqrt 2)), which has no underflow.
+    """
+    u = np.asarray(u, dtype=float)
+    log_phi = -0.5 * u**2 - _LOG_SQRT_2PI
+    far = u < -5.0
+    uf = np.where(far, u, -5.0)
+    un = np.where(far, 0.0, u)
+    log_far = log_phi + np.log1p(uf * np.sqrt(np.pi / 2) * erfcx(-uf / np.sqrt(2.0)))
+    near = un * np.exp(log_ndtr(un)) + np.exp(-0.5 * un**2 - _LOG_SQRT_2PI)
+    value = np.where(far, log_far, np.log(np.maximum(near, 1e-300)))
+    return value, np.exp(log_ndtr(u) - value)
+
+
+class LogEI:
+    """log EI(x) at fidelity z: log(sigma h((mu - best) / sigma)), mu and sigma at (x, z).
+
+    The acquisition of Optuna's GPSampler (and BoTorch's LogExpectedImprovement) on the latent
+    f, with best the incumbent (objective units).
+    """
+
+    def __init__(self, gp: FidelityGP, z: float | None, best: float) -> None:
+        if not np.isfinite(best):
+            raise ValueError(f"best must be finite, got best={best!r}")
+        self.gp = gp
+        self.z = z
+        self.best = float(best)
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        mean, std, _, _ = self.gp.mean_and_std(X, self.z, self.z)
+        return np.log(std) + log_h((mean - self.best) / std)[0]
+
+    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mean, std, dmean, dstd = self.gp.mean_and_std(X, self.z, self.z, with_grad=True)
+        assert dmean is not None and dstd is not None
+        u = (mean - self.best) / std
+        value, ratio = log_h(u)
+        du = (dmean - u[:, None] * dstd) / std[:, None]
+        return np.log(std) + value, dstd / std[:, None] + ratio[:, None] * du
 
 
 def maximize(

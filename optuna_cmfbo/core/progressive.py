@@ -27,7 +27,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optuna_cmfbo.core.acquisition import UCB, Acquisition, maximize, optimize_acquisition, ucb_beta
+from optuna_cmfbo.core.acquisition import (
+    UCB,
+    Acquisition,
+    LogEI,
+    maximize,
+    optimize_acquisition,
+    ucb_beta,
+)
 from optuna_cmfbo.core.gp import FidelityGP
 
 LocalOptimizer = Callable[[Acquisition, np.ndarray], tuple[np.ndarray, float]]
@@ -191,6 +198,7 @@ def progressive_acquisition(
     min_gain: float | None = None,
     cheap_fallback: bool = False,
     epsilon_floor: EpsilonAt | None = None,
+    z_max_acquisition: str = "ucb",
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -233,6 +241,11 @@ def progressive_acquisition(
         epsilon_floor: z -> a lower bound of the threshold at fidelity z (objective units),
             e.g. the fitted noise std at z of a GP whose noise depends on z: sigma(x_t, z_t)
             is compared with max(epsilon, epsilon_floor(z_t)). None: epsilon at every z.
+        z_max_acquisition: ``"ucb"`` (eq. 8) or ``"logei"``: the x of a step at z_max (the
+            last raised step, and the fallback's global argmax at z_max) maximises log EI at
+            z_max over the incumbent (the best posterior mean at an observed z_max point; the
+            best at any observed x before one exists) instead of the UCB. The reported
+            acquisition value is the UCB at that x either way.
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -276,16 +289,31 @@ def progressive_acquisition(
     if not np.all(widths > 0):
         raise ValueError(f"local_radius must be > 0, got local_radius={local_radius!r}")
     radius = widths if np.all(np.isfinite(widths)) else None
+    if z_max_acquisition not in ("ucb", "logei"):
+        raise ValueError(
+            "z_max_acquisition must be 'ucb' or 'logei', got "
+            f"z_max_acquisition={z_max_acquisition!r}"
+        )
+    use_ei = z_max_acquisition == "logei"
     if local_optimizer is None:
         local = _default_local_optimizer(max_iters, radius)
     else:
         local = local_optimizer
 
+    def ei_best() -> float:
+        best = _incumbent(gp, z_max)
+        if np.isfinite(best):
+            return best
+        return float(np.max(gp.predict(gp.X_train, z_max)[0]))
+
     def global_argmax(z: float) -> tuple[UCB, np.ndarray, float, float]:
         """Multi-start argmax of a(x; z) (eq. 8), projected; with sigma(x, z)."""
         acquisition = UCB(gp, z, beta_t, z_max)
+        chooser: Acquisition = acquisition
+        if use_ei and z >= z_max:
+            chooser = LogEI(gp, z_max, ei_best())
         x, value = optimize_acquisition(
-            acquisition,
+            chooser,
             dim=gp.dim_x,
             rng=rng,
             n_starts=n_starts,
@@ -294,6 +322,8 @@ def progressive_acquisition(
             max_iters=max_iters,
         )
         x, value = _projected(x, value, acquisition, project)
+        if chooser is not acquisition:
+            value = float(acquisition(x[None, :])[0])
         return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
 
     if epsilon_floor is None:
@@ -311,7 +341,11 @@ def progressive_acquisition(
         while z < z_max and sigma < eps_at(z):
             z = _raised(z, step, z_max)
             acquisition = UCB(gp, z, beta_t, z_max)
-            x, value = local(acquisition, x.copy())
+            if use_ei and z >= z_max:
+                x, _ = local(LogEI(gp, z_max, ei_best()), x.copy())
+                value = float(acquisition(x[None, :])[0])
+            else:
+                x, value = local(acquisition, x.copy())
             x, value = _projected(x, value, acquisition, project)
             sigma = float(gp.predict(x[None, :], z)[1][0])
             z_path.append(z)
