@@ -633,3 +633,16 @@ def test_after_convergence_the_budget_buys_cheap_fidelities() -> None:
     at_z_max, total, best = _cost_after_the_optimum(CMFBOSampler(seed=0, min_gain=0.02))
     assert at_z_max <= 0.3 * total
     assert best >= 0.99
+
+
+def test_fidelity_dependent_gp_and_log_ei_options_run_a_study() -> None:
+    sampler = CMFBOSampler(
+        seed=0, fidelity_lengthscales=True, fidelity_noise=True, z_max_acquisition="logei"
+    )
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    study.optimize(moving_quadratic, n_trials=14)
+    z = np.array([t.params["z"] for t in study.trials])
+    assert np.all((z >= 0.0) & (z <= 1.0)) and np.any(z > 0.0)
+    assert all(t.user_attrs[attrs.PHASE] == "cmfbo" for t in study.trials[5:])
+    with pytest.raises(ValueError, match="z_max_acquisition"):
+        CMFBOSampler(z_max_acquisition="ei")
