@@ -33,6 +33,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},
     "ei": {"z_max_acquisition": "logei"},
+    "jump": {"jump_cost": 0.5},
 }
 
 

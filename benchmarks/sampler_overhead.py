@@ -17,6 +17,7 @@ Usage::
 
     python benchmarks/sampler_overhead.py                     # the issue's three cases
     python benchmarks/sampler_overhead.py --cases gp:200:12 --asks 3
+    python benchmarks/sampler_overhead.py --cases cmfbo~noise:200:12,gp:200:12   # an option set
 """
 
 from __future__ import annotations
@@ -54,14 +55,19 @@ class Timing:
 
 
 def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
-    if name == "cmfbo":
+    if name == "cmfbo" or name.startswith("cmfbo~"):
         from optuna_cmfbo import CMFBOSampler
 
-        sampler: optuna.samplers.BaseSampler = CMFBOSampler(seed=seed)
+        options: dict[str, object] = {}
+        if "~" in name:  # a variant of benchmarks/cmfbo_variants.py, e.g. cmfbo~noise+ei
+            from cmfbo_variants import options_of
+
+            options = options_of(name.split("~", 1)[1])
+        sampler: optuna.samplers.BaseSampler = CMFBOSampler(seed=seed, **options)  # type: ignore[arg-type]
         return sampler
     if name == "gp":
         return optuna.samplers.GPSampler(seed=seed)
-    raise ValueError(f"sampler must be 'cmfbo' or 'gp', got sampler={name!r}")
+    raise ValueError(f"sampler must be 'cmfbo', 'cmfbo~<variant>' or 'gp', got sampler={name!r}")
 
 
 def prefilled_study(case: Case, seed: int) -> tuple[optuna.Study, Curriculum]:

@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 import optuna
+from optuna.trial import TrialState
 
 from optuna_cmfbo._gp_sampler import (
     FidelityGPSampler,
@@ -24,11 +25,34 @@ from optuna_cmfbo._gp_sampler import (
     projection,
     ucb_at_z_max,
 )
+from optuna_cmfbo.callbacks import trial_cost
+from optuna_cmfbo.core.boca import CostModel
 from optuna_cmfbo.core.gp import FidelityGP
 from optuna_cmfbo.core.progressive import epsilon_in_objective_units, progressive_acquisition
+from optuna_cmfbo.fidelity import normalized_fidelity
 from optuna_cmfbo.search_space import SearchSpace
 
 __all__ = ["CMFBOSampler"]
+
+
+def _cost_model(study: optuna.Study, fidelity_param: str) -> CostModel:
+    """lambda(z), log-linear, fitted on the finished trials with a ``cost`` > 0 (as BOCA's)."""
+    z_list: list[float] = []
+    costs: list[float] = []
+    finished = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+    for trial in study.get_trials(deepcopy=False, states=finished):
+        z = normalized_fidelity(trial, fidelity_param)
+        try:
+            cost = trial_cost(trial)
+        except ValueError:
+            continue
+        if z is not None and cost is not None and cost > 0:
+            z_list.append(z)
+            costs.append(cost)
+    model = CostModel()
+    model.fit(np.array(z_list), np.array(costs))
+    return model
+
 
 # NOTE: a warm-started fit can stay in a degenerate "all noise" optimum (noise variance 0.96,
 # a flat mean) for 20 trials on the misleading function, until the periodic cold refit; with
@@ -94,6 +118,10 @@ class CMFBOSampler(FidelityGPSampler):
             fitted noise std at each fidelity Algorithm 1 looks at.
         z_max_acquisition: ``"ucb"`` (paper eq. 8) or ``"logei"``: a step at z_max chooses
             its x by log EI at z_max (``progressive_acquisition(z_max_acquisition=)``).
+        jump_cost: a fraction of a full evaluation's cost: when Algorithm 1 stops at a z < z_max
+            that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
+            fitted on the trials' ``cost``), the query goes to z_max instead
+            (``progressive_acquisition(jump_cost=)``); None: off.
 
     Raises:
         ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,
@@ -124,6 +152,7 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = False,
         z_max_acquisition: str = "ucb",
+        jump_cost: float | None = None,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -168,6 +197,11 @@ class CMFBOSampler(FidelityGPSampler):
                 f"z_max_acquisition={z_max_acquisition!r}"
             )
         self._z_max_acquisition = z_max_acquisition
+        if jump_cost is not None and not (
+            isinstance(jump_cost, (int, float)) and 0 < jump_cost <= 1
+        ):
+            raise ValueError(f"jump_cost must be None or in (0, 1], got jump_cost={jump_cost!r}")
+        self._jump_cost = None if jump_cost is None else float(jump_cost)
         if max_lengthscale_z is not None:
             if not (isinstance(max_lengthscale_z, (int, float)) and max_lengthscale_z > 0.05):
                 raise ValueError(
@@ -234,6 +268,15 @@ class CMFBOSampler(FidelityGPSampler):
         if not space.has_fidelity:
             return ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, rng, project)
         epsilon = self.scaled_epsilon(gp)
+        cost_ratio = None
+        if self._jump_cost is not None:
+            model = _cost_model(study, self._fidelity_param)
+            if model.log_slope > 0:  # two costed fidelities at least, dearer at z_max
+                full = float(model.predict(1.0))
+
+                def cost_ratio(z: float) -> float:
+                    return float(model.predict(z)) / full
+
         result = progressive_acquisition(
             gp,
             t=t,
@@ -252,6 +295,8 @@ class CMFBOSampler(FidelityGPSampler):
             cheap_fallback=self._cheap_fallback,
             epsilon_floor=gp.noise_std if self._gp_options["fidelity_noise"] else None,
             z_max_acquisition=self._z_max_acquisition,
+            cost_ratio=cost_ratio,
+            jump_cost=self._jump_cost,
         )
         return Proposal(
             x=result.x,

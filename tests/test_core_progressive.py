@@ -320,3 +320,13 @@ def test_log_ei_chooses_the_z_max_step() -> None:
     assert log_ei(ei.x[None])[0] >= log_ei(ucb.x[None])[0] - 1e-9
     with pytest.raises(ValueError, match="z_max_acquisition"):
         _run(gp, epsilon, z_max_acquisition="ei")
+
+
+def test_a_stop_that_costs_nearly_a_full_evaluation_jumps_to_z_max() -> None:
+    gp = _gp_with_data_at([0.0, 0.25])  # Algorithm 1 stops at z = 0.5 (first test)
+    epsilon = 0.1 * gp.y_range
+    ratio = lambda z: z  # noqa: E731  (cost(z) / cost(z_max))
+    jumped = _run(gp, epsilon, cost_ratio=ratio, jump_cost=0.4)
+    assert jumped.z == 1.0 and jumped.z_path == pytest.approx([0.0, 0.25, 0.5, 1.0])
+    assert _run(gp, epsilon, cost_ratio=ratio, jump_cost=0.6).z == 0.5
+    assert _run(gp, epsilon, jump_cost=0.4).z == 0.5  # no cost model: no jump

@@ -199,6 +199,8 @@ def progressive_acquisition(
     cheap_fallback: bool = False,
     epsilon_floor: EpsilonAt | None = None,
     z_max_acquisition: str = "ucb",
+    cost_ratio: Callable[[float], float] | None = None,
+    jump_cost: float | None = None,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -246,6 +248,11 @@ def progressive_acquisition(
             z_max over the incumbent (the best posterior mean at an observed z_max point; the
             best at any observed x before one exists) instead of the UCB. The reported
             acquisition value is the UCB at that x either way.
+        cost_ratio, jump_cost: z -> lambda(z) / lambda(z_max) (a cost model), and a fraction:
+            when Algorithm 1 stops at a z < z_max whose cost is at least ``jump_cost`` of a
+            full evaluation, the query goes to z_max instead (a z_max step from that x): an
+            evaluation that costs nearly a full one but is not at z_max can never be the
+            answer. None (either): no such rule.
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -342,6 +349,23 @@ def progressive_acquisition(
             z = _raised(z, step, z_max)
             acquisition = UCB(gp, z, beta_t, z_max)
             if use_ei and z >= z_max:
+                x, _ = local(LogEI(gp, z_max, ei_best()), x.copy())
+                value = float(acquisition(x[None, :])[0])
+            else:
+                x, value = local(acquisition, x.copy())
+            x, value = _projected(x, value, acquisition, project)
+            sigma = float(gp.predict(x[None, :], z)[1][0])
+            z_path.append(z)
+            x_path.append(x)
+        if (
+            cost_ratio is not None
+            and jump_cost is not None
+            and z < z_max
+            and float(cost_ratio(z)) >= jump_cost
+        ):
+            z = float(z_max)
+            acquisition = UCB(gp, z, beta_t, z_max)
+            if use_ei:
                 x, _ = local(LogEI(gp, z_max, ei_best()), x.copy())
                 value = float(acquisition(x[None, :])[0])
             else:
