@@ -18,13 +18,14 @@ Internally every objective is maximised: ``y = value`` for ``direction="maximize
 ``y = -value`` for minimize.
 
 Parallel workers. Each proposal is saved in the trial's system attributes before the objective
-receives it; a RUNNING trial of another worker is a pending point (its saved proposal merged with
-the parameters it has already set), and the GP is conditioned on it by kriging believer
-(``FidelityGP.with_pending``) so that another worker does not get the same proposal. Two
-workers that sample at the same moment cannot see each other that way: after the acquisition
-optimisation a trial re-reads the settled proposals of the other RUNNING trials (waiting for
-lower-numbered ones still sampling) and proposes again, conditioned on any within
-``_DUPLICATE_TOL`` (:mod:`optuna_cmfbo._proposals`).
+receives it; the known points of other trials that the GP was not fitted on (RUNNING trials: their
+saved proposal merged with the parameters they have set; enqueued ones; trials that finished
+after the observations were read) are pending points, and the GP is conditioned on them by
+kriging believer (``FidelityGP.with_pending``) so that another worker does not get the same
+proposal. Two workers that sample at the same moment cannot see each other that way: after the
+acquisition optimisation a trial takes the study's proposal turn (mutually exclusive across
+workers), proposes again, conditioned on any known point within ``_DUPLICATE_TOL``, and saves
+its proposal before giving the turn up (:mod:`optuna_cmfbo._proposals`).
 
 Notations:
     n: observations, p: pending points, d: columns of x (``SearchSpace.dim``).
@@ -82,7 +83,7 @@ N_PENDING_KEY = "cmfbo:n_pending"
 # System attribute: {"moves": re-proposals, "wait_s", "seconds"} of the duplicate check.
 DEDUPLICATION_KEY = "cmfbo:deduplication"
 # Two proposals closer than this (max-norm in the unit cube of (x, z)) are one point; at most
-# _MAX_REPROPOSALS new proposals; wait at most _PROPOSAL_WAIT_S for lower trials still sampling.
+# _MAX_REPROPOSALS new proposals; wait at most _PROPOSAL_WAIT_S for the proposal turn.
 _DUPLICATE_TOL = 1e-3
 _MAX_REPROPOSALS = 3
 _PROPOSAL_WAIT_S = 10.0
@@ -331,14 +332,13 @@ class FidelityGPSampler(BaseSampler):
             self._warn_left_out(obs)
             if len(obs) < max(1, self._n_startup_trials):
                 return {}  # startup: sample_independent draws x at random, z at _startup_z
-            _proposals.mark_sampling(study, trial)
             gp = self._fit(space, obs)
-            gp_pending = self._condition_on_pending(study, trial, space, names, gp)
+            gp_pending = self._condition_on_pending(study, trial, space, names, gp, obs)
             n_pending = gp_pending.n_pending
             t = len(obs) + 1
             proposal = self._propose(study, gp_pending, space, obs, t, self._trial_rng(trial))
             params = space.decode(proposal.x[: space.dim], proposal.z)
-            proposal, params = self._avoid_earlier_proposals(
+            proposal, params = self._settle_proposal(
                 study, trial, space, names, gp_pending, obs, t, proposal, params
             )
             self._last_observations = [tr.number for tr in obs.trials]
@@ -460,21 +460,32 @@ class FidelityGPSampler(BaseSampler):
         space: SearchSpace,
         names: Sequence[str],
         gp: FidelityGP,
+        obs: Observations,
     ) -> FidelityGP:
-        running = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-        pending = []
-        for other in running:
-            if other.number == trial.number:
-                continue
-            params = _load_proposal(other)
-            if _contains(space, params, names):
-                pending.append(params)
+        """Kriging believer on the known points the GP was not fitted on (other workers')."""
+        pending = self._known_points(study, trial, space, names, obs)
         if not pending:
             return gp
         X_p, z_p = space.encode(pending)
         return gp.with_pending(_gp_X(space, X_p), z_p)
 
-    def _avoid_earlier_proposals(
+    def _known_points(
+        self,
+        study: optuna.Study,
+        trial: FrozenTrial,
+        space: SearchSpace,
+        names: Sequence[str],
+        obs: Observations | None = None,
+    ) -> list[dict[str, Any]]:
+        """Parameters of the other trials (``_proposals.known_proposals``) in this space;
+        with ``obs``, those not among its observations (RUNNING, enqueued, or finished since)."""
+        exclude = () if obs is None else {t.number for t in obs.trials}
+        found = _proposals.known_proposals(
+            study, trial, _load_proposal, _has_proposal, exclude=exclude
+        )
+        return [p for p in found if _contains(space, p, names)]
+
+    def _settle_proposal(
         self,
         study: optuna.Study,
         trial: FrozenTrial,
@@ -486,23 +497,31 @@ class FidelityGPSampler(BaseSampler):
         proposal: Proposal,
         params: dict[str, Any],
     ) -> tuple[Proposal, dict[str, Any]]:
-        """Propose again while a settled proposal of another trial is this one (_proposals)."""
+        """In the study's proposal turn: propose again while another trial's known parameters
+        are this proposal, then save it for the other workers (``_proposals``)."""
         start = time.perf_counter()
-        waited = 0.0
         moves = 0
-        for moves in range(_MAX_REPROPOSALS + 1):  # noqa: B007
-            earlier, wait = _proposals.settled_proposals(
-                study, trial, _load_proposal, _has_proposal, timeout=_PROPOSAL_WAIT_S
-            )
-            waited += wait
-            close = _proposals.close_proposals(space, names, params, earlier, _DUPLICATE_TOL)
-            if not close or moves == _MAX_REPROPOSALS:
-                break
-            X_c, z_c = space.encode(close)
-            gp = gp.with_pending(_gp_X(space, X_c), z_c)
-            rng = self._trial_rng(trial, moves + 1)
-            proposal = self._propose(study, gp, space, obs, t, rng)
-            params = space.decode(proposal.x[: space.dim], proposal.z)
+        with _proposals.turn(study, trial, timeout=_PROPOSAL_WAIT_S) as waited:
+            for moves in range(_MAX_REPROPOSALS + 1):  # noqa: B007
+                known = self._known_points(study, trial, space, names)
+                close = _proposals.close_proposals(space, names, params, known, _DUPLICATE_TOL)
+                if not close:
+                    break
+                if moves == _MAX_REPROPOSALS:
+                    _logger.warning(
+                        "trial %d: the proposal is still within %g of another trial's "
+                        "parameters after %d new proposals; evaluating it anyway",
+                        trial.number,
+                        _DUPLICATE_TOL,
+                        moves,
+                    )
+                    break
+                X_c, z_c = space.encode(close)
+                gp = gp.with_pending(_gp_X(space, X_c), z_c)
+                rng = self._trial_rng(trial, moves + 1)
+                proposal = self._propose(study, gp, space, obs, t, rng)
+                params = space.decode(proposal.x[: space.dim], proposal.z)
+            _save_proposal(study, trial, params)
         seconds = time.perf_counter() - start
         _optuna_private.set_trial_system_attr(
             study,
@@ -523,8 +542,7 @@ class FidelityGPSampler(BaseSampler):
         params: dict[str, Any],
         n_pending: int,
     ) -> None:
-        """Write the attributes of docs/attributes.md and share the proposal with other workers."""
-        _save_proposal(study, trial, params)
+        """Write the attributes of docs/attributes.md (the proposal is saved already)."""
         _optuna_private.set_trial_system_attr(study, trial, N_OBSERVATIONS_KEY, len(obs))
         _optuna_private.set_trial_system_attr(study, trial, N_PENDING_KEY, n_pending)
         if space.has_fidelity:

@@ -1,22 +1,30 @@
-"""No two workers evaluate the same point: compare with the proposals settled before yours.
+"""No two workers evaluate the same point: each proposal is checked and saved in turn.
 
 Two workers that fit the same GP at the same moment propose the same point, each before the
-other's proposal is visible. The rule that prevents it (used by ``FidelityGPSampler``): a trial
-marks itself as sampling (:func:`mark_sampling`) before it fits; after the acquisition
-optimisation it compares its proposal with the settled proposals of the other RUNNING trials
-(saved, or the trial has set a parameter) and, if one lies within ``tol`` (max-norm in the unit
-cube of (x, z)), conditions on it and proposes again. Before comparing it waits, at most
-``timeout`` seconds, for the lower-numbered trials that are sampling at that moment to settle.
-Higher numbers are never waited for (they wait for this one and then see its proposal), so
-nobody waits in a cycle, and of two equal proposals computed at the same time the
-higher-numbered one moves. A trial that was asked but has not started sampling (ask-and-tell,
-a startup trial) is not waited for.
+other's proposal is visible. The rule that prevents it (used by ``FidelityGPSampler``): after the
+acquisition optimisation a trial takes its :func:`turn` and, while it holds it, compares its
+proposal with the :func:`known_proposals` of the other trials (RUNNING trials that saved a
+proposal or set a parameter, enqueued trials with fixed parameters, and every COMPLETE or PRUNED
+trial, including those that finished after its GP was fitted); if one lies within ``tol``
+(max-norm in the unit cube of (x, z), :func:`close_proposals`) it conditions on it and proposes
+again; then it saves its final proposal and gives the turn up. Turns are mutually exclusive, so
+of two workers the second to hold it sees the first one's saved proposal.
+
+The turn is Lamport's bakery algorithm on the trials' system attributes (registers that one
+worker writes and all read; no storage offers an atomic test-and-set): a trial writes "choosing"
+(``-1``) to its ``cmfbo:ticket``, reads the tickets of the other RUNNING trials, writes one more
+than the largest, and waits until no other RUNNING trial is choosing or holds a smaller
+``(ticket, trial number)``; giving the turn up writes ``0``. A worker that died holding a turn
+stops blocking once its trial is no longer RUNNING (Optuna's heartbeat), and nobody waits more
+than ``timeout`` seconds in any case (then the check goes ahead without exclusion).
 """
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -26,50 +34,90 @@ from optuna.trial import FrozenTrial, TrialState
 from optuna_cmfbo import _optuna_private
 from optuna_cmfbo.search_space import SearchSpace
 
-__all__ = ["SAMPLING_KEY", "close_proposals", "mark_sampling", "settled_proposals"]
+__all__ = ["TICKET_KEY", "close_proposals", "known_proposals", "turn"]
+
+_logger = logging.getLogger(__name__)
+
+#: System attribute: the trial's bakery ticket (-1 choosing, k > 0 waiting or holding, 0 done).
+TICKET_KEY = "cmfbo:ticket"
+_CHOOSING = -1
 
 
-#: System attribute: the trial's sampler has started computing a proposal.
-SAMPLING_KEY = "cmfbo:sampling"
+def _ticket(trial: FrozenTrial) -> int:
+    value = trial.system_attrs.get(TICKET_KEY, 0)
+    return int(value) if isinstance(value, (int, float)) else 0
 
 
-def mark_sampling(study: optuna.Study, trial: FrozenTrial) -> None:
-    """Tell other workers that ``trial`` is computing a proposal (see the module docstring)."""
-    _optuna_private.set_trial_system_attr(study, trial, SAMPLING_KEY, True)
+@contextlib.contextmanager
+def turn(
+    study: optuna.Study, trial: FrozenTrial, *, timeout: float, poll: float = 0.02
+) -> Iterator[float]:
+    """Hold the study's proposal turn (see the module docstring); yields the seconds waited."""
+
+    def others() -> list[FrozenTrial]:
+        running = _optuna_private.uncached_trials(study, states=(TrialState.RUNNING,))
+        return [t for t in running if t.number != trial.number]
+
+    _optuna_private.set_trial_system_attr(study, trial, TICKET_KEY, _CHOOSING)
+    ticket = 1 + max((k for t in others() if (k := _ticket(t)) > 0), default=0)
+    _optuna_private.set_trial_system_attr(study, trial, TICKET_KEY, ticket)
+    mine = (ticket, trial.number)
+    start = time.monotonic()
+    try:
+        while True:
+            tickets = {t.number: _ticket(t) for t in others()}
+            blocking = [
+                n for n, k in tickets.items() if k == _CHOOSING or (k > 0 and (k, n) < mine)
+            ]
+            waited = time.monotonic() - start
+            if not blocking:
+                break
+            if waited >= timeout:
+                _logger.warning(
+                    "trial %d: trials %s kept the proposal turn for %.0f s; checking the "
+                    "proposal without waiting for them",
+                    trial.number,
+                    blocking,
+                    waited,
+                )
+                break
+            time.sleep(poll)
+        yield waited
+    finally:
+        _optuna_private.set_trial_system_attr(study, trial, TICKET_KEY, 0)
 
 
-def settled_proposals(
+def known_proposals(
     study: optuna.Study,
     trial: FrozenTrial,
     load: Callable[[FrozenTrial], dict[str, Any]],
     is_saved: Callable[[FrozenTrial], bool],
     *,
-    timeout: float,
-    poll: float = 0.05,
-) -> tuple[list[dict[str, Any]], float]:
-    """The known parameters of the other RUNNING trials whose proposal is settled.
+    exclude: Collection[int] = (),
+) -> list[dict[str, Any]]:
+    """The parameters of the other trials that are, will be or were evaluated.
 
-    Waits first (at most ``timeout`` s) for the lower-numbered trials still sampling.
-    ``load`` reads a trial's parameters (saved proposal and set parameters), ``is_saved``
-    whether it has saved a proposal. Returns them and the seconds spent waiting.
+    Read from the storage now: RUNNING trials that saved a proposal (``is_saved``), set a
+    parameter or were enqueued with fixed parameters; WAITING trials with fixed parameters (a
+    retry, a confirmation trial); COMPLETE and PRUNED trials. FAIL trials are left out (a failed
+    point is not being evaluated; its retry, if any, is a WAITING or RUNNING trial). ``load``
+    reads a trial's parameters (saved proposal, fixed and set parameters); trials whose number is
+    in ``exclude`` (e.g. the GP's observations) are skipped.
     """
-
-    def settled(t: FrozenTrial) -> bool:
-        return bool(t.params) or "fixed_params" in t.system_attrs or is_saved(t)
-
-    start = time.monotonic()
-    while True:
-        running = _optuna_private.uncached_trials(study, states=(TrialState.RUNNING,))
-        others = [t for t in running if t.number != trial.number]
-        busy = [
-            t
-            for t in others
-            if t.number < trial.number and SAMPLING_KEY in t.system_attrs and not settled(t)
-        ]
-        waited = time.monotonic() - start
-        if not busy or waited >= timeout:
-            return [load(t) for t in others if settled(t)], waited
-        time.sleep(poll)
+    found = []
+    for t in _optuna_private.uncached_trials(study):
+        if t.number == trial.number or t.number in exclude:
+            continue
+        fixed = "fixed_params" in t.system_attrs
+        if t.state == TrialState.RUNNING:
+            known = bool(t.params) or fixed or is_saved(t)
+        elif t.state == TrialState.WAITING:
+            known = fixed
+        else:
+            known = t.state in (TrialState.COMPLETE, TrialState.PRUNED)
+        if known:
+            found.append(load(t))
+    return found
 
 
 def close_proposals(

@@ -47,6 +47,7 @@ __all__ = [
     "RDB_SCHEMES",
     "RetryingRDBStorage",
     "StorageUnavailableError",
+    "connection_error_reason",
     "is_rdb_url",
     "open_storage",
 ]
@@ -113,7 +114,6 @@ _RETRIED = (
     "get_all_trials",
     "get_n_trials",
     "get_best_trial",
-    "record_heartbeat",
     "_get_stale_trial_ids",
     # NOTE: Optuna's _CachedStorage calls these private methods of its backend directly.
     "_create_new_trial",
@@ -153,6 +153,29 @@ def _connection_lost(exc: BaseException) -> bool:
     return False
 
 
+def connection_error_reason(exc: BaseException) -> str:
+    """One line saying why the server could not be reached: the driver's own first line
+    (``connection to server at "db", port 5432 failed: Connection refused``) when ``exc`` wraps
+    a database error, else the first line of ``exc``.
+
+    Optuna wraps the driver's error in a ``StorageInternalError`` whose own text ("invalid data
+    in the commit, e.g. exceeding max length") does not describe a lost connection.
+    """
+    import sqlalchemy.exc
+
+    seen: BaseException | None = exc
+    for _ in range(6):
+        if seen is None:
+            break
+        if isinstance(seen, sqlalchemy.exc.DBAPIError) and seen.orig is not None:
+            text = str(seen.orig).strip()
+            first = text.splitlines()[0].strip() if text else type(seen.orig).__name__
+            return f"{type(seen.orig).__name__}: {first}"
+        seen = seen.__cause__ or seen.__context__
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0].strip() if text else ''}".rstrip(": ")
+
+
 def _creation_race(exc: BaseException) -> bool:
     """Whether ``exc`` is another process creating the same tables at the same moment."""
     import sqlalchemy.exc
@@ -179,16 +202,17 @@ def _retrying(method: _F) -> _F:
                 if not _connection_lost(exc):
                     raise
                 left = deadline - time.monotonic()
+                reason = connection_error_reason(exc)
                 if left <= 0:
                     raise StorageUnavailableError(
                         f"the database of the study could not be reached for "
-                        f"{self.retry_timeout:.0f} s (retry_timeout); last error: {exc}"
+                        f"{self.retry_timeout:.0f} s (retry_timeout); last error: {reason}"
                     ) from exc
                 _logger.warning(
                     "storage call %s failed, the database server is unreachable (%s); "
                     "retrying in %.0f s (giving up in %.0f s)",
                     method.__name__,
-                    type(exc).__name__,
+                    reason,
                     min(wait, left),
                     left,
                 )
@@ -196,6 +220,9 @@ def _retrying(method: _F) -> _F:
                 wait = min(2 * wait, 10.0)
 
     return call  # type: ignore[return-value]
+
+
+_record_heartbeat = _retrying(RDBStorage.record_heartbeat)
 
 
 class RetryingRDBStorage(RDBStorage):
@@ -228,11 +255,30 @@ class RetryingRDBStorage(RDBStorage):
                     _logger.info("another worker is creating the tables; trying again")
                     time.sleep(0.5)
                     continue
-                if not _connection_lost(exc) or time.monotonic() + wait > deadline:
+                if not _connection_lost(exc):
                     raise
-                _logger.warning("cannot reach the database (%s); retrying in %.0f s", exc, wait)
+                reason = connection_error_reason(exc)
+                if time.monotonic() + wait > deadline:
+                    raise StorageUnavailableError(
+                        f"the database of the study could not be reached for "
+                        f"{self.retry_timeout:.0f} s (retry_timeout); last error: {reason}"
+                    ) from exc
+                _logger.warning("cannot reach the database (%s); retrying in %.0f s", reason, wait)
                 time.sleep(wait)
                 wait = min(2 * wait, 10.0)
+
+    def record_heartbeat(self, trial_id: int) -> None:
+        """A heartbeat, retried like every call; one that gives up is logged, not raised.
+
+        NOTE: Optuna beats from a thread of its own, where an exception would print a traceback
+        and end the heartbeat for good (the trial would later be failed as stale although it
+        runs); the thread beats again after the next interval instead, and the worker's own
+        storage calls report a database that stays away.
+        """
+        try:
+            _record_heartbeat(self, trial_id)
+        except StorageUnavailableError as exc:
+            _logger.warning("the heartbeat of a running trial could not be recorded: %s", exc)
 
 
 for _name in _RETRIED:

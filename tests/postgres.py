@@ -115,9 +115,13 @@ class PostgresServer:
         )
         self._pg("pg_ctl", "-D", str(self.data), "-o", options, "-l", str(self.log), "-w", "start")
 
+    def stop_server(self) -> None:
+        """Stop the server (closing every connection), keeping its data for :meth:`start`."""
+        self._pg("pg_ctl", "-D", str(self.data), "-m", "fast", "-w", "stop")
+
     def restart(self, pause: float = 0.0) -> None:
         """Stop the server (closing every connection), wait ``pause`` seconds, start it."""
-        self._pg("pg_ctl", "-D", str(self.data), "-m", "fast", "-w", "stop")
+        self.stop_server()
         time.sleep(pause)
         self.start()
 

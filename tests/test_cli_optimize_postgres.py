@@ -25,6 +25,7 @@ from cmfbo_cli import optimize as commands
 from cmfbo_cli.main import main
 from objectives.tasks import artifacts
 from optuna_cmfbo import attributes
+from optuna_cmfbo.storage import open_storage
 from tests.postgres import PostgresServer
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,9 +44,10 @@ def _worker(trial: FrozenTrial) -> tuple[str, int]:
 
 
 def _no_duplicates(trials: list[FrozenTrial]) -> None:
+    """No two trials within 1e-3 (parameter units), except a retry and the trial it repeats."""
     for a, b in itertools.combinations(trials, 2):
         if "failed_trial" in b.system_attrs and b.system_attrs["failed_trial"] == a.number:
-            continue  # a retry repeats its failed trial on purpose
+            continue  # a retry (RetryFailedTrialCallback) repeats its failed trial on purpose
         gap = float(np.max(np.abs(_vector(a) - _vector(b))))
         assert gap > 1e-3, f"trials {a.number} and {b.number} have the same parameters"
 
@@ -80,11 +82,6 @@ def _wait_for(predicate: Any, timeout: float, what: str) -> Any:
     raise AssertionError(f"timed out waiting for {what}")
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="issue 8 open: some 4-worker runs still propose one point twice (gap ~3e-6, seen at "
-    "optuna 4.8.0 and 5.1.0 on 2026-12-16); the no-duplicate protocol is not airtight yet",
-)
 def test_four_workers_share_the_budget_without_duplicates_and_warm_start_across_workers(
     postgres_url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -200,6 +197,54 @@ def test_workers_ride_out_a_server_restart_and_lose_no_trial(
         if t.state == TrialState.FAIL:  # a trial cut by the restart is retried
             assert any(r.system_attrs.get("failed_trial") == t.number for r in trials)
     assert _in_budget_cost(trials) >= 4000
+
+
+def test_a_server_away_longer_than_the_retry_timeout_stops_with_one_clear_line(
+    postgres_server: PostgresServer, postgres_url: str
+) -> None:
+    argv = ["--budget", "1500", "--sleep-per-cost", "2", "--no-confirm"]
+    argv += ["--heartbeat-interval", "1", "--grace-period", "3", "--db-retry-timeout", "4"]
+    process = _cli(postgres_url, *argv)
+    storage = open_storage(postgres_url, heartbeat_interval=None, grace_period=None)
+
+    def complete() -> list[FrozenTrial]:
+        try:
+            study = optuna.load_study(study_name=STUDY, storage=storage)
+        except KeyError:
+            return []
+        done = study.get_trials(states=(TrialState.COMPLETE,))
+        return done if len(done) >= 3 else []
+
+    before = _wait_for(complete, 240, "3 complete trials")
+    postgres_server.stop_server()
+    stopped = time.monotonic()
+    try:
+        out, _ = process.communicate(timeout=120)
+        away = time.monotonic() - stopped
+    finally:
+        postgres_server.start()
+    assert process.returncode == 3, out
+    assert "Traceback" not in out
+    last = out.strip().splitlines()[-1]
+    assert last.startswith("cmfbo optimize: the database of the study could not be reached for 4 s")
+    assert "Connection refused" in last and last.endswith("rerun the same command to resume")
+    assert away < 60  # it gave up after the timeout (plus the heartbeat's last try)
+    # No trial lost: the finished trials are there, and the same command resumes the study,
+    # failing and retrying the trial the stopped run left RUNNING.
+    trials = optuna.load_study(study_name=STUDY, storage=storage).trials
+    for t in before:
+        assert trials[t.number].state == TrialState.COMPLETE
+        assert trials[t.number].value == t.value
+    cut = [t.number for t in trials if t.state == TrialState.RUNNING]
+    resumed = _cli(postgres_url, *argv)
+    out, _ = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, out
+    trials = optuna.load_study(study_name=STUDY, storage=storage).trials
+    assert not any(t.state == TrialState.RUNNING for t in trials)
+    for number in cut:
+        assert trials[number].state == TrialState.FAIL
+        assert any(r.system_attrs.get("failed_trial") == number for r in trials)
+    assert _in_budget_cost(trials) >= 1500
 
 
 def test_two_machines_run_one_confirmation_trial(postgres_url: str) -> None:

@@ -26,6 +26,7 @@ from optuna.testing.pytest_samplers import (
 )
 from optuna.trial import TrialState
 
+from optuna_cmfbo import _proposals
 from optuna_cmfbo import attributes as attrs
 from optuna_cmfbo._gp_sampler import DEDUPLICATION_KEY, N_OBSERVATIONS_KEY, N_PENDING_KEY
 from optuna_cmfbo.core.gp import FidelityGP
@@ -380,9 +381,11 @@ def test_simultaneous_workers_do_not_propose_the_same_point(
 ) -> None:
     (p_a, p_b), (attrs_a, attrs_b) = _simultaneous_proposals(tmp_path, monkeypatch)
     assert attrs_a[N_PENDING_KEY] == 0 and attrs_b[N_PENDING_KEY] == 0  # blind to each other
-    assert attrs_a[DEDUPLICATION_KEY]["moves"] == 0  # the lower number keeps its proposal
-    assert attrs_b[DEDUPLICATION_KEY]["moves"] >= 1  # the higher one saw it and moved
+    # One turn at a time: the first to hold it keeps its proposal, the second saw it and moved.
+    moves = sorted(a[DEDUPLICATION_KEY]["moves"] for a in (attrs_a, attrs_b))
+    assert moves[0] == 0 and moves[1] >= 1
     assert not np.allclose(p_a, p_b, atol=1e-3)
+    assert attrs_a[_proposals.TICKET_KEY] == 0 and attrs_b[_proposals.TICKET_KEY] == 0
 
 
 def test_without_the_check_simultaneous_workers_propose_the_same_point(
@@ -393,6 +396,40 @@ def test_without_the_check_simultaneous_workers_propose_the_same_point(
     monkeypatch.setattr(_gp_sampler, "_MAX_REPROPOSALS", 0)
     (p_a, p_b), _ = _simultaneous_proposals(tmp_path, monkeypatch)
     assert np.max(np.abs(p_a - p_b)) < 1e-3  # one point (the check's tolerance): what it prevents
+
+
+def test_a_trial_that_finished_while_this_one_was_fitting_is_not_proposed_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Issue 8's duplicate (seen with 4 workers on PostgreSQL): trial a finished after trial b had
+    # read the observations but before b read the RUNNING trials, so b's GP knew nothing of a
+    # and b proposed a's point again (two trials 3e-6 apart).
+    storage = f"sqlite:///{tmp_path / 'workers.db'}"
+    seeding = optuna.create_study(storage=storage, study_name="w", direction="maximize")
+    seeding.sampler = _sampler(seed=1)
+    seeding.optimize(curriculum, n_trials=4)
+    worker_a = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+    worker_b = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+    trial_a = worker_a.ask()
+    value_a = curriculum(trial_a)
+    original = CMFBOSampler._fit
+
+    def finish_a_then_fit(self: CMFBOSampler, *args: Any) -> Any:
+        if self is worker_b.sampler and trial_a.number not in _finished:
+            _finished.append(trial_a.number)
+            worker_a.tell(trial_a, value_a)  # a finishes after b read the observations
+        return original(self, *args)
+
+    _finished: list[int] = []
+    monkeypatch.setattr(CMFBOSampler, "_fit", finish_a_then_fit)
+    trial_b = worker_b.ask()
+    curriculum(trial_b)
+    assert _finished == [trial_a.number]
+    frozen_b = worker_b._storage.get_trial(trial_b._trial_id)
+    assert frozen_b.system_attrs[N_OBSERVATIONS_KEY] == 4  # a was not among b's observations
+    assert frozen_b.system_attrs[N_PENDING_KEY] == 1  # but b conditioned on it
+    gap = max(abs(trial_a.params[k] - frozen_b.params[k]) for k in ("x", "y", "z"))
+    assert gap > 1e-3
 
 
 def test_a_failed_trial_is_no_longer_a_pending_point(tmp_path: Path) -> None:
