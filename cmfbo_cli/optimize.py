@@ -405,7 +405,7 @@ def _optimize(
     with progress.redirect_logging():
         if args.workers > 1:
             progress.close()
-            code = _run_workers(args)
+            code = _run_workers(args, study, storage)
             if code != 0:
                 return code
         elif not callback.exhausted(study):
@@ -442,8 +442,16 @@ def _optimize(
     print(f"wall time this run: {time.perf_counter() - start:.0f} s")
     for refresh in figures:
         refresh.refresh(study)
-    _print_report(study)
+    _print_report(study, render_options=_render_options(args, name))
     return 0
+
+
+def _render_options(args: argparse.Namespace, name: str) -> str:
+    """What ``cmfbo render artifact:<id>`` needs to find this study's checkpoints."""
+    options = f"--storage {shlex.quote(args.storage)} --study-name {shlex.quote(name)}"
+    if args.artifact_store is not None:
+        options += f" --artifact-store {shlex.quote(args.artifact_store)}"
+    return options
 
 
 def _objective(
@@ -537,9 +545,15 @@ def _worker_main(options: dict[str, Any], index: int) -> None:
     sys.exit(code)
 
 
-def _run_workers(args: argparse.Namespace) -> int:
-    """Start ``args.workers`` worker processes on the study and wait for them."""
+def _run_workers(args: argparse.Namespace, study: optuna.Study, storage: Any) -> int:
+    """Start ``args.workers`` worker processes on the study and wait for them.
+
+    A worker killed by a signal (SIGKILL, the OOM killer) has its RUNNING trial failed and
+    retried once at once (``resume.fail_and_retry_trials_of``), without waiting for the
+    heartbeat's grace period; workers on other machines are left to the heartbeat.
+    """
     import multiprocessing
+    from multiprocessing.connection import wait
 
     ctx = multiprocessing.get_context("spawn")
     options = {k: v for k, v in vars(args).items() if k != "func"}
@@ -550,8 +564,28 @@ def _run_workers(args: argparse.Namespace) -> int:
         processes.append(process)
         print(f"worker {index + 1} of {args.workers}: pid {process.pid}", flush=True)
     try:
-        for process in processes:
-            process.join()
+        alive = list(processes)
+        while alive:
+            ready = set(wait([p.sentinel for p in alive]))
+            for process in [p for p in alive if p.sentinel in ready]:
+                process.join()
+                alive.remove(process)
+                code = process.exitcode
+                if code is None or code >= 0 or process.pid is None:
+                    continue
+                index = processes.index(process)
+                why = f"its worker (pid {process.pid}) was killed by signal {-code}"
+                failed = resume.fail_and_retry_trials_of(study, storage, process.pid, why)
+                print(
+                    f"worker {index + 1} (pid {process.pid}) was killed by signal {-code}; "
+                    + (
+                        f"its trial {', '.join(map(str, failed))} is failed and retried once"
+                        if failed
+                        else "it was running no trial"
+                    ),
+                    file=sys.stderr,
+                    flush=True,
+                )
     except KeyboardInterrupt:
         for process in processes:
             process.join(timeout=30)
@@ -560,14 +594,6 @@ def _run_workers(args: argparse.Namespace) -> int:
         print("interrupted: rerun the same command to resume", file=sys.stderr)
         return 130
     codes = [process.exitcode for process in processes]
-    for index, code in enumerate(codes):
-        if code is not None and code < 0:
-            print(
-                f"worker {index + 1} (pid {processes[index].pid}) was killed by signal {-code}; "
-                "its trial is failed by the heartbeat and retried once",
-                file=sys.stderr,
-                flush=True,
-            )
     if 130 in codes:
         return 130
     bad = [c for c in codes if c is not None and c > 0]
@@ -771,7 +797,9 @@ def _exists(storage: Any, name: str) -> bool:
     return any(s.study_name == name for s in summaries)
 
 
-def _print_report(study: optuna.Study) -> None:
+def _print_report(study: optuna.Study, *, render_options: str = "") -> None:
+    """The summary printed at the end; ``render_options``: the ``cmfbo render`` options that
+    find a checkpoint kept in the artifact store (``artifact:<id>``)."""
     from optuna.trial import TrialState
 
     from optuna_cmfbo.analysis import best_trial, sensitivity_report
@@ -799,7 +827,12 @@ def _print_report(study: optuna.Study) -> None:
         checkpoint = best.user_attrs.get(attributes.CHECKPOINT)
         if checkpoint:
             print(f"  checkpoint: {checkpoint}")
-            print(f"  picture:    cmfbo render {checkpoint} --out best.gif")
+            where = (
+                f" {render_options}"
+                if render_options and str(checkpoint).startswith("artifact:")
+                else ""
+            )
+            print(f"  picture:    cmfbo render {checkpoint}{where} --out best.gif")
     try:
         report = sensitivity_report(study)
     except ValueError as exc:

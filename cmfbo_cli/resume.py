@@ -42,6 +42,7 @@ __all__ = [
     "WORKER",
     "Resumed",
     "describe",
+    "fail_and_retry_trials_of",
     "fail_trials_of_stopped_runs",
     "this_worker",
     "worker_is_gone",
@@ -188,6 +189,45 @@ def fail_trials_of_stopped_runs(
     resumed.marked_fail += sorted(before - after)
     resumed.running_elsewhere = sorted(after)
     return resumed
+
+
+def fail_and_retry_trials_of(
+    study: optuna.Study, storage: optuna.storages.BaseStorage, pid: int, why: str
+) -> list[int]:
+    """Mark FAIL the RUNNING trials of this machine's process ``pid``, which has stopped, and
+    enqueue each once more (Optuna's retry callback, as the heartbeat would after its grace
+    period); returns their numbers. ``why`` goes to ``fail_reason``.
+
+    For a worker process started by this one that was killed: its parent knows at once, so
+    the retry need not wait for the grace period (by then the others may have spent the budget).
+    """
+    import copy
+
+    from optuna.exceptions import UpdateFinishedTrialError
+    from optuna.trial import TrialState
+
+    from optuna_cmfbo.storage import retry_callback
+
+    retry = retry_callback(max_retry=1)
+    here = this_worker()
+    study_id = storage.get_study_id_from_name(study.study_name)
+    failed = []
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        worker = trial.user_attrs.get(WORKER)
+        if not isinstance(worker, Mapping) or worker.get("pid") != pid:
+            continue
+        if any(worker.get(k) != here.get(k) for k in ("host", "boot_id", "pid_namespace")):
+            continue
+        trial_id = storage.get_trial_id_from_study_id_trial_number(study_id, trial.number)
+        try:
+            storage.set_trial_user_attr(trial_id, FAIL_REASON, why)
+            if not storage.set_trial_state_values(trial_id, state=TrialState.FAIL):
+                continue
+        except UpdateFinishedTrialError:
+            continue  # finished meanwhile, or another worker's heartbeat check failed it
+        retry(study, copy.deepcopy(storage.get_trial(trial_id)))
+        failed.append(trial.number)
+    return failed
 
 
 def _count(n: int, what: str) -> str:

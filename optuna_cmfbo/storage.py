@@ -50,6 +50,7 @@ __all__ = [
     "connection_error_reason",
     "is_rdb_url",
     "open_storage",
+    "retry_callback",
 ]
 
 _logger = logging.getLogger(__name__)
@@ -303,6 +304,19 @@ def _check_driver(url: str) -> None:
         ) from None
 
 
+def retry_callback(max_retry: int | None = 1) -> Callable[[optuna.Study, Any], None]:
+    """Optuna's callback that enqueues a failed trial once more with the same parameters
+    (``RetryHeartbeatStaleTrialCallback``, ``RetryFailedTrialCallback`` before Optuna 4.9): the
+    retry carries the system attribute ``failed_trial``; at most ``max_retry`` retries per trial
+    (None: no limit)."""
+    retry = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None)
+    if retry is None:  # NOTE: Optuna < 4.9
+        retry = RetryFailedTrialCallback
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return retry(max_retry=max_retry)
+
+
 def open_storage(
     url: str,
     *,
@@ -340,12 +354,7 @@ def open_storage(
         url = "postgresql+psycopg2://" + url.split("://", 1)[1]
     callback = None
     if heartbeat_interval is not None and max_retry != 0:
-        retry = getattr(optuna.storages, "RetryHeartbeatStaleTrialCallback", None)
-        if retry is None:  # NOTE: Optuna < 4.9
-            retry = RetryFailedTrialCallback
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            callback = retry(max_retry=max_retry)
+        callback = retry_callback(max_retry)
     # NOTE: Optuna 4.9 renamed failed_trial_callback to heartbeat_stale_trial_callback.
     params = inspect.signature(RDBStorage.__init__).parameters
     key = (

@@ -116,12 +116,12 @@ def test_four_workers_share_the_budget_without_duplicates_and_warm_start_across_
         assert (store / source.user_attrs[artifacts.CHECKPOINT_ARTIFACT]).is_file()
 
 
-def test_a_worker_killed_mid_trial_is_failed_by_the_heartbeat_and_retried_once(
+def test_a_worker_killed_mid_trial_is_failed_and_retried_once_and_the_others_go_on(
     postgres_url: str,
 ) -> None:
     process = _cli(
         postgres_url,
-        *("--workers", "3", "--budget", "4000", "--sleep-per-cost", "3"),
+        *("--workers", "3", "--budget", "6000", "--sleep-per-cost", "4"),
         *("--heartbeat-interval", "1", "--grace-period", "3", "--no-confirm"),
     )
     assert process.stdout is not None
@@ -139,17 +139,17 @@ def test_a_worker_killed_mid_trial_is_failed_by_the_heartbeat_and_retried_once(
         except KeyError:
             return None
         for t in study.get_trials(states=(TrialState.RUNNING,)):
-            # mid-trial: sampled, and at a fidelity whose evaluation sleeps a while
+            # mid-trial: sampled, and at a fidelity whose evaluation sleeps >= 0.7 s
             if t.user_attrs.get("worker", {}).get("pid") == victim and t.params:
-                return t if t.params["z"] > 0.2 else None
+                return t if t.params["z"] > 0.3 else None
         return None
 
-    killed = _wait_for(victim_trial, 240, "a running trial of the victim at z > 0.2")
+    killed = _wait_for(victim_trial, 240, "a running trial of the victim at z > 0.3")
     os.kill(victim, signal.SIGKILL)
     killed_at = time.time()
     out, _ = process.communicate(timeout=300)
     assert process.returncode == 0, out
-    assert f"pid {victim}) was killed by signal 9" in out
+    assert f"pid {victim}) was killed by signal 9; its trial {killed.number} is failed" in out
     trials = optuna.load_study(study_name=STUDY, storage=postgres_url).trials
     assert trials[killed.number].state == TrialState.FAIL
     retries = [t for t in trials if t.system_attrs.get("failed_trial") == killed.number]

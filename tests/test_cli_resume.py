@@ -104,3 +104,27 @@ def test_stopped_runs_trials_are_marked_fail_and_live_ones_kept(
         f"marked FAIL (#{dead}, #{silent}), 1 trial still RUNNING in another worker, left alone "
         f"(#{live}); 150 of 900 samples spent"
     )
+
+
+def test_a_killed_workers_trial_is_failed_and_enqueued_once_more(tmp_path: Path) -> None:
+    here = resume.this_worker()
+    storage = optuna.storages.RDBStorage(f"sqlite:///{tmp_path / 's.db'}")
+    study = optuna.create_study(storage=storage, study_name="s")
+    killed = _dead_pid()
+    other_machine = {**here, "host": "elsewhere", "pid": killed}
+    cut = study.ask({"x": optuna.distributions.FloatDistribution(0, 1)})
+    cut.set_user_attr(resume.WORKER, here | {"pid": killed})
+    elsewhere = study.ask()
+    elsewhere.set_user_attr(resume.WORKER, other_machine)  # same pid on another host
+
+    failed = resume.fail_and_retry_trials_of(study, storage, killed, "killed by signal 9")
+
+    assert failed == [cut.number]
+    trials = study.get_trials()
+    assert trials[cut.number].state == TrialState.FAIL
+    assert trials[cut.number].user_attrs[resume.FAIL_REASON] == "killed by signal 9"
+    assert trials[elsewhere.number].state == TrialState.RUNNING  # left to the heartbeat
+    retries = [t for t in trials if t.system_attrs.get("failed_trial") == cut.number]
+    assert len(retries) == 1 and retries[0].state == TrialState.WAITING
+    assert resume.fail_and_retry_trials_of(study, storage, killed, "again") == []
+    assert study.ask().params == cut.params  # the retry comes first, with the same parameters

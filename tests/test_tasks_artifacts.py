@@ -173,3 +173,36 @@ def test_run_trial_uploads_and_warm_starts_through_the_store(tmp_path: Path) -> 
     )
     assert seen[1] is not None and seen[1].read_bytes() == b"policy 0"
     assert second.user_attrs[attributes.WARM_STARTED_FROM] == 0
+
+
+def test_an_artifact_checkpoint_attribute_is_downloaded_with_its_metadata(tmp_path: Path) -> None:
+    (tmp_path / "store").mkdir()
+    store = FileSystemArtifactStore(tmp_path / "store")
+    url = f"sqlite:///{tmp_path / 'c.db'}"
+    study = optuna.create_study(storage=url, study_name="s")
+    optuna.create_study(storage=url, study_name="other")  # searched too, holds nothing
+    source = study.ask()
+    ckpt = tmp_path / "machine_a" / "trial_0.pt"
+    ckpt.parent.mkdir()
+    ckpt.write_bytes(b"weights-of-trial-0")
+    checkpoints.write_metadata(ckpt, {"z": 0.5})
+    artifact_id = artifacts.upload_checkpoint(
+        source, store, ckpt, checkpoints.metadata_path(ckpt)
+    )
+    study.tell(source, 1.0)
+    ckpt.unlink()  # the local copy was removed after the upload: only the store has it
+    name = f"{artifacts.ARTIFACT_PREFIX}{artifact_id}"
+
+    got = artifacts.download_checkpoint_artifact(name, url, store, tmp_path / "dl")
+    assert got == tmp_path / "dl" / "trial_0.pt"
+    assert got.read_bytes() == b"weights-of-trial-0"
+    assert checkpoints.read_metadata(got) == {"z": 0.5}
+    with pytest.raises(ValueError, match="no trial of study 'other' uploaded"):
+        artifacts.download_checkpoint_artifact(
+            name, url, store, tmp_path / "dl2", study_name="other"
+        )
+    with pytest.raises(ValueError, match="'artifact:<id>'"):
+        artifacts.download_checkpoint_artifact(str(ckpt), url, store, tmp_path / "dl2")
+    (tmp_path / "store" / artifact_id).write_bytes(b"truncated")
+    with pytest.raises(ValueError, match="missing from the artifact store or corrupt"):
+        artifacts.download_checkpoint_artifact(name, url, store, tmp_path / "dl3")

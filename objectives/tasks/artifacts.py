@@ -19,7 +19,9 @@ A trial's checkpoint (and the JSON metadata beside it) is uploaded with
 ``checkpoint_sha256`` (user attributes, docs/attributes.md). A warm start downloads the source
 trial's checkpoint into the local checkpoint folder (:func:`fetch_checkpoint`) and checks its
 SHA-256; a checkpoint missing from the store or with another digest is logged and the trial
-trains from scratch.
+trains from scratch. A ``checkpoint`` attribute ``artifact:<id>`` (a checkpoint whose local copy
+was removed after the upload) is downloaded with :func:`download_checkpoint_artifact`, e.g. by
+``cmfbo render artifact:<id> --storage URL``.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ __all__ = [
     "PrefixedArtifactStore",
     "artifact_store_for",
     "default_artifact_dir",
+    "download_checkpoint_artifact",
     "fetch_checkpoint",
     "parse_s3_url",
     "sha256_of",
@@ -272,3 +275,49 @@ def fetch_checkpoint(
             _logger.warning("the checkpoint metadata of %s is missing from the store", what)
             partial.unlink(missing_ok=True)
     return dest
+
+
+def download_checkpoint_artifact(
+    checkpoint: str,
+    storage: str | optuna.storages.BaseStorage,
+    store: ArtifactStore,
+    folder: str | os.PathLike[str],
+    *,
+    study_name: str | None = None,
+) -> Path:
+    """Download the checkpoint named by a ``checkpoint`` attribute ``artifact:<id>``.
+
+    The trial that uploaded it is looked up in ``study_name`` (default: every study of
+    ``storage``), for its metadata artifact and digest; the checkpoint goes to
+    ``folder/trial_<n>.pt`` with its metadata beside it (:func:`fetch_checkpoint`).
+
+    Raises:
+        ValueError: ``checkpoint`` is not ``artifact:<id>``, no trial of the storage uploaded
+            it, or the store has no such artifact or other bytes than were uploaded.
+    """
+    if not checkpoint.startswith(ARTIFACT_PREFIX) or len(checkpoint) == len(ARTIFACT_PREFIX):
+        raise ValueError(f"checkpoint must be 'artifact:<id>', got checkpoint={checkpoint!r}")
+    artifact_id = checkpoint[len(ARTIFACT_PREFIX) :]
+    names = (
+        [study_name]
+        if study_name is not None
+        else [s.study_name for s in optuna.get_all_study_summaries(storage, False)]
+    )
+    for name in names:
+        try:
+            study = optuna.load_study(study_name=name, storage=storage)
+        except KeyError:
+            raise ValueError(f"study_name={name!r} is not in the storage") from None
+        for trial in study.get_trials(deepcopy=False):
+            if trial.user_attrs.get(CHECKPOINT_ARTIFACT) != artifact_id:
+                continue
+            dest = Path(folder) / f"trial_{trial.number}.pt"
+            fetched = fetch_checkpoint(trial.user_attrs, store, dest, source_number=trial.number)
+            if fetched is None:
+                raise ValueError(
+                    f"the checkpoint {checkpoint} of trial {trial.number} of study {name!r} is "
+                    "missing from the artifact store or corrupt"
+                )
+            return fetched
+    where = "the storage" if study_name is None else f"study {study_name!r}"
+    raise ValueError(f"no trial of {where} uploaded the checkpoint {checkpoint}")
