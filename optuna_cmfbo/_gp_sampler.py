@@ -497,31 +497,34 @@ class FidelityGPSampler(BaseSampler):
         proposal: Proposal,
         params: dict[str, Any],
     ) -> tuple[Proposal, dict[str, Any]]:
-        """In the study's proposal turn: propose again while another trial's known parameters
-        are this proposal, then save it for the other workers (``_proposals``)."""
+        """Check the proposal against the known points of the other trials in the study's
+        proposal turn and save it there; while one is within ``_DUPLICATE_TOL``, give the turn
+        up, propose again conditioned on it and check again (``_proposals``)."""
         start = time.perf_counter()
+        waited = 0.0
         moves = 0
-        with _proposals.turn(study, trial, timeout=_PROPOSAL_WAIT_S) as waited:
-            for moves in range(_MAX_REPROPOSALS + 1):  # noqa: B007
+        while True:
+            with _proposals.turn(study, trial, timeout=_PROPOSAL_WAIT_S) as wait:
+                waited += wait
                 known = self._known_points(study, trial, space, names)
                 close = _proposals.close_proposals(space, names, params, known, _DUPLICATE_TOL)
-                if not close:
+                if not close or moves == _MAX_REPROPOSALS:
+                    if close:
+                        _logger.warning(
+                            "trial %d: the proposal is still within %g of another trial's "
+                            "parameters after %d new proposals; evaluating it anyway",
+                            trial.number,
+                            _DUPLICATE_TOL,
+                            moves,
+                        )
+                    _save_proposal(study, trial, params)
                     break
-                if moves == _MAX_REPROPOSALS:
-                    _logger.warning(
-                        "trial %d: the proposal is still within %g of another trial's "
-                        "parameters after %d new proposals; evaluating it anyway",
-                        trial.number,
-                        _DUPLICATE_TOL,
-                        moves,
-                    )
-                    break
-                X_c, z_c = space.encode(close)
-                gp = gp.with_pending(_gp_X(space, X_c), z_c)
-                rng = self._trial_rng(trial, moves + 1)
-                proposal = self._propose(study, gp, space, obs, t, rng)
-                params = space.decode(proposal.x[: space.dim], proposal.z)
-            _save_proposal(study, trial, params)
+            # NOTE: outside the turn, so the other workers' checks need not wait for this one.
+            moves += 1
+            X_c, z_c = space.encode(close)
+            gp = gp.with_pending(_gp_X(space, X_c), z_c)
+            proposal = self._propose(study, gp, space, obs, t, self._trial_rng(trial, moves))
+            params = space.decode(proposal.x[: space.dim], proposal.z)
         seconds = time.perf_counter() - start
         _optuna_private.set_trial_system_attr(
             study,
