@@ -50,7 +50,7 @@ def _ticket(trial: FrozenTrial) -> int:
 
 @contextlib.contextmanager
 def turn(
-    study: optuna.Study, trial: FrozenTrial, *, timeout: float, poll: float = 0.02
+    study: optuna.Study, trial: FrozenTrial, *, timeout: float, poll: float = 0.05
 ) -> Iterator[float]:
     """Hold the study's proposal turn (see the module docstring); yields the seconds waited."""
 

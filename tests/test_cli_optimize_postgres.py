@@ -22,6 +22,7 @@ import pytest
 from optuna.trial import FrozenTrial, TrialState
 
 from cmfbo_cli import optimize as commands
+from cmfbo_cli import resume
 from cmfbo_cli.main import main
 from objectives.tasks import artifacts
 from optuna_cmfbo import attributes
@@ -229,8 +230,9 @@ def test_a_server_away_longer_than_the_retry_timeout_stops_with_one_clear_line(
     assert last.startswith("cmfbo optimize: the database of the study could not be reached for 4 s")
     assert "Connection refused" in last and last.endswith("rerun the same command to resume")
     assert away < 60  # it gave up after the timeout (plus the heartbeat's last try)
-    # No trial lost: the finished trials are there, and the same command resumes the study,
-    # failing and retrying the trial the stopped run left RUNNING.
+    # No finished trial lost, and the same command resumes the study, failing the trial the
+    # stopped run left RUNNING (as after any stopped run; retried only if another worker's
+    # heartbeat check failed it first).
     trials = optuna.load_study(study_name=STUDY, storage=storage).trials
     for t in before:
         assert trials[t.number].state == TrialState.COMPLETE
@@ -243,7 +245,9 @@ def test_a_server_away_longer_than_the_retry_timeout_stops_with_one_clear_line(
     assert not any(t.state == TrialState.RUNNING for t in trials)
     for number in cut:
         assert trials[number].state == TrialState.FAIL
-        assert any(r.system_attrs.get("failed_trial") == number for r in trials)
+        retried = any(r.system_attrs.get("failed_trial") == number for r in trials)
+        reason = str(trials[number].user_attrs.get(resume.FAIL_REASON, ""))
+        assert retried or reason.startswith("interrupted: its run"), reason
     assert _in_budget_cost(trials) >= 1500
 
 
