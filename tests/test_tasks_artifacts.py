@@ -186,9 +186,7 @@ def test_an_artifact_checkpoint_attribute_is_downloaded_with_its_metadata(tmp_pa
     ckpt.parent.mkdir()
     ckpt.write_bytes(b"weights-of-trial-0")
     checkpoints.write_metadata(ckpt, {"z": 0.5})
-    artifact_id = artifacts.upload_checkpoint(
-        source, store, ckpt, checkpoints.metadata_path(ckpt)
-    )
+    artifact_id = artifacts.upload_checkpoint(source, store, ckpt, checkpoints.metadata_path(ckpt))
     study.tell(source, 1.0)
     ckpt.unlink()  # the local copy was removed after the upload: only the store has it
     name = f"{artifacts.ARTIFACT_PREFIX}{artifact_id}"
