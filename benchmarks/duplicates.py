@@ -76,6 +76,10 @@ def _describe(t: FrozenTrial) -> dict[str, Any]:
     }
 
 
+def _round(value: float) -> float:
+    return round(float(value), 3)
+
+
 def _run(url: str, args: argparse.Namespace, index: int, log_dir: Path) -> dict[str, Any]:
     name = f"duplicates-{index}"
     store = log_dir / f"store-{index}"
@@ -96,15 +100,17 @@ def _run(url: str, args: argparse.Namespace, index: int, log_dir: Path) -> dict[
         if "cmfbo:deduplication" in t.system_attrs
     ]
     moves = sum(int(c["moves"]) for c in checks)
+    seconds = [float(c["seconds"]) for c in checks] or [0.0]
+    waits = [float(c["wait_s"]) for c in checks] or [0.0]
     return {
         "run": index,
         "returncode": code,
         "trials": len(trials),
         "re_proposals": moves,
         "checked": len(checks),
-        "check_s_median": statistics.median(c["seconds"] for c in checks) if checks else None,
-        "turn_wait_s_median": statistics.median(c["wait_s"] for c in checks) if checks else None,
-        "check_s_max": max(c["seconds"] for c in checks) if checks else None,
+        "check_s_median": _round(statistics.median(seconds)),
+        "turn_wait_s_median": _round(statistics.median(waits)),
+        "check_s_max": _round(max(seconds)),
         "duplicates": [[_describe(a), _describe(b)] for a, b in pairs],
         "seconds": round(time.time() - start, 1),
         "load": round(os.getloadavg()[0], 2),

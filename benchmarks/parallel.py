@@ -58,6 +58,10 @@ class Run:
     wall_total: float
     dedup_moves: int
     dedup_seconds_median: float | None
+    # seconds per trial not spent sleeping (sampler, storage, process start), median; and the
+    # trials that had completed when the target was reached
+    overhead_median: float | None = None
+    trials_to_target: int | None = None
 
 
 def _study_name(prefix: str, workers: int, seed: int) -> str:
@@ -118,7 +122,17 @@ def _run(args: argparse.Namespace, workers: int, seed: int) -> Run:
         for t in trials
         if "cmfbo:deduplication" in t.system_attrs
     )
+    overhead = [
+        (t.datetime_complete - t.datetime_start).total_seconds()
+        - args.sleep_per_cost * float(t.user_attrs["cost"]) / SAMPLES_PER_EVALUATION
+        for t in trials
+        if t.state == TrialState.COMPLETE
+        and t.datetime_start is not None
+        and t.datetime_complete is not None
+        and "cost" in t.user_attrs
+    ]
     wall = cost = None
+    before_hit = None
     if hit is not None:
         assert hit.datetime_complete is not None
         wall = (hit.datetime_complete - t0).total_seconds()
@@ -132,6 +146,13 @@ def _run(args: argparse.Namespace, workers: int, seed: int) -> Run:
             )
             / SAMPLES_PER_EVALUATION
         )
+        before_hit = sum(
+            1
+            for t in trials
+            if t.state == TrialState.COMPLETE
+            and t.datetime_complete is not None
+            and t.datetime_complete <= hit.datetime_complete
+        )
     return Run(
         workers=workers,
         seed=seed,
@@ -142,6 +163,8 @@ def _run(args: argparse.Namespace, workers: int, seed: int) -> Run:
         wall_total=wall_total,
         dedup_moves=moves,
         dedup_seconds_median=statistics.median(sampler) if sampler else None,
+        overhead_median=statistics.median(overhead) if overhead else None,
+        trials_to_target=before_hit,
     )
 
 
@@ -154,8 +177,8 @@ def _table(runs: list[Run], worker_counts: list[int]) -> str:
     lines = [
         f"| workers | reached | median wall to target (s) | median cost to target | "
         f"wall speed-up vs {worker_counts[0]} | cost ratio vs {worker_counts[0]} | "
-        "re-proposals | median duplicate check (s) |",
-        "|---|---|---|---|---|---|---|---|",
+        "re-proposals | median duplicate check (s) | trials to target | overhead per trial (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n in worker_counts:
         mine = [r for r in runs if r.workers == n]
@@ -173,6 +196,8 @@ def _table(runs: list[Run], worker_counts: list[int]) -> str:
         wall = _median([r.wall_to_target for r in reached if r.wall_to_target is not None])
         cost = _median([r.cost_to_target for r in reached if r.cost_to_target is not None])
         check = _median([r.dedup_seconds_median for r in mine if r.dedup_seconds_median])
+        to_target = _median([float(r.trials_to_target) for r in reached if r.trials_to_target])
+        overhead = _median([r.overhead_median for r in mine if r.overhead_median is not None])
         lines.append(
             f"| {n} | {len(reached)}/{len(mine)} | "
             + ("-" if wall is None else f"{wall:.0f}")
@@ -184,6 +209,10 @@ def _table(runs: list[Run], worker_counts: list[int]) -> str:
             + ("-" if not ratio else f"{statistics.median(ratio):.2f}")
             + f" | {sum(r.dedup_moves for r in mine)} | "
             + ("-" if check is None else f"{check:.3f}")
+            + " | "
+            + ("-" if to_target is None else f"{to_target:.0f}")
+            + " | "
+            + ("-" if overhead is None else f"{overhead:.2f}")
             + " |"
         )
     return "\n".join(lines)
