@@ -1,0 +1,71 @@
+"""Share of the cost that CMFBO spends at z_max after the optimum is found (issue 6, item 5).
+
+The function and the measure of tests/test_sampler.py::
+test_after_convergence_the_budget_buys_cheap_fidelities: f = 1 - |x - c(z)|^2,
+c(z) = (0.3 + 0.4 z, 0.6 - 0.2 z), cost 0.1 + z^2, 60 trials; "found" is the first z_max value
+>= 0.99. Prints, per variant of benchmarks/cmfbo_variants.py and seed, the z_max cost after that
+trial, the total cost after it, and the final best z_max value.
+
+Usage::
+
+    python benchmarks/after_convergence.py --variants base,noise,jump,ls --seeds 3
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import optuna
+from cmfbo_variants import options_of
+
+from optuna_cmfbo import CMFBOSampler
+from optuna_cmfbo.attributes import COST
+
+
+def moving_quadratic(trial: optuna.Trial) -> float:
+    z = trial.suggest_float("z", 0.0, 1.0)
+    x = np.array([trial.suggest_float("x0", 0.0, 1.0), trial.suggest_float("x1", 0.0, 1.0)])
+    c = np.array([0.3 + 0.4 * z, 0.6 - 0.2 * z])
+    trial.set_user_attr(COST, 0.1 + z * z)
+    return float(1.0 - np.sum((x - c) ** 2))
+
+
+def after_the_optimum(sampler: CMFBOSampler) -> tuple[float, float, float] | None:
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    study.optimize(moving_quadratic, n_trials=60)
+    z = np.array([t.params["z"] for t in study.trials])
+    value = np.array([t.value for t in study.trials])
+    cost = 0.1 + z**2
+    best = np.maximum.accumulate(np.where(z == 1.0, value, -np.inf))
+    hits = np.nonzero(best >= 0.99)[0]
+    if hits.size == 0:
+        return None
+    later = slice(int(hits[0]) + 1, None)
+    return float(cost[later][z[later] == 1.0].sum()), float(cost[later].sum()), float(best[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--variants", default="base")
+    parser.add_argument("--seeds", type=int, default=3)
+    args = parser.parse_args()
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    print("| variant | seed | z_max cost after the optimum | cost after it | share | final best |")
+    print("|---|---|---|---|---|---|")
+    for variant in args.variants.split(","):
+        for seed in range(args.seeds):
+            out = after_the_optimum(CMFBOSampler(seed=seed, **options_of(variant)))
+            if out is None:
+                print(f"| {variant} | {seed} | optimum not found | | | |", flush=True)
+                continue
+            at_top, total, best = out
+            print(
+                f"| {variant} | {seed} | {at_top:.1f} | {total:.1f} | {at_top / total:.0%} | "
+                f"{best:.4f} |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
