@@ -290,33 +290,38 @@ def compare_updates(env_fn: EnvFn, config: PPOConfig, repeats: int) -> dict[str,
                 for p in (*trainer.actor.parameters(), *trainer.critic.parameters())
             ]
 
-        times: dict[str, list[float]] = {"ours": [], "cleanrl": []}
+        times: dict[str, list[float]] = {"ours": [], "ours_1thread": [], "cleanrl": []}
+        walls: dict[str, list[float]] = {name: [] for name in times}
         ends: dict[str, list[Any]] = {}
         previous = torch.get_num_threads()
         torch.set_num_threads(config.torch_threads or previous)
         try:
             for r in range(repeats):
-                order = ("ours", "cleanrl") if r % 2 == 0 else ("cleanrl", "ours")
-                for name in order:
-                    restore(ours if name == "ours" else plain)
-                    c0 = time.process_time()
-                    if name == "ours":
-                        trainer._update(batch)
-                    else:
+                order = ["ours", "ours_1thread", "cleanrl"]
+                for name in order if r % 2 == 0 else order[::-1]:
+                    restore(plain if name == "cleanrl" else ours)
+                    trainer.config.critic_thread = name == "ours"
+                    c0, w0 = time.process_time(), time.perf_counter()
+                    if name == "cleanrl":
                         cleanrl_update(trainer, batch)
+                    else:
+                        trainer._update(batch)
                     times[name].append(time.process_time() - c0)
+                    walls[name].append(time.perf_counter() - w0)
                     ends[name] = params()
         finally:
             torch.set_num_threads(previous)
             trainer.actor_optimizer, trainer.critic_optimizer = ours
+            trainer.config.critic_thread = config.critic_thread
+        same = all(
+            torch.equal(a, b) for a, b in zip(ends["ours"], ends["ours_1thread"], strict=True)
+        )
         diff = max(
             float((a - b).abs().max()) for a, b in zip(ends["ours"], ends["cleanrl"], strict=True)
         )
-    return {
-        "ours_s": float(np.median(times["ours"])),
-        "cleanrl_s": float(np.median(times["cleanrl"])),
-        "max_param_diff": diff,
-    }
+    out = {f"{name}_s": float(np.median(t)) for name, t in times.items()}
+    out |= {f"{name}_wall_s": float(np.median(t)) for name, t in walls.items()}
+    return out | {"max_param_diff": diff, "threads_same_result": float(same)}
 
 
 def copy_seconds_per_byte() -> float:
@@ -490,10 +495,15 @@ def main() -> None:
     if args.update_repeats > 0:
         cmp = compare_updates(env_fn, base, args.update_repeats)
         print(
-            f"\nPPO update, CPU s per iteration (median of {args.update_repeats}, same batch and "
-            f"start): ours {cmp['ours_s']:.3f}, CleanRL-style reference {cmp['cleanrl_s']:.3f}, "
-            f"ours / reference {cmp['ours_s'] / cmp['cleanrl_s']:.2f}; largest parameter "
-            f"difference after the update {cmp['max_param_diff']:.1e}"
+            f"\nPPO update per iteration (median of {args.update_repeats}, same batch and start),"
+            f" CPU s / wall s: ours {cmp['ours_s']:.3f} / {cmp['ours_wall_s']:.3f} (critic in a"
+            f" second thread), ours in one thread {cmp['ours_1thread_s']:.3f} / "
+            f"{cmp['ours_1thread_wall_s']:.3f}, CleanRL-style reference {cmp['cleanrl_s']:.3f} /"
+            f" {cmp['cleanrl_wall_s']:.3f}; ours / reference: CPU "
+            f"{cmp['ours_1thread_s'] / cmp['cleanrl_s']:.2f} (one thread), wall "
+            f"{cmp['ours_wall_s'] / cmp['cleanrl_wall_s']:.2f}; largest parameter difference "
+            f"ours - reference {cmp['max_param_diff']:.1e}; two threads = one thread bit for bit:"
+            f" {bool(cmp['threads_same_result'])}"
         )
     one = next((r for w, _c, r in rows if w == 1), None)
     if args.scaling and one is not None:

@@ -244,6 +244,18 @@ def test_same_seed_same_run_with_two_workers() -> None:
     assert all(torch.equal(a, b) for a, b in zip(runs[0][1], runs[1][1], strict=True))
 
 
+def test_critic_in_a_second_thread_gives_the_same_run() -> None:
+    out = []
+    for threaded in (False, True):
+        cfg = PPOConfig(**{**SMALL, "mirror_weight": 0.1, "critic_thread": threaded})
+        with PPOTrainer(POINT, cfg) as trainer:
+            history = trainer.train(2 * 60)
+            out.append(([_stats_tuple(s) for s in history], _params(trainer)))
+            assert all(math.isfinite(s.v_loss) and s.v_loss > 0 for s in history)
+    assert out[0][0] == out[1][0]
+    assert all(torch.equal(a, b) for a, b in zip(out[0][1], out[1][1], strict=True))
+
+
 def test_results_do_not_depend_on_workers() -> None:
     out = []
     for workers in (0, 2, 3):

@@ -37,6 +37,7 @@ Actor loss L_pg + L_m - ent_coef H(pi); critic loss L_v; each clipped to max_gra
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import logging
 import math
@@ -179,6 +180,13 @@ def _torch_threads(n: int | None) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(previous)
+
+
+def _with_torch_threads(n: int, fn: Callable[[], float]) -> float:
+    """``fn()`` with ``torch.set_num_threads(n)`` in the calling thread (a new thread may start
+    with torch's default count)."""
+    torch.set_num_threads(n)
+    return fn()
 
 
 def _env_mirror(vec: VecEnv) -> MirrorSpec | None:
@@ -482,63 +490,89 @@ class PPOTrainer:
         b_ret = torch.from_numpy(batch.returns.reshape(-1).astype(np.float32))
         actor_params = list(self.actor.parameters())
         critic_params = list(self.critic.parameters())
-        # Sums over minibatches of pg_loss, v_loss, mirror_loss, approx_kl, clipped samples.
-        sums = torch.zeros(5, dtype=torch.float64)
-        steps = 0
-        for _epoch in range(cfg.policy_updates):
-            perm = torch.from_numpy(self._rng.permutation(size))
-            for idx in perm.split(cfg.minibatch_size):
-                # Actor: clipped surrogate (+ mirror-symmetry loss) (- entropy bonus).
-                log_std = self.actor.log_std
-                if b_obs_pair is not None and self.mirror is not None:
-                    both = self.actor(b_obs_pair[:, idx].reshape(-1, self.obs_dim))
-                    mean, mirrored_mean = both[: idx.numel()], both[idx.numel() :]
-                    m_loss = mirror_symmetry_loss(mean, mirrored_mean, self.mirror)
-                else:
-                    mean = self.actor(b_obs[idx])
-                    m_loss = torch.zeros(())
-                logp = gaussian_log_prob(mean, log_std, b_actions[idx])
-                log_ratio = logp - b_logp_old[idx]
-                ratio = log_ratio.exp()
-                mb_adv = b_adv[idx]
-                if cfg.normalize_advantages and mb_adv.numel() > 1:
-                    mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
-                pg_loss = torch.max(
-                    -mb_adv * ratio, -mb_adv * ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip)
-                ).mean()
-                actor_loss = pg_loss
-                if cfg.ent_coef > 0:
-                    entropy = (log_std + 0.5 * (LOG_2PI + 1.0)).sum()
-                    actor_loss = actor_loss - cfg.ent_coef * entropy
-                if use_mirror:
-                    actor_loss = actor_loss + cfg.mirror_weight * m_loss
-                self.actor_optimizer.zero_grad(set_to_none=True)
-                actor_loss.backward()
-                nn.utils.clip_grad_norm_(actor_params, cfg.max_grad_norm, foreach=True)
-                self.actor_optimizer.step()
-                # Critic: regression on the TD(lambda) targets.
-                v_loss = 0.5 * (self.critic(b_obs[idx]) - b_ret[idx]).pow(2).mean()
-                self.critic_optimizer.zero_grad(set_to_none=True)
-                v_loss.backward()
-                nn.utils.clip_grad_norm_(critic_params, cfg.max_grad_norm, foreach=True)
-                self.critic_optimizer.step()
-                with torch.no_grad():
-                    sums += torch.stack(
-                        [
-                            pg_loss,
-                            v_loss,
-                            m_loss,
-                            ((ratio - 1.0) - log_ratio).mean(),
-                            ((ratio - 1.0).abs() > cfg.clip).sum(dtype=torch.float32),
-                        ]
-                    )
-                steps += 1
+        # The epochs' permutations, drawn in order from the one generator; actor and critic step
+        # through the same minibatches.
+        minibatches = [
+            torch.from_numpy(self._rng.permutation(size)).split(cfg.minibatch_size)
+            for _epoch in range(cfg.policy_updates)
+        ]
+
+        def critic_update() -> float:
+            """The critic's steps (regression on the TD(lambda) targets); the sum of v_loss."""
+            total = torch.zeros((), dtype=torch.float64)
+            for epoch in minibatches:
+                for idx in epoch:
+                    v_loss = 0.5 * (self.critic(b_obs[idx]) - b_ret[idx]).pow(2).mean()
+                    self.critic_optimizer.zero_grad(set_to_none=True)
+                    v_loss.backward()
+                    nn.utils.clip_grad_norm_(critic_params, cfg.max_grad_norm, foreach=True)
+                    self.critic_optimizer.step()
+                    total += v_loss.detach()
+            return float(total)
+
+        # Actor and critic share no parameter, optimizer or random draw, so the critic's steps
+        # run in a second thread (torch releases the GIL inside its kernels) while the actor's
+        # run here: the same arithmetic as one after the other, on two cores when there are.
+        with contextlib.ExitStack() as stack:
+            if cfg.critic_thread:
+                pool = stack.enter_context(
+                    concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="ppo-critic")
+                )
+                critic_done = pool.submit(
+                    _with_torch_threads, torch.get_num_threads(), critic_update
+                )
+            # Sums over minibatches of pg_loss, mirror_loss, approx_kl, clipped samples.
+            sums = torch.zeros(4, dtype=torch.float64)
+            steps = 0
+            for epoch in minibatches:
+                for idx in epoch:
+                    # Clipped surrogate (+ mirror-symmetry loss) (- entropy bonus).
+                    log_std = self.actor.log_std
+                    if b_obs_pair is not None and self.mirror is not None:
+                        both = self.actor(b_obs_pair[:, idx].reshape(-1, self.obs_dim))
+                        mean, mirrored_mean = both[: idx.numel()], both[idx.numel() :]
+                        m_loss = mirror_symmetry_loss(mean, mirrored_mean, self.mirror)
+                    else:
+                        mean = self.actor(b_obs[idx])
+                        m_loss = torch.zeros(())
+                    logp = gaussian_log_prob(mean, log_std, b_actions[idx])
+                    log_ratio = logp - b_logp_old[idx]
+                    ratio = log_ratio.exp()
+                    mb_adv = b_adv[idx]
+                    if cfg.normalize_advantages and mb_adv.numel() > 1:
+                        mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
+                    pg_loss = torch.max(
+                        -mb_adv * ratio, -mb_adv * ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip)
+                    ).mean()
+                    actor_loss = pg_loss
+                    if cfg.ent_coef > 0:
+                        entropy = (log_std + 0.5 * (LOG_2PI + 1.0)).sum()
+                        actor_loss = actor_loss - cfg.ent_coef * entropy
+                    if use_mirror:
+                        actor_loss = actor_loss + cfg.mirror_weight * m_loss
+                    self.actor_optimizer.zero_grad(set_to_none=True)
+                    actor_loss.backward()
+                    nn.utils.clip_grad_norm_(actor_params, cfg.max_grad_norm, foreach=True)
+                    self.actor_optimizer.step()
+                    with torch.no_grad():
+                        sums += torch.stack(
+                            [
+                                pg_loss,
+                                m_loss,
+                                ((ratio - 1.0) - log_ratio).mean(),
+                                ((ratio - 1.0).abs() > cfg.clip).sum(dtype=torch.float32),
+                            ]
+                        )
+                    steps += 1
+            v_loss_sum = critic_done.result() if cfg.critic_thread else critic_update()
         totals = sums.tolist()
         out = {
-            k: v / steps
-            for k, v in zip(("pg_loss", "v_loss", "mirror_loss", "approx_kl"), totals, strict=False)
+            "pg_loss": totals[0] / steps,
+            "v_loss": v_loss_sum / steps,
+            "mirror_loss": totals[1] / steps,
+            "approx_kl": totals[2] / steps,
+            "clip_fraction": totals[3] / (size * cfg.policy_updates),
         }
-        out["clip_fraction"] = totals[4] / (size * cfg.policy_updates)
         if not use_mirror:
             out["mirror_loss"] = math.nan
         return out
