@@ -5,8 +5,9 @@ actor and critic networks (3 x 128 tanh by default) with their own Adam optimize
 and weight decay; PPO clip rate, maximum gradient norm, minibatch size and policy updates (epochs)
 per iteration; GAE(lambda) advantages and TD(lambda) value targets; running observation
 normalisation; and the mirror-symmetry loss of Yu et al. 2018 (SPEC 4.1) for environments that
-declare a ``MirrorSpec``. Rollouts come from ``objectives.rl.vec_env.VecEnv`` (worker processes,
-policy inference batched here). The pieces live beside it: the settings in
+declare a ``MirrorSpec``. Rollouts come from ``objectives.rl.vec_env.VecEnv.rollout`` (worker
+processes, each running a numpy copy of the actor on its own environments,
+:mod:`objectives.rl.rollout`). The pieces live beside it: the settings in
 :mod:`objectives.rl.config`, the normaliser and networks in :mod:`objectives.rl.networks`, the
 losses and GAE in :mod:`objectives.rl.losses`; this file holds the statistics, the curriculum
 protocol and the trainer (rollout, update, checkpoints).

@@ -1,16 +1,23 @@
 """Vectorised environments: several gymnasium environments stepped in parallel worker processes.
 
-The PPO trainer (:mod:`objectives.rl.trainer`) keeps the policy in the parent process and batches
-its inference over every environment (one forward pass per step for all of them). The environments
-are split into ``num_workers`` contiguous groups stepped by ``num_workers`` processes: the parent
-steps the first group itself and ``num_workers - 1`` spawned worker processes step the others, so
-that ``num_workers`` busy processes use ``num_workers`` cores (a parent that only waited for its
-workers would be a third busy process on two cores, since it also runs the policy). One step: the
-parent sends one action array per worker, steps its own group while the workers step theirs, then
-reads each worker's answer, one stacked array (observations, final observations, rewards,
-termination and truncation flags); both travel as raw bytes over a ``multiprocessing`` pipe (no
-pickling on this path). ``num_workers=1`` (like 0) steps every environment in the parent and spawns
-nothing: a single spawned worker cannot overlap with the parent, which waits for it in lock-step.
+The environments are split into ``num_workers`` contiguous groups stepped by ``num_workers``
+processes: the parent steps the first group itself and ``num_workers - 1`` spawned worker
+processes step the others, so that ``num_workers`` busy processes use ``num_workers`` cores.
+``num_workers=1`` (like 0) steps every environment in the parent and spawns nothing.
+
+Two ways to drive them:
+
+- ``rollout(policy, T)`` (what the PPO trainer uses): every process receives its part of a
+  picklable policy (``RolloutPolicy.select``) and runs all T steps of its group on its own
+  (policy, step, auto-reset), then sends the whole slice back: one round trip per rollout. Per
+  step round trips made the processes take turns here: a pipe write woke the reader on the
+  writer's core, and the writer waited for the core (docs/ppo.md, issue 12).
+- ``step(actions)``: one round trip per step. The parent sends one action array per worker, steps
+  its own group while the workers step theirs, then reads each worker's answer, one stacked array
+  (observations, final observations, rewards, termination and truncation flags); both travel as
+  raw bytes over a ``multiprocessing`` pipe (no pickling on this path).
+
+Both write the same replay record (exact resume, below).
 
 Design decisions
 ----------------
