@@ -501,8 +501,9 @@ def main() -> None:
             f"{cmp['ours_1thread_wall_s']:.3f}, CleanRL-style reference {cmp['cleanrl_s']:.3f} /"
             f" {cmp['cleanrl_wall_s']:.3f}; ours / reference: CPU "
             f"{cmp['ours_1thread_s'] / cmp['cleanrl_s']:.2f} (one thread), wall "
-            f"{cmp['ours_wall_s'] / cmp['cleanrl_wall_s']:.2f}; largest parameter difference "
-            f"ours - reference {cmp['max_param_diff']:.1e}; two threads = one thread bit for bit:"
+            f"{cmp['ours_1thread_wall_s'] / cmp['cleanrl_wall_s']:.2f}; largest parameter "
+            f"difference ours - reference {cmp['max_param_diff']:.1e}; two threads = one thread "
+            f"bit for bit:"
             f" {bool(cmp['threads_same_result'])}"
         )
     one = next((r for w, _c, r in rows if w == 1), None)

@@ -99,10 +99,10 @@ class PPOConfig:
     threads made the update 10-20 times slower here (SPEC 4.3 machine). It also makes results
     independent of the machine's core count."""
 
-    critic_thread: bool = True
+    critic_thread: bool = False
     """Run the critic's minibatch steps in a second thread while the actor's run (they share no
-    parameter or random draw, so the result is the same bit for bit; the update's wall time drops
-    when a second core is free, as during the update, when the rollout workers wait)."""
+    parameter or random draw, so the result is the same bit for bit). Off by default: measured
+    here it saved 0-11 % of the update's wall time at 30-40 % more CPU (docs/ppo.md)."""
 
     def __post_init__(self) -> None:
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
