@@ -235,6 +235,28 @@ def _load_proposal(trial: FrozenTrial) -> dict[str, Any]:
     return params
 
 
+def _nudged(
+    space: SearchSpace,
+    names: Sequence[str],
+    params: dict[str, Any],
+    known: Sequence[dict[str, Any]],
+) -> dict[str, Any] | None:
+    """``params`` with x moved towards the centre of the cube by 2, 4, 8 or 16 times
+    ``_DUPLICATE_TOL`` (z unchanged), the first move that leaves every known point farther than
+    ``_DUPLICATE_TOL``; None if none does (a space of few discrete values, or no x)."""
+    if space.dim == 0:
+        return None
+    X, z = space.encode([params])
+    x = X[0]
+    towards = np.where(x <= 0.5, 1.0, -1.0)
+    for factor in (2.0, 4.0, 8.0, 16.0):
+        moved = np.clip(x + factor * _DUPLICATE_TOL * towards, 0.0, 1.0)
+        candidate = space.decode(moved, None if z is None else float(z[0]))
+        if not _proposals.close_proposals(space, names, candidate, known, _DUPLICATE_TOL):
+            return candidate
+    return None
+
+
 class FidelityGPSampler(BaseSampler):
     """Base class of the GP samplers over (x, z); see the module docstring.
 
@@ -502,14 +524,17 @@ class FidelityGPSampler(BaseSampler):
         up, propose again conditioned on it and check again (``_proposals``)."""
         start = time.perf_counter()
         waited = 0.0
-        moves = 0
+        moves = nudges = 0
         while True:
             with _proposals.turn(study, trial, timeout=_PROPOSAL_WAIT_S) as wait:
                 waited += wait
                 known = self._known_points(study, trial, space, names)
                 close = _proposals.close_proposals(space, names, params, known, _DUPLICATE_TOL)
-                if not close or moves == _MAX_REPROPOSALS:
-                    if close:
+                if close and moves == _MAX_REPROPOSALS:
+                    # NOTE: seen at a corner of the cube that an observation already holds: the
+                    # acquisition's argmax stays there whatever it is conditioned on.
+                    nudged = _nudged(space, names, params, known)
+                    if nudged is None:
                         _logger.warning(
                             "trial %d: the proposal is still within %g of another trial's "
                             "parameters after %d new proposals; evaluating it anyway",
@@ -517,6 +542,9 @@ class FidelityGPSampler(BaseSampler):
                             _DUPLICATE_TOL,
                             moves,
                         )
+                    else:
+                        params, close, nudges = nudged, [], 1
+                if not close or moves == _MAX_REPROPOSALS:
                     _save_proposal(study, trial, params)
                     break
             # NOTE: outside the turn, so the other workers' checks need not wait for this one.
@@ -530,7 +558,12 @@ class FidelityGPSampler(BaseSampler):
             study,
             trial,
             DEDUPLICATION_KEY,
-            {"moves": moves, "wait_s": round(waited, 4), "seconds": round(seconds, 4)},
+            {
+                "moves": moves,
+                "nudged": bool(nudges),
+                "wait_s": round(waited, 4),
+                "seconds": round(seconds, 4),
+            },
         )
         return proposal, params
 

@@ -394,6 +394,7 @@ def test_without_the_check_simultaneous_workers_propose_the_same_point(
     from optuna_cmfbo import _gp_sampler
 
     monkeypatch.setattr(_gp_sampler, "_MAX_REPROPOSALS", 0)
+    monkeypatch.setattr(_gp_sampler, "_nudged", lambda *args: None)
     (p_a, p_b), _ = _simultaneous_proposals(tmp_path, monkeypatch)
     assert np.max(np.abs(p_a - p_b)) < 1e-3  # one point (the check's tolerance): what it prevents
 
@@ -430,6 +431,49 @@ def test_a_trial_that_finished_while_this_one_was_fitting_is_not_proposed_again(
     assert frozen_b.system_attrs[N_PENDING_KEY] == 1  # but b conditioned on it
     gap = max(abs(trial_a.params[k] - frozen_b.params[k]) for k in ("x", "y", "z"))
     assert gap > 1e-3
+
+
+def test_an_argmax_stuck_on_an_observed_corner_is_nudged_off_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Seen once in 10 runs of 4 workers: trial 11 at the corner (1, 0, 1), z = 1, which trial 8
+    # had evaluated, after 3 new proposals that all went back to that corner.
+    from optuna_cmfbo import _gp_sampler
+    from optuna_cmfbo._gp_sampler import Proposal
+
+    study = optuna.create_study(direction="maximize", sampler=_sampler(seed=1))
+    study.optimize(curriculum, n_trials=4)
+    corner = {"z": 1.0, "x": 1.0, "y": 0.0}
+    study.enqueue_trial(corner)
+    study.optimize(curriculum, n_trials=1)
+    calls: list[int] = []
+
+    def always_the_corner(self: CMFBOSampler, *args: Any) -> Proposal:
+        calls.append(1)
+        return Proposal(np.array([1.0, 0.0]), 1.0, [1.0], 0.1, 0.5)
+
+    monkeypatch.setattr(CMFBOSampler, "_propose", always_the_corner)
+    trial = study.ask()
+    curriculum(trial)
+    record = study._storage.get_trial(trial._trial_id).system_attrs[DEDUPLICATION_KEY]
+    assert record["moves"] == _gp_sampler._MAX_REPROPOSALS and record["nudged"] is True
+    assert len(calls) == 1 + _gp_sampler._MAX_REPROPOSALS
+    assert trial.params["z"] == 1.0  # still at full difficulty
+    assert trial.params["x"] == pytest.approx(1.0 - 2e-3)
+    assert trial.params["y"] == pytest.approx(2e-3)
+
+
+def test_a_space_of_few_values_is_not_nudged() -> None:
+    from optuna.distributions import IntDistribution
+
+    from optuna_cmfbo._gp_sampler import _nudged
+
+    space = SearchSpace(
+        {"n": IntDistribution(0, 3), "z": optuna.distributions.FloatDistribution(0.0, 1.0)},
+        fidelity_param="z",
+    )
+    params = {"n": 3, "z": 0.5}
+    assert _nudged(space, ["n", "z"], params, [dict(params)]) is None
 
 
 def test_a_failed_trial_is_no_longer_a_pending_point(tmp_path: Path) -> None:
