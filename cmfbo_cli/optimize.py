@@ -401,7 +401,7 @@ def _optimize(
         progress.write(f"{look}: {dashboard_command(args.storage, artifact_dir)}")
     progress.status("starting: loading PyTorch, PyBullet and the objective")
     objective = _objective(args, preset, store, progress, prune=args.pruner != "none")
-    figures = _dashboard_figures()
+    figures = _dashboard_figures(getattr(args, "worker_index", 0))
     with progress.redirect_logging():
         if args.workers > 1:
             progress.close()
@@ -533,6 +533,7 @@ def _worker_main(options: dict[str, Any], index: int) -> None:
     args = argparse.Namespace(**options)
     args.workers = 1
     args.worker_only = True
+    args.worker_index = index
     args.no_progress = args.no_progress or index > 0
     logging.basicConfig(
         level=logging.DEBUG if getattr(args, "verbose", False) else logging.INFO,
@@ -655,12 +656,30 @@ INTERMEDIATE_VALUES = (
 )
 
 
-def _dashboard_figures() -> list[Any]:
-    """The study callback that keeps the dashboard figures current, if optuna-dashboard is here."""
+#: Seconds between two refreshes of the study's dashboard figures by a worker other than the
+#: first of its command (``--workers N``): the first refreshes them after each of its trials.
+OTHER_WORKERS_FIGURE_INTERVAL_S = 300.0
+
+
+def _dashboard_figures(worker_index: int = 0) -> list[Any]:
+    """The study callback that keeps the dashboard figures current, if optuna-dashboard is here.
+
+    NOTE: the figures are of the whole study, so N workers refreshing them after each trial did
+    N times the same work (each refresh reads every trial and redraws every figure; measured with
+    4 workers on 2 cores: 2.4 s of each trial's time was not the objective, 0.55 s alone); every
+    worker still writes its own trials' notes.
+    """
     try:
         from optuna_cmfbo.figures import DashboardFigures
 
-        return [DashboardFigures(cost_unit="samples", intermediate_values=INTERMEDIATE_VALUES)]
+        interval = 0.0 if worker_index == 0 else OTHER_WORKERS_FIGURE_INTERVAL_S
+        return [
+            DashboardFigures(
+                cost_unit="samples",
+                intermediate_values=INTERMEDIATE_VALUES,
+                min_interval_s=interval,
+            )
+        ]
     except ImportError:  # optuna-dashboard is optional (the dashboard extra)
         return []
 

@@ -413,3 +413,12 @@ def test_workers_share_one_sqlite_study_budget_and_one_confirmation(
     assert main([*argv, "--workers", "2"]) == 0
     again = optuna.load_study(study_name="synthetic-curriculum", storage=url).trials
     assert len(again) == len(trials)
+
+
+def test_only_the_first_worker_of_a_command_redraws_the_figures_after_each_trial() -> None:
+    pytest.importorskip("optuna_dashboard")
+    (first,) = commands._dashboard_figures(0)
+    (other,) = commands._dashboard_figures(1)
+    assert first.min_interval_s == 0.0
+    assert other.min_interval_s == commands.OTHER_WORKERS_FIGURE_INTERVAL_S > 0
+    assert other.trial_notes  # every worker still writes its own trials' notes
