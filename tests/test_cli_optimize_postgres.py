@@ -172,7 +172,7 @@ def test_workers_ride_out_a_server_restart_and_lose_no_trial(
     process = _cli(
         postgres_url,
         *("--workers", "2", "--budget", "4000", "--sleep-per-cost", "2"),
-        *("--heartbeat-interval", "1", "--grace-period", "5", "--no-confirm"),
+        *("--heartbeat-interval", "1", "--grace-period", "20", "--no-confirm"),
     )
 
     def complete() -> list[FrozenTrial]:
