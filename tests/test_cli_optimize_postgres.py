@@ -155,7 +155,10 @@ def test_a_worker_killed_mid_trial_is_failed_and_retried_once_and_the_others_go_
     assert trials[killed.number].state == TrialState.FAIL
     retries = [t for t in trials if t.system_attrs.get("failed_trial") == killed.number]
     assert len(retries) == 1  # retried once
-    assert retries[0].state == TrialState.COMPLETE and retries[0].params == killed.params
+    # (killed was read while the objective was still setting its parameters: compare with the
+    # parameters stored by the time it was killed)
+    assert retries[0].state == TrialState.COMPLETE
+    assert retries[0].params == trials[killed.number].params and "z" in retries[0].params
     assert not any(t.state == TrialState.RUNNING for t in trials)
     assert [t.number for t in trials if t.state == TrialState.FAIL] == [killed.number]
     # The other workers carried on after the kill.
