@@ -345,16 +345,21 @@ def progressive_acquisition(
         z = float(z_min)
         acquisition, x, value, sigma = global_argmax(z)
         z_path, x_path = [z], [x]
-        while z < z_max and sigma < eps_at(z):
-            z = _raised(z, step, z_max)
+
+        def climb_to(z: float, start: np.ndarray) -> tuple[UCB, np.ndarray, float, float]:
+            """The argmax at fidelity z started at ``start`` (log EI at z_max when asked)."""
             acquisition = UCB(gp, z, beta_t, z_max)
             if use_ei and z >= z_max:
-                x, _ = local(LogEI(gp, z_max, ei_best()), x.copy())
+                x, _ = local(LogEI(gp, z_max, ei_best()), start.copy())
                 value = float(acquisition(x[None, :])[0])
             else:
-                x, value = local(acquisition, x.copy())
+                x, value = local(acquisition, start.copy())
             x, value = _projected(x, value, acquisition, project)
-            sigma = float(gp.predict(x[None, :], z)[1][0])
+            return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
+
+        while z < z_max and sigma < eps_at(z):
+            z = _raised(z, step, z_max)
+            acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
             x_path.append(x)
         if (
@@ -364,14 +369,7 @@ def progressive_acquisition(
             and float(cost_ratio(z)) >= jump_cost
         ):
             z = float(z_max)
-            acquisition = UCB(gp, z, beta_t, z_max)
-            if use_ei:
-                x, _ = local(LogEI(gp, z_max, ei_best()), x.copy())
-                value = float(acquisition(x[None, :])[0])
-            else:
-                x, value = local(acquisition, x.copy())
-            x, value = _projected(x, value, acquisition, project)
-            sigma = float(gp.predict(x[None, :], z)[1][0])
+            acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
             x_path.append(x)
         known = epsilon if redundant_epsilon is None else redundant_epsilon
