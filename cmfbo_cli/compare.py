@@ -140,6 +140,14 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="write the outputs from what the storage holds; run nothing",
     )
+    cmp.add_argument(
+        "--rollout-workers",
+        type=arguments.nonnegative_int,
+        default=None,
+        help="processes stepping one trial's environments (default: the cores available, at "
+        "most the preset's environments; 0 or 1: in the trial's process, e.g. when several "
+        "comparisons share the machine)",
+    )
     cmp.add_argument("--no-progress", action="store_true", help="no progress bar")
     cmp.set_defaults(func=reporting_errors(run_compare, "compare"))
 
@@ -214,6 +222,7 @@ def make_task(args: argparse.Namespace) -> Task:
     """The :class:`Task` of ``args.objective`` at ``args.preset``."""
     from objectives.tasks.presets import deepmimic_preset, morphology_preset
 
+    workers = getattr(args, "rollout_workers", None)
     if args.objective == "morphology":
         from objectives.envs.morphology.geometry import MORPHOLOGY_NAMES
         from objectives.tasks.morphology import make_morphology_objective, train_morphology
@@ -223,11 +232,15 @@ def make_task(args: argparse.Namespace) -> Task:
         def morphology_objective(
             mode: str, folder: str | None, seed: int, prune: bool
         ) -> Callable[[optuna.Trial], float]:
-            return make_morphology_objective(mp, mode, folder, seed, prune=prune)
+            return make_morphology_objective(
+                mp, mode, folder, seed, prune=prune, num_workers=workers
+            )
 
         def morphology_retrain(params: dict[str, Any], seed: int) -> tuple[float, Curve, int]:
             x = [float(params[name]) for name in MORPHOLOGY_NAMES]
-            result = train_morphology(x, z=1.0, preset=mp, seed=seed, early_stop=False)
+            result = train_morphology(
+                x, z=1.0, preset=mp, seed=seed, early_stop=False, num_workers=workers
+            )
             curve = _curve(result.history, lambda s: s.mean_return / mp.episode_steps)
             return result.value, curve, result.cost
 
@@ -242,11 +255,15 @@ def make_task(args: argparse.Namespace) -> Task:
     def deepmimic_objective(
         mode: str, folder: str | None, seed: int, prune: bool
     ) -> Callable[[optuna.Trial], float]:
-        return make_deepmimic_objective(skill, dp, mode, folder, seed, prune=prune)
+        return make_deepmimic_objective(
+            skill, dp, mode, folder, seed, prune=prune, num_workers=workers
+        )
 
     def deepmimic_retrain(params: dict[str, Any], seed: int) -> tuple[float, Curve, int]:
         config = {k: v for k, v in params.items() if k in HYPERPARAMETERS}
-        result = train_deepmimic(config, skill=skill, z=1.0, preset=dp, seed=seed, early_stop=False)
+        result = train_deepmimic(
+            config, skill=skill, z=1.0, preset=dp, seed=seed, early_stop=False, num_workers=workers
+        )
         return result.value, _curve(result.history, lambda s: s.mean_step_reward), result.cost
 
     return Task(f"deepmimic {skill}", dp, deepmimic_objective, deepmimic_retrain)
@@ -514,6 +531,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts += ["--checkpoint-dir", str(args.checkpoint_dir)]
     if args.final_check_seeds != 1:
         parts += ["--final-check-seeds", str(args.final_check_seeds)]
+    if getattr(args, "rollout_workers", None) is not None:
+        parts += ["--rollout-workers", str(args.rollout_workers)]
     return shlex.join(parts)
 
 

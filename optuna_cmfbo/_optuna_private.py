@@ -26,6 +26,7 @@ __all__ = [
     "live_trial",
     "set_trial_system_attr",
     "set_trial_user_attr",
+    "stale_trial_ids",
     "storage_url",
     "uncached_trials",
 ]
@@ -119,3 +120,17 @@ def journal_path(study: optuna.Study) -> str | None:
             return path
         obj = getattr(obj, "_backend", None)
     return None
+
+
+def stale_trial_ids(storage: Any, study_id: int) -> list[int]:
+    """The RUNNING trials of ``study_id`` whose heartbeat is older than the grace period,
+    as ``RDBStorage`` finds them (``optuna.storages.fail_stale_trials`` fails these).
+
+    NOTE: ``RDBStorage._get_stale_trial_ids`` is the only way to ask; ``RetryingRDBStorage``
+    overrides it to hold the check back right after a database outage
+    (optuna_cmfbo/storage.py) and calls the original through here.
+    """
+    from optuna.storages import RDBStorage
+
+    ids: list[int] = RDBStorage._get_stale_trial_ids(storage, study_id)
+    return ids

@@ -18,7 +18,10 @@ cut): it waits 1, 2, 4, ... (at most 10) seconds between tries and gives up afte
 ``retry_timeout`` seconds (default 300) with :class:`StorageUnavailableError`. Connections are
 checked before use (``pool_pre_ping``), so after a server restart the first call reconnects.
 Errors of another kind (bad data, a finished trial) are raised at once. Workers that start
-together on an empty database race to create Optuna's tables; the loser tries again.
+together on an empty database race to create Optuna's tables; the loser tries again. Right after
+an outage, the stale-trial check waits until the workers' heartbeats have caught up
+(:meth:`RetryingRDBStorage._get_stale_trial_ids`), so a trial that ran through the outage is not
+failed as if its worker had died.
 
 :func:`sqlite_path` and :func:`storage_file` say where a study's data lives on disk, for files
 kept next to it (e.g. checkpoints).
@@ -42,6 +45,7 @@ from optuna.storages import RDBStorage, RetryFailedTrialCallback
 from optuna_cmfbo import _optuna_private
 
 __all__ = [
+    "MAX_RETRY_WAIT",
     "sqlite_path",
     "storage_file",
     "RDB_SCHEMES",
@@ -115,7 +119,6 @@ _RETRIED = (
     "get_all_trials",
     "get_n_trials",
     "get_best_trial",
-    "_get_stale_trial_ids",
     # NOTE: Optuna's _CachedStorage calls these private methods of its backend directly.
     "_create_new_trial",
     "_get_best_trial_id",
@@ -191,17 +194,23 @@ def _creation_race(exc: BaseException) -> bool:
     return False
 
 
+#: The longest wait, in seconds, between two tries of a storage call.
+MAX_RETRY_WAIT = 10.0
+
+
 def _retrying(method: _F) -> _F:
     @functools.wraps(method)
     def call(self: RetryingRDBStorage, *args: Any, **kwargs: Any) -> Any:
         deadline = time.monotonic() + self.retry_timeout
         wait = 1.0
+        failed = False
         while True:
             try:
-                return method(self, *args, **kwargs)
+                result = method(self, *args, **kwargs)
             except Exception as exc:
                 if not _connection_lost(exc):
                     raise
+                failed = True
                 left = deadline - time.monotonic()
                 reason = connection_error_reason(exc)
                 if left <= 0:
@@ -218,12 +227,17 @@ def _retrying(method: _F) -> _F:
                     left,
                 )
                 time.sleep(min(wait, left))
-                wait = min(2 * wait, 10.0)
+                wait = min(2 * wait, MAX_RETRY_WAIT)
+            else:
+                if failed:
+                    self.outage_ended_at = time.monotonic()
+                return result
 
     return call  # type: ignore[return-value]
 
 
 _record_heartbeat = _retrying(RDBStorage.record_heartbeat)
+_stale_trial_ids = _retrying(_optuna_private.stale_trial_ids)
 
 
 class RetryingRDBStorage(RDBStorage):
@@ -240,6 +254,9 @@ class RetryingRDBStorage(RDBStorage):
         if not (isinstance(retry_timeout, (int, float)) and retry_timeout > 0):
             raise ValueError(f"retry_timeout must be > 0, got retry_timeout={retry_timeout!r}")
         self.retry_timeout = float(retry_timeout)
+        #: ``time.monotonic()`` when a call of this process last succeeded after the database
+        #: could not be reached (None: never).
+        self.outage_ended_at: float | None = None
         engine_kwargs = dict(kwargs.pop("engine_kwargs", None) or {})
         engine_kwargs.setdefault("pool_pre_ping", True)
         deadline = time.monotonic() + self.retry_timeout
@@ -266,7 +283,33 @@ class RetryingRDBStorage(RDBStorage):
                     ) from exc
                 _logger.warning("cannot reach the database (%s); retrying in %.0f s", reason, wait)
                 time.sleep(wait)
-                wait = min(2 * wait, 10.0)
+                wait = min(2 * wait, MAX_RETRY_WAIT)
+                self.outage_ended_at = time.monotonic()  # set for good once connected
+
+    def _get_stale_trial_ids(self, study_id: int) -> list[int]:
+        """Optuna's stale-trial check (``fail_stale_trials`` calls it), held back for a while
+        after a database outage that this process saw.
+
+        NOTE: during an outage no worker can beat, so every running trial's last heartbeat
+        grows old; once the server is back, a worker's heartbeat thread may still be waiting
+        out its retry (up to :data:`MAX_RETRY_WAIT` s) or its interval, and the first worker to
+        start a trial would fail those live trials as stale (their worker then cannot tell its
+        result: "Cannot tell a FAIL trial"). So for ``heartbeat_interval + MAX_RETRY_WAIT``
+        seconds after this process's last retried call succeeded, no trial is stale; a trial
+        whose worker really died is failed by the next check after that.
+        """
+        if self.outage_ended_at is not None and self.heartbeat_interval is not None:
+            hold = float(self.heartbeat_interval) + MAX_RETRY_WAIT
+            since = time.monotonic() - self.outage_ended_at
+            if since < hold:
+                _logger.info(
+                    "not failing stale trials yet: the database was unreachable until %.0f s "
+                    "ago and the workers' heartbeats may still be catching up (%.0f s)",
+                    since,
+                    hold,
+                )
+                return []
+        return _stale_trial_ids(self, study_id)
 
     def record_heartbeat(self, trial_id: int) -> None:
         """A heartbeat, retried like every call; one that gives up is logged, not raised.

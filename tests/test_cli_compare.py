@@ -179,3 +179,23 @@ def test_the_fidelity_pruner_settings_and_study_names() -> None:
         make_pruner("median", preset)
     args = build_parser().parse_args(["optimize", "morphology", "--pruner", "fidelity"])
     assert default_study_name(args) == "morphology-study-pruned"
+
+
+def test_rollout_workers_reach_the_objective_and_the_final_check(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import objectives.tasks.morphology as morphology
+
+    seen: list[int | None] = []
+
+    def objective(*args: object, num_workers: int | None = None, **kwargs: object) -> object:
+        seen.append(num_workers)
+        return lambda trial: 0.0
+
+    monkeypatch.setattr(morphology, "make_morphology_objective", objective)
+    for given, expected in ((["--rollout-workers", "1"], 1), ([], None)):
+        args = build_parser().parse_args(["compare", "morphology", "--preset", "smoke", *given])
+        compare.make_task(args).objective("curriculum", None, 0, False)
+        assert seen[-1] == expected
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["compare", "morphology", "--rollout-workers", "-1"])

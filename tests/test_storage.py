@@ -131,3 +131,56 @@ def test_storage_file_of_sqlite_journal_and_memory(tmp_path: Path) -> None:
     journal = optuna.create_study(storage=optuna.storages.JournalStorage(backend))
     assert storage_file(journal) == log.resolve()
     assert storage_file(optuna.create_study()) is None
+
+
+def _stale_running_trial(tmp_path: Path) -> tuple[st.RetryingRDBStorage, optuna.Study]:
+    """A study with one RUNNING trial whose last heartbeat is older than the grace period."""
+    import datetime
+
+    storage = st.open_storage(
+        f"sqlite:///{tmp_path / 'h.db'}", heartbeat_interval=1, grace_period=1
+    )
+    assert isinstance(storage, st.RetryingRDBStorage)
+    study = optuna.create_study(storage=storage)
+    trial = study.ask()
+    storage.record_heartbeat(trial._trial_id)
+    engine = sqlalchemy.create_engine(f"sqlite:///{tmp_path / 'h.db'}")
+    old = datetime.datetime.now() - datetime.timedelta(seconds=60)
+    with engine.begin() as connection:  # the heartbeat of a minute ago, written as the DB does
+        connection.execute(
+            sqlalchemy.text("UPDATE trial_heartbeats SET heartbeat = :t"), {"t": old}
+        )
+    return storage, study
+
+
+def test_after_an_outage_no_trial_is_stale_until_the_heartbeats_caught_up(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    storage, study = _stale_running_trial(tmp_path)
+    study_id = study._study_id
+    assert storage.outage_ended_at is None
+    assert len(storage._get_stale_trial_ids(study_id)) == 1  # no outage seen: stale
+    calls, flaky = _flaky(2)
+    monkeypatch.setattr(st.time, "sleep", lambda s: None)
+    monkeypatch.setattr(
+        st.RetryingRDBStorage,
+        "get_all_studies",
+        st._retrying(flaky),  # type: ignore[arg-type]
+    )
+    storage.get_all_studies()  # two failed tries, then the server is back
+    assert calls[0] == 3 and storage.outage_ended_at is not None
+    assert storage._get_stale_trial_ids(study_id) == []  # its worker may still be retrying
+    optuna.storages.fail_stale_trials(study)
+    assert study.trials[0].state == optuna.trial.TrialState.RUNNING
+    hold = 1 + st.MAX_RETRY_WAIT
+    storage.outage_ended_at -= hold + 0.1  # the heartbeats had their time
+    assert len(storage._get_stale_trial_ids(study_id)) == 1
+    optuna.storages.fail_stale_trials(study)
+    assert study.trials[0].state == optuna.trial.TrialState.FAIL
+
+
+def test_a_call_that_never_failed_marks_no_outage(tmp_path: Path) -> None:
+    storage = st.RetryingRDBStorage(f"sqlite:///{tmp_path / 'a.db'}", retry_timeout=30)
+    storage.get_all_studies()
+    optuna.create_study(storage=storage).ask()
+    assert storage.outage_ended_at is None
