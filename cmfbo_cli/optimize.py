@@ -411,10 +411,12 @@ def _optimize(
         elif not callback.exhausted(study):
             progress.choosing(len(study.trials))
             try:
-                study.optimize(
+                optimize_past_stale_fails(
+                    study,
                     objective,
-                    callbacks=[progress.trial_finished, callback, *figures],
-                    catch=(RuntimeError,),
+                    [progress.trial_finished, callback, *figures],
+                    grace_period=args.grace_period or GRACE_PERIOD,
+                    say=progress.write,
                 )
             except KeyboardInterrupt:
                 progress.close()
@@ -444,6 +446,41 @@ def _optimize(
         refresh.refresh(study)
     _print_report(study, render_options=_render_options(args, name))
     return 0
+
+
+def optimize_past_stale_fails(
+    study: optuna.Study,
+    objective: Callable[[optuna.trial.Trial], float],
+    callbacks: list[Callable[[optuna.Study, Any], None]],
+    *,
+    grace_period: float,
+    say: Callable[[str], None],
+) -> None:
+    """``study.optimize(objective, callbacks=callbacks)`` (``RuntimeError`` of a trial caught)
+    that goes on when a trial of this process had been failed by another worker's stale-trial
+    check before it finished.
+
+    That happens when this process could not beat for ``grace_period`` seconds while its trial
+    ran (this machine cut off from the database, or stopped): Optuna then cannot store the
+    result ("Cannot tell a FAIL trial") and ends ``optimize`` with a ``ValueError``. The result
+    is lost; the failed trial's retry (enqueued by the stale-trial check) runs its parameters
+    again. ``say`` tells the user so, and this worker takes the next trial.
+    """
+    while True:
+        try:
+            study.optimize(objective, callbacks=callbacks, catch=(RuntimeError,))
+            return
+        except (ValueError, AssertionError) as exc:
+            # NOTE: Optuna raises the ValueError, then an AssertionError ("Should not reach.")
+            # from its own clean-up, with the ValueError as its context.
+            told = (exc, exc.__context__)
+            if not any(str(e).startswith("Cannot tell a FAIL trial") for e in told):
+                raise
+            say(
+                "a trial of this worker had been failed by another worker before it finished "
+                f"(no heartbeat stored for more than {grace_period:.0f} s: was the database out "
+                "of reach from here?); its result is lost and its retry runs it again"
+            )
 
 
 def _render_options(args: argparse.Namespace, name: str) -> str:

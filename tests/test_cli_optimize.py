@@ -422,3 +422,38 @@ def test_only_the_first_worker_of_a_command_redraws_the_figures_after_each_trial
     assert first.min_interval_s == 0.0
     assert other.min_interval_s == commands.OTHER_WORKERS_FIGURE_INTERVAL_S > 0
     assert other.trial_notes  # every worker still writes its own trials' notes
+
+
+def test_a_worker_goes_on_when_another_failed_its_trial_as_stale() -> None:
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    said: list[str] = []
+
+    def objective(trial: optuna.trial.Trial) -> float:
+        x = trial.suggest_float("x", 0.0, 1.0)
+        if trial.number == 1:  # another worker's stale-trial check fails it while it runs
+            study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
+        return x
+
+    def stop_at_four(study: optuna.Study, trial: object) -> None:
+        if len(study.trials) >= 4:
+            study.stop()
+
+    commands.optimize_past_stale_fails(
+        study, objective, [stop_at_four], grace_period=120, say=said.append
+    )
+    states = [t.state for t in study.trials]
+    assert states == [
+        TrialState.COMPLETE,
+        TrialState.FAIL,
+        TrialState.COMPLETE,
+        TrialState.COMPLETE,
+    ]
+    assert len(said) == 1 and "120 s" in said[0] and "retry" in said[0]
+
+    def broken(trial: optuna.trial.Trial) -> float:
+        raise_value = trial.suggest_float("x", 0.0, 1.0)
+        study.tell(trial, raise_value)  # told twice: another ValueError, not swallowed
+        return raise_value
+
+    with pytest.raises(ValueError):
+        commands.optimize_past_stale_fails(study, broken, [], grace_period=120, say=said.append)
