@@ -803,7 +803,7 @@ def _write_fidelity_spread(
         share = [f"{c / total:.0%} ({t})" if total else "-" for c, t in pairs]
         lines.append(
             f"| {sampler} | {n} | {sum(trials)} | {total:.3g} | "
-            f"{(low / total if total else math.nan):.0%} | " + " | ".join(share) + " |"
+            f"{f'{low / total:.0%}' if total else '-'} | " + " | ".join(share) + " |"
         )
     md_path.write_text("\n".join(lines) + "\n")
     return [md_path, csv_path]
