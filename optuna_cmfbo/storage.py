@@ -180,8 +180,17 @@ def connection_error_reason(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text.splitlines()[0].strip() if text else ''}".rstrip(": ")
 
 
+_CREATION_RACE_MESSAGES = (
+    "already exists",
+    "duplicate key",
+    "UNIQUE constraint failed",
+    "Duplicate entry",
+)
+
+
 def _creation_race(exc: BaseException) -> bool:
-    """Whether ``exc`` is another process creating the same tables at the same moment."""
+    """Whether ``exc`` is another process creating the same tables (or the same schema
+    version row) at the same moment."""
     import sqlalchemy.exc
 
     seen: BaseException | None = exc
@@ -189,7 +198,10 @@ def _creation_race(exc: BaseException) -> bool:
         if seen is None:
             return False
         if isinstance(seen, (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError)):
-            return "already exists" in str(seen) or "duplicate key" in str(seen)
+            text = str(seen)
+            # PostgreSQL ("already exists", "duplicate key"), SQLite ("UNIQUE constraint
+            # failed: alembic_version.version_num"), MySQL ("Duplicate entry").
+            return any(m in text for m in _CREATION_RACE_MESSAGES)
         seen = seen.__cause__ or seen.__context__
     return False
 

@@ -117,6 +117,44 @@ def test_workers_starting_together_on_an_empty_postgres_database_all_connect(
     assert [p.returncode for p in processes] == [0] * 6, "\n".join(errors)
 
 
+def test_processes_creating_one_new_sqlite_database_together_all_connect(
+    tmp_path: Path,
+) -> None:
+    # Two `cmfbo compare` lanes started together once failed with "UNIQUE constraint failed:
+    # alembic_version.version_num" (both wrote the schema version of the new file).
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from optuna_cmfbo.storage import open_storage; "
+        "import optuna; s = open_storage(sys.argv[1]); "
+        "optuna.create_study(storage=s, study_name=sys.argv[2], load_if_exists=True)"
+    )
+    root = Path(__file__).resolve().parents[1]
+    for attempt in range(3):
+        url = f"sqlite:///{tmp_path / f'race{attempt}.db'}"
+        processes = [
+            subprocess.Popen(
+                [sys.executable, "-c", code, url, f"s{i}"], cwd=root, stderr=subprocess.PIPE
+            )
+            for i in range(4)
+        ]
+        errors = [p.communicate(timeout=120)[1].decode() for p in processes]
+        assert [p.returncode for p in processes] == [0] * 4, "\n".join(errors)
+        names = {s.study_name for s in optuna.get_all_study_summaries(url)}
+        assert names == {"s0", "s1", "s2", "s3"}
+
+
+def test_a_schema_row_written_twice_counts_as_a_creation_race() -> None:
+    error = sqlalchemy.exc.IntegrityError(
+        "INSERT INTO alembic_version", {}, Exception("UNIQUE constraint failed: x")
+    )
+    assert st._creation_race(error)
+    assert not st._creation_race(
+        sqlalchemy.exc.IntegrityError("INSERT", {}, Exception("NOT NULL constraint failed"))
+    )
+
+
 def test_sqlite_path_parses_urls(tmp_path: Path) -> None:
     assert sqlite_path(f"sqlite:///{tmp_path}/x/c.db?timeout=5") == (tmp_path / "x" / "c.db")
     assert sqlite_path("sqlite:///:memory:") is None

@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Issue 7's comparison as run on the project's 2-core machine: one `cmfbo compare` process
+# ("lane") per sampler, all on one SQLite storage, in the background, each resumable.
+#
+#   benchmarks/compare_lanes.sh RUN_DIR [OBJECTIVE] [SAMPLERS] [SEEDS] [extra compare args...]
+#   benchmarks/compare_lanes.sh /work/runs                           # morphology, 5 samplers, 3 seeds
+#   benchmarks/compare_lanes.sh /work/runs deepmimic cmfbo,gp 2 --skill walk
+#
+# Each lane runs `python -m cmfbo_cli compare OBJECTIVE --preset bench --samplers S --seeds N
+# --final-check-seeds 0 --rollout-workers 1` from this checkout, nice 5, logging to
+# RUN_DIR/lane_<objective>_<sampler>.log; the storage is RUN_DIR/compare_<objective>.db and the
+# checkpoints RUN_DIR/ckpt_<objective>. Rerunning the same line resumes every lane (finished
+# studies are read back, not rerun). Once every lane has finished, one more call without
+# --final-check-seeds 0 runs the final check and writes the outputs:
+#
+#   python -m cmfbo_cli compare morphology --preset bench --samplers cmfbo,gp,tpe,boca,gp-ucb \
+#       --seeds 3 --storage sqlite:///RUN_DIR/compare_morphology.db \
+#       --checkpoint-dir RUN_DIR/ckpt_morphology --out docs/compare/morphology
+#
+# With more lanes than cores the lanes share the cores; the comparison's figures are in samples,
+# not seconds, so sharing changes only the wall time. One rollout worker per trial (in the
+# trial's process) because the lanes already keep every core busy.
+set -euo pipefail
+run_dir=${1:?usage: $0 RUN_DIR [OBJECTIVE] [SAMPLERS] [SEEDS] [extra args...]}
+mkdir -p "$run_dir"
+run_dir=$(cd "$run_dir" && pwd)
+objective=${2:-morphology}
+samplers=${3:-cmfbo,gp,tpe,boca,gp-ucb}
+seeds=${4:-3}
+shift $(( $# < 4 ? $# : 4 ))
+root=$(cd "$(dirname "$0")/.." && pwd)
+git -C "$root" log --oneline -1 > "$run_dir/commit_$objective"
+IFS=, read -r -a lanes <<< "$samplers"
+for s in "${lanes[@]}"; do
+    log="$run_dir/lane_${objective}_$s.log"
+    (
+        cd "$root"
+        echo "start $(date -u +%FT%TZ) $(git log --oneline -1) load $(cut -d' ' -f1-3 /proc/loadavg)"
+        rc=0
+        nice -n 5 python -m cmfbo_cli compare "$objective" --preset bench --samplers "$s" \
+            --seeds "$seeds" --final-check-seeds 0 --rollout-workers 1 \
+            --storage "sqlite:///$run_dir/compare_$objective.db" \
+            --checkpoint-dir "$run_dir/ckpt_$objective" --out "$run_dir/out_${objective}_$s" \
+            --no-progress "$@" || rc=$?
+        echo "end $(date -u +%FT%TZ) rc=$rc load $(cut -d' ' -f1-3 /proc/loadavg)"
+    ) > "$log" 2>&1 < /dev/null &
+    echo "lane $s: pid $!, log $log"
+done
