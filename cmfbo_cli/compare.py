@@ -940,6 +940,7 @@ def _write_summary(
         )
     lines += ["", "## Targets (docs/compare.md)", ""]
     lines += _targets(comparison, studies, curves, grid, finals)
+    lines += _random_spread(comparison, studies)
     checks = _read_final_checks(comparison)
     if checks:
         lines += [
@@ -958,6 +959,52 @@ def _write_summary(
     path = out / "summary.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def random_configurations(
+    studies: dict[str, list[optuna.Study]], n_startup: int
+) -> list[tuple[tuple[tuple[str, Any], ...], float]]:
+    """(parameters, f(x, 1)) of the random start-up trials of the single-fidelity samplers'
+    studies: their first ``n_startup`` trials, complete, at z = 1; one entry per distinct
+    parameter set (two samplers with one seed draw the same start)."""
+    seen: dict[tuple[tuple[str, Any], ...], float] = {}
+    for sampler in sorted(SINGLE_FIDELITY & set(studies)):
+        for study in studies[sampler]:
+            for trial in study.trials[:n_startup]:
+                if trial.value is None or trial.state.name != "COMPLETE":
+                    continue
+                if abs(float(trial.params.get("z", 1.0)) - 1.0) > 1e-9:
+                    continue
+                key = tuple(sorted((k, v) for k, v in trial.params.items() if k != "z"))
+                seen.setdefault(key, float(trial.value))
+    return list(seen.items())
+
+
+def _random_spread(comparison: Comparison, studies: dict[str, list[optuna.Study]]) -> list[str]:
+    """The summary's section on how far f(x, 1) spreads over random configurations."""
+    import numpy as np
+
+    n_startup = comparison.task.preset.n_startup_trials
+    values = np.array([v for _, v in random_configurations(studies, n_startup)], dtype=float)
+    lines = [
+        "",
+        "## Spread of f(x, 1) over random configurations",
+        "",
+        f"The random start-up trials (the first {n_startup} of each study of "
+        f"{', '.join(sorted(SINGLE_FIDELITY & set(studies)))}), one per distinct configuration: "
+        "does f separate settings at this preset, or is it one capped value for most trials?",
+        "",
+    ]
+    if values.size == 0:
+        return [*lines, "No such trial yet."]
+    q = np.percentile(values, [0, 25, 50, 75, 100])
+    lines.append(
+        f"{values.size} configurations: min {q[0]:.4g}, 25th {q[1]:.4g}, median {q[2]:.4g}, "
+        f"75th {q[3]:.4g}, max {q[4]:.4g}"
+        + (f"; max / min {q[4] / q[0]:.2g}" if q[0] > 0 else "")
+        + f"; {np.unique(np.round(values, 6)).size} distinct values."
+    )
+    return lines
 
 
 def _nanmedian(values: Sequence[float]) -> float:

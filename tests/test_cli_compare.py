@@ -199,3 +199,31 @@ def test_rollout_workers_reach_the_objective_and_the_final_check(
         assert seen[-1] == expected
     with pytest.raises(SystemExit):
         build_parser().parse_args(["compare", "morphology", "--rollout-workers", "-1"])
+
+
+def test_random_configurations_are_the_single_fidelity_start_up_trials_once_each() -> None:
+    def study(points: list[tuple[float, float, float]]) -> optuna.Study:
+        s = optuna.create_study(direction="maximize")
+        for x, z, value in points:
+            s.add_trial(
+                optuna.trial.create_trial(
+                    params={"x": x, "z": z},
+                    distributions={
+                        "x": optuna.distributions.FloatDistribution(0, 1),
+                        "z": optuna.distributions.FloatDistribution(0, 1),
+                    },
+                    value=value,
+                )
+            )
+        return s
+
+    same_start = [(0.1, 1.0, 0.5), (0.2, 1.0, 0.7), (0.3, 1.0, 0.9)]
+    studies = {
+        "gp": [study(same_start)],
+        "tpe": [study([*same_start[:2], (0.4, 1.0, 0.2)])],  # its third start differs
+        "cmfbo": [study([(0.5, 0.0, 0.1)])],  # multi-fidelity: not random at z = 1
+    }
+    found = compare.random_configurations(studies, n_startup=2)
+    assert sorted(v for _, v in found) == [0.5, 0.7]
+    found = compare.random_configurations(studies, n_startup=3)
+    assert sorted(v for _, v in found) == [0.2, 0.5, 0.7, 0.9]
