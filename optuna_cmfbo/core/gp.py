@@ -400,20 +400,10 @@ class FidelityGP:
             return
         inputs = X if z is None else np.column_stack([X, z])
         Y = y_s[:, None]
-        cold = not (self._warm_start and self._hp_fitted)
-        self._n_fits += 1
+        cold, starts = self._fit_starts()
         if self._model is None:
             self._model = self._build_model(inputs, Y)
-        starts: list[GPHyperparameters] = []
-        if cold:
-            starts.append(self._hp if self._hp_fitted else self._default_hyperparameters())
-            starts.extend(self._random_hyperparameters() for _ in range(self._num_restarts))
-            iters = self._max_iters
-        else:
-            starts.append(self._hp)
-            if self._cold_refit_every and self._n_fits % self._cold_refit_every == 0:
-                starts.append(self._default_hyperparameters())
-            iters = self._warm_max_iters
+        iters = self._max_iters if cold else self._warm_max_iters
         best: tuple[float, GPHyperparameters] | None = None
         for i, start in enumerate(starts):
             self._push_to_model(start, inputs if i == 0 else None, Y if i == 0 else None)
@@ -424,29 +414,11 @@ class FidelityGP:
             )
             if log_lik is not None and (best is None or log_lik > best[0]):
                 best = (log_lik, self._pull_from_model())
-        if best is None:
-            warnings.warn(
-                "GP hyperparameter fit failed; keeping the previous hyperparameters",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-            return
-        self._hp = best[1]
-        self._hp_fitted = True
-        _logger.debug("fitted GP hyperparameters %s (log-lik %.4g)", self._hp, best[0])
+        self._keep_best(best, stacklevel=4)  # the caller of fit()
 
     def _optimize_numpy(self, X: np.ndarray, z: np.ndarray, y_s: np.ndarray) -> None:
         """The fit of the fidelity-dependent model (``core.likelihood``), same starts as GPy's."""
-        cold = not (self._warm_start and self._hp_fitted)
-        self._n_fits += 1
-        starts: list[GPHyperparameters] = []
-        if cold:
-            starts.append(self._hp if self._hp_fitted else self._default_hyperparameters())
-            starts.extend(self._random_hyperparameters() for _ in range(self._num_restarts))
-        else:
-            starts.append(self._hp)
-            if self._cold_refit_every and self._n_fits % self._cold_refit_every == 0:
-                starts.append(self._default_hyperparameters())
+        cold, starts = self._fit_starts()
         lay = self._layout
         log = np.log
         bounds = [(log(self._ls_bounds[0]), log(self._ls_bounds[1]))] * self._dim_x
@@ -509,11 +481,38 @@ class FidelityGP:
             hp = GPHyperparameters(l0, lz, s2, eta, a, c if lay.noise_slope else 0.0)
             if best is None or log_lik > best[0]:
                 best = (log_lik, hp)
+        # NOTE: as before the helper, this names fit() itself, not its caller (one frame
+        # deeper than the GPy fit, through _optimize_hyperparameters).
+        self._keep_best(best, stacklevel=4)
+
+    def _fit_starts(self) -> tuple[bool, list[GPHyperparameters]]:
+        """Count a fit and return whether it is cold, and the hyperparameters to start from.
+
+        Cold: the previous (or default) hyperparameters and num_restarts random ones. Warm: the
+        previous ones, and every cold_refit_every fits the default start too.
+        """
+        cold = not (self._warm_start and self._hp_fitted)
+        self._n_fits += 1
+        starts: list[GPHyperparameters] = []
+        if cold:
+            starts.append(self._hp if self._hp_fitted else self._default_hyperparameters())
+            starts.extend(self._random_hyperparameters() for _ in range(self._num_restarts))
+        else:
+            starts.append(self._hp)
+            if self._cold_refit_every and self._n_fits % self._cold_refit_every == 0:
+                starts.append(self._default_hyperparameters())
+        return cold, starts
+
+    def _keep_best(self, best: tuple[float, GPHyperparameters] | None, *, stacklevel: int) -> None:
+        """Adopt the best (log-likelihood, hyperparameters) of a fit; warn if every start failed.
+
+        stacklevel: that of the warning, counted from this method.
+        """
         if best is None:
             warnings.warn(
                 "GP hyperparameter fit failed; keeping the previous hyperparameters",
                 RuntimeWarning,
-                stacklevel=3,
+                stacklevel=stacklevel,
             )
             return
         self._hp = best[1]
