@@ -60,7 +60,7 @@ from objectives.tasks.training import (
     TrainingTask,
     TrainResult,
     check_difficulty,
-    rollout_workers,
+    ppo_config,
     train_policy,
 )
 from objectives.tasks.trial import run_trial
@@ -112,19 +112,9 @@ def deepmimic_ppo_config(
     Hyperparameters not given take the DeepMimic author defaults (``configs.get_config
     ("default")``).
     """
-    from objectives.rl.config import PPOConfig
-
     values = configs.get_config("default") | configs.validate_params(params)
-    return PPOConfig(
-        **values,
-        samples_per_iteration=preset.samples_per_iteration,
-        num_envs=preset.num_envs,
-        num_workers=rollout_workers(preset, num_workers),
-        gamma=0.95,
-        lam=0.95,
-        hidden_sizes=preset.hidden_sizes,
-        init_log_std=INIT_LOG_STD,
-        seed=seed,
+    return ppo_config(
+        preset, seed=seed, num_workers=num_workers, **values, init_log_std=INIT_LOG_STD
     )
 
 

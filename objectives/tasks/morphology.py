@@ -62,7 +62,7 @@ from objectives.tasks.training import (
     TrainingTask,
     TrainResult,
     check_difficulty,
-    rollout_workers,
+    ppo_config,
     train_policy,
 )
 from objectives.tasks.trial import run_trial
@@ -103,22 +103,16 @@ def morphology_ppo_config(
     num_workers: int | None = None,
 ) -> PPOConfig:
     """The PPO settings of SPEC 4.1 with the preset's budgets."""
-    from objectives.rl.config import PPOConfig
-
     p = resolve_preset(preset)
-    return PPOConfig(
+    return ppo_config(
+        p,
+        seed=seed,
+        num_workers=num_workers,
         actor_lr=3e-4,
         critic_lr=3e-4,
         minibatch_size=p.minibatch_size,
         policy_updates=p.policy_updates,
-        samples_per_iteration=p.samples_per_iteration,
-        num_envs=p.num_envs,
-        num_workers=rollout_workers(p, num_workers),
-        gamma=0.95,
-        lam=0.95,
-        hidden_sizes=p.hidden_sizes,
         mirror_weight=mirror_weight,
-        seed=seed,
     )
 
 

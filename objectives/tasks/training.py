@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from objectives.rl.trainer import CurriculumSchedule, IterationStats, PPOTrainer
     from objectives.tasks.presets import StopRule, TrainingBudget
 
-__all__ = ["TrainResult", "TrainingTask", "rollout_workers", "train_policy"]
+__all__ = ["TrainResult", "TrainingTask", "ppo_config", "rollout_workers", "train_policy"]
 
 _logger = logging.getLogger(__name__)
 
@@ -68,6 +68,28 @@ def rollout_workers(
         preset.num_workers,
     )
     return k
+
+
+def ppo_config(
+    preset: TrainingBudget, *, seed: int, num_workers: int | None, **settings: Any
+) -> PPOConfig:
+    """PPOConfig with what both objectives share and the objective's own ``settings``.
+
+    Shared: the preset's samples per iteration, environments and hidden sizes, the rollout
+    workers (:func:`rollout_workers`), gamma = lambda = 0.95 and ``seed``.
+    """
+    from objectives.rl.config import PPOConfig
+
+    return PPOConfig(
+        **settings,
+        samples_per_iteration=preset.samples_per_iteration,
+        num_envs=preset.num_envs,
+        num_workers=rollout_workers(preset, num_workers),
+        gamma=0.95,
+        lam=0.95,
+        hidden_sizes=preset.hidden_sizes,
+        seed=seed,
+    )
 
 
 @dataclass
