@@ -63,26 +63,7 @@ class GPUCBSampler(FidelityGPSampler):
     _phase_name = "gp-ucb"
     _startup_z = 1.0
 
-    def __init__(
-        self,
-        *,
-        fidelity_param: str = "z",
-        n_startup_trials: int = 5,
-        transfer: bool = False,
-        seed: int | None = None,
-        n_starts: int = 10,
-        n_candidates: int = 2000,
-        pruned_trials: str = "last_value",
-    ) -> None:
-        super().__init__(
-            fidelity_param=fidelity_param,
-            n_startup_trials=n_startup_trials,
-            transfer=transfer,
-            seed=seed,
-            n_starts=n_starts,
-            n_candidates=n_candidates,
-            pruned_trials=pruned_trials,
-        )
+    # NOTE: the constructor is FidelityGPSampler's, whose arguments are the ones listed above.
 
     def _propose(
         self,
