@@ -15,6 +15,7 @@ __all__ = [
     "DEFAULT_SKILL",
     "OBJECTIVES",
     "PRUNERS",
+    "add_objective_arguments",
     "hide_failed_trial_warnings",
     "make_pruner",
     "quiet_libraries",
@@ -26,6 +27,21 @@ OBJECTIVES = ("morphology", "deepmimic")
 #: ``--pruner`` of ``cmfbo optimize`` and ``cmfbo compare``.
 PRUNERS = ("none", "fidelity")
 DEFAULT_SKILL = "walk"
+
+
+def add_objective_arguments(
+    parser: argparse.ArgumentParser, objectives: tuple[str, ...], help: str
+) -> None:
+    """The positional ``objective`` (one of ``objectives``) and ``--skill`` (see resolve_skill)."""
+    from objectives.tasks.presets import DEEPMIMIC_SKILLS
+
+    parser.add_argument("objective", choices=objectives, help=help)
+    parser.add_argument(
+        "--skill",
+        choices=DEEPMIMIC_SKILLS,
+        default=None,
+        help=f"DeepMimic clip (default: {DEFAULT_SKILL})",
+    )
 
 
 def resolve_skill(args: argparse.Namespace) -> None:

@@ -54,6 +54,7 @@ from cmfbo_cli import arguments
 from cmfbo_cli._common import (
     OBJECTIVES,
     PRUNERS,
+    add_objective_arguments,
     make_pruner,
     quiet_libraries,
     reporting_errors,
@@ -83,7 +84,7 @@ COLOURS = {
 
 def register(subparsers: Any) -> None:
     """Add ``compare`` to the ``cmfbo`` subcommands."""
-    from objectives.tasks.presets import DEEPMIMIC_SKILLS, PRESET_NAMES
+    from objectives.tasks.presets import PRESET_NAMES
 
     cmp = subparsers.add_parser(
         "compare",
@@ -93,10 +94,7 @@ def register(subparsers: Any) -> None:
             "figures and tables in --out. Rerun the same command to resume."
         ),
     )
-    cmp.add_argument("objective", choices=OBJECTIVES, help="what to optimise")
-    cmp.add_argument(
-        "--skill", choices=DEEPMIMIC_SKILLS, default=None, help="DeepMimic clip (default: walk)"
-    )
+    add_objective_arguments(cmp, OBJECTIVES, help="what to optimise")
     cmp.add_argument("--preset", choices=PRESET_NAMES, default="bench", help="budget preset")
     cmp.add_argument(
         "--samplers",

@@ -51,6 +51,7 @@ from cmfbo_cli import arguments, resume
 from cmfbo_cli._common import (
     OBJECTIVES,
     PRUNERS,
+    add_objective_arguments,
     hide_failed_trial_warnings,
     make_pruner,
     quiet_libraries,
@@ -76,17 +77,14 @@ GRACE_PERIOD = 120
 
 def register(subparsers: Any) -> None:
     """Add ``optimize`` to the ``cmfbo`` subcommands."""
-    from objectives.tasks.presets import DEEPMIMIC_SKILLS, FIDELITY_MODES, PRESET_NAMES
+    from objectives.tasks.presets import FIDELITY_MODES, PRESET_NAMES
 
     opt = subparsers.add_parser(
         "optimize",
         help="run a CMFBO (or baseline) study of an RL objective, resumable",
         description="Run a study end to end on an Optuna storage; rerun to resume.",
     )
-    opt.add_argument("objective", choices=OPTIMIZE_OBJECTIVES, help="what to optimise")
-    opt.add_argument(
-        "--skill", choices=DEEPMIMIC_SKILLS, default=None, help="DeepMimic clip (default: walk)"
-    )
+    add_objective_arguments(opt, OPTIMIZE_OBJECTIVES, help="what to optimise")
     opt.add_argument("--preset", choices=PRESET_NAMES, default="study", help="budget preset")
     opt.add_argument(
         "--storage",

@@ -16,24 +16,27 @@ from pathlib import Path
 from typing import Any
 
 from cmfbo_cli import arguments
-from cmfbo_cli._common import OBJECTIVES, quiet_libraries, reporting_errors, resolve_skill
+from cmfbo_cli._common import (
+    OBJECTIVES,
+    add_objective_arguments,
+    quiet_libraries,
+    reporting_errors,
+    resolve_skill,
+)
 
 __all__ = ["register", "run_train"]
 
 
 def register(subparsers: Any) -> None:
     """Add ``train`` to the ``cmfbo`` subcommands."""
-    from objectives.tasks.presets import DEEPMIMIC_SKILLS, PRESET_NAMES
+    from objectives.tasks.presets import PRESET_NAMES
 
     train = subparsers.add_parser(
         "train",
         help="train one policy, write its learning curve (CSV, PNG) and checkpoint",
         description="Train one policy with a named or given configuration.",
     )
-    train.add_argument("objective", choices=OBJECTIVES, help="what to train")
-    train.add_argument(
-        "--skill", choices=DEEPMIMIC_SKILLS, default=None, help="DeepMimic clip (default: walk)"
-    )
+    add_objective_arguments(train, OBJECTIVES, help="what to train")
     train.add_argument(
         "--config",
         default="default",
