@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import optuna
@@ -13,20 +14,6 @@ from cmfbo_cli import optimize as commands
 from cmfbo_cli.main import build_parser, main
 from optuna_cmfbo import attributes
 from optuna_cmfbo.analysis import best_trial
-
-
-def refuses(
-    argv: list[str], capsys: pytest.CaptureFixture[str], *expected: str, where: Path
-) -> None:
-    """``cmfbo ARGV`` ends in one line naming ``expected``, status 2, nothing new in ``where``."""
-    before = sorted(where.rglob("*"))
-    assert main(argv) == 2
-    captured = capsys.readouterr()
-    assert captured.out == ""
-    assert captured.err.count("\n") == 1, captured.err
-    for text in expected:
-        assert text in captured.err
-    assert sorted(where.rglob("*")) == before
 
 
 @pytest.mark.parametrize(
@@ -56,15 +43,15 @@ def test_bad_arguments_end_in_one_line_and_create_nothing(
     expected: list[str],
     tmp_path: Path,
     monkeypatch: pytest.MonkeyPatch,
-    capsys: pytest.CaptureFixture[str],
+    refuses: Callable[..., None],
 ) -> None:
     monkeypatch.chdir(tmp_path)
     (tmp_path / "notes.txt").write_text("not a database")
-    refuses(["optimize", "morphology", *extra], capsys, *expected, where=tmp_path)
+    refuses(["optimize", "morphology", *extra], *expected, where=tmp_path)
 
 
 def test_a_server_url_without_its_driver_names_what_to_install(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, refuses: Callable[..., None]
 ) -> None:
     import sqlalchemy.dialects.postgresql.psycopg as psycopg_dialect
 
@@ -76,7 +63,6 @@ def test_a_server_url_without_its_driver_names_what_to_install(
     url = "postgresql://user@localhost/cmfbo"
     refuses(
         ["optimize", "morphology", "--storage", url],
-        capsys,
         "--storage",
         repr(url),
         "psycopg[binary]",

@@ -5,6 +5,7 @@ The race itself (a tiny real one through the command) is tested in tests/test_ra
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -35,17 +36,12 @@ def test_bad_arguments_end_in_one_line_and_create_nothing(
     expected: list[str],
     tmp_path: Path,
     monkeypatch: pytest.MonkeyPatch,
-    capsys: pytest.CaptureFixture[str],
+    refuses: Callable[..., None],
 ) -> None:
     monkeypatch.chdir(tmp_path)
     (tmp_path / "notes.txt").write_text("x")
-    assert main(["race", "--seeds", "1", "--no-progress", *extra]) == 2
-    captured = capsys.readouterr()
-    assert captured.out == "" and captured.err.count("\n") == 1, captured.err
-    assert captured.err.startswith("cmfbo race: error: argument ")
-    for text in expected:
-        assert text in captured.err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+    argv = ["race", "--seeds", "1", "--no-progress", *extra]
+    refuses(argv, *expected, where=tmp_path, start="cmfbo race: error: argument ")
 
 
 def test_the_default_output_folder_is_checked_too(

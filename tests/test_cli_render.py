@@ -5,6 +5,7 @@ Rendering a real checkpoint is tested with ``cmfbo train`` in tests/test_cli_tra
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -28,17 +29,11 @@ def test_bad_arguments_end_in_one_line_and_create_nothing(
     expected: list[str],
     tmp_path: Path,
     monkeypatch: pytest.MonkeyPatch,
-    capsys: pytest.CaptureFixture[str],
+    refuses: Callable[..., None],
 ) -> None:
     monkeypatch.chdir(tmp_path)
     (tmp_path / "policy.pt").write_bytes(b"not a checkpoint")
-    assert main(["render", *argv]) == 2
-    captured = capsys.readouterr()
-    assert captured.out == "" and captured.err.count("\n") == 1, captured.err
-    assert captured.err.startswith("cmfbo render: error: argument ")
-    for text in expected:
-        assert text in captured.err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["policy.pt"]
+    refuses(["render", *argv], *expected, where=tmp_path, start="cmfbo render: error: argument ")
 
 
 def test_an_artifact_checkpoint_needs_the_storage_and_a_store(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -96,15 +97,10 @@ def test_bad_arguments_end_in_one_line_and_create_nothing(
     expected: list[str],
     tmp_path: Path,
     monkeypatch: pytest.MonkeyPatch,
-    capsys: pytest.CaptureFixture[str],
+    refuses: Callable[..., None],
 ) -> None:
     monkeypatch.chdir(tmp_path)
     (tmp_path / "notes.txt").write_text("x")
     defaults = ["--samples", "64", "--preset", "smoke", "--out", "run"]
-    assert main(["train", *argv[:1], *defaults, *argv[1:]]) == 2
-    captured = capsys.readouterr()
-    assert captured.out == "" and captured.err.count("\n") == 1, captured.err
-    assert captured.err.startswith("cmfbo train: error: argument ")
-    for text in expected:
-        assert text in captured.err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+    argv = ["train", *argv[:1], *defaults, *argv[1:]]
+    refuses(argv, *expected, where=tmp_path, start="cmfbo train: error: argument ")
