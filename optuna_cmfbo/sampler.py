@@ -70,8 +70,7 @@ class CMFBOSampler(FidelityGPSampler):
     * z <- z_min; x <- argmax_x a(x; z) by multi-start L-BFGS-B, with
       a(x; z) = mu(x, z) + sqrt(beta_t) sigma(x, z_max), beta_t = 0.2 d log(2t) (paper eq. 8);
     * while z < z_max and sigma(x, z) < epsilon: z <- min(z + alpha, z_max) and x <- argmax
-      a(x; z) by L-BFGS-B from the previous x (paper Algorithm 1); sigma of this test is the
-      observations' alone (a pending point steers x away, it does not count as known).
+      a(x; z) by L-BFGS-B from the previous x (paper Algorithm 1).
 
     A study without the fidelity parameter runs as single-fidelity GP-UCB (every query at z_max).
 
@@ -298,8 +297,6 @@ class CMFBOSampler(FidelityGPSampler):
             z_max_acquisition=self._z_max_acquisition,
             cost_ratio=cost_ratio,
             jump_cost=self._jump_cost,
-            # Other workers' running trials steer x but teach nothing (core/progressive.py).
-            pending_known=False,
         )
         return Proposal(
             x=result.x,

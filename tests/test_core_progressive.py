@@ -330,33 +330,3 @@ def test_a_stop_that_costs_nearly_a_full_evaluation_jumps_to_z_max() -> None:
     assert jumped.z == 1.0 and jumped.z_path == pytest.approx([0.0, 0.25, 0.5, 1.0])
     assert _run(gp, epsilon, cost_ratio=ratio, jump_cost=0.6).z == 0.5
     assert _run(gp, epsilon, jump_cost=0.4).z == 0.5  # no cost model: no jump
-
-
-def test_a_pending_point_does_not_count_as_known_in_the_climb_test() -> None:
-    from optuna_cmfbo.core.gp import FidelityGP
-
-    # The mean's peak x = 0.5 lies between observations (z = 0); another worker runs it there.
-    X = np.array([[0.0], [0.3], [0.7], [1.0]])
-    gp = FidelityGP(1, has_fidelity=True)
-    gp.fit(X, np.zeros(4), -((X[:, 0] - 0.5) ** 2))
-    x_p = np.array([[0.5]])
-    pending = gp.with_pending(np.repeat(x_p, 4, axis=0), np.zeros(4))
-    assert pending.observed is gp and pending.n_pending == 4 and gp.observed is gp
-    observed_sigma = float(gp.predict(x_p, 0.0)[1][0])
-    believed_sigma = float(pending.predict(x_p, 0.0)[1][0])
-    assert believed_sigma < 0.5 * observed_sigma
-    epsilon = (observed_sigma * believed_sigma) ** 0.5  # between the two
-
-    def z_chosen(pending_known: bool) -> float:
-        return progressive_acquisition(
-            pending,
-            t=5,
-            epsilon=epsilon,
-            rng=np.random.default_rng(1),
-            n_starts=4,
-            n_candidates=200,
-            pending_known=pending_known,
-        ).z
-
-    assert z_chosen(True) == 1.0  # the believer's sigma at x = 0.5 started a climb
-    assert z_chosen(False) == 0.0  # the observations do not know x = 0.5: query it at z_min

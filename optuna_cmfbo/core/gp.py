@@ -304,7 +304,6 @@ class FidelityGP:
         self._y_range = 0.0
         self._n_obs = 0
         self._n_pending = 0
-        self._observed: FidelityGP | None = None  # with_pending(): the GP before it
 
     # ------------------------------------------------------------------ properties
     @property
@@ -331,12 +330,6 @@ class FidelityGP:
     def n_pending(self) -> int:
         """Number of pending points conditioned on by with_pending()."""
         return self._n_pending
-
-    @property
-    def observed(self) -> FidelityGP:
-        """This GP without the pending points of with_pending() (itself if there are none):
-        what the observations alone say."""
-        return self if self._observed is None else self._observed
 
     @property
     def y_range(self) -> float:
@@ -398,7 +391,6 @@ class FidelityGP:
             self._post = self._make_posterior(X, z, y_s)
         self._n_obs = n
         self._n_pending = 0
-        self._observed = None
 
     def _optimize_hyperparameters(
         self, X: np.ndarray, z: np.ndarray | None, y_s: np.ndarray
@@ -867,7 +859,6 @@ class FidelityGP:
         z_p = self._check_z(z_pend, p, "z_pend")
         new = copy.copy(self)
         new._model = None  # the copy never refits into this GP's GPy model
-        new._observed = self.observed
         if p == 0:
             return new
         mean, _ = self.predict(X_pend, z_p)

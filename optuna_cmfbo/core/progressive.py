@@ -201,7 +201,6 @@ def progressive_acquisition(
     z_max_acquisition: str = "ucb",
     cost_ratio: Callable[[float], float] | None = None,
     jump_cost: float | None = None,
-    pending_known: bool = True,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -254,11 +253,6 @@ def progressive_acquisition(
             full evaluation, the query goes to z_max instead (a z_max step from that x): an
             evaluation that costs nearly a full one but is not at z_max can never be the
             answer. None (either): no such rule.
-        pending_known: whether the pending points ``gp`` is conditioned on (other workers'
-            running trials, ``FidelityGP.with_pending``) count as known in the climb's test
-            sigma(x_t, z_t) < epsilon. False: the test uses ``gp.observed`` (the observations
-            alone), and pending points only steer x (the acquisition) and the redundancy
-            check at z_max.
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -278,12 +272,6 @@ def progressive_acquisition(
     2-d study spent 44 of its 48 cost units on such full evaluations (issue 6). Their
     optimistic value does not beat the incumbent, so a full evaluation there cannot change the
     answer; the first fidelity the model does not know at that x can still teach it something.
-
-    NOTE (pending_known): a pending point is believed at its posterior mean (kriging
-    believer), so sigma near it shrinks although nothing was observed there. Counted as known,
-    another worker whose argmax lies near it climbs to a dearer fidelity; with 4 workers on a
-    3-d curriculum function that made 67 intermediate-level queries of 115 (a serial run: 25 of
-    54) and 2.4 x the serial cost to the target.
 
     NOTE: without a projection on a space with discrete columns, the continuous argmax lies
     between grid points, where sigma stays above epsilon however often the grid point itself
@@ -369,15 +357,7 @@ def progressive_acquisition(
             x, value = _projected(x, value, acquisition, project)
             return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
 
-        knowledge = gp if pending_known else gp.observed
-
-        def known_at(x: np.ndarray, z: float, sigma: float) -> bool:
-            """Algorithm 1's test: the model knows (x, z) (sigma below epsilon)."""
-            if knowledge is not gp:
-                sigma = float(knowledge.predict(x[None, :], z)[1][0])
-            return sigma < eps_at(z)
-
-        while z < z_max and known_at(x, z, sigma):
+        while z < z_max and sigma < eps_at(z):
             z = _raised(z, step, z_max)
             acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
