@@ -28,6 +28,7 @@ nav:
   - Results:
       - Status of the figures: status.md
       - Race against other optimizers: race.md
+      - "Sampler comparison: morphology, bench": compare_results.md
   - API reference: api.md
 validation:
   omitted_files: warn
