@@ -8,7 +8,7 @@
 #
 # Each lane runs `python -m cmfbo_cli compare OBJECTIVE --preset bench --samplers S --seeds N
 # --final-check-seeds 0 --rollout-workers 1` from this checkout, nice 5, logging to
-# RUN_DIR/lane_<objective>_<sampler>.log; the storage is RUN_DIR/compare_<objective>.db and the
+# RUN_DIR/lane_<objective>_<sampler>[_<extra args>].log; the storage is RUN_DIR/compare_<objective>.db and the
 # checkpoints RUN_DIR/ckpt_<objective>. Rerunning the same line resumes every lane (finished
 # studies are read back, not rerun). Once every lane has finished, one more call without
 # --final-check-seeds 0 runs the final check and writes the outputs:
@@ -30,9 +30,12 @@ seeds=${4:-3}
 shift $(( $# < 4 ? $# : 4 ))
 root=$(cd "$(dirname "$0")/.." && pwd)
 git -C "$root" log --oneline -1 > "$run_dir/commit_$objective"
+# Extra arguments (e.g. --pruner fidelity) name the lanes' logs and outputs apart.
+tag=""
+if [ $# -gt 0 ]; then tag="_$(printf '%s' "$*" | tr -cs 'A-Za-z0-9' '-')"; fi
 IFS=, read -r -a lanes <<< "$samplers"
 for s in "${lanes[@]}"; do
-    log="$run_dir/lane_${objective}_$s.log"
+    log="$run_dir/lane_${objective}_$s$tag.log"
     (
         cd "$root"
         echo "start $(date -u +%FT%TZ) $(git log --oneline -1) load $(cut -d' ' -f1-3 /proc/loadavg)"
@@ -40,7 +43,7 @@ for s in "${lanes[@]}"; do
         nice -n 5 python -m cmfbo_cli compare "$objective" --preset bench --samplers "$s" \
             --seeds "$seeds" --final-check-seeds 0 --rollout-workers 1 \
             --storage "sqlite:///$run_dir/compare_$objective.db" \
-            --checkpoint-dir "$run_dir/ckpt_$objective" --out "$run_dir/out_${objective}_$s" \
+            --checkpoint-dir "$run_dir/ckpt_$objective" --out "$run_dir/out_${objective}_$s$tag" \
             --no-progress "$@" || rc=$?
         echo "end $(date -u +%FT%TZ) rc=$rc load $(cut -d' ' -f1-3 /proc/loadavg)"
     ) > "$log" 2>&1 < /dev/null &
