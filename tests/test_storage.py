@@ -95,33 +95,9 @@ def test_retrying_gives_up_after_the_timeout_and_other_errors_are_not_retried(
         storage.set_trial_user_attr(trial._trial_id, "k", 1)
 
 
-def test_workers_starting_together_on_an_empty_postgres_database_all_connect(
-    postgres_url: str,
-) -> None:
-    import subprocess
-    import sys
-
-    code = (
-        "import sys; from optuna_cmfbo.storage import open_storage; "
-        "import optuna; s = open_storage(sys.argv[1]); "
-        "optuna.create_study(storage=s, study_name='race', load_if_exists=True)"
-    )
-    root = Path(__file__).resolve().parents[1]
-    processes = [
-        subprocess.Popen(
-            [sys.executable, "-c", code, postgres_url], cwd=root, stderr=subprocess.PIPE
-        )
-        for _ in range(6)
-    ]
-    errors = [p.communicate(timeout=120)[1].decode() for p in processes]
-    assert [p.returncode for p in processes] == [0] * 6, "\n".join(errors)
-
-
-def test_processes_creating_one_new_sqlite_database_together_all_connect(
-    tmp_path: Path,
-) -> None:
-    # Two `cmfbo compare` lanes started together once failed with "UNIQUE constraint failed:
-    # alembic_version.version_num" (both wrote the schema version of the new file).
+def _create_studies_together(url: str, study_names: list[str]) -> None:
+    """One process per name, started together, each opening ``url`` with ``open_storage`` and
+    creating (or loading) its study; every one must succeed."""
     import subprocess
     import sys
 
@@ -131,16 +107,29 @@ def test_processes_creating_one_new_sqlite_database_together_all_connect(
         "optuna.create_study(storage=s, study_name=sys.argv[2], load_if_exists=True)"
     )
     root = Path(__file__).resolve().parents[1]
+    processes = [
+        subprocess.Popen([sys.executable, "-c", code, url, name], cwd=root, stderr=subprocess.PIPE)
+        for name in study_names
+    ]
+    errors = [p.communicate(timeout=120)[1].decode() for p in processes]
+    n = len(study_names)
+    assert [p.returncode for p in processes] == [0] * n, "\n".join(errors)
+
+
+def test_workers_starting_together_on_an_empty_postgres_database_all_connect(
+    postgres_url: str,
+) -> None:
+    _create_studies_together(postgres_url, ["race"] * 6)
+
+
+def test_processes_creating_one_new_sqlite_database_together_all_connect(
+    tmp_path: Path,
+) -> None:
+    # Two `cmfbo compare` lanes started together once failed with "UNIQUE constraint failed:
+    # alembic_version.version_num" (both wrote the schema version of the new file).
     for attempt in range(3):
         url = f"sqlite:///{tmp_path / f'race{attempt}.db'}"
-        processes = [
-            subprocess.Popen(
-                [sys.executable, "-c", code, url, f"s{i}"], cwd=root, stderr=subprocess.PIPE
-            )
-            for i in range(4)
-        ]
-        errors = [p.communicate(timeout=120)[1].decode() for p in processes]
-        assert [p.returncode for p in processes] == [0] * 4, "\n".join(errors)
+        _create_studies_together(url, [f"s{i}" for i in range(4)])
         names = {s.study_name for s in optuna.get_all_study_summaries(url)}
         assert names == {"s0", "s1", "s2", "s3"}
 
