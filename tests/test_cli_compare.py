@@ -18,6 +18,7 @@ from optuna.trial import TrialState
 from cmfbo_cli import compare
 from cmfbo_cli.main import build_parser, main
 from optuna_cmfbo.callbacks import total_cost
+from optuna_cmfbo.storage import open_storage
 
 ROOT = Path(__file__).resolve().parents[1]
 BUDGET = "300"  # two or three smoke trials (about 150 samples each)
@@ -111,8 +112,11 @@ def test_killed_compare_loses_no_finished_trial(tmp_path: Path) -> None:
         while time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.5)
             try:
+                # open_storage, as the command does: a plain URL here raced the command's
+                # creation of the new file ("UNIQUE constraint failed: alembic_version" in CI).
                 study = optuna.load_study(
-                    study_name="compare-morphology-smoke-tpe-s0", storage=storage
+                    study_name="compare-morphology-smoke-tpe-s0",
+                    storage=open_storage(storage, heartbeat_interval=None),
                 )
             except KeyError:
                 continue
