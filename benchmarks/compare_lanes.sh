@@ -17,6 +17,12 @@
 #       --seeds 3 --storage sqlite:///RUN_DIR/compare_morphology.db \
 #       --checkpoint-dir RUN_DIR/ckpt_morphology --out docs/compare/morphology
 #
+# With PER_SEED=1 in the environment each (sampler, seed) is its own lane (`--seeds 1
+# --first-seed K`, log lane_<objective>_<sampler>_s<K>[...].log), so a sampler's seeds run side by
+# side instead of one after the other:
+#
+#   PER_SEED=1 benchmarks/compare_lanes.sh /work/runs morphology cmfbo 3 --pruner fidelity
+#
 # With more lanes than cores the lanes share the cores; the comparison's figures are in samples,
 # not seconds, so sharing changes only the wall time. One rollout worker per trial (in the
 # trial's process) because the lanes already keep every core busy.
@@ -33,19 +39,34 @@ git -C "$root" log --oneline -1 > "$run_dir/commit_$objective"
 # Extra arguments (e.g. --pruner fidelity) name the lanes' logs and outputs apart.
 tag=""
 if [ $# -gt 0 ]; then tag="_$(printf '%s' "$*" | tr -cs 'A-Za-z0-9' '-')"; fi
-IFS=, read -r -a lanes <<< "$samplers"
-for s in "${lanes[@]}"; do
-    log="$run_dir/lane_${objective}_$s$tag.log"
+IFS=, read -r -a names <<< "$samplers"
+# A lane is "sampler" (its seeds in turn) or, with PER_SEED=1, "sampler:seed".
+lanes=()
+for s in "${names[@]}"; do
+    if [ "${PER_SEED:-0}" = 1 ]; then
+        for ((k = 0; k < seeds; k++)); do lanes+=("$s:$k"); done
+    else
+        lanes+=("$s")
+    fi
+done
+for lane in "${lanes[@]}"; do
+    s=${lane%%:*}
+    if [ "$lane" = "$s" ]; then
+        seed_args=(--seeds "$seeds"); name=$s
+    else
+        seed_args=(--seeds 1 --first-seed "${lane#*:}"); name="${s}_s${lane#*:}"
+    fi
+    log="$run_dir/lane_${objective}_$name$tag.log"
     (
         cd "$root"
         echo "start $(date -u +%FT%TZ) $(git log --oneline -1) load $(cut -d' ' -f1-3 /proc/loadavg)"
         rc=0
         nice -n 5 python -m cmfbo_cli compare "$objective" --preset bench --samplers "$s" \
-            --seeds "$seeds" --final-check-seeds 0 --rollout-workers 1 \
+            "${seed_args[@]}" --final-check-seeds 0 --rollout-workers 1 \
             --storage "sqlite:///$run_dir/compare_$objective.db" \
-            --checkpoint-dir "$run_dir/ckpt_$objective" --out "$run_dir/out_${objective}_$s$tag" \
+            --checkpoint-dir "$run_dir/ckpt_$objective" --out "$run_dir/out_${objective}_$name$tag" \
             --no-progress "$@" || rc=$?
         echo "end $(date -u +%FT%TZ) rc=$rc load $(cut -d' ' -f1-3 /proc/loadavg)"
     ) > "$log" 2>&1 < /dev/null &
-    echo "lane $s: pid $!, log $log"
+    echo "lane $name: pid $!, log $log"
 done

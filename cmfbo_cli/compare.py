@@ -103,7 +103,16 @@ def register(subparsers: Any) -> None:
         help="comma-separated samplers to compare",
     )
     cmp.add_argument(
-        "--seeds", type=arguments.positive_int, default=3, help="seeds 0..N-1 per sampler"
+        "--seeds",
+        type=arguments.positive_int,
+        default=3,
+        help="seeds per sampler: first..first+N-1 (see --first-seed)",
+    )
+    cmp.add_argument(
+        "--first-seed",
+        type=arguments.nonnegative_int,
+        default=0,
+        help="the first seed (several processes can then run the seeds of one sampler apart)",
     )
     cmp.add_argument(
         "--storage",
@@ -174,6 +183,11 @@ def _validate(args: argparse.Namespace) -> list[str]:
     if isinstance(args.samplers, str):  # a Namespace built by hand
         return parse_samplers(args.samplers)
     return list(args.samplers)
+
+
+def first_seed(args: argparse.Namespace) -> int:
+    """``--first-seed`` (0 for a Namespace built by hand without it)."""
+    return int(getattr(args, "first_seed", 0))
 
 
 def study_name(args: argparse.Namespace, sampler: str, seed: int) -> str:
@@ -511,7 +525,7 @@ def _make_comparison(args: argparse.Namespace, samplers: list[str]) -> Compariso
         budget=budget,
         storage=_storage(args.storage),
         out=Path(args.out),
-        seeds=list(range(args.seeds)),
+        seeds=list(range(first_seed(args), first_seed(args) + args.seeds)),
     )
 
 
@@ -522,6 +536,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts += ["--skill", args.skill]
     samplers = args.samplers if isinstance(args.samplers, str) else ",".join(args.samplers)
     parts += ["--preset", args.preset, "--samplers", samplers, "--seeds", str(args.seeds)]
+    if first_seed(args):
+        parts += ["--first-seed", str(first_seed(args))]
     parts += ["--storage", args.storage, "--out", str(args.out), "--pruner", args.pruner]
     if args.budget is not None:
         parts += ["--budget", f"{args.budget:g}"]

@@ -167,6 +167,26 @@ def test_parser_and_study_names() -> None:
     assert "--pruner fidelity" in compare.command_line(args)
 
 
+def test_first_seed_picks_the_seeds_of_this_process(tmp_path: Path) -> None:
+    argv = ["compare", "morphology", "--preset", "smoke", "--samplers", "cmfbo,gp"]
+    argv += ["--storage", f"sqlite:///{tmp_path / 'c.db'}"]
+    args = build_parser().parse_args([*argv, "--seeds", "2", "--first-seed", "3"])
+    comparison = compare._make_comparison(args, compare._validate(args))
+    assert comparison.seeds == [3, 4]
+    assert [name for _, _, name in comparison.studies()] == [
+        "compare-morphology-smoke-cmfbo-s3",
+        "compare-morphology-smoke-gp-s3",
+        "compare-morphology-smoke-cmfbo-s4",
+        "compare-morphology-smoke-gp-s4",
+    ]
+    assert "--seeds 2 --first-seed 3" in compare.command_line(args)
+    default = build_parser().parse_args(argv)
+    assert compare._make_comparison(default, ["gp"]).seeds == [0, 1, 2]
+    assert "--first-seed" not in compare.command_line(default)
+    with pytest.raises(SystemExit):
+        build_parser().parse_args([*argv, "--first-seed", "-1"])
+
+
 def test_the_fidelity_pruner_settings_and_study_names() -> None:
     from cmfbo_cli._common import make_pruner
     from cmfbo_cli.optimize import default_study_name
