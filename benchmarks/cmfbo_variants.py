@@ -34,6 +34,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "priors": {"priors": True},
     "ei": {"z_max_acquisition": "logei"},
     "jump": {"jump_cost": 0.5},
+    "skip": {"skip_levels": "z_max"},
+    "skipany": {"skip_levels": "any"},
 }
 
 

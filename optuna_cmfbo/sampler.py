@@ -122,10 +122,16 @@ class CMFBOSampler(FidelityGPSampler):
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
             (``progressive_acquisition(jump_cost=)``); None: off.
+        skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
+            stops at z < z_max, query instead the level (z_max, or any level of its grid above
+            z) whose observation removes the most posterior variance at (x, z_max) per unit of
+            cost (the cost model of ``jump_cost``), if it beats the stop's
+            (``progressive_acquisition(skip_levels=)``).
 
     Raises:
         ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,
-            ``max_lengthscale_z <= 0.05``, ``min_gain < 0``, or a bad value of a base argument.
+            ``max_lengthscale_z <= 0.05``, ``min_gain < 0``, ``skip_levels`` not None,
+            ``"z_max"`` or ``"any"``, or a bad value of a base argument.
     """
 
     _phase_name = "cmfbo"
@@ -153,6 +159,7 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_noise: bool = False,
         z_max_acquisition: str = "ucb",
         jump_cost: float | None = None,
+        skip_levels: str | None = None,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -202,6 +209,11 @@ class CMFBOSampler(FidelityGPSampler):
         ):
             raise ValueError(f"jump_cost must be None or in (0, 1], got jump_cost={jump_cost!r}")
         self._jump_cost = None if jump_cost is None else float(jump_cost)
+        if skip_levels not in (None, "z_max", "any"):
+            raise ValueError(
+                f"skip_levels must be None, 'z_max' or 'any', got skip_levels={skip_levels!r}"
+            )
+        self._skip_levels = skip_levels
         if max_lengthscale_z is not None:
             if not (isinstance(max_lengthscale_z, (int, float)) and max_lengthscale_z > 0.05):
                 raise ValueError(
@@ -269,7 +281,7 @@ class CMFBOSampler(FidelityGPSampler):
             return ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, rng, project)
         epsilon = self.scaled_epsilon(gp)
         cost_ratio = None
-        if self._jump_cost is not None:
+        if self._jump_cost is not None or self._skip_levels is not None:
             model = _cost_model(study, self._fidelity_param)
             if model.log_slope > 0:  # two costed fidelities at least, dearer at z_max
                 full = float(model.predict(1.0))
@@ -297,6 +309,7 @@ class CMFBOSampler(FidelityGPSampler):
             z_max_acquisition=self._z_max_acquisition,
             cost_ratio=cost_ratio,
             jump_cost=self._jump_cost,
+            skip_levels=self._skip_levels,
         )
         return Proposal(
             x=result.x,

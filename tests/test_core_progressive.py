@@ -330,3 +330,56 @@ def test_a_stop_that_costs_nearly_a_full_evaluation_jumps_to_z_max() -> None:
     assert jumped.z == 1.0 and jumped.z_path == pytest.approx([0.0, 0.25, 0.5, 1.0])
     assert _run(gp, epsilon, cost_ratio=ratio, jump_cost=0.6).z == 0.5
     assert _run(gp, epsilon, jump_cost=0.4).z == 0.5  # no cost model: no jump
+
+
+def test_posterior_covariance_matches_the_direct_formula() -> None:
+    from optuna_cmfbo.core.kernel import product_kernel
+
+    gp = _gp_with_data_at([0.0, 0.25])
+    hp = gp.hyperparameters
+    X, z = gp.X_train, gp.z_train
+    assert z is not None
+
+    def k(X1: np.ndarray, z1: Any, X2: np.ndarray, z2: Any) -> np.ndarray:
+        z1, z2 = np.atleast_1d(z1), np.atleast_1d(z2)
+        return product_kernel(X1, z1, X2, z2, hp.lengthscales_x, hp.lengthscale_z, hp.variance)
+
+    K = k(X, z, X, z) + hp.noise * np.eye(z.size)
+    x = np.array([[0.37]])
+    for z1, z2 in ((0.5, 1.0), (0.25, 0.75), (1.0, 1.0)):
+        direct = k(x, z1, x, z2) - k(X, z, x, z1).T @ np.linalg.solve(K, k(X, z, x, z2))
+        got = gp.posterior_covariance(x, z1, z2)
+        np.testing.assert_allclose(got, direct[0] * gp.y_scale**2, rtol=1e-6, atol=1e-12)
+    assert gp.posterior_covariance(x, 1.0, 1.0)[0] == pytest.approx(gp.predict(x, 1.0)[1][0] ** 2)
+
+
+def test_skip_levels_queries_z_max_when_it_removes_more_variance_per_cost() -> None:
+    from optuna_cmfbo.core.progressive import variance_reduction
+
+    gp = _gp_with_data_at([0.0, 0.25])  # Algorithm 1 stops at z = 0.5 (first test)
+    epsilon = 0.1 * gp.y_range
+    stop = _run(gp, epsilon)
+    assert stop.z == 0.5 and stop.skipped_from is None
+    # At that x an observation at 0.5 removes far less variance at z_max than one at z_max.
+    at_half = variance_reduction(gp, stop.x, 0.5, 1.0)
+    at_top = variance_reduction(gp, stop.x, 1.0, 1.0)
+    assert at_half < 0.1 * at_top
+    ratio = lambda z: z  # noqa: E731  cost(z) / cost(z_max): z = 0.5 costs half, not a tenth
+    for mode in ("z_max", "any"):
+        skipped = _run(gp, epsilon, cost_ratio=ratio, skip_levels=mode)
+        assert skipped.z == 1.0 and skipped.skipped_from == 0.5
+        assert skipped.z_path == pytest.approx([0.0, 0.25, 0.5, 1.0])
+    assert _run(gp, epsilon, skip_levels="z_max").z == 0.5  # no cost model: the stop is kept
+
+
+def test_skip_levels_keeps_a_stop_that_is_cheap_enough() -> None:
+    gp = _gp_with_data_at([0.0, 0.25])
+    epsilon = 0.1 * gp.y_range
+    cheap_below_top = lambda z: 1.0 if z >= 1.0 else 0.01  # noqa: E731
+    kept = _run(gp, epsilon, cost_ratio=cheap_below_top, skip_levels="z_max")
+    assert kept.z == 0.5 and kept.skipped_from is None
+    # "any" also weighs 0.75, as cheap as 0.5 and far more correlated with z_max.
+    higher = _run(gp, epsilon, cost_ratio=cheap_below_top, skip_levels="any")
+    assert higher.z == 0.75 and higher.skipped_from == 0.5
+    with pytest.raises(ValueError, match="skip_levels"):
+        _run(gp, epsilon, cost_ratio=cheap_below_top, skip_levels="top")

@@ -727,3 +727,31 @@ def test_fidelity_dependent_gp_and_log_ei_options_run_a_study() -> None:
     assert all(t.user_attrs[attrs.PHASE] == "cmfbo" for t in study.trials[5:])
     with pytest.raises(ValueError, match="z_max_acquisition"):
         CMFBOSampler(z_max_acquisition="ei")
+
+
+def test_skip_levels_gets_the_cost_model_of_the_trials(monkeypatch: pytest.MonkeyPatch) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+
+    seen: list[dict[str, Any]] = []
+    original = sampler_module.progressive_acquisition
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        seen.append(kwargs)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    study = optuna.create_study(
+        direction="maximize", sampler=CMFBOSampler(seed=0, skip_levels="z_max")
+    )
+    study.optimize(moving_quadratic, n_trials=14)
+    assert seen and all(k["skip_levels"] == "z_max" for k in seen)
+    # Before two fidelities are costed (startup at z_min only) there is no cost model, and
+    # Algorithm 1's stop is kept; afterwards lambda(z) / lambda(z_max) from the trials' cost.
+    assert seen[0]["cost_ratio"] is None
+    ratios = [k["cost_ratio"] for k in seen if k["cost_ratio"] is not None]
+    assert ratios, "no trial above z_min was costed"
+    ratio = ratios[-1]
+    assert ratio(1.0) == pytest.approx(1.0)
+    assert 0.0 < ratio(0.0) < ratio(0.5) < 1.0
+    with pytest.raises(ValueError, match="skip_levels"):
+        CMFBOSampler(skip_levels="top")

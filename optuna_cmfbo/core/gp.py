@@ -826,6 +826,39 @@ class FidelityGP:
         assert dmean is not None and dstd is not None
         return mean, std, dmean, dstd
 
+    def posterior_covariance(
+        self,
+        X: np.ndarray,
+        z1: np.ndarray | float | None,
+        z2: np.ndarray | float | None,
+    ) -> np.ndarray:
+        """Posterior covariance of the latent f at (x_j, z1_j) and (x_j, z2_j), (m,), in
+        objective units squared (pending points included; cov(p, p) is the variance).
+
+        With it, the variance that one noisy observation at p would remove at a target q is
+        cov(p, q)^2 / (var(p) + noise(p)) (``core.progressive``, ``skip_levels``).
+        """
+        Xq = self._check_query(X)
+        m = Xq.shape[0]
+        post = self._require_posterior()
+        hp = self._hp
+        za = self._check_z(z1, m, "z1")
+        zb = self._check_z(z2, m, "z2")
+        D = self._cross_sqdist(Xq)
+        ka, _ = self._cross_k(D, za)
+        kb, _ = self._cross_k(D, zb)
+        prior = np.full(m, hp.variance)
+        if post.z is not None and za is not None and zb is not None:
+            prior = prior * np.exp(-0.5 * ((za - zb) / hp.lengthscale_z) ** 2)
+            if post.r is not None:
+                ra = lengthscale_factor(za, hp.lengthscale_slope)
+                rb = lengthscale_factor(zb, hp.lengthscale_slope)
+                prior = prior * (2.0 * ra * rb / (ra**2 + rb**2)) ** (0.5 * self._dim_x)
+        va = solve_triangular(post.L, ka, lower=True)
+        vb = solve_triangular(post.L, kb, lower=True)
+        cov_s = prior - np.einsum("ij,ij->j", va, vb)
+        return self._y_scale**2 * cov_s
+
     def correlation(
         self,
         X1: np.ndarray,

@@ -58,7 +58,8 @@ class ProgressiveResult:
     x_path: the argmax x at each visited fidelity (x_path[-1] is x unless redundant); sigma:
     std at (x, z), objective units; acquisition: a(x; z); redundant: Algorithm 1 ended at z_max
     at a point already known (sigma < epsilon) and x is the global argmax of a(x; z_max)
-    instead (``redundant_fallback=True``).
+    instead (``redundant_fallback=True``); skipped_from: the fidelity at which Algorithm 1
+    stopped when ``skip_levels`` sent the query to a higher one (None: not skipped).
     """
 
     x: np.ndarray
@@ -68,6 +69,7 @@ class ProgressiveResult:
     acquisition: float
     x_path: list[np.ndarray] = field(default_factory=list)
     redundant: bool = False
+    skipped_from: float | None = None
 
 
 def epsilon_in_objective_units(epsilon: float, y_range: float) -> float:
@@ -161,6 +163,33 @@ def _climb_at(
     return z, sigma, z_path, x_path
 
 
+def variance_reduction(gp: FidelityGP, x: np.ndarray, z_obs: float, z_target: float) -> float:
+    """Posterior variance at (x, z_target) that one noisy observation at (x, z_obs) removes.
+
+    cov(target, obs)^2 / (var(obs) + noise(z_obs)), objective units squared (the GP's fitted
+    noise at z_obs; the update of a Gaussian posterior by one observation).
+    """
+    X = np.asarray(x, dtype=float)[None, :]
+    cov = float(gp.posterior_covariance(X, z_obs, z_target)[0])
+    var = float(gp.posterior_covariance(X, z_obs, z_obs)[0])
+    denominator = max(var, 0.0) + gp.noise_std(z_obs) ** 2
+    if not denominator > 0:
+        return 0.0
+    return cov * cov / denominator
+
+
+def _levels_above(z: float, z_max: float, step: float, mode: str) -> list[float]:
+    """The fidelities ``skip_levels`` compares with the stop z: z_max, or every level of
+    Algorithm 1's grid above z (z + step, z + 2 step, ..., z_max)."""
+    if mode == "z_max":
+        return [float(z_max)]
+    levels: list[float] = []
+    while z < z_max:
+        z = _raised(z, step, z_max)
+        levels.append(z)
+    return levels
+
+
 # Fidelities a converged study may query at: z_min + k (z_max - z_min) / 20, k = 0..19.
 _CONVERGED_GRID = 20
 
@@ -201,6 +230,7 @@ def progressive_acquisition(
     z_max_acquisition: str = "ucb",
     cost_ratio: Callable[[float], float] | None = None,
     jump_cost: float | None = None,
+    skip_levels: str | None = None,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -253,6 +283,13 @@ def progressive_acquisition(
             full evaluation, the query goes to z_max instead (a z_max step from that x): an
             evaluation that costs nearly a full one but is not at z_max can never be the
             answer. None (either): no such rule.
+        skip_levels: None (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1 stops at
+            z < z_max at x, compare, per unit of cost (``cost_ratio``), the posterior variance
+            at (x, z_max) that one observation would remove (``variance_reduction``) at the
+            stop z with that of an observation at z_max (``"z_max"``) or at each level of
+            Algorithm 1's grid above z (``"any"``), and query the best one (ties: the lower
+            fidelity), its x chosen as Algorithm 1's step at that level from x. Needs
+            ``cost_ratio``; without one the stop is kept.
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -302,6 +339,10 @@ def progressive_acquisition(
             f"z_max_acquisition={z_max_acquisition!r}"
         )
     use_ei = z_max_acquisition == "logei"
+    if skip_levels not in (None, "z_max", "any"):
+        raise ValueError(
+            f"skip_levels must be None, 'z_max' or 'any', got skip_levels={skip_levels!r}"
+        )
     if local_optimizer is None:
         local = _default_local_optimizer(max_iters, radius)
     else:
@@ -362,6 +403,20 @@ def progressive_acquisition(
             acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
             x_path.append(x)
+        skipped_from = None
+        if skip_levels is not None and cost_ratio is not None and z < z_max:
+            levels = [z] + _levels_above(z, z_max, step, skip_levels)
+            scores = [
+                variance_reduction(gp, x, level, z_max) / max(float(cost_ratio(level)), 1e-12)
+                for level in levels
+            ]
+            best = int(np.argmax(scores))  # the first of equal scores: the lowest fidelity
+            if best > 0:
+                skipped_from = z
+                z = levels[best]
+                acquisition, x, value, sigma = climb_to(z, x)
+                z_path.append(z)
+                x_path.append(x)
         if (
             cost_ratio is not None
             and jump_cost is not None
@@ -413,4 +468,5 @@ def progressive_acquisition(
         acquisition=float(value),
         x_path=x_path,
         redundant=redundant,
+        skipped_from=skipped_from,
     )
