@@ -123,10 +123,10 @@ class CMFBOSampler(FidelityGPSampler):
             fitted on the trials' ``cost``), the query goes to z_max instead
             (``progressive_acquisition(jump_cost=)``); None: off.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
-            stops at z < z_max, query instead the level (z_max, or any level of its grid above
-            z) whose observation removes the most posterior variance at (x, z_max) per unit of
-            cost (the cost model of ``jump_cost``), if it beats the stop's
-            (``progressive_acquisition(skip_levels=)``).
+            stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
+            or any level of its grid above z) whose observation removes the most posterior
+            variance at (x, z_max) per unit of cost (the cost model of ``jump_cost``), if it
+            beats the stop's (``progressive_acquisition(skip_levels=)``).
 
     Raises:
         ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,

@@ -383,3 +383,15 @@ def test_skip_levels_keeps_a_stop_that_is_cheap_enough() -> None:
     assert higher.z == 0.75 and higher.skipped_from == 0.5
     with pytest.raises(ValueError, match="skip_levels"):
         _run(gp, epsilon, cost_ratio=cheap_below_top, skip_levels="top")
+
+
+def test_skip_levels_never_skips_a_stop_at_z_min() -> None:
+    from optuna_cmfbo.core.progressive import variance_reduction
+
+    gp = _gp_with_data_at([0.75, 1.0])  # Algorithm 1 stops at z_min
+    epsilon = 0.1 * gp.y_range
+    same_cost = lambda z: 1.0  # noqa: E731
+    result = _run(gp, epsilon, cost_ratio=same_cost, skip_levels="any")
+    # z_max (known there) would not be the choice anyway; 0.25 would: z_min stays.
+    assert variance_reduction(gp, result.x, 0.25, 1.0) > variance_reduction(gp, result.x, 0.0, 1.0)
+    assert result.z == 0.0 and result.z_path == [0.0] and result.skipped_from is None

@@ -284,12 +284,13 @@ def progressive_acquisition(
             evaluation that costs nearly a full one but is not at z_max can never be the
             answer. None (either): no such rule.
         skip_levels: None (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1 stops at
-            z < z_max at x, compare, per unit of cost (``cost_ratio``), the posterior variance
-            at (x, z_max) that one observation would remove (``variance_reduction``) at the
-            stop z with that of an observation at z_max (``"z_max"``) or at each level of
-            Algorithm 1's grid above z (``"any"``), and query the best one (ties: the lower
-            fidelity), its x chosen as Algorithm 1's step at that level from x. Needs
-            ``cost_ratio``; without one the stop is kept.
+            an intermediate level z_min < z < z_max at x, compare, per unit of cost
+            (``cost_ratio``), the posterior variance at (x, z_max) that one observation would
+            remove (``variance_reduction``) at the stop z with that of an observation at z_max
+            (``"z_max"``) or at each level of Algorithm 1's grid above z (``"any"``), and query
+            the best one (ties: the lower fidelity), its x chosen as Algorithm 1's step at that
+            level from x. Needs ``cost_ratio``; without one the stop is kept. A stop at z_min
+            is always kept.
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -309,6 +310,12 @@ def progressive_acquisition(
     2-d study spent 44 of its 48 cost units on such full evaluations (issue 6). Their
     optimistic value does not beat the incumbent, so a full evaluation there cannot change the
     answer; the first fidelity the model does not know at that x can still teach it something.
+
+    NOTE (skip_levels): a stop at z_min is never skipped. Allowed to (commit 21637d0), the rule
+    sent nearly every query to z_max on `curriculum` (83 % of the trials, 0/3 runs within 5 %,
+    final regret 0.86): one observation at z_min removes little variance at (x, z_max) when
+    l_z is short, and the z_max queries went to the cube's corners; what a z_min observation is
+    worth (where to look) is not variance at one point of z_max.
 
     NOTE: without a projection on a space with discrete columns, the continuous argmax lies
     between grid points, where sigma stays above epsilon however often the grid point itself
@@ -404,7 +411,7 @@ def progressive_acquisition(
             z_path.append(z)
             x_path.append(x)
         skipped_from = None
-        if skip_levels is not None and cost_ratio is not None and z < z_max:
+        if skip_levels is not None and cost_ratio is not None and z_min < z < z_max:
             levels = [z] + _levels_above(z, z_max, step, skip_levels)
             scores = [
                 variance_reduction(gp, x, level, z_max) / max(float(cost_ratio(level)), 1e-12)
