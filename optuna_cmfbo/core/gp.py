@@ -35,6 +35,8 @@ from optuna_cmfbo.core.kernel import (
     fidelity_kernel,
     fidelity_x_kernel,
     kernel_correlation,
+    kumaraswamy_unwarp,
+    kumaraswamy_warp,
     lengthscale_factor,
     scaled_sqdist,
 )
@@ -55,6 +57,8 @@ _WARM_FACTR = 1e10
 # noise variance eta + c (1 - z)^2 (standardised units).
 _SLOPE_BOUNDS = (-0.5, 10.0)
 _NOISE_SLOPE_BOUNDS = (0.0, 10.0)
+# Bounds of the Kumaraswamy concentrations a_w, b_w of the warping of z (``fidelity_warp``).
+_WARP_BOUNDS = (0.2, 5.0)
 
 _blas_controller: Any = None  # threadpoolctl.ThreadpoolController, created on first use
 
@@ -149,6 +153,8 @@ class GPHyperparameters:
         (``FidelityGP(fidelity_lengthscales=True)``); 0: the same l_x at every fidelity.
     noise_slope: c of the noise variance noise + c (1 - z)^2 (``fidelity_noise=True``);
         0: homoscedastic.
+    warp_a, warp_b: the fidelity kernel is on w(z) = 1 - (1 - z^warp_a)^warp_b (a Kumaraswamy
+        CDF, ``fidelity_warp=True``); 1, 1: on z itself.
     """
 
     lengthscales_x: np.ndarray
@@ -157,6 +163,8 @@ class GPHyperparameters:
     noise: float
     lengthscale_slope: float = 0.0
     noise_slope: float = 0.0
+    warp_a: float = 1.0
+    warp_b: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -206,8 +214,12 @@ class FidelityGP:
         fidelity_lengthscales: x length scales that depend on z, l_x(z) = l_x0 (1 + a (1 - z))
             with a fitted (a Gibbs kernel in x; ``core.likelihood``), z_max = 1.
         fidelity_noise: a noise variance that depends on z, eta + c (1 - z)^2, c fitted.
-            With either option the hyperparameters are fitted by ``core.likelihood`` (scipy
-            L-BFGS-B, analytic gradient) instead of GPy; both False: GPy, the kernel of eq. 7.
+        fidelity_warp: the fidelity kernel on a warped z, w(z) = 1 - (1 - z^a)^b (the
+            Kumaraswamy CDF, as BoTorch's ``Warp`` input transform), a and b fitted in
+            [0.2, 5]; ``warp_fidelity`` / ``unwarp_fidelity`` map z to w and back.
+            With any of the three options the hyperparameters are fitted by
+            ``core.likelihood`` (scipy L-BFGS-B, analytic gradient) instead of GPy; all False:
+            GPy, the kernel of eq. 7.
 
     NOTE (priors): by maximum likelihood on 10-40 observations of 6-d Hartmann, most x length
     scales sat at the upper bound 20 and one or two at the lower bound 0.05 (a model that
@@ -237,6 +249,7 @@ class FidelityGP:
         lengthscale_z_prior: bool = True,
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = False,
+        fidelity_warp: bool = False,
     ) -> None:
         if dim_x < 1:
             raise ValueError(f"dim_x must be >= 1, got dim_x={dim_x!r}")
@@ -275,12 +288,14 @@ class FidelityGP:
         self._has_fidelity = bool(has_fidelity)
         self._fidelity_lengthscales = bool(fidelity_lengthscales) and self._has_fidelity
         self._fidelity_noise = bool(fidelity_noise) and self._has_fidelity
+        self._fidelity_warp = bool(fidelity_warp) and self._has_fidelity
         self._layout = Layout(
             self._dim_x,
             self._fidelity_lengthscales,
             self._fidelity_noise,
             self._priors,
             self._lengthscale_z_prior,
+            self._fidelity_warp,
         )
         self._rng = np.random.default_rng(seed)
         self._warm_start = bool(warm_start)
@@ -395,7 +410,9 @@ class FidelityGP:
     def _optimize_hyperparameters(
         self, X: np.ndarray, z: np.ndarray | None, y_s: np.ndarray
     ) -> None:
-        if z is not None and (self._fidelity_lengthscales or self._fidelity_noise):
+        if z is not None and (
+            self._fidelity_lengthscales or self._fidelity_noise or self._fidelity_warp
+        ):
             self._optimize_numpy(X, z, y_s)
             return
         inputs = X if z is None else np.column_stack([X, z])
@@ -431,6 +448,8 @@ class FidelityGP:
             bounds.append(_SLOPE_BOUNDS)
         if lay.noise_slope:
             bounds.append(_NOISE_SLOPE_BOUNDS)
+        if lay.warp:
+            bounds += [(log(_WARP_BOUNDS[0]), log(_WARP_BOUNDS[1]))] * 2
         lo = np.array([b[0] for b in bounds])
         hi = np.array([b[1] for b in bounds])
         span = hi - lo
@@ -444,6 +463,8 @@ class FidelityGP:
                 start.noise,
                 start.lengthscale_slope,
                 start.noise_slope,
+                start.warp_a,
+                start.warp_b,
             )
             theta0 = np.clip(theta0, lo + 1e-4 * span, hi - 1e-4 * span)
             if lay.slope:  # 0 (the product kernel) stays exactly 0: not a bound
@@ -478,7 +499,8 @@ class FidelityGP:
             if not np.isfinite(log_lik) or res.fun >= 1e24:
                 continue
             l0, lz, s2, eta, a, c = lay.unpack(res.x)
-            hp = GPHyperparameters(l0, lz, s2, eta, a, c if lay.noise_slope else 0.0)
+            wa, wb = lay.unpack_warp(res.x)
+            hp = GPHyperparameters(l0, lz, s2, eta, a, c if lay.noise_slope else 0.0, wa, wb)
             if best is None or log_lik > best[0]:
                 best = (log_lik, hp)
         # NOTE: as before the helper, this names fit() itself, not its caller (one frame
@@ -608,6 +630,8 @@ class FidelityGP:
             noise=0.1,
             lengthscale_slope=0.0,
             noise_slope=0.01 if self._fidelity_noise else 0.0,
+            warp_a=1.0,
+            warp_b=1.0,
         )
 
     def _random_hyperparameters(self) -> GPHyperparameters:
@@ -623,6 +647,8 @@ class FidelityGP:
             if self._fidelity_lengthscales
             else 0.0,
             noise_slope=float(log_uniform(1e-4, 0.3)) if self._fidelity_noise else 0.0,
+            warp_a=float(log_uniform(0.5, 2.0)) if self._fidelity_warp else 1.0,
+            warp_b=float(log_uniform(0.5, 2.0)) if self._fidelity_warp else 1.0,
         )
 
     def _validated(self, hp: GPHyperparameters) -> GPHyperparameters:
@@ -647,8 +673,13 @@ class FidelityGP:
         noise_slope = float(hp.noise_slope) if self._has_fidelity else 0.0
         if not (np.isfinite(noise_slope) and noise_slope >= 0):
             raise ValueError(f"noise_slope must be >= 0, got noise_slope={hp.noise_slope!r}")
+        warp = (float(hp.warp_a), float(hp.warp_b)) if self._has_fidelity else (1.0, 1.0)
+        if not all(np.isfinite(v) and v > 0 for v in warp):
+            raise ValueError(
+                f"warp_a and warp_b must be > 0, got warp_a={hp.warp_a!r}, warp_b={hp.warp_b!r}"
+            )
         return GPHyperparameters(
-            ls_x.copy(), ls_z, float(hp.variance), float(hp.noise), slope, noise_slope
+            ls_x.copy(), ls_z, float(hp.variance), float(hp.noise), slope, noise_slope, *warp
         )
 
     def _check_data(
@@ -692,7 +723,8 @@ class FidelityGP:
         else:
             K = hp.variance * np.exp(-0.5 * D)
         if z is not None:
-            K *= fidelity_kernel(z, z, hp.lengthscale_z)
+            wz = self.warp_fidelity(z)
+            K *= fidelity_kernel(wz, wz, hp.lengthscale_z)
         K[np.diag_indices_from(K)] += self._noise_at(z, X.shape[0])
         L = _robust_cholesky(K)
         alpha = solve_triangular(L.T, solve_triangular(L, y_s, lower=True), lower=False)
@@ -705,6 +737,20 @@ class FidelityGP:
         if z is None or hp.noise_slope == 0.0:
             return np.full(n, hp.noise)
         return hp.noise + hp.noise_slope * (1.0 - z) ** 2
+
+    def warp_fidelity(self, z: np.ndarray | float) -> np.ndarray:
+        """w(z) (m,), the fidelity as the kernel sees it: z itself unless ``fidelity_warp``."""
+        hp = self._hp
+        if hp.warp_a == 1.0 and hp.warp_b == 1.0:
+            return np.asarray(z, dtype=float).reshape(-1)
+        return kumaraswamy_warp(z, hp.warp_a, hp.warp_b)
+
+    def unwarp_fidelity(self, w: np.ndarray | float) -> np.ndarray:
+        """The z (m,) whose warped value is w (the inverse of ``warp_fidelity``)."""
+        hp = self._hp
+        if hp.warp_a == 1.0 and hp.warp_b == 1.0:
+            return np.asarray(w, dtype=float).reshape(-1)
+        return kumaraswamy_unwarp(w, hp.warp_a, hp.warp_b)
 
     def noise_std(self, z: float) -> float:
         """Fitted observation-noise std at fidelity z, objective units."""
@@ -737,7 +783,7 @@ class FidelityGP:
         hp = self._hp
         if post.z is None or zq is None:
             return hp.variance * np.exp(-0.5 * D), None
-        kz = fidelity_kernel(post.z, zq, hp.lengthscale_z)
+        kz = fidelity_kernel(self.warp_fidelity(post.z), self.warp_fidelity(zq), hp.lengthscale_z)
         if post.r is None:
             return hp.variance * np.exp(-0.5 * D) * kz, None
         rq = lengthscale_factor(zq, hp.lengthscale_slope)
@@ -787,9 +833,13 @@ class FidelityGP:
                 k_mean = kx
                 k_std = kx
             else:
-                k_mean = kx * fidelity_kernel(post.z, zm, hp.lengthscale_z)
+                wz = self.warp_fidelity(post.z)
+                k_mean = kx * fidelity_kernel(wz, self.warp_fidelity(zm), hp.lengthscale_z)
                 same = np.array_equal(zm, zs)
-                k_std = k_mean if same else kx * fidelity_kernel(post.z, zs, hp.lengthscale_z)
+                if not same:
+                    k_std = kx * fidelity_kernel(wz, self.warp_fidelity(zs), hp.lengthscale_z)
+                else:
+                    k_std = k_mean
         mean_s = k_mean.T @ post.alpha
         v = solve_triangular(post.L, k_std, lower=True)  # (n, m)
         var_s = np.maximum(hp.variance - np.einsum("ij,ij->j", v, v), _MIN_VARIANCE)
@@ -849,7 +899,8 @@ class FidelityGP:
         kb, _ = self._cross_k(D, zb)
         prior = np.full(m, hp.variance)
         if post.z is not None and za is not None and zb is not None:
-            prior = prior * np.exp(-0.5 * ((za - zb) / hp.lengthscale_z) ** 2)
+            dw = self.warp_fidelity(za) - self.warp_fidelity(zb)
+            prior = prior * np.exp(-0.5 * (dw / hp.lengthscale_z) ** 2)
             if post.r is not None:
                 ra = lengthscale_factor(za, hp.lengthscale_slope)
                 rb = lengthscale_factor(zb, hp.lengthscale_slope)
@@ -872,13 +923,16 @@ class FidelityGP:
         za = self._check_z(z1, X1.shape[0], "z1")
         zb = self._check_z(z2, X2.shape[0], "z2")
         hp = self._hp
-        if za is None or zb is None or hp.lengthscale_slope == 0.0:
+        if za is None or zb is None:
             return kernel_correlation(X1, za, X2, zb, hp.lengthscales_x, hp.lengthscale_z)
+        wa, wb = self.warp_fidelity(za), self.warp_fidelity(zb)
+        if hp.lengthscale_slope == 0.0:
+            return kernel_correlation(X1, wa, X2, wb, hp.lengthscales_x, hp.lengthscale_z)
         D = scaled_sqdist(X1, X2, hp.lengthscales_x)
         r1 = lengthscale_factor(za, hp.lengthscale_slope)
         r2 = lengthscale_factor(zb, hp.lengthscale_slope)
         kx = fidelity_x_kernel(D, r1, r2, self._dim_x)[0]
-        return kx * fidelity_kernel(za, zb, hp.lengthscale_z)
+        return kx * fidelity_kernel(wa, wb, hp.lengthscale_z)
 
     def with_pending(self, X_pend: np.ndarray, z_pend: np.ndarray | float | None) -> FidelityGP:
         """Kriging believer: a copy conditioned on pending points at their posterior mean.
@@ -919,6 +973,9 @@ def _pinned(bounds: list[tuple[float, float]], layout: Layout) -> list[tuple[flo
         i += 1
     if layout.noise_slope:
         pinned[i] = (0.0, 0.0)
+        i += 1
+    if layout.warp:  # log a_w = log b_w = 0: no warping
+        pinned[i] = pinned[i + 1] = (0.0, 0.0)
     return pinned
 
 

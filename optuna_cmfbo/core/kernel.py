@@ -128,3 +128,40 @@ def fidelity_x_kernel(
     R = r1[:, None] ** 2 + r2[None, :] ** 2
     pref = (2.0 * r1[:, None] * r2[None, :] / R) ** (0.5 * dim)
     return pref * np.exp(-sqdist / R), 2.0 / R
+
+
+def kumaraswamy_warp(z: np.ndarray | float, a: float, b: float) -> np.ndarray:
+    """w(z) = 1 - (1 - z^a)^b, the Kumaraswamy CDF (BoTorch's ``Warp``), z in [0, 1], (m,).
+
+    Monotone, w(0) = 0 and w(1) = 1; a = b = 1 is the identity. The fidelity kernel on w(z)
+    lets l_z steps of Algorithm 1 be short where f changes fast in z and long where it does not.
+    """
+    z = np.clip(np.asarray(z, dtype=float).reshape(-1), 0.0, 1.0)
+    if not (a > 0 and b > 0):
+        raise ValueError(f"a and b must be > 0, got a={a!r}, b={b!r}")
+    return 1.0 - (1.0 - z**a) ** b
+
+
+def kumaraswamy_unwarp(w: np.ndarray | float, a: float, b: float) -> np.ndarray:
+    """The inverse of kumaraswamy_warp: z = (1 - (1 - w)^(1/b))^(1/a), w in [0, 1], (m,)."""
+    w = np.clip(np.asarray(w, dtype=float).reshape(-1), 0.0, 1.0)
+    if not (a > 0 and b > 0):
+        raise ValueError(f"a and b must be > 0, got a={a!r}, b={b!r}")
+    return (1.0 - (1.0 - w) ** (1.0 / b)) ** (1.0 / a)
+
+
+def kumaraswamy_log_gradients(
+    z: np.ndarray, a: float, b: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """w(z), d w / d log a and d w / d log b, each (m,) (0 where a term's limit is 0)."""
+    z = np.clip(np.asarray(z, dtype=float).reshape(-1), 0.0, 1.0)
+    p = z**a
+    q = 1.0 - p
+    w = 1.0 - q**b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_z = np.where(z > 0, np.log(np.where(z > 0, z, 1.0)), 0.0)
+        log_q = np.where(q > 0, np.log(np.where(q > 0, q, 1.0)), 0.0)
+        q_b1 = np.where(q > 0, q ** (b - 1.0), 0.0) if b < 1 else q ** (b - 1.0)
+    dw_dlog_a = a * b * q_b1 * p * log_z
+    dw_dlog_b = -b * q**b * log_q
+    return w, dw_dlog_a, dw_dlog_b

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import cho_solve
 
-from optuna_cmfbo.core.kernel import fidelity_x_kernel, scaled_sqdist
+from optuna_cmfbo.core.kernel import fidelity_x_kernel, kumaraswamy_log_gradients, scaled_sqdist
 
 # Priors with ``priors=True``: those of core.gp (Optuna GPSampler's), on the parameter values.
 _LENGTHSCALE_PRIOR_RATE = 0.1
@@ -41,17 +41,25 @@ _BAD_VALUE = 1e25
 
 @dataclass(frozen=True)
 class Layout:
-    """Which entries theta has: d log length scales, log l_z, log s^2, log eta, [a], [c]."""
+    """Which entries theta has: d log length scales, log l_z, log s^2, log eta, [a], [c],
+    [log a_w, log b_w] (the Kumaraswamy warping of z, ``warp``)."""
 
     dim: int
     slope: bool
     noise_slope: bool
     priors: bool = False
     lengthscale_z_prior: bool = True
+    warp: bool = False
 
     @property
     def size(self) -> int:
-        return self.dim + 3 + int(self.slope) + int(self.noise_slope)
+        return self.dim + 3 + int(self.slope) + int(self.noise_slope) + 2 * int(self.warp)
+
+    def unpack_warp(self, theta: np.ndarray) -> tuple[float, float]:
+        """(a_w, b_w) of the warping w(z) = 1 - (1 - z^a_w)^b_w; (1, 1) without ``warp``."""
+        if not self.warp:
+            return 1.0, 1.0
+        return float(np.exp(theta[-2])), float(np.exp(theta[-1]))
 
     def unpack(self, theta: np.ndarray) -> tuple[np.ndarray, float, float, float, float, float]:
         """(l0 (d,), l_z, s^2, eta, a, c); a = 0 and c = 0 where the layout has no entry."""
@@ -65,13 +73,23 @@ class Layout:
         return l0, lz, s2, eta, a, c
 
     def pack(
-        self, l0: np.ndarray, lz: float, s2: float, eta: float, a: float, c: float
+        self,
+        l0: np.ndarray,
+        lz: float,
+        s2: float,
+        eta: float,
+        a: float,
+        c: float,
+        warp_a: float = 1.0,
+        warp_b: float = 1.0,
     ) -> np.ndarray:
         parts = [np.log(np.asarray(l0, dtype=float)), np.log([lz, s2, eta])]
         if self.slope:
             parts.append(np.array([a]))
         if self.noise_slope:
             parts.append(np.array([c]))
+        if self.warp:
+            parts.append(np.log([warp_a, warp_b]))
         return np.concatenate(parts)
 
 
@@ -91,7 +109,12 @@ def negative_log_likelihood(
     else:
         r = np.ones(n)
         kx, two_over_R = np.exp(-0.5 * D), np.ones((n, n))
-    dz2 = (z[:, None] - z[None, :]) ** 2
+    if layout.warp:
+        wz, dw_da, dw_db = kumaraswamy_log_gradients(z, *layout.unpack_warp(theta))
+    else:
+        wz = z
+    dz = wz[:, None] - wz[None, :]
+    dz2 = dz**2
     Ks = s2 * kx * np.exp(-0.5 * dz2 / lz**2)
     noise = eta + c * u**2
     K = Ks.copy()
@@ -124,6 +147,12 @@ def negative_log_likelihood(
         i += 1
     if layout.noise_slope:
         grad_ll[i] = 0.5 * float(np.sum(w_diag * u**2))
+        i += 1
+    if layout.warp:
+        # dK/dlog a_w = -Ks (w - w') (dw - dw') / l_z^2, the same for b_w
+        G = WK * dz / lz**2
+        grad_ll[i] = -0.5 * float(np.sum(G * (dw_da[:, None] - dw_da[None, :])))
+        grad_ll[i + 1] = -0.5 * float(np.sum(G * (dw_db[:, None] - dw_db[None, :])))
     if layout.priors:
         ls_index = list(range(d)) + ([d] if layout.lengthscale_z_prior else [])
         ls = np.exp(theta[ls_index])
