@@ -122,6 +122,10 @@ class CMFBOSampler(FidelityGPSampler):
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
             (``progressive_acquisition(jump_cost=)``); None: off.
+        fidelity_warp: the fidelity kernel on a warped z, w(z) = 1 - (1 - z^a)^b with a, b
+            fitted (``FidelityGP(fidelity_warp=True)``, a Kumaraswamy CDF as BoTorch's
+            ``Warp``); with ``alpha=None`` Algorithm 1's steps of l_z are taken in w, so they
+            are short in z where f changes fast with z and long where it does not.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -160,6 +164,7 @@ class CMFBOSampler(FidelityGPSampler):
         z_max_acquisition: str = "ucb",
         jump_cost: float | None = None,
         skip_levels: str | None = None,
+        fidelity_warp: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -198,6 +203,7 @@ class CMFBOSampler(FidelityGPSampler):
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
         self._gp_options["fidelity_noise"] = bool(fidelity_noise)
+        self._gp_options["fidelity_warp"] = bool(fidelity_warp)
         if z_max_acquisition not in ("ucb", "logei"):
             raise ValueError(
                 "z_max_acquisition must be 'ucb' or 'logei', got "

@@ -395,3 +395,22 @@ def test_skip_levels_never_skips_a_stop_at_z_min() -> None:
     # z_max (known there) would not be the choice anyway; 0.25 would: z_min stays.
     assert variance_reduction(gp, result.x, 0.25, 1.0) > variance_reduction(gp, result.x, 0.0, 1.0)
     assert result.z == 0.0 and result.z_path == [0.0] and result.skipped_from is None
+
+
+def test_steps_of_l_z_are_taken_in_the_warped_fidelity() -> None:
+    from optuna_cmfbo.core.kernel import kumaraswamy_unwarp
+
+    x_grid = np.linspace(0.0, 1.0, 21)
+    X = np.tile(x_grid, 2)[:, None]
+    z = np.repeat([0.0, 1.0], x_grid.size)
+    y = np.sin(2 * np.pi * X[:, 0])
+    gp = FidelityGP(1, fidelity_warp=True)
+    a, b = 0.5, 2.0
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.2]), 0.3, 1.0, 1e-6, 0.0, 0.0, a, b))
+    gp.fit(X, z, y, optimize=False)
+    climbed = _run(gp, 1e9)  # everything counts as known: climb to z_max
+    expected = list(kumaraswamy_unwarp(np.array([0.0, 0.3, 0.6, 0.9]), a, b)) + [1.0]
+    assert climbed.z_path == pytest.approx(expected)
+    assert expected[1] < 0.1  # a = 0.5, b = 2 stretches low z: the first step is short in z
+    # An explicit alpha is a step in z itself.
+    assert _run(gp, 1e9, alpha=0.3).z_path == pytest.approx([0.0, 0.3, 0.6, 0.9, 1.0])

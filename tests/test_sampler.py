@@ -729,6 +729,29 @@ def test_fidelity_dependent_gp_and_log_ei_options_run_a_study() -> None:
         CMFBOSampler(z_max_acquisition="ei")
 
 
+def test_warped_fidelity_option_runs_a_study_and_fits_the_warping(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+
+    warps: list[tuple[float, float]] = []
+    original = sampler_module.progressive_acquisition
+
+    def spy(gp: FidelityGP, **kwargs: Any) -> Any:
+        warps.append((gp.hyperparameters.warp_a, gp.hyperparameters.warp_b))
+        return original(gp, **kwargs)
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    study = optuna.create_study(
+        direction="maximize", sampler=CMFBOSampler(seed=0, fidelity_warp=True)
+    )
+    study.optimize(moving_quadratic, n_trials=14)
+    z = np.array([t.params["z"] for t in study.trials])
+    assert np.all((z >= 0.0) & (z <= 1.0)) and np.any(z > 0.0)
+    assert all(t.user_attrs[attrs.PHASE] == "cmfbo" for t in study.trials[5:])
+    assert len(warps) == 9 and any(w != (1.0, 1.0) for w in warps)  # fitted, not the identity
+
+
 def test_skip_levels_gets_the_cost_model_of_the_trials(monkeypatch: pytest.MonkeyPatch) -> None:
     import optuna_cmfbo.sampler as sampler_module
 

@@ -86,9 +86,19 @@ def epsilon_in_objective_units(epsilon: float, y_range: float) -> float:
     return float(epsilon * y_range)
 
 
-def _raised(z: float, step: float, z_max: float) -> float:
-    """min(z + step, z_max) (Algorithm 1, step 1); within _Z_TOLERANCE of z_max is z_max."""
-    z = min(z + step, z_max)
+def _raised(z: float, step: float, z_max: float, warp: FidelityGP | None = None) -> float:
+    """min(z + step, z_max) (Algorithm 1, step 1); within _Z_TOLERANCE of z_max is z_max.
+
+    With ``warp`` (a GP whose fidelity kernel is on a warped w(z), z in [0, 1]) the step is
+    taken in w: z <- w^-1(min(w(z) + step, 1)), so that a step of l_z is one length scale of
+    the kernel wherever z is.
+    """
+    if warp is not None:
+        w = float(warp.warp_fidelity(z)[0]) + step
+        z = z_max if w >= 1.0 else max(z, float(warp.unwarp_fidelity(w)[0]))
+    else:
+        z = z + step
+    z = min(z, z_max)
     return float(z_max) if z_max - z <= _Z_TOLERANCE else z
 
 
@@ -149,14 +159,20 @@ def _constant(epsilon: float) -> EpsilonAt:
 
 
 def _climb_at(
-    gp: FidelityGP, x: np.ndarray, z_min: float, z_max: float, step: float, epsilon: EpsilonAt
+    gp: FidelityGP,
+    x: np.ndarray,
+    z_min: float,
+    z_max: float,
+    step: float,
+    epsilon: EpsilonAt,
+    warp: FidelityGP | None = None,
 ) -> tuple[float, float, list[float], list[np.ndarray]]:
     """Algorithm 1's climb at a fixed x: z from z_min up while sigma(x, z) < epsilon(z)."""
     z = float(z_min)
     sigma = float(gp.predict(x[None, :], z)[1][0])
     z_path, x_path = [z], [x]
     while z < z_max and sigma < epsilon(z):
-        z = _raised(z, step, z_max)
+        z = _raised(z, step, z_max, warp)
         sigma = float(gp.predict(x[None, :], z)[1][0])
         z_path.append(z)
         x_path.append(x)
@@ -178,14 +194,16 @@ def variance_reduction(gp: FidelityGP, x: np.ndarray, z_obs: float, z_target: fl
     return cov * cov / denominator
 
 
-def _levels_above(z: float, z_max: float, step: float, mode: str) -> list[float]:
+def _levels_above(
+    z: float, z_max: float, step: float, mode: str, warp: FidelityGP | None = None
+) -> list[float]:
     """The fidelities ``skip_levels`` compares with the stop z: z_max, or every level of
     Algorithm 1's grid above z (z + step, z + 2 step, ..., z_max)."""
     if mode == "z_max":
         return [float(z_max)]
     levels: list[float] = []
     while z < z_max:
-        z = _raised(z, step, z_max)
+        z = _raised(z, step, z_max, warp)
         levels.append(z)
     return levels
 
@@ -238,7 +256,9 @@ def progressive_acquisition(
         gp: a fitted FidelityGP with a fidelity dimension.
         t: iteration index (>= 1) of beta_t = 0.2 d log(2t), unless beta is given.
         epsilon: std threshold in objective units (see epsilon_in_objective_units).
-        alpha: fidelity step; defaults to the fitted length scale l_z (paper 3.3).
+        alpha: fidelity step; defaults to the fitted length scale l_z (paper 3.3), taken in
+            the warped w(z) when the GP warps z (``FidelityGP(fidelity_warp=True)``; z_min = 0,
+            z_max = 1): z <- w^-1(w(z) + l_z).
         z_min, z_max: fidelity range.
         n_starts, n_candidates: multi-start search at z_min (random pre-screen size).
         rng: source of the random candidates.
@@ -332,6 +352,9 @@ def progressive_acquisition(
     step = gp.hyperparameters.lengthscale_z if alpha is None else alpha
     if not (np.isfinite(step) and step > 0):
         raise ValueError(f"alpha must be finite and > 0, got alpha={step!r}")
+    # alpha = l_z of a kernel on a warped z: the steps are taken in the warped w(z)
+    hp = gp.hyperparameters
+    warp = gp if alpha is None and (hp.warp_a, hp.warp_b) != (1.0, 1.0) else None
     beta_t = ucb_beta(t, gp.dim_x) if beta is None else beta
     if local_radius is None:
         widths = 0.5 * np.asarray(gp.hyperparameters.lengthscales_x, dtype=float)
@@ -406,13 +429,13 @@ def progressive_acquisition(
             return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
 
         while z < z_max and sigma < eps_at(z):
-            z = _raised(z, step, z_max)
+            z = _raised(z, step, z_max, warp)
             acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
             x_path.append(x)
         skipped_from = None
         if skip_levels is not None and cost_ratio is not None and z_min < z < z_max:
-            levels = [z] + _levels_above(z, z_max, step, skip_levels)
+            levels = [z] + _levels_above(z, z_max, step, skip_levels, warp)
             scores = [
                 variance_reduction(gp, x, level, z_max) / max(float(cost_ratio(level)), 1e-12)
                 for level in levels
@@ -465,7 +488,7 @@ def progressive_acquisition(
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
             elif sigma < known:
                 # Climb again, from z_min, at that x; query the first z it does not know.
-                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at)
+                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
     return ProgressiveResult(
         x=x,
