@@ -36,6 +36,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "jump": {"jump_cost": 0.5},
     "skip": {"skip_levels": "z_max"},
     "skipany": {"skip_levels": "any"},
+    "skipgood": {"skip_levels": "promising"},
     "warp": {"fidelity_warp": True},
 }
 

@@ -130,7 +130,9 @@ class CMFBOSampler(FidelityGPSampler):
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
             variance at (x, z_max) per unit of cost (the cost model of ``jump_cost``), if it
-            beats the stop's (``progressive_acquisition(skip_levels=)``).
+            beats the stop's; ``"promising"``: as ``"z_max"`` where the UCB at (x, z_max)
+            reaches the best posterior mean at z_max of the observed x
+            (``progressive_acquisition(skip_levels=)``).
 
     Raises:
         ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,
@@ -215,9 +217,10 @@ class CMFBOSampler(FidelityGPSampler):
         ):
             raise ValueError(f"jump_cost must be None or in (0, 1], got jump_cost={jump_cost!r}")
         self._jump_cost = None if jump_cost is None else float(jump_cost)
-        if skip_levels not in (None, "z_max", "any"):
+        if skip_levels not in (None, "z_max", "any", "promising"):
             raise ValueError(
-                f"skip_levels must be None, 'z_max' or 'any', got skip_levels={skip_levels!r}"
+                "skip_levels must be None, 'z_max', 'any' or 'promising', got "
+                f"skip_levels={skip_levels!r}"
             )
         self._skip_levels = skip_levels
         if max_lengthscale_z is not None:

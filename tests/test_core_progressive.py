@@ -414,3 +414,20 @@ def test_steps_of_l_z_are_taken_in_the_warped_fidelity() -> None:
     assert expected[1] < 0.1  # a = 0.5, b = 2 stretches low z: the first step is short in z
     # An explicit alpha is a step in z itself.
     assert _run(gp, 1e9, alpha=0.3).z_path == pytest.approx([0.0, 0.3, 0.6, 0.9, 1.0])
+
+
+def test_promising_skips_only_where_a_full_evaluation_could_be_the_answer() -> None:
+    # y = sin(2 pi x) (1 + 0.2 z): top at x = 0.25, bottom at 0.75; with l_z = 0.6 Algorithm 1
+    # stops at z = 0.6 at either x, and z_max is correlated enough to tell them apart.
+    gp = _gp_with_data_at([0.0, 0.25], l_z=0.6)
+    epsilon = 0.1 * gp.y_range
+    dear = lambda z: 1.0 if z >= 1.0 else 0.9  # noqa: E731  z = 0.6 costs nearly a full one
+    for x_stop, skips in ((0.25, True), (0.75, False)):
+        pinned = lambda x, v=x_stop: np.array([v])  # noqa: E731  every argmax is x_stop
+        kept = _run(gp, epsilon, project=pinned)
+        assert kept.z == pytest.approx(0.6) and kept.x == pytest.approx([x_stop])
+        # "z_max" skips at both x; "promising" only at the top.
+        assert _run(gp, epsilon, project=pinned, cost_ratio=dear, skip_levels="z_max").z == 1.0
+        result = _run(gp, epsilon, project=pinned, cost_ratio=dear, skip_levels="promising")
+        assert (result.z == 1.0) is skips
+        assert (result.skipped_from is not None) is skips

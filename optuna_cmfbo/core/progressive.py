@@ -199,7 +199,7 @@ def _levels_above(
 ) -> list[float]:
     """The fidelities ``skip_levels`` compares with the stop z: z_max, or every level of
     Algorithm 1's grid above z (z + step, z + 2 step, ..., z_max)."""
-    if mode == "z_max":
+    if mode in ("z_max", "promising"):
         return [float(z_max)]
     levels: list[float] = []
     while z < z_max:
@@ -310,7 +310,9 @@ def progressive_acquisition(
             (``"z_max"``) or at each level of Algorithm 1's grid above z (``"any"``), and query
             the best one (ties: the lower fidelity), its x chosen as Algorithm 1's step at that
             level from x. Needs ``cost_ratio``; without one the stop is kept. A stop at z_min
-            is always kept.
+            is always kept. ``"promising"``: as ``"z_max"``, and only where the UCB of
+            (x, z_max) reaches the best posterior mean at z_max over every observed x (a full
+            evaluation there could be the answer; elsewhere the cheap stop is kept).
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -369,9 +371,10 @@ def progressive_acquisition(
             f"z_max_acquisition={z_max_acquisition!r}"
         )
     use_ei = z_max_acquisition == "logei"
-    if skip_levels not in (None, "z_max", "any"):
+    if skip_levels not in (None, "z_max", "any", "promising"):
         raise ValueError(
-            f"skip_levels must be None, 'z_max' or 'any', got skip_levels={skip_levels!r}"
+            "skip_levels must be None, 'z_max', 'any' or 'promising', got "
+            f"skip_levels={skip_levels!r}"
         )
     if local_optimizer is None:
         local = _default_local_optimizer(max_iters, radius)
@@ -434,7 +437,11 @@ def progressive_acquisition(
             z_path.append(z)
             x_path.append(x)
         skipped_from = None
-        if skip_levels is not None and cost_ratio is not None and z_min < z < z_max:
+        promising = True
+        if skip_levels == "promising" and cost_ratio is not None and z_min < z < z_max:
+            best_mean = float(np.max(gp.predict(gp.X_train, z_max)[0]))
+            promising = float(UCB(gp, z_max, beta_t, z_max)(x[None, :])[0]) >= best_mean
+        if skip_levels is not None and cost_ratio is not None and z_min < z < z_max and promising:
             levels = [z] + _levels_above(z, z_max, step, skip_levels, warp)
             scores = [
                 variance_reduction(gp, x, level, z_max) / max(float(cost_ratio(level)), 1e-12)
