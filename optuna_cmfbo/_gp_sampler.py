@@ -98,7 +98,8 @@ class Proposal:
 
     x: (d,) in [0, 1]; z: normalised fidelity, None for a single-fidelity space; z_path: the
     fidelities visited (Algorithm 1), sigma: posterior std at (x, z) and acquisition: its value,
-    both in (sign-adjusted) objective units.
+    both in (sign-adjusted) objective units; trace: what Algorithm 1 saw (CMFBO: the
+    ``cmfbo_trace`` user attribute), None where there is nothing to add.
     """
 
     x: np.ndarray
@@ -106,6 +107,7 @@ class Proposal:
     z_path: list[float]
     sigma: float
     acquisition: float
+    trace: dict[str, Any] | None = None
 
 
 @dataclass
@@ -589,6 +591,8 @@ class FidelityGPSampler(BaseSampler):
         _set_user_attr(study, trial, attrs.SIGMA, float(proposal.sigma))
         _set_user_attr(study, trial, attrs.ACQUISITION, float(proposal.acquisition))
         _set_user_attr(study, trial, attrs.PHASE, self._phase_name)
+        if proposal.trace is not None:
+            _set_user_attr(study, trial, attrs.TRACE, proposal.trace)
         if self._transfer and space.has_fidelity:
             self._record_transfer(study, trial, space, obs, gp, params)
 

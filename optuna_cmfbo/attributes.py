@@ -23,6 +23,7 @@ Z_PATH = "cmfbo_z_path"
 SIGMA = "cmfbo_sigma"
 ACQUISITION = "cmfbo_acquisition"
 PHASE = "cmfbo_phase"
+TRACE = "cmfbo_trace"
 WARM_START_TRIAL = "warm_start_trial"
 WARM_START_CHECKPOINT = "warm_start_checkpoint"
 
@@ -38,6 +39,7 @@ __all__ = [
     "FAIL_REASON",
     "FIDELITY_MODE",
     "PHASE",
+    "TRACE",
     "SIGMA",
     "STOP_REASON",
     "WARM_STARTED_FROM",

@@ -13,6 +13,7 @@ argument: docs/sampler.md.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import optuna
@@ -320,10 +321,23 @@ class CMFBOSampler(FidelityGPSampler):
             jump_cost=self._jump_cost,
             skip_levels=self._skip_levels,
         )
+        sigma_path = [
+            float(gp.predict(x[None, :], z)[1][0])
+            for x, z in zip(result.x_path, result.z_path, strict=True)
+        ]
+        trace: dict[str, Any] = {
+            "epsilon": float(epsilon),
+            "sigma_path": sigma_path,
+            "lengthscale_z": float(gp.hyperparameters.lengthscale_z),
+            "redundant": bool(result.redundant),
+        }
+        if result.skipped_from is not None:
+            trace["skipped_from"] = float(result.skipped_from)
         return Proposal(
             x=result.x,
             z=float(result.z),
             z_path=[float(v) for v in result.z_path],
             sigma=float(result.sigma),
             acquisition=float(result.acquisition),
+            trace=trace,
         )

@@ -115,6 +115,25 @@ def test_epsilon_decides_how_far_z_rises() -> None:
         assert trial.user_attrs[attrs.Z_PATH] == pytest.approx([0.0, 0.4, 0.8, 1.0])
 
 
+def test_the_trace_records_what_algorithm_1_compared() -> None:
+    study = optuna.create_study(direction="maximize", sampler=_sampler(alpha=0.25))
+    study.optimize(curriculum, n_trials=12)
+    gp_trials = [t for t in study.trials if t.user_attrs[attrs.PHASE] == "cmfbo"]
+    assert gp_trials and all(attrs.TRACE not in t.user_attrs for t in study.trials[:3])
+    for trial in gp_trials:
+        trace = trial.user_attrs[attrs.TRACE]
+        path = trial.user_attrs[attrs.Z_PATH]
+        sigmas = trace["sigma_path"]
+        assert len(sigmas) == len(path)
+        assert sigmas[-1] == pytest.approx(trial.user_attrs[attrs.SIGMA])
+        assert trace["lengthscale_z"] > 0 and trace["epsilon"] > 0
+        if not trace["redundant"] and "skipped_from" not in trace:
+            # Algorithm 1: every level below the last was known (sigma < epsilon), the last
+            # was not, or is z_max.
+            assert all(s < trace["epsilon"] for s in sigmas[:-1])
+            assert sigmas[-1] >= trace["epsilon"] or path[-1] == 1.0
+
+
 def test_alpha_none_steps_by_the_fitted_length_scale() -> None:
     sampler = _sampler(epsilon=50.0)
     study = optuna.create_study(direction="maximize", sampler=sampler)
