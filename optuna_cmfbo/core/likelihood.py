@@ -34,6 +34,10 @@ from optuna_cmfbo.core.kernel import fidelity_x_kernel, kumaraswamy_log_gradient
 _LENGTHSCALE_PRIOR_RATE = 0.1
 _VARIANCE_PRIOR = (2.0, 1.0)
 _NOISE_PRIOR = (1.1, 30.0)
+# The warping's concentrations a_w, b_w always carry BoTorch's prior (its Warp tutorial):
+# log a_w, log b_w ~ Normal(0, 0.75). Without it the fit ran to the bounds (b_w = 0.2) on
+# 40-60 points of `curriculum`, and Algorithm 1's steps near z_max shrank to 0.05 in z.
+_WARP_LOG_PRIOR_VARIANCE = 0.75
 # A failed Cholesky factorisation returns this value (and a zero gradient) so that L-BFGS-B
 # backs off instead of stopping.
 _BAD_VALUE = 1e25
@@ -153,6 +157,9 @@ def negative_log_likelihood(
         G = WK * dz / lz**2
         grad_ll[i] = -0.5 * float(np.sum(G * (dw_da[:, None] - dw_da[None, :])))
         grad_ll[i + 1] = -0.5 * float(np.sum(G * (dw_db[:, None] - dw_db[None, :])))
+        log_w = theta[-2:]
+        nll += 0.5 * float(log_w @ log_w) / _WARP_LOG_PRIOR_VARIANCE
+        grad_ll[i : i + 2] -= log_w / _WARP_LOG_PRIOR_VARIANCE
     if layout.priors:
         ls_index = list(range(d)) + ([d] if layout.lengthscale_z_prior else [])
         ls = np.exp(theta[ls_index])
