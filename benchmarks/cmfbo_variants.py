@@ -38,6 +38,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "skipany": {"skip_levels": "any"},
     "skipgood": {"skip_levels": "promising"},
     "warp": {"fidelity_warp": True},
+    "refocus": {"refocus": True},
 }
 
 

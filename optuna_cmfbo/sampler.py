@@ -123,6 +123,10 @@ class CMFBOSampler(FidelityGPSampler):
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
             (``progressive_acquisition(jump_cost=)``); None: off.
+        refocus: when Algorithm 1 stops at an intermediate level at an x whose UCB at z_max
+            is below the best posterior mean at z_max of the observed x, query the global UCB
+            argmax at z_max instead, at the first fidelity of a climb from z_min that the GP
+            does not know there (``progressive_acquisition(refocus=)``).
         fidelity_warp: the fidelity kernel on a warped z, w(z) = 1 - (1 - z^a)^b with a, b
             fitted (``FidelityGP(fidelity_warp=True)``, a Kumaraswamy CDF as BoTorch's
             ``Warp``); with ``alpha=None`` Algorithm 1's steps of l_z are taken in w, so they
@@ -168,6 +172,7 @@ class CMFBOSampler(FidelityGPSampler):
         jump_cost: float | None = None,
         skip_levels: str | None = None,
         fidelity_warp: bool = False,
+        refocus: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -224,6 +229,7 @@ class CMFBOSampler(FidelityGPSampler):
                 f"skip_levels={skip_levels!r}"
             )
         self._skip_levels = skip_levels
+        self._refocus = bool(refocus)
         if max_lengthscale_z is not None:
             if not (isinstance(max_lengthscale_z, (int, float)) and max_lengthscale_z > 0.05):
                 raise ValueError(
@@ -320,6 +326,7 @@ class CMFBOSampler(FidelityGPSampler):
             cost_ratio=cost_ratio,
             jump_cost=self._jump_cost,
             skip_levels=self._skip_levels,
+            refocus=self._refocus,
         )
         sigma_path = [
             float(gp.predict(x[None, :], z)[1][0])
@@ -333,6 +340,8 @@ class CMFBOSampler(FidelityGPSampler):
         }
         if result.skipped_from is not None:
             trace["skipped_from"] = float(result.skipped_from)
+        if result.refocused_from is not None:
+            trace["refocused_from"] = float(result.refocused_from)
         return Proposal(
             x=result.x,
             z=float(result.z),

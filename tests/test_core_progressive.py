@@ -431,3 +431,29 @@ def test_promising_skips_only_where_a_full_evaluation_could_be_the_answer() -> N
         result = _run(gp, epsilon, project=pinned, cost_ratio=dear, skip_levels="promising")
         assert (result.z == 1.0) is skips
         assert (result.skipped_from is not None) is skips
+
+
+def test_refocus_replaces_an_unpromising_intermediate_stop_by_the_ucb_argmax_at_z_max() -> None:
+    from optuna_cmfbo.core.acquisition import UCB, ucb_beta
+
+    gp = _gp_with_data_at([0.0, 0.25], l_z=0.6)  # y = sin(2 pi x) (1 + 0.2 z); stops at 0.6
+    epsilon = 0.1 * gp.y_range
+
+    def to_bottom(acquisition: Acquisition, x0: np.ndarray) -> tuple[np.ndarray, float]:
+        x = np.array([0.75])  # every raised step moves to the bottom of sin(2 pi x)
+        return x, float(acquisition(x[None])[0])
+
+    kept = _run(gp, epsilon, local_optimizer=to_bottom)
+    assert kept.z == pytest.approx(0.6) and kept.x == pytest.approx([0.75])
+    assert kept.refocused_from is None
+    refocused = _run(gp, epsilon, local_optimizer=to_bottom, refocus=True)
+    assert refocused.refocused_from == pytest.approx(0.6)
+    ucb = UCB(gp, 1.0, ucb_beta(10, 1), 1.0)  # t = 10 as in _run
+    assert abs(refocused.x[0] - 0.25) < 0.1  # the UCB argmax at z_max: near the top
+    assert ucb(refocused.x[None])[0] > ucb(np.array([[0.75]]))[0]
+    assert refocused.z_path[0] == 0.0 and all(
+        np.array_equal(x, refocused.x) for x in refocused.x_path
+    )
+    # A stop at a promising x (the top) is kept.
+    top = lambda x: np.array([0.25])  # noqa: E731
+    assert _run(gp, epsilon, project=top, refocus=True).refocused_from is None

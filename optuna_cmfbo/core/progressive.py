@@ -59,7 +59,8 @@ class ProgressiveResult:
     std at (x, z), objective units; acquisition: a(x; z); redundant: Algorithm 1 ended at z_max
     at a point already known (sigma < epsilon) and x is the global argmax of a(x; z_max)
     instead (``redundant_fallback=True``); skipped_from: the fidelity at which Algorithm 1
-    stopped when ``skip_levels`` sent the query to a higher one (None: not skipped).
+    stopped when ``skip_levels`` sent the query to a higher one (None: not skipped);
+    refocused_from: the same when ``refocus`` replaced an unpromising intermediate stop.
     """
 
     x: np.ndarray
@@ -70,6 +71,7 @@ class ProgressiveResult:
     x_path: list[np.ndarray] = field(default_factory=list)
     redundant: bool = False
     skipped_from: float | None = None
+    refocused_from: float | None = None
 
 
 def epsilon_in_objective_units(epsilon: float, y_range: float) -> float:
@@ -249,6 +251,7 @@ def progressive_acquisition(
     cost_ratio: Callable[[float], float] | None = None,
     jump_cost: float | None = None,
     skip_levels: str | None = None,
+    refocus: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -313,6 +316,17 @@ def progressive_acquisition(
             is always kept. ``"promising"``: as ``"z_max"``, and only where the UCB of
             (x, z_max) reaches the best posterior mean at z_max over every observed x (a full
             evaluation there could be the answer; elsewhere the cheap stop is kept).
+        refocus: when Algorithm 1 stops at an intermediate level z_min < z < z_max at an x
+            whose UCB at z_max, mu(x, z_max) + sqrt(beta_t) sigma(x, z_max), is below the best
+            posterior mean at z_max of the observed x (even optimistically no better than a
+            point already seen), query instead the global argmax of that UCB at z_max at the
+            first fidelity of Algorithm 1's climb from z_min (fixed x) that the model does not
+            know there.
+
+    NOTE (refocus): on `curriculum` (3 seeds, until the 5 % target) 12-16 of the 15-18 cost
+    units spent at intermediate levels went to x whose value at z_max is below 0.5 (the
+    optimum is 1): x chosen at z_min for sigma(x, z_max) (unexplored corners), then climbed
+    to the first level the model did not know there.
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -436,6 +450,15 @@ def progressive_acquisition(
             acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
             x_path.append(x)
+        refocused_from = None
+        if refocus and z_min < z < z_max:
+            best_mean = float(np.max(gp.predict(gp.X_train, z_max)[0]))
+            if float(UCB(gp, z_max, beta_t, z_max)(x[None, :])[0]) < best_mean:
+                refocused_from = z
+                _, x, _, _ = global_argmax(z_max)
+                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
+                acquisition = UCB(gp, z, beta_t, z_max)
+                value = float(acquisition(x[None, :])[0])
         skipped_from = None
         promising = True
         if skip_levels == "promising" and cost_ratio is not None and z_min < z < z_max:
@@ -506,4 +529,5 @@ def progressive_acquisition(
         x_path=x_path,
         redundant=redundant,
         skipped_from=skipped_from,
+        refocused_from=refocused_from,
     )
