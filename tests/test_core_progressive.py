@@ -409,8 +409,10 @@ def test_steps_of_l_z_are_taken_in_the_warped_fidelity() -> None:
     gp.set_hyperparameters(GPHyperparameters(np.array([0.2]), 0.3, 1.0, 1e-6, 0.0, 0.0, a, b))
     gp.fit(X, z, y, optimize=False)
     climbed = _run(gp, 1e9)  # everything counts as known: climb to z_max
-    expected = list(kumaraswamy_unwarp(np.array([0.0, 0.3, 0.6, 0.9]), a, b)) + [1.0]
+    # w = 0, 0.3, 0.6, then 0.9 is less than half a step below 1: z_max
+    expected = list(kumaraswamy_unwarp(np.array([0.0, 0.3, 0.6]), a, b)) + [1.0]
     assert climbed.z_path == pytest.approx(expected)
+    assert _run(gp, 1e9, alpha=None).z_path == pytest.approx(expected)
     assert expected[1] < 0.1  # a = 0.5, b = 2 stretches low z: the first step is short in z
     # An explicit alpha is a step in z itself.
     assert _run(gp, 1e9, alpha=0.3).z_path == pytest.approx([0.0, 0.3, 0.6, 0.9, 1.0])

@@ -93,11 +93,15 @@ def _raised(z: float, step: float, z_max: float, warp: FidelityGP | None = None)
 
     With ``warp`` (a GP whose fidelity kernel is on a warped w(z), z in [0, 1]) the step is
     taken in w: z <- w^-1(min(w(z) + step, 1)), so that a step of l_z is one length scale of
-    the kernel wherever z is.
+    the kernel wherever z is; a level less than half a step (in w) below z_max is z_max.
+
+    NOTE: without that rounding, a warping that stretches the top end (b_w < 1) put the levels
+    at z = 0.97-0.999 on `curriculum`: evaluations that cost 0.94-1.0 of a full one and never
+    count as the answer (one run of three never evaluated z_max at all).
     """
     if warp is not None:
         w = float(warp.warp_fidelity(z)[0]) + step
-        z = z_max if w >= 1.0 else max(z, float(warp.unwarp_fidelity(w)[0]))
+        z = z_max if w >= 1.0 - 0.5 * step else max(z, float(warp.unwarp_fidelity(w)[0]))
     else:
         z = z + step
     z = min(z, z_max)
