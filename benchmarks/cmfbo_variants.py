@@ -39,6 +39,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "skipgood": {"skip_levels": "promising"},
     "warp": {"fidelity_warp": True},
     "refocus": {"refocus": True},
+    "beta4": {"beta_scale": 0.25},
+    "beta10": {"beta_scale": 0.1},
 }
 
 

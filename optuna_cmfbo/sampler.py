@@ -27,6 +27,7 @@ from optuna_cmfbo._gp_sampler import (
     ucb_at_z_max,
 )
 from optuna_cmfbo.callbacks import trial_cost
+from optuna_cmfbo.core.acquisition import ucb_beta
 from optuna_cmfbo.core.boca import CostModel
 from optuna_cmfbo.core.gp import FidelityGP
 from optuna_cmfbo.core.progressive import epsilon_in_objective_units, progressive_acquisition
@@ -123,6 +124,8 @@ class CMFBOSampler(FidelityGPSampler):
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
             (``progressive_acquisition(jump_cost=)``); None: off.
+        beta_scale: beta_t of the UCB is ``beta_scale`` times the paper's 0.2 d log(2t) (1:
+            the paper's).
         refocus: when Algorithm 1 stops at an intermediate level at an x whose UCB at z_max
             is below the best posterior mean at z_max of the observed x, query the global UCB
             argmax at z_max instead, at the first fidelity of a climb from z_min that the GP
@@ -173,6 +176,7 @@ class CMFBOSampler(FidelityGPSampler):
         skip_levels: str | None = None,
         fidelity_warp: bool = False,
         refocus: bool = False,
+        beta_scale: float = 1.0,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -230,6 +234,13 @@ class CMFBOSampler(FidelityGPSampler):
             )
         self._skip_levels = skip_levels
         self._refocus = bool(refocus)
+        if not (
+            isinstance(beta_scale, (int, float)) and math.isfinite(beta_scale) and beta_scale > 0
+        ):
+            raise ValueError(
+                f"beta_scale must be a finite number > 0, got beta_scale={beta_scale!r}"
+            )
+        self._beta_scale = float(beta_scale)
         if max_lengthscale_z is not None:
             if not (isinstance(max_lengthscale_z, (int, float)) and max_lengthscale_z > 0.05):
                 raise ValueError(
@@ -308,6 +319,7 @@ class CMFBOSampler(FidelityGPSampler):
         result = progressive_acquisition(
             gp,
             t=t,
+            beta=None if self._beta_scale == 1.0 else self._beta_scale * ucb_beta(t, gp.dim_x),
             epsilon=epsilon,
             alpha=self._alpha,
             z_min=0.0,

@@ -629,6 +629,9 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"fidelity_param": ""}, "fidelity_param"),
         ({"local_radius": 0.0}, "local_radius"),
         ({"max_lengthscale_z": 0.01}, "max_lengthscale_z"),
+        ({"beta_scale": 0.0}, "beta_scale"),
+        ({"beta_scale": float("nan")}, "beta_scale"),
+        ({"skip_levels": "top"}, "skip_levels"),
     ],
 )
 def test_bad_arguments(kwargs: dict[str, Any], name: str) -> None:
@@ -769,6 +772,32 @@ def test_warped_fidelity_option_runs_a_study_and_fits_the_warping(
     assert np.all((z >= 0.0) & (z <= 1.0)) and np.any(z > 0.0)
     assert all(t.user_attrs[attrs.PHASE] == "cmfbo" for t in study.trials[5:])
     assert len(warps) == 9 and any(w != (1.0, 1.0) for w in warps)  # fitted, not the identity
+
+
+def test_beta_scale_scales_the_ucb_beta(monkeypatch: pytest.MonkeyPatch) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+    from optuna_cmfbo.core.acquisition import ucb_beta
+
+    betas: list[tuple[int, float | None]] = []
+    original = sampler_module.progressive_acquisition
+
+    def spy(gp: FidelityGP, **kwargs: Any) -> Any:
+        betas.append((kwargs["t"], kwargs["beta"]))
+        return original(gp, **kwargs)
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    for scale in (1.0, 0.25):
+        betas.clear()
+        study = optuna.create_study(
+            direction="maximize", sampler=CMFBOSampler(seed=0, beta_scale=scale)
+        )
+        study.optimize(moving_quadratic, n_trials=7)
+        assert len(betas) == 2
+        for t, beta in betas:
+            if scale == 1.0:
+                assert beta is None  # the paper's beta_t, computed by progressive_acquisition
+            else:
+                assert beta == pytest.approx(0.25 * ucb_beta(t, 2))
 
 
 def test_skip_levels_gets_the_cost_model_of_the_trials(monkeypatch: pytest.MonkeyPatch) -> None:
