@@ -41,6 +41,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "refocus": {"refocus": True},
     "beta4": {"beta_scale": 0.25},
     "beta10": {"beta_scale": 0.1},
+    "npfit": {"numpy_fit": True},
 }
 
 

@@ -124,6 +124,9 @@ class CMFBOSampler(FidelityGPSampler):
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
             (``progressive_acquisition(jump_cost=)``); None: off.
+        numpy_fit: fit the GP's hyperparameters with ``core.likelihood`` (numpy, scipy's
+            L-BFGS-B, analytic gradient) instead of GPy: the same product kernel and likelihood,
+            a cheaper fit (``FidelityGP(numpy_fit=True)``).
         beta_scale: beta_t of the UCB is ``beta_scale`` times the paper's 0.2 d log(2t) (1:
             the paper's).
         refocus: when Algorithm 1 stops at an intermediate level at an x whose UCB at z_max
@@ -177,6 +180,7 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_warp: bool = False,
         refocus: bool = False,
         beta_scale: float = 1.0,
+        numpy_fit: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -216,6 +220,7 @@ class CMFBOSampler(FidelityGPSampler):
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
         self._gp_options["fidelity_noise"] = bool(fidelity_noise)
         self._gp_options["fidelity_warp"] = bool(fidelity_warp)
+        self._gp_options["numpy_fit"] = bool(numpy_fit)
         if z_max_acquisition not in ("ucb", "logei"):
             raise ValueError(
                 "z_max_acquisition must be 'ucb' or 'logei', got "

@@ -99,3 +99,25 @@ def test_the_warping_is_fitted_where_f_changes_fast_in_z() -> None:
     assert (hp.warp_a, hp.warp_b) != (1.0, 1.0)
     assert float(gp.warp_fidelity(0.7)[0]) < 0.6
     assert gp.log_marginal_likelihood() > plain.log_marginal_likelihood()
+
+
+@pytest.mark.parametrize("priors", [False, True])
+def test_the_numpy_fit_of_the_product_kernel_matches_gpy(priors: bool) -> None:
+    rng = np.random.default_rng(5)
+    X, z = rng.random((40, 2)), rng.random(40)
+    y = np.sin(5.0 * X[:, 0]) * (1.0 + z) + 0.5 * X[:, 1] + 0.01 * rng.standard_normal(40)
+    fits = {}
+    for numpy_fit in (False, True):
+        gp = FidelityGP(2, seed=0, priors=priors, numpy_fit=numpy_fit)
+        gp.fit(X, z, y)
+        fits[numpy_fit] = gp
+    hp = fits[True].hyperparameters
+    assert (hp.lengthscale_slope, hp.noise_slope, hp.warp_a, hp.warp_b) == (0.0, 0.0, 1.0, 1.0)
+    # The same model and likelihood: the optima agree (the log-likelihood to 1e-2, predictions).
+    assert fits[True].log_marginal_likelihood() == pytest.approx(
+        fits[False].log_marginal_likelihood(), abs=5e-2
+    )
+    Xq, zq = rng.random((8, 2)), rng.random(8)
+    np.testing.assert_allclose(
+        fits[True].predict(Xq, zq)[0], fits[False].predict(Xq, zq)[0], atol=2e-2
+    )

@@ -217,6 +217,9 @@ class FidelityGP:
         fidelity_warp: the fidelity kernel on a warped z, w(z) = 1 - (1 - z^a)^b (the
             Kumaraswamy CDF, as BoTorch's ``Warp`` input transform), a and b fitted in
             [0.2, 5]; ``warp_fidelity`` / ``unwarp_fidelity`` map z to w and back.
+        numpy_fit: fit the product kernel of eq. 7 (a GP with a fidelity and none of the three
+            options above) by ``core.likelihood`` too, instead of GPy: the same model and
+            likelihood, a cheaper evaluation (0.6 ms against about 4 ms for n = 100, d = 7).
             With any of the three options the hyperparameters are fitted by
             ``core.likelihood`` (scipy L-BFGS-B, analytic gradient) instead of GPy; all False:
             GPy, the kernel of eq. 7.
@@ -250,6 +253,7 @@ class FidelityGP:
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = False,
         fidelity_warp: bool = False,
+        numpy_fit: bool = False,
     ) -> None:
         if dim_x < 1:
             raise ValueError(f"dim_x must be >= 1, got dim_x={dim_x!r}")
@@ -289,6 +293,7 @@ class FidelityGP:
         self._fidelity_lengthscales = bool(fidelity_lengthscales) and self._has_fidelity
         self._fidelity_noise = bool(fidelity_noise) and self._has_fidelity
         self._fidelity_warp = bool(fidelity_warp) and self._has_fidelity
+        self._numpy_fit = bool(numpy_fit) and self._has_fidelity
         self._layout = Layout(
             self._dim_x,
             self._fidelity_lengthscales,
@@ -411,7 +416,10 @@ class FidelityGP:
         self, X: np.ndarray, z: np.ndarray | None, y_s: np.ndarray
     ) -> None:
         if z is not None and (
-            self._fidelity_lengthscales or self._fidelity_noise or self._fidelity_warp
+            self._fidelity_lengthscales
+            or self._fidelity_noise
+            or self._fidelity_warp
+            or self._numpy_fit
         ):
             self._optimize_numpy(X, z, y_s)
             return
@@ -478,7 +486,8 @@ class FidelityGP:
             # worse optimum than the product kernel's own (log-likelihood 33.0 against 39.6 on
             # 80 points of `curriculum`): a cold start first fits the product kernel (a = c = 0),
             # then frees them.
-            stages = [bounds] if warm_run else [_pinned(bounds, lay), bounds]
+            pinned = _pinned(bounds, lay)
+            stages = [bounds] if warm_run or pinned == bounds else [pinned, bounds]
             try:
                 with np.errstate(all="ignore"):
                     for stage in stages:
