@@ -148,7 +148,8 @@ class CMFBOSampler(FidelityGPSampler):
     Raises:
         ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,
             ``max_lengthscale_z <= 0.05``, ``min_gain < 0``, ``skip_levels`` not None,
-            ``"z_max"`` or ``"any"``, or a bad value of a base argument.
+            ``"z_max"``, ``"any"`` or ``"promising"``, ``beta_scale <= 0``, or a bad value of a
+            base argument.
     """
 
     _phase_name = "cmfbo"
