@@ -63,7 +63,7 @@ def _make_sampler(name: str, seed: int, *, cost: Any = None) -> Any:
 
 
 _original = race.make_sampler
-race.make_sampler = _make_sampler  # type: ignore[assignment]
+race.make_sampler = _make_sampler
 
 
 def main() -> None:
