@@ -34,6 +34,14 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "priors": {"priors": True},
     "ei": {"z_max_acquisition": "logei"},
     "jump": {"jump_cost": 0.5},
+    "skip": {"skip_levels": "z_max"},
+    "skipany": {"skip_levels": "any"},
+    "skipgood": {"skip_levels": "promising"},
+    "warp": {"fidelity_warp": True},
+    "refocus": {"refocus": True},
+    "beta4": {"beta_scale": 0.25},
+    "beta10": {"beta_scale": 0.1},
+    "npfit": {"numpy_fit": True},
 }
 
 
@@ -55,7 +63,7 @@ def _make_sampler(name: str, seed: int, *, cost: Any = None) -> Any:
 
 
 _original = race.make_sampler
-race.make_sampler = _make_sampler  # type: ignore[assignment]
+race.make_sampler = _make_sampler
 
 
 def main() -> None:

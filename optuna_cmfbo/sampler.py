@@ -13,6 +13,7 @@ argument: docs/sampler.md.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import optuna
@@ -26,6 +27,7 @@ from optuna_cmfbo._gp_sampler import (
     ucb_at_z_max,
 )
 from optuna_cmfbo.callbacks import trial_cost
+from optuna_cmfbo.core.acquisition import ucb_beta
 from optuna_cmfbo.core.boca import CostModel
 from optuna_cmfbo.core.gp import FidelityGP
 from optuna_cmfbo.core.progressive import epsilon_in_objective_units, progressive_acquisition
@@ -122,10 +124,32 @@ class CMFBOSampler(FidelityGPSampler):
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
             (``progressive_acquisition(jump_cost=)``); None: off.
+        numpy_fit: fit the GP's hyperparameters with ``core.likelihood`` (numpy, scipy's
+            L-BFGS-B, analytic gradient) instead of GPy: the same product kernel and likelihood,
+            a cheaper fit (``FidelityGP(numpy_fit=True)``).
+        beta_scale: beta_t of the UCB is ``beta_scale`` times the paper's 0.2 d log(2t) (1:
+            the paper's).
+        refocus: when Algorithm 1 stops at an intermediate level at an x whose UCB at z_max
+            is below the best posterior mean at z_max of the observed x, query the global UCB
+            argmax at z_max instead, at the first fidelity of a climb from z_min that the GP
+            does not know there (``progressive_acquisition(refocus=)``).
+        fidelity_warp: the fidelity kernel on a warped z, w(z) = 1 - (1 - z^a)^b with a, b
+            fitted (``FidelityGP(fidelity_warp=True)``, a Kumaraswamy CDF as BoTorch's
+            ``Warp``); with ``alpha=None`` Algorithm 1's steps of l_z are taken in w, so they
+            are short in z where f changes fast with z and long where it does not.
+        skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
+            stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
+            or any level of its grid above z) whose observation removes the most posterior
+            variance at (x, z_max) per unit of cost (the cost model of ``jump_cost``), if it
+            beats the stop's; ``"promising"``: as ``"z_max"`` where the UCB at (x, z_max)
+            reaches the best posterior mean at z_max of the observed x
+            (``progressive_acquisition(skip_levels=)``).
 
     Raises:
         ValueError: ``epsilon <= 0``, ``alpha <= 0``, ``local_radius <= 0``,
-            ``max_lengthscale_z <= 0.05``, ``min_gain < 0``, or a bad value of a base argument.
+            ``max_lengthscale_z <= 0.05``, ``min_gain < 0``, ``skip_levels`` not None,
+            ``"z_max"``, ``"any"`` or ``"promising"``, ``beta_scale <= 0``, or a bad value of a
+            base argument.
     """
 
     _phase_name = "cmfbo"
@@ -153,6 +177,11 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_noise: bool = False,
         z_max_acquisition: str = "ucb",
         jump_cost: float | None = None,
+        skip_levels: str | None = None,
+        fidelity_warp: bool = False,
+        refocus: bool = False,
+        beta_scale: float = 1.0,
+        numpy_fit: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -191,6 +220,8 @@ class CMFBOSampler(FidelityGPSampler):
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
         self._gp_options["fidelity_noise"] = bool(fidelity_noise)
+        self._gp_options["fidelity_warp"] = bool(fidelity_warp)
+        self._gp_options["numpy_fit"] = bool(numpy_fit)
         if z_max_acquisition not in ("ucb", "logei"):
             raise ValueError(
                 "z_max_acquisition must be 'ucb' or 'logei', got "
@@ -202,6 +233,20 @@ class CMFBOSampler(FidelityGPSampler):
         ):
             raise ValueError(f"jump_cost must be None or in (0, 1], got jump_cost={jump_cost!r}")
         self._jump_cost = None if jump_cost is None else float(jump_cost)
+        if skip_levels not in (None, "z_max", "any", "promising"):
+            raise ValueError(
+                "skip_levels must be None, 'z_max', 'any' or 'promising', got "
+                f"skip_levels={skip_levels!r}"
+            )
+        self._skip_levels = skip_levels
+        self._refocus = bool(refocus)
+        if not (
+            isinstance(beta_scale, (int, float)) and math.isfinite(beta_scale) and beta_scale > 0
+        ):
+            raise ValueError(
+                f"beta_scale must be a finite number > 0, got beta_scale={beta_scale!r}"
+            )
+        self._beta_scale = float(beta_scale)
         if max_lengthscale_z is not None:
             if not (isinstance(max_lengthscale_z, (int, float)) and max_lengthscale_z > 0.05):
                 raise ValueError(
@@ -269,7 +314,7 @@ class CMFBOSampler(FidelityGPSampler):
             return ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, rng, project)
         epsilon = self.scaled_epsilon(gp)
         cost_ratio = None
-        if self._jump_cost is not None:
+        if self._jump_cost is not None or self._skip_levels is not None:
             model = _cost_model(study, self._fidelity_param)
             if model.log_slope > 0:  # two costed fidelities at least, dearer at z_max
                 full = float(model.predict(1.0))
@@ -280,6 +325,7 @@ class CMFBOSampler(FidelityGPSampler):
         result = progressive_acquisition(
             gp,
             t=t,
+            beta=None if self._beta_scale == 1.0 else self._beta_scale * ucb_beta(t, gp.dim_x),
             epsilon=epsilon,
             alpha=self._alpha,
             z_min=0.0,
@@ -297,11 +343,28 @@ class CMFBOSampler(FidelityGPSampler):
             z_max_acquisition=self._z_max_acquisition,
             cost_ratio=cost_ratio,
             jump_cost=self._jump_cost,
+            skip_levels=self._skip_levels,
+            refocus=self._refocus,
         )
+        sigma_path = [
+            float(gp.predict(x[None, :], z)[1][0])
+            for x, z in zip(result.x_path, result.z_path, strict=True)
+        ]
+        trace: dict[str, Any] = {
+            "epsilon": float(epsilon),
+            "sigma_path": sigma_path,
+            "lengthscale_z": float(gp.hyperparameters.lengthscale_z),
+            "redundant": bool(result.redundant),
+        }
+        if result.skipped_from is not None:
+            trace["skipped_from"] = float(result.skipped_from)
+        if result.refocused_from is not None:
+            trace["refocused_from"] = float(result.refocused_from)
         return Proposal(
             x=result.x,
             z=float(result.z),
             z_path=[float(v) for v in result.z_path],
             sigma=float(result.sigma),
             acquisition=float(result.acquisition),
+            trace=trace,
         )

@@ -330,3 +330,132 @@ def test_a_stop_that_costs_nearly_a_full_evaluation_jumps_to_z_max() -> None:
     assert jumped.z == 1.0 and jumped.z_path == pytest.approx([0.0, 0.25, 0.5, 1.0])
     assert _run(gp, epsilon, cost_ratio=ratio, jump_cost=0.6).z == 0.5
     assert _run(gp, epsilon, jump_cost=0.4).z == 0.5  # no cost model: no jump
+
+
+def test_posterior_covariance_matches_the_direct_formula() -> None:
+    from optuna_cmfbo.core.kernel import product_kernel
+
+    gp = _gp_with_data_at([0.0, 0.25])
+    hp = gp.hyperparameters
+    X, z = gp.X_train, gp.z_train
+    assert z is not None
+
+    def k(X1: np.ndarray, z1: Any, X2: np.ndarray, z2: Any) -> np.ndarray:
+        z1, z2 = np.atleast_1d(z1), np.atleast_1d(z2)
+        return product_kernel(X1, z1, X2, z2, hp.lengthscales_x, hp.lengthscale_z, hp.variance)
+
+    K = k(X, z, X, z) + hp.noise * np.eye(z.size)
+    x = np.array([[0.37]])
+    for z1, z2 in ((0.5, 1.0), (0.25, 0.75), (1.0, 1.0)):
+        direct = k(x, z1, x, z2) - k(X, z, x, z1).T @ np.linalg.solve(K, k(X, z, x, z2))
+        got = gp.posterior_covariance(x, z1, z2)
+        np.testing.assert_allclose(got, direct[0] * gp.y_scale**2, rtol=1e-6, atol=1e-12)
+    assert gp.posterior_covariance(x, 1.0, 1.0)[0] == pytest.approx(gp.predict(x, 1.0)[1][0] ** 2)
+
+
+def test_skip_levels_queries_z_max_when_it_removes_more_variance_per_cost() -> None:
+    from optuna_cmfbo.core.progressive import variance_reduction
+
+    gp = _gp_with_data_at([0.0, 0.25])  # Algorithm 1 stops at z = 0.5 (first test)
+    epsilon = 0.1 * gp.y_range
+    stop = _run(gp, epsilon)
+    assert stop.z == 0.5 and stop.skipped_from is None
+    # At that x an observation at 0.5 removes far less variance at z_max than one at z_max.
+    at_half = variance_reduction(gp, stop.x, 0.5, 1.0)
+    at_top = variance_reduction(gp, stop.x, 1.0, 1.0)
+    assert at_half < 0.1 * at_top
+    ratio = lambda z: z  # noqa: E731  cost(z) / cost(z_max): z = 0.5 costs half, not a tenth
+    for mode in ("z_max", "any"):
+        skipped = _run(gp, epsilon, cost_ratio=ratio, skip_levels=mode)
+        assert skipped.z == 1.0 and skipped.skipped_from == 0.5
+        assert skipped.z_path == pytest.approx([0.0, 0.25, 0.5, 1.0])
+    assert _run(gp, epsilon, skip_levels="z_max").z == 0.5  # no cost model: the stop is kept
+
+
+def test_skip_levels_keeps_a_stop_that_is_cheap_enough() -> None:
+    gp = _gp_with_data_at([0.0, 0.25])
+    epsilon = 0.1 * gp.y_range
+    cheap_below_top = lambda z: 1.0 if z >= 1.0 else 0.01  # noqa: E731
+    kept = _run(gp, epsilon, cost_ratio=cheap_below_top, skip_levels="z_max")
+    assert kept.z == 0.5 and kept.skipped_from is None
+    # "any" also weighs 0.75, as cheap as 0.5 and far more correlated with z_max.
+    higher = _run(gp, epsilon, cost_ratio=cheap_below_top, skip_levels="any")
+    assert higher.z == 0.75 and higher.skipped_from == 0.5
+    with pytest.raises(ValueError, match="skip_levels"):
+        _run(gp, epsilon, cost_ratio=cheap_below_top, skip_levels="top")
+
+
+def test_skip_levels_never_skips_a_stop_at_z_min() -> None:
+    from optuna_cmfbo.core.progressive import variance_reduction
+
+    gp = _gp_with_data_at([0.75, 1.0])  # Algorithm 1 stops at z_min
+    epsilon = 0.1 * gp.y_range
+    same_cost = lambda z: 1.0  # noqa: E731
+    result = _run(gp, epsilon, cost_ratio=same_cost, skip_levels="any")
+    # z_max (known there) would not be the choice anyway; 0.25 would: z_min stays.
+    assert variance_reduction(gp, result.x, 0.25, 1.0) > variance_reduction(gp, result.x, 0.0, 1.0)
+    assert result.z == 0.0 and result.z_path == [0.0] and result.skipped_from is None
+
+
+def test_steps_of_l_z_are_taken_in_the_warped_fidelity() -> None:
+    from optuna_cmfbo.core.kernel import kumaraswamy_unwarp
+
+    x_grid = np.linspace(0.0, 1.0, 21)
+    X = np.tile(x_grid, 2)[:, None]
+    z = np.repeat([0.0, 1.0], x_grid.size)
+    y = np.sin(2 * np.pi * X[:, 0])
+    gp = FidelityGP(1, fidelity_warp=True)
+    a, b = 0.5, 2.0
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.2]), 0.3, 1.0, 1e-6, 0.0, 0.0, a, b))
+    gp.fit(X, z, y, optimize=False)
+    climbed = _run(gp, 1e9)  # everything counts as known: climb to z_max
+    # w = 0, 0.3, 0.6, then 0.9 is less than half a step below 1: z_max
+    expected = list(kumaraswamy_unwarp(np.array([0.0, 0.3, 0.6]), a, b)) + [1.0]
+    assert climbed.z_path == pytest.approx(expected)
+    assert _run(gp, 1e9, alpha=None).z_path == pytest.approx(expected)
+    assert expected[1] < 0.1  # a = 0.5, b = 2 stretches low z: the first step is short in z
+    # An explicit alpha is a step in z itself.
+    assert _run(gp, 1e9, alpha=0.3).z_path == pytest.approx([0.0, 0.3, 0.6, 0.9, 1.0])
+
+
+def test_promising_skips_only_where_a_full_evaluation_could_be_the_answer() -> None:
+    # y = sin(2 pi x) (1 + 0.2 z): top at x = 0.25, bottom at 0.75; with l_z = 0.6 Algorithm 1
+    # stops at z = 0.6 at either x, and z_max is correlated enough to tell them apart.
+    gp = _gp_with_data_at([0.0, 0.25], l_z=0.6)
+    epsilon = 0.1 * gp.y_range
+    dear = lambda z: 1.0 if z >= 1.0 else 0.9  # noqa: E731  z = 0.6 costs nearly a full one
+    for x_stop, skips in ((0.25, True), (0.75, False)):
+        pinned = lambda x, v=x_stop: np.array([v])  # noqa: E731  every argmax is x_stop
+        kept = _run(gp, epsilon, project=pinned)
+        assert kept.z == pytest.approx(0.6) and kept.x == pytest.approx([x_stop])
+        # "z_max" skips at both x; "promising" only at the top.
+        assert _run(gp, epsilon, project=pinned, cost_ratio=dear, skip_levels="z_max").z == 1.0
+        result = _run(gp, epsilon, project=pinned, cost_ratio=dear, skip_levels="promising")
+        assert (result.z == 1.0) is skips
+        assert (result.skipped_from is not None) is skips
+
+
+def test_refocus_replaces_an_unpromising_intermediate_stop_by_the_ucb_argmax_at_z_max() -> None:
+    from optuna_cmfbo.core.acquisition import UCB, ucb_beta
+
+    gp = _gp_with_data_at([0.0, 0.25], l_z=0.6)  # y = sin(2 pi x) (1 + 0.2 z); stops at 0.6
+    epsilon = 0.1 * gp.y_range
+
+    def to_bottom(acquisition: Acquisition, x0: np.ndarray) -> tuple[np.ndarray, float]:
+        x = np.array([0.75])  # every raised step moves to the bottom of sin(2 pi x)
+        return x, float(acquisition(x[None])[0])
+
+    kept = _run(gp, epsilon, local_optimizer=to_bottom)
+    assert kept.z == pytest.approx(0.6) and kept.x == pytest.approx([0.75])
+    assert kept.refocused_from is None
+    refocused = _run(gp, epsilon, local_optimizer=to_bottom, refocus=True)
+    assert refocused.refocused_from == pytest.approx(0.6)
+    ucb = UCB(gp, 1.0, ucb_beta(10, 1), 1.0)  # t = 10 as in _run
+    assert abs(refocused.x[0] - 0.25) < 0.1  # the UCB argmax at z_max: near the top
+    assert ucb(refocused.x[None])[0] > ucb(np.array([[0.75]]))[0]
+    assert refocused.z_path[0] == 0.0 and all(
+        np.array_equal(x, refocused.x) for x in refocused.x_path
+    )
+    # A stop at a promising x (the top) is kept.
+    top = lambda x: np.array([0.25])  # noqa: E731
+    assert _run(gp, epsilon, project=top, refocus=True).refocused_from is None

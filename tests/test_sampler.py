@@ -115,6 +115,25 @@ def test_epsilon_decides_how_far_z_rises() -> None:
         assert trial.user_attrs[attrs.Z_PATH] == pytest.approx([0.0, 0.4, 0.8, 1.0])
 
 
+def test_the_trace_records_what_algorithm_1_compared() -> None:
+    study = optuna.create_study(direction="maximize", sampler=_sampler(alpha=0.25))
+    study.optimize(curriculum, n_trials=12)
+    gp_trials = [t for t in study.trials if t.user_attrs[attrs.PHASE] == "cmfbo"]
+    assert gp_trials and all(attrs.TRACE not in t.user_attrs for t in study.trials[:3])
+    for trial in gp_trials:
+        trace = trial.user_attrs[attrs.TRACE]
+        path = trial.user_attrs[attrs.Z_PATH]
+        sigmas = trace["sigma_path"]
+        assert len(sigmas) == len(path)
+        assert sigmas[-1] == pytest.approx(trial.user_attrs[attrs.SIGMA])
+        assert trace["lengthscale_z"] > 0 and trace["epsilon"] > 0
+        if not trace["redundant"] and "skipped_from" not in trace:
+            # Algorithm 1: every level below the last was known (sigma < epsilon), the last
+            # was not, or is z_max.
+            assert all(s < trace["epsilon"] for s in sigmas[:-1])
+            assert sigmas[-1] >= trace["epsilon"] or path[-1] == 1.0
+
+
 def test_alpha_none_steps_by_the_fitted_length_scale() -> None:
     sampler = _sampler(epsilon=50.0)
     study = optuna.create_study(direction="maximize", sampler=sampler)
@@ -610,6 +629,9 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"fidelity_param": ""}, "fidelity_param"),
         ({"local_radius": 0.0}, "local_radius"),
         ({"max_lengthscale_z": 0.01}, "max_lengthscale_z"),
+        ({"beta_scale": 0.0}, "beta_scale"),
+        ({"beta_scale": float("nan")}, "beta_scale"),
+        ({"skip_levels": "top"}, "skip_levels"),
     ],
 )
 def test_bad_arguments(kwargs: dict[str, Any], name: str) -> None:
@@ -727,3 +749,80 @@ def test_fidelity_dependent_gp_and_log_ei_options_run_a_study() -> None:
     assert all(t.user_attrs[attrs.PHASE] == "cmfbo" for t in study.trials[5:])
     with pytest.raises(ValueError, match="z_max_acquisition"):
         CMFBOSampler(z_max_acquisition="ei")
+
+
+def test_warped_fidelity_option_runs_a_study_and_fits_the_warping(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+
+    warps: list[tuple[float, float]] = []
+    original = sampler_module.progressive_acquisition
+
+    def spy(gp: FidelityGP, **kwargs: Any) -> Any:
+        warps.append((gp.hyperparameters.warp_a, gp.hyperparameters.warp_b))
+        return original(gp, **kwargs)
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    study = optuna.create_study(
+        direction="maximize", sampler=CMFBOSampler(seed=0, fidelity_warp=True)
+    )
+    study.optimize(moving_quadratic, n_trials=14)
+    z = np.array([t.params["z"] for t in study.trials])
+    assert np.all((z >= 0.0) & (z <= 1.0)) and np.any(z > 0.0)
+    assert all(t.user_attrs[attrs.PHASE] == "cmfbo" for t in study.trials[5:])
+    assert len(warps) == 9 and any(w != (1.0, 1.0) for w in warps)  # fitted, not the identity
+
+
+def test_beta_scale_scales_the_ucb_beta(monkeypatch: pytest.MonkeyPatch) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+    from optuna_cmfbo.core.acquisition import ucb_beta
+
+    betas: list[tuple[int, float | None]] = []
+    original = sampler_module.progressive_acquisition
+
+    def spy(gp: FidelityGP, **kwargs: Any) -> Any:
+        betas.append((kwargs["t"], kwargs["beta"]))
+        return original(gp, **kwargs)
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    for scale in (1.0, 0.25):
+        betas.clear()
+        study = optuna.create_study(
+            direction="maximize", sampler=CMFBOSampler(seed=0, beta_scale=scale)
+        )
+        study.optimize(moving_quadratic, n_trials=7)
+        assert len(betas) == 2
+        for t, beta in betas:
+            if scale == 1.0:
+                assert beta is None  # the paper's beta_t, computed by progressive_acquisition
+            else:
+                assert beta == pytest.approx(0.25 * ucb_beta(t, 2))
+
+
+def test_skip_levels_gets_the_cost_model_of_the_trials(monkeypatch: pytest.MonkeyPatch) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+
+    seen: list[dict[str, Any]] = []
+    original = sampler_module.progressive_acquisition
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        seen.append(kwargs)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    study = optuna.create_study(
+        direction="maximize", sampler=CMFBOSampler(seed=0, skip_levels="z_max")
+    )
+    study.optimize(moving_quadratic, n_trials=14)
+    assert seen and all(k["skip_levels"] == "z_max" for k in seen)
+    # Before two fidelities are costed (startup at z_min only) there is no cost model, and
+    # Algorithm 1's stop is kept; afterwards lambda(z) / lambda(z_max) from the trials' cost.
+    assert seen[0]["cost_ratio"] is None
+    ratios = [k["cost_ratio"] for k in seen if k["cost_ratio"] is not None]
+    assert ratios, "no trial above z_min was costed"
+    ratio = ratios[-1]
+    assert ratio(1.0) == pytest.approx(1.0)
+    assert 0.0 < ratio(0.0) < ratio(0.5) < 1.0
+    with pytest.raises(ValueError, match="skip_levels"):
+        CMFBOSampler(skip_levels="top")

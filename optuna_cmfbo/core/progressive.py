@@ -58,7 +58,9 @@ class ProgressiveResult:
     x_path: the argmax x at each visited fidelity (x_path[-1] is x unless redundant); sigma:
     std at (x, z), objective units; acquisition: a(x; z); redundant: Algorithm 1 ended at z_max
     at a point already known (sigma < epsilon) and x is the global argmax of a(x; z_max)
-    instead (``redundant_fallback=True``).
+    instead (``redundant_fallback=True``); skipped_from: the fidelity at which Algorithm 1
+    stopped when ``skip_levels`` sent the query to a higher one (None: not skipped);
+    refocused_from: the same when ``refocus`` replaced an unpromising intermediate stop.
     """
 
     x: np.ndarray
@@ -68,6 +70,8 @@ class ProgressiveResult:
     acquisition: float
     x_path: list[np.ndarray] = field(default_factory=list)
     redundant: bool = False
+    skipped_from: float | None = None
+    refocused_from: float | None = None
 
 
 def epsilon_in_objective_units(epsilon: float, y_range: float) -> float:
@@ -84,9 +88,23 @@ def epsilon_in_objective_units(epsilon: float, y_range: float) -> float:
     return float(epsilon * y_range)
 
 
-def _raised(z: float, step: float, z_max: float) -> float:
-    """min(z + step, z_max) (Algorithm 1, step 1); within _Z_TOLERANCE of z_max is z_max."""
-    z = min(z + step, z_max)
+def _raised(z: float, step: float, z_max: float, warp: FidelityGP | None = None) -> float:
+    """min(z + step, z_max) (Algorithm 1, step 1); within _Z_TOLERANCE of z_max is z_max.
+
+    With ``warp`` (a GP whose fidelity kernel is on a warped w(z), z in [0, 1]) the step is
+    taken in w: z <- w^-1(min(w(z) + step, 1)), so that a step of l_z is one length scale of
+    the kernel wherever z is; a level less than half a step (in w) below z_max is z_max.
+
+    NOTE: without that rounding, a warping that stretches the top end (b_w < 1) put the levels
+    at z = 0.97-0.999 on `curriculum`: evaluations that cost 0.94-1.0 of a full one and never
+    count as the answer (one run of three never evaluated z_max at all).
+    """
+    if warp is not None:
+        w = float(warp.warp_fidelity(z)[0]) + step
+        z = z_max if w >= 1.0 - 0.5 * step else max(z, float(warp.unwarp_fidelity(w)[0]))
+    else:
+        z = z + step
+    z = min(z, z_max)
     return float(z_max) if z_max - z <= _Z_TOLERANCE else z
 
 
@@ -147,18 +165,53 @@ def _constant(epsilon: float) -> EpsilonAt:
 
 
 def _climb_at(
-    gp: FidelityGP, x: np.ndarray, z_min: float, z_max: float, step: float, epsilon: EpsilonAt
+    gp: FidelityGP,
+    x: np.ndarray,
+    z_min: float,
+    z_max: float,
+    step: float,
+    epsilon: EpsilonAt,
+    warp: FidelityGP | None = None,
 ) -> tuple[float, float, list[float], list[np.ndarray]]:
     """Algorithm 1's climb at a fixed x: z from z_min up while sigma(x, z) < epsilon(z)."""
     z = float(z_min)
     sigma = float(gp.predict(x[None, :], z)[1][0])
     z_path, x_path = [z], [x]
     while z < z_max and sigma < epsilon(z):
-        z = _raised(z, step, z_max)
+        z = _raised(z, step, z_max, warp)
         sigma = float(gp.predict(x[None, :], z)[1][0])
         z_path.append(z)
         x_path.append(x)
     return z, sigma, z_path, x_path
+
+
+def variance_reduction(gp: FidelityGP, x: np.ndarray, z_obs: float, z_target: float) -> float:
+    """Posterior variance at (x, z_target) that one noisy observation at (x, z_obs) removes.
+
+    cov(target, obs)^2 / (var(obs) + noise(z_obs)), objective units squared (the GP's fitted
+    noise at z_obs; the update of a Gaussian posterior by one observation).
+    """
+    X = np.asarray(x, dtype=float)[None, :]
+    cov = float(gp.posterior_covariance(X, z_obs, z_target)[0])
+    var = float(gp.posterior_covariance(X, z_obs, z_obs)[0])
+    denominator = max(var, 0.0) + gp.noise_std(z_obs) ** 2
+    if not denominator > 0:
+        return 0.0
+    return cov * cov / denominator
+
+
+def _levels_above(
+    z: float, z_max: float, step: float, mode: str, warp: FidelityGP | None = None
+) -> list[float]:
+    """The fidelities ``skip_levels`` compares with the stop z: z_max, or every level of
+    Algorithm 1's grid above z (z + step, z + 2 step, ..., z_max)."""
+    if mode in ("z_max", "promising"):
+        return [float(z_max)]
+    levels: list[float] = []
+    while z < z_max:
+        z = _raised(z, step, z_max, warp)
+        levels.append(z)
+    return levels
 
 
 # Fidelities a converged study may query at: z_min + k (z_max - z_min) / 20, k = 0..19.
@@ -201,6 +254,8 @@ def progressive_acquisition(
     z_max_acquisition: str = "ucb",
     cost_ratio: Callable[[float], float] | None = None,
     jump_cost: float | None = None,
+    skip_levels: str | None = None,
+    refocus: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -208,7 +263,9 @@ def progressive_acquisition(
         gp: a fitted FidelityGP with a fidelity dimension.
         t: iteration index (>= 1) of beta_t = 0.2 d log(2t), unless beta is given.
         epsilon: std threshold in objective units (see epsilon_in_objective_units).
-        alpha: fidelity step; defaults to the fitted length scale l_z (paper 3.3).
+        alpha: fidelity step; defaults to the fitted length scale l_z (paper 3.3), taken in
+            the warped w(z) when the GP warps z (``FidelityGP(fidelity_warp=True)``; z_min = 0,
+            z_max = 1): z <- w^-1(w(z) + l_z).
         z_min, z_max: fidelity range.
         n_starts, n_candidates: multi-start search at z_min (random pre-screen size).
         rng: source of the random candidates.
@@ -253,6 +310,27 @@ def progressive_acquisition(
             full evaluation, the query goes to z_max instead (a z_max step from that x): an
             evaluation that costs nearly a full one but is not at z_max can never be the
             answer. None (either): no such rule.
+        skip_levels: None (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1 stops at
+            an intermediate level z_min < z < z_max at x, compare, per unit of cost
+            (``cost_ratio``), the posterior variance at (x, z_max) that one observation would
+            remove (``variance_reduction``) at the stop z with that of an observation at z_max
+            (``"z_max"``) or at each level of Algorithm 1's grid above z (``"any"``), and query
+            the best one (ties: the lower fidelity), its x chosen as Algorithm 1's step at that
+            level from x. Needs ``cost_ratio``; without one the stop is kept. A stop at z_min
+            is always kept. ``"promising"``: as ``"z_max"``, and only where the UCB of
+            (x, z_max) reaches the best posterior mean at z_max over every observed x (a full
+            evaluation there could be the answer; elsewhere the cheap stop is kept).
+        refocus: when Algorithm 1 stops at an intermediate level z_min < z < z_max at an x
+            whose UCB at z_max, mu(x, z_max) + sqrt(beta_t) sigma(x, z_max), is below the best
+            posterior mean at z_max of the observed x (even optimistically no better than a
+            point already seen), query instead the global argmax of that UCB at z_max at the
+            first fidelity of Algorithm 1's climb from z_min (fixed x) that the model does not
+            know there.
+
+    NOTE (refocus): on `curriculum` (3 seeds, until the 5 % target) 12-16 of the 15-18 cost
+    units spent at intermediate levels went to x whose value at z_max is below 0.5 (the
+    optimum is 1): x chosen at z_min for sigma(x, z_max) (unexplored corners), then climbed
+    to the first level the model did not know there.
 
     NOTE (local_radius): the paper restricts a raised step "to be close to known high-utility
     regions obtained from lower-fidelity levels" and does it with L-BFGS from the previous x.
@@ -273,6 +351,12 @@ def progressive_acquisition(
     optimistic value does not beat the incumbent, so a full evaluation there cannot change the
     answer; the first fidelity the model does not know at that x can still teach it something.
 
+    NOTE (skip_levels): a stop at z_min is never skipped. Allowed to (commit 21637d0), the rule
+    sent nearly every query to z_max on `curriculum` (83 % of the trials, 0/3 runs within 5 %,
+    final regret 0.86): one observation at z_min removes little variance at (x, z_max) when
+    l_z is short, and the z_max queries went to the cube's corners; what a z_min observation is
+    worth (where to look) is not variance at one point of z_max.
+
     NOTE: without a projection on a space with discrete columns, the continuous argmax lies
     between grid points, where sigma stays above epsilon however often the grid point itself
     was observed, so z would never rise.
@@ -288,6 +372,9 @@ def progressive_acquisition(
     step = gp.hyperparameters.lengthscale_z if alpha is None else alpha
     if not (np.isfinite(step) and step > 0):
         raise ValueError(f"alpha must be finite and > 0, got alpha={step!r}")
+    # alpha = l_z of a kernel on a warped z: the steps are taken in the warped w(z)
+    hp = gp.hyperparameters
+    warp = gp if alpha is None and (hp.warp_a, hp.warp_b) != (1.0, 1.0) else None
     beta_t = ucb_beta(t, gp.dim_x) if beta is None else beta
     if local_radius is None:
         widths = 0.5 * np.asarray(gp.hyperparameters.lengthscales_x, dtype=float)
@@ -302,6 +389,11 @@ def progressive_acquisition(
             f"z_max_acquisition={z_max_acquisition!r}"
         )
     use_ei = z_max_acquisition == "logei"
+    if skip_levels not in (None, "z_max", "any", "promising"):
+        raise ValueError(
+            "skip_levels must be None, 'z_max', 'any' or 'promising', got "
+            f"skip_levels={skip_levels!r}"
+        )
     if local_optimizer is None:
         local = _default_local_optimizer(max_iters, radius)
     else:
@@ -358,10 +450,37 @@ def progressive_acquisition(
             return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
 
         while z < z_max and sigma < eps_at(z):
-            z = _raised(z, step, z_max)
+            z = _raised(z, step, z_max, warp)
             acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
             x_path.append(x)
+        refocused_from = None
+        if refocus and z_min < z < z_max:
+            best_mean = float(np.max(gp.predict(gp.X_train, z_max)[0]))
+            if float(UCB(gp, z_max, beta_t, z_max)(x[None, :])[0]) < best_mean:
+                refocused_from = z
+                _, x, _, _ = global_argmax(z_max)
+                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
+                acquisition = UCB(gp, z, beta_t, z_max)
+                value = float(acquisition(x[None, :])[0])
+        skipped_from = None
+        promising = True
+        if skip_levels == "promising" and cost_ratio is not None and z_min < z < z_max:
+            best_mean = float(np.max(gp.predict(gp.X_train, z_max)[0]))
+            promising = float(UCB(gp, z_max, beta_t, z_max)(x[None, :])[0]) >= best_mean
+        if skip_levels is not None and cost_ratio is not None and z_min < z < z_max and promising:
+            levels = [z] + _levels_above(z, z_max, step, skip_levels, warp)
+            scores = [
+                variance_reduction(gp, x, level, z_max) / max(float(cost_ratio(level)), 1e-12)
+                for level in levels
+            ]
+            best = int(np.argmax(scores))  # the first of equal scores: the lowest fidelity
+            if best > 0:
+                skipped_from = z
+                z = levels[best]
+                acquisition, x, value, sigma = climb_to(z, x)
+                z_path.append(z)
+                x_path.append(x)
         if (
             cost_ratio is not None
             and jump_cost is not None
@@ -403,7 +522,7 @@ def progressive_acquisition(
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
             elif sigma < known:
                 # Climb again, from z_min, at that x; query the first z it does not know.
-                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at)
+                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
     return ProgressiveResult(
         x=x,
@@ -413,4 +532,6 @@ def progressive_acquisition(
         acquisition=float(value),
         x_path=x_path,
         redundant=redundant,
+        skipped_from=skipped_from,
+        refocused_from=refocused_from,
     )
