@@ -1009,6 +1009,8 @@ def _random_spread(comparison: Comparison, studies: dict[str, list[optuna.Study]
         "does f separate settings at this preset, or is it one capped value for most trials?",
         "",
     ]
+    if not SINGLE_FIDELITY & set(studies):
+        return [*lines[:3], "Not evaluated: no single-fidelity sampler in this comparison."]
     if values.size == 0:
         return [*lines, "No such trial yet."]
     q = np.percentile(values, [0, 25, 50, 75, 100])
@@ -1068,12 +1070,18 @@ def _targets(
     others = {s: v for s, v in finals.items() if s != "cmfbo"}
     beaten = [s for s, v in others.items() if math.isfinite(v) and not v <= cmfbo]
     met = math.isfinite(cmfbo) and not beaten
-    lines.append(
-        f"- CMFBO's median best f(x, 1) at the budget >= every other sampler's: "
-        f"{'met' if met else 'NOT met'} (cmfbo {_fmt(cmfbo)}; "
-        + ", ".join(f"{s} {_fmt(v)}" for s, v in others.items())
-        + ")"
-    )
+    if others:
+        lines.append(
+            f"- CMFBO's median best f(x, 1) at the budget >= every other sampler's: "
+            f"{'met' if met else 'NOT met'} (cmfbo {_fmt(cmfbo)}; "
+            + ", ".join(f"{s} {_fmt(v)}" for s, v in others.items())
+            + ")"
+        )
+    else:
+        lines.append(
+            f"- CMFBO's median best f(x, 1) at the budget >= every other sampler's: not "
+            f"evaluated, no other sampler in this comparison (cmfbo {_fmt(cmfbo)})"
+        )
     if "gp" in finals and curves["cmfbo"]:
         target = finals["gp"]
         median, _, _ = curve_band(curves["cmfbo"], grid)

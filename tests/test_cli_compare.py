@@ -251,3 +251,37 @@ def test_random_configurations_are_the_single_fidelity_start_up_trials_once_each
     assert sorted(v for _, v in found) == [0.5, 0.7]
     found = compare.random_configurations(studies, n_startup=3)
     assert sorted(v for _, v in found) == [0.2, 0.5, 0.7, 0.9]
+
+
+def test_a_cmfbo_only_summary_says_what_it_cannot_evaluate() -> None:
+    # A comparison of cmfbo alone (e.g. with and without the pruner) once reported "CMFBO >=
+    # every other sampler: met" with no other sampler, and a spread section over no study.
+    from types import SimpleNamespace
+
+    import numpy as np
+    from optuna.distributions import FloatDistribution
+
+    study = optuna.create_study(direction="maximize")
+    for z, value in ((0.0, 0.1), (1.0, 0.2)):
+        study.add_trial(
+            optuna.trial.create_trial(
+                params={"z": z},
+                distributions={"z": FloatDistribution(0.0, 1.0)},
+                value=value,
+                user_attrs={"cost": 10.0},
+            )
+        )
+    comparison = SimpleNamespace(
+        budget=20.0, task=SimpleNamespace(preset=SimpleNamespace(n_startup_trials=3))
+    )
+    lines = compare._targets(
+        comparison,  # type: ignore[arg-type]
+        {"cmfbo": [study]},
+        {"cmfbo": []},
+        np.linspace(0.0, 20.0, 5),
+        {"cmfbo": 0.2},
+    )
+    assert "not evaluated, no other sampler" in lines[0] and "met" not in lines[0]
+    assert "met (50 %)" in lines[-1]
+    spread = compare._random_spread(comparison, {"cmfbo": [study]})  # type: ignore[arg-type]
+    assert spread[-1] == "Not evaluated: no single-fidelity sampler in this comparison."
