@@ -29,6 +29,7 @@ nav:
       - Status of the figures: status.md
       - Race against other optimizers: race.md
       - "Sampler comparison: morphology, bench": compare_results.md
+      - "Sampler comparison: DeepMimic walk, bench": compare_results_deepmimic.md
   - API reference: api.md
 validation:
   omitted_files: warn
