@@ -20,6 +20,7 @@ import optuna
 from optuna.trial import TrialState
 
 from objectives.tasks.presets import morphology_preset
+from optuna_cmfbo.analysis import full_fidelity_trials
 from optuna_cmfbo.callbacks import total_cost
 
 
@@ -44,11 +45,7 @@ def main() -> None:
         trials = study.get_trials(deepcopy=False)
         pruned = [t for t in trials if t.state == TrialState.PRUNED]
         spent = sum(float(t.user_attrs.get("cost", 0.0)) for t in pruned)
-        full = [
-            t.value
-            for t in trials
-            if t.state == TrialState.COMPLETE and t.value is not None and t.params.get("z") == 1.0
-        ]
+        full = [float(t.value) for t in full_fidelity_trials(study) if t.value is not None]
         best = max(full) if full else math.nan
         print(
             f"| {name} | {len(trials)} | {len(pruned)} | {spent:.0f} | {cap * len(pruned):.0f} "

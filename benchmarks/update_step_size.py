@@ -1,6 +1,7 @@
 """CPU time of one actor minibatch step (with its mirror batch) against the minibatch size.
 
-How much of a PPO update step of the morphology networks (3 x 128 tanh, fused Adam, gradient
+How much of a PPO update step of the morphology actor (``objectives.rl.networks.Actor``, 3 x 128
+tanh; fused Adam, gradient
 clipping, the observations and their mirror images in one forward pass) is fixed per-step
 overhead and how much grows with the minibatch: the question whether splitting a minibatch
 over several processes could shorten the update (issue 12). One thread, best of 5 rounds of 50
@@ -17,23 +18,13 @@ import time
 import torch
 from torch import nn
 
-
-def mlp(n_in: int, n_out: int, hidden: int = 128) -> nn.Sequential:
-    return nn.Sequential(
-        nn.Linear(n_in, hidden),
-        nn.Tanh(),
-        nn.Linear(hidden, hidden),
-        nn.Tanh(),
-        nn.Linear(hidden, hidden),
-        nn.Tanh(),
-        nn.Linear(hidden, n_out),
-    )
+from objectives.rl.networks import Actor
 
 
 def step_seconds(minibatch: int, obs_dim: int, act_dim: int, rounds: int = 5) -> float:
     """Best CPU seconds of one step over ``rounds`` rounds of 50."""
     torch.manual_seed(0)
-    actor = mlp(obs_dim, act_dim)
+    actor = Actor(obs_dim, act_dim, (128, 128, 128), init_log_std=-0.5)
     optimizer = torch.optim.Adam(actor.parameters(), lr=3e-4, fused=True)
     x = torch.randn(2 * minibatch, obs_dim)
     target = torch.randn(minibatch, act_dim)

@@ -10,6 +10,15 @@ from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters
 from optuna_cmfbo.core.likelihood import Layout, negative_log_likelihood
 
 
+def _assert_gradient_matches_finite_differences(
+    theta: np.ndarray, X: np.ndarray, z: np.ndarray, y: np.ndarray, layout: Layout
+) -> None:
+    value, grad = negative_log_likelihood(theta, X, z, y, layout)
+    numeric = approx_fprime(theta, lambda t: negative_log_likelihood(t, X, z, y, layout)[0], 1e-6)
+    np.testing.assert_allclose(grad, numeric, rtol=1e-4, atol=1e-4)
+    assert np.isfinite(value)
+
+
 @pytest.mark.parametrize(
     "layout",
     [Layout(3, True, True), Layout(3, True, False, priors=True), Layout(3, False, True)],
@@ -22,10 +31,7 @@ def test_gradient_matches_finite_differences(layout: Layout) -> None:
         theta[6] = 0.7
     if layout.noise_slope:
         theta[-1] = 0.2
-    value, grad = negative_log_likelihood(theta, X, z, y, layout)
-    numeric = approx_fprime(theta, lambda t: negative_log_likelihood(t, X, z, y, layout)[0], 1e-6)
-    np.testing.assert_allclose(grad, numeric, rtol=1e-4, atol=1e-4)
-    assert np.isfinite(value)
+    _assert_gradient_matches_finite_differences(theta, X, z, y, layout)
 
 
 def test_value_is_the_gp_log_marginal_likelihood() -> None:
@@ -56,10 +62,7 @@ def test_gradient_with_the_warping_of_z_matches_finite_differences(layout: Layou
     if layout.noise_slope:
         theta[7] = 0.2
     theta[-2:] = np.log([0.6, 2.5])
-    value, grad = negative_log_likelihood(theta, X, z, y, layout)
-    numeric = approx_fprime(theta, lambda t: negative_log_likelihood(t, X, z, y, layout)[0], 1e-6)
-    np.testing.assert_allclose(grad, numeric, rtol=1e-4, atol=1e-4)
-    assert np.isfinite(value)
+    _assert_gradient_matches_finite_differences(theta, X, z, y, layout)
 
 
 def test_the_warped_gp_is_the_gp_on_warped_z() -> None:
