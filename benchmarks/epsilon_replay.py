@@ -5,7 +5,8 @@ stored CMFBO study: for each prefix of its first k finished trials (confirmation
 out) it builds an in-memory study with those trials and asks a fresh ``CMFBOSampler`` for the
 next trial, once with the sampler's default rule (epsilon = 0.02 x the observed range of y) and
 once with the paper's absolute threshold for returns in [0, 1] (epsilon = 0.02 in objective
-units, passed as ``0.02 / observed range``). It prints the z each rule would choose.
+units, passed as ``0.02 / observed range``). It prints the z each rule would choose, and the
+range of the posterior std each study recorded at the points it chose (``cmfbo_sigma``).
 
 Usage (the comparison's storage; a CMFBO study name pattern with ``{seed}``)::
 
@@ -23,7 +24,7 @@ import numpy as np
 import optuna
 
 from optuna_cmfbo import CMFBOSampler
-from optuna_cmfbo.attributes import CONFIRMATION_OF
+from optuna_cmfbo.attributes import CONFIRMATION_OF, SIGMA
 
 
 def proposed_z(trials: list[optuna.trial.FrozenTrial], epsilon: float, seed: int) -> float:
@@ -73,6 +74,15 @@ def main() -> None:
             absolute = proposed_z(done[:k], args.epsilon / y_range, seed) if y_range > 0 else None
             shown = "-" if absolute is None else f"{absolute:.2f}"
             print(f"| {name} | {k} | {y_range:.4f} | {relative:.2f} | {shown} |")
+    print()
+    print("| study | GP trials | cmfbo_sigma min | max |")
+    print("|---|---:|---:|---:|")
+    for seed in range(args.seeds):
+        name = args.study.format(seed=seed)
+        src = optuna.load_study(study_name=name, storage=args.storage)
+        sigmas = [float(t.user_attrs[SIGMA]) for t in src.trials if SIGMA in t.user_attrs]
+        if sigmas:
+            print(f"| {name} | {len(sigmas)} | {min(sigmas):.4f} | {max(sigmas):.4f} |")
 
 
 if __name__ == "__main__":
