@@ -200,6 +200,13 @@ def variance_reduction(gp: FidelityGP, x: np.ndarray, z_obs: float, z_target: fl
     return cov * cov / denominator
 
 
+def _ucb_reaches_best_mean(gp: FidelityGP, x: np.ndarray, z_max: float, beta_t: float) -> bool:
+    """Whether the UCB of (x, z_max) reaches the best posterior mean at z_max over every
+    observed x (``refocus`` and ``skip_levels="promising"``)."""
+    best_mean = float(np.max(gp.predict(gp.X_train, z_max)[0]))
+    return float(UCB(gp, z_max, beta_t, z_max)(x[None, :])[0]) >= best_mean
+
+
 def _levels_above(
     z: float, z_max: float, step: float, mode: str, warp: FidelityGP | None = None
 ) -> list[float]:
@@ -455,19 +462,16 @@ def progressive_acquisition(
             z_path.append(z)
             x_path.append(x)
         refocused_from = None
-        if refocus and z_min < z < z_max:
-            best_mean = float(np.max(gp.predict(gp.X_train, z_max)[0]))
-            if float(UCB(gp, z_max, beta_t, z_max)(x[None, :])[0]) < best_mean:
-                refocused_from = z
-                _, x, _, _ = global_argmax(z_max)
-                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
-                acquisition = UCB(gp, z, beta_t, z_max)
-                value = float(acquisition(x[None, :])[0])
+        if refocus and z_min < z < z_max and not _ucb_reaches_best_mean(gp, x, z_max, beta_t):
+            refocused_from = z
+            _, x, _, _ = global_argmax(z_max)
+            z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
+            acquisition = UCB(gp, z, beta_t, z_max)
+            value = float(acquisition(x[None, :])[0])
         skipped_from = None
         promising = True
         if skip_levels == "promising" and cost_ratio is not None and z_min < z < z_max:
-            best_mean = float(np.max(gp.predict(gp.X_train, z_max)[0]))
-            promising = float(UCB(gp, z_max, beta_t, z_max)(x[None, :])[0]) >= best_mean
+            promising = _ucb_reaches_best_mean(gp, x, z_max, beta_t)
         if skip_levels is not None and cost_ratio is not None and z_min < z < z_max and promising:
             levels = [z] + _levels_above(z, z_max, step, skip_levels, warp)
             scores = [
