@@ -42,6 +42,11 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "beta4": {"beta_scale": 0.25},
     "beta10": {"beta_scale": 0.1},
     "npfit": {"numpy_fit": True},
+    "comp": {"competitive": True},
+    "sigq": {"sigma_at": "query"},
+    "trend": {"z_trend": True},
+    "r05": {"local_radius": 0.05},
+    "r10": {"local_radius": 0.1},
 }
 
 

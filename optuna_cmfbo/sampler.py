@@ -182,6 +182,9 @@ class CMFBOSampler(FidelityGPSampler):
         refocus: bool = False,
         beta_scale: float = 1.0,
         numpy_fit: bool = False,
+        competitive: bool = False,
+        sigma_at: str = "z_max",
+        z_trend: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -222,6 +225,7 @@ class CMFBOSampler(FidelityGPSampler):
         self._gp_options["fidelity_noise"] = bool(fidelity_noise)
         self._gp_options["fidelity_warp"] = bool(fidelity_warp)
         self._gp_options["numpy_fit"] = bool(numpy_fit)
+        self._gp_options["z_trend"] = bool(z_trend)
         if z_max_acquisition not in ("ucb", "logei"):
             raise ValueError(
                 "z_max_acquisition must be 'ucb' or 'logei', got "
@@ -240,6 +244,8 @@ class CMFBOSampler(FidelityGPSampler):
             )
         self._skip_levels = skip_levels
         self._refocus = bool(refocus)
+        self._competitive = bool(competitive)
+        self._sigma_at = sigma_at
         if not (
             isinstance(beta_scale, (int, float)) and math.isfinite(beta_scale) and beta_scale > 0
         ):
@@ -345,6 +351,8 @@ class CMFBOSampler(FidelityGPSampler):
             jump_cost=self._jump_cost,
             skip_levels=self._skip_levels,
             refocus=self._refocus,
+            competitive=self._competitive,
+            sigma_at=self._sigma_at,
         )
         sigma_path = [
             float(gp.predict(x[None, :], z)[1][0])

@@ -254,6 +254,7 @@ class FidelityGP:
         fidelity_noise: bool = False,
         fidelity_warp: bool = False,
         numpy_fit: bool = False,
+        z_trend: bool = False,
     ) -> None:
         if dim_x < 1:
             raise ValueError(f"dim_x must be >= 1, got dim_x={dim_x!r}")
@@ -294,6 +295,8 @@ class FidelityGP:
         self._fidelity_noise = bool(fidelity_noise) and self._has_fidelity
         self._fidelity_warp = bool(fidelity_warp) and self._has_fidelity
         self._numpy_fit = bool(numpy_fit) and self._has_fidelity
+        self._z_trend = bool(z_trend) and self._has_fidelity
+        self._trend_slope = 0.0
         self._layout = Layout(
             self._dim_x,
             self._fidelity_lengthscales,
@@ -401,10 +404,16 @@ class FidelityGP:
         X, z, y = self._check_data(X, z, y)
         n = y.size
         self._y_mean = float(np.mean(y))
-        scale = float(np.std(y))
+        self._trend_slope = 0.0
+        if self._z_trend and z is not None and np.ptp(z) > 0:
+            # prior mean a + b z by least squares: the level of the returns changes with z
+            b, a = np.polyfit(z, y, 1)
+            self._y_mean, self._trend_slope = float(a), float(b)
+        residual = y - self._mean_at(z, n)
+        scale = float(np.std(residual))
         self._y_scale = scale if np.isfinite(scale) and scale > 0 else 1.0
         self._y_range = float(np.max(y) - np.min(y))
-        y_s = (y - self._y_mean) / self._y_scale
+        y_s = residual / self._y_scale
         with self.blas_limit():
             if optimize and n >= 2:
                 self._optimize_hyperparameters(X, z, y_s)
@@ -740,6 +749,12 @@ class FidelityGP:
         z_copy = None if z is None else z.copy()
         return _Posterior(X.copy(), z_copy, X_scaled, sq_norms, y_s.copy(), L, alpha, r)
 
+    def _mean_at(self, z: np.ndarray | None, m: int) -> np.ndarray:
+        """Prior mean (objective units) at m points of fidelities z: y_mean + slope z."""
+        if z is None or self._trend_slope == 0.0:
+            return np.full(m, self._y_mean)
+        return self._y_mean + self._trend_slope * np.broadcast_to(z, (m,))
+
     def _noise_at(self, z: np.ndarray | None, n: int) -> np.ndarray:
         """Noise variance (standardised units) of n observations at z: noise + c (1 - z)^2."""
         hp = self._hp
@@ -853,7 +868,7 @@ class FidelityGP:
         v = solve_triangular(post.L, k_std, lower=True)  # (n, m)
         var_s = np.maximum(hp.variance - np.einsum("ij,ij->j", v, v), _MIN_VARIANCE)
         std_s = np.sqrt(var_s)
-        mean = self._y_mean + self._y_scale * mean_s
+        mean = self._mean_at(zm, m) + self._y_scale * mean_s
         std = self._y_scale * std_s
         if not with_grad:
             return mean, std, None, None
@@ -958,7 +973,7 @@ class FidelityGP:
         if p == 0:
             return new
         mean, _ = self.predict(X_pend, z_p)
-        y_s = np.concatenate([post.y_s, (mean - self._y_mean) / self._y_scale])
+        y_s = np.concatenate([post.y_s, (mean - self._mean_at(z_p, p)) / self._y_scale])
         X = np.vstack([post.X, X_pend])
         z = None if post.z is None or z_p is None else np.concatenate([post.z, z_p])
         new._post = new._make_posterior(X, z, y_s)

@@ -185,6 +185,40 @@ def _climb_at(
     return z, sigma, z_path, x_path
 
 
+class _CompetitiveAt:
+    """a(x) minus a penalty where x cannot be the best at fidelity z (``competitive``).
+
+    value(x) = a(x) - penalty * max(0, best - (mu(x, z) + sqrt(beta) sigma(x, z))),
+    best = max of mu(x_i, z) over the observed x_i: an x whose upper bound at the level z
+    falls short of a point already seen there is pushed out of the argmax.
+    """
+
+    def __init__(
+        self, inner: UCB, gp: FidelityGP, z: float, beta: float, penalty: float = 10.0
+    ) -> None:
+        self.inner = inner
+        self.gp = gp
+        self.z = z
+        self.sqrt_beta = float(np.sqrt(beta))
+        self.penalty = float(penalty)
+        self.best = float(np.max(gp.predict(gp.X_train, z)[0]))
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        mean, std, _, _ = self.gp.mean_and_std(X, self.z, self.z)
+        shortfall = np.maximum(self.best - (mean + self.sqrt_beta * std), 0.0)
+        return self.inner(X) - self.penalty * shortfall
+
+    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        value, grad = self.inner.value_and_grad(X)
+        mean, std, dmean, dstd = self.gp.mean_and_std(X, self.z, self.z, with_grad=True)
+        assert dmean is not None and dstd is not None
+        shortfall = self.best - (mean + self.sqrt_beta * std)
+        short = shortfall > 0
+        value = value - self.penalty * np.where(short, shortfall, 0.0)
+        grad = grad + self.penalty * np.where(short[:, None], dmean + self.sqrt_beta * dstd, 0.0)
+        return value, grad
+
+
 def variance_reduction(gp: FidelityGP, x: np.ndarray, z_obs: float, z_target: float) -> float:
     """Posterior variance at (x, z_target) that one noisy observation at (x, z_obs) removes.
 
@@ -263,6 +297,8 @@ def progressive_acquisition(
     jump_cost: float | None = None,
     skip_levels: str | None = None,
     refocus: bool = False,
+    competitive: bool = False,
+    sigma_at: str = "z_max",
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -414,10 +450,12 @@ def progressive_acquisition(
 
     def global_argmax(z: float) -> tuple[UCB, np.ndarray, float, float]:
         """Multi-start argmax of a(x; z) (eq. 8), projected; with sigma(x, z)."""
-        acquisition = UCB(gp, z, beta_t, z_max)
+        acquisition = UCB(gp, z, beta_t, z_max if sigma_at == "z_max" else z)
         chooser: Acquisition = acquisition
         if use_ei and z >= z_max:
             chooser = LogEI(gp, z_max, ei_best())
+        elif competitive and z < z_max:
+            chooser = _CompetitiveAt(acquisition, gp, z, beta_t)
         x, value = optimize_acquisition(
             chooser,
             dim=gp.dim_x,
@@ -447,7 +485,7 @@ def progressive_acquisition(
 
         def climb_to(z: float, start: np.ndarray) -> tuple[UCB, np.ndarray, float, float]:
             """The argmax at fidelity z started at ``start`` (log EI at z_max when asked)."""
-            acquisition = UCB(gp, z, beta_t, z_max)
+            acquisition = UCB(gp, z, beta_t, z_max if sigma_at == "z_max" else z)
             if use_ei and z >= z_max:
                 x, _ = local(LogEI(gp, z_max, ei_best()), start.copy())
                 value = float(acquisition(x[None, :])[0])
