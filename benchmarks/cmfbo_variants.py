@@ -45,6 +45,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "comp": {"competitive": True},
     "sigq": {"sigma_at": "query"},
     "trend": {"z_trend": True},
+    "x2": {"exploit_every": 2},
+    "x3": {"exploit_every": 3},
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

@@ -30,7 +30,12 @@ from optuna_cmfbo.callbacks import trial_cost
 from optuna_cmfbo.core.acquisition import ucb_beta
 from optuna_cmfbo.core.boca import CostModel
 from optuna_cmfbo.core.gp import FidelityGP
-from optuna_cmfbo.core.progressive import epsilon_in_objective_units, progressive_acquisition
+from optuna_cmfbo.core.progressive import (
+    ProgressiveResult,
+    ei_at_z_max,
+    epsilon_in_objective_units,
+    progressive_acquisition,
+)
 from optuna_cmfbo.fidelity import normalized_fidelity
 from optuna_cmfbo.search_space import SearchSpace
 
@@ -185,6 +190,7 @@ class CMFBOSampler(FidelityGPSampler):
         competitive: bool = False,
         sigma_at: str = "z_max",
         z_trend: bool = False,
+        exploit_every: int | None = None,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -246,6 +252,7 @@ class CMFBOSampler(FidelityGPSampler):
         self._refocus = bool(refocus)
         self._competitive = bool(competitive)
         self._sigma_at = sigma_at
+        self._exploit_every = exploit_every
         if not (
             isinstance(beta_scale, (int, float)) and math.isfinite(beta_scale) and beta_scale > 0
         ):
@@ -328,7 +335,32 @@ class CMFBOSampler(FidelityGPSampler):
                 def cost_ratio(z: float) -> float:
                     return float(model.predict(z)) / full
 
-        result = progressive_acquisition(
+        result = None
+        if self._exploit_every is not None and t % self._exploit_every == 0:
+            result = ei_at_z_max(
+                gp,
+                t=t,
+                n_starts=self._n_starts,
+                n_candidates=self._n_candidates,
+                rng=rng,
+                project=project,
+            )
+        exploit = result is not None
+        if result is None:
+            result = self._algorithm_1(study, gp, t, rng, project, epsilon, cost_ratio)
+        return self._proposal(gp, result, epsilon, exploit)
+
+    def _algorithm_1(
+        self,
+        study: optuna.Study,
+        gp: FidelityGP,
+        t: int,
+        rng: np.random.Generator,
+        project: Any,
+        epsilon: float,
+        cost_ratio: Any,
+    ) -> ProgressiveResult:
+        return progressive_acquisition(
             gp,
             t=t,
             beta=None if self._beta_scale == 1.0 else self._beta_scale * ucb_beta(t, gp.dim_x),
@@ -354,6 +386,10 @@ class CMFBOSampler(FidelityGPSampler):
             competitive=self._competitive,
             sigma_at=self._sigma_at,
         )
+
+    def _proposal(
+        self, gp: FidelityGP, result: ProgressiveResult, epsilon: float, exploit: bool
+    ) -> Proposal:
         sigma_path = [
             float(gp.predict(x[None, :], z)[1][0])
             for x, z in zip(result.x_path, result.z_path, strict=True)
@@ -364,6 +400,8 @@ class CMFBOSampler(FidelityGPSampler):
             "lengthscale_z": float(gp.hyperparameters.lengthscale_z),
             "redundant": bool(result.redundant),
         }
+        if exploit:
+            trace["exploit"] = True
         if result.skipped_from is not None:
             trace["skipped_from"] = float(result.skipped_from)
         if result.refocused_from is not None:

@@ -271,6 +271,46 @@ def _cheapest_unknown(
     return float(grid[k]), float(sigmas[k]), [float(g) for g in grid[: k + 1]], [x] * (k + 1)
 
 
+def ei_at_z_max(
+    gp: FidelityGP,
+    *,
+    t: int,
+    z_max: float = 1.0,
+    n_starts: int = 10,
+    n_candidates: int = 2000,
+    rng: np.random.Generator,
+    beta: float | None = None,
+    max_iters: int = 100,
+    project: Projection | None = None,
+) -> ProgressiveResult | None:
+    """The multi-start argmax of log EI at z_max over the incumbent (the best posterior mean
+    at an observed z_max point), as a query at z_max; None while no z_max point is observed.
+
+    The reported acquisition value is the UCB of eq. 8 at that x (beta_t as in Algorithm 1).
+    """
+    best = _incumbent(gp, z_max)
+    if not np.isfinite(best):
+        return None
+    beta_t = ucb_beta(t, gp.dim_x) if beta is None else beta
+    with gp.blas_limit():
+        ucb_max = UCB(gp, z_max, beta_t, z_max)
+        x, _ = optimize_acquisition(
+            LogEI(gp, z_max, best),
+            dim=gp.dim_x,
+            rng=rng,
+            n_starts=n_starts,
+            n_candidates=n_candidates,
+            extra_candidates=gp.X_train,
+            max_iters=max_iters,
+        )
+        x, value = _projected(x, 0.0, ucb_max, project)
+        value = float(ucb_max(x[None, :])[0])
+        sigma = float(gp.predict(x[None, :], z_max)[1][0])
+    return ProgressiveResult(
+        x=x, z=float(z_max), z_path=[float(z_max)], sigma=sigma, acquisition=value, x_path=[x]
+    )
+
+
 def progressive_acquisition(
     gp: FidelityGP,
     *,
