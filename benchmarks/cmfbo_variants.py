@@ -45,6 +45,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "comp": {"competitive": True},
     "sigq": {"sigma_at": "query"},
     "trend": {"z_trend": True},
+    "gls": {"z_trend": True},  # z_trend after the GLS refinement (trend = its OLS first version)
     "x2": {"exploit_every": 2},
     "x3": {"exploit_every": 3},
     "r05": {"local_radius": 0.05},

@@ -418,6 +418,8 @@ class FidelityGP:
             if optimize and n >= 2:
                 self._optimize_hyperparameters(X, z, y_s)
             self._post = self._make_posterior(X, z, y_s)
+            if self._trend_slope != 0.0 and z is not None:
+                self._refine_trend(X, z, y)
         self._n_obs = n
         self._n_pending = 0
 
@@ -748,6 +750,24 @@ class FidelityGP:
         alpha = solve_triangular(L.T, solve_triangular(L, y_s, lower=True), lower=False)
         z_copy = None if z is None else z.copy()
         return _Posterior(X.copy(), z_copy, X_scaled, sq_norms, y_s.copy(), L, alpha, r)
+
+    def _refine_trend(self, X: np.ndarray, z: np.ndarray, y: np.ndarray) -> None:
+        """The trend a + b z by generalised least squares under the fitted kernel (universal
+        kriging), then the posterior on its residuals.
+
+        NOTE: the ordinary least squares of ``fit`` confounds x and z where the queries are not
+        random (z_max queried near the optimum, low z everywhere) and gave a slope that the
+        x structure explains; weighted by the kernel's inverse, points the x kernel already
+        explains count less.
+        """
+        post = self._post
+        assert post is not None
+        H = np.column_stack([np.ones_like(z), z])
+        A = solve_triangular(post.L, H, lower=True)
+        b = solve_triangular(post.L, y, lower=True)
+        (a, slope), *_ = np.linalg.lstsq(A, b, rcond=None)
+        self._y_mean, self._trend_slope = float(a), float(slope)
+        self._post = self._make_posterior(X, z, (y - self._mean_at(z, y.size)) / self._y_scale)
 
     def _mean_at(self, z: np.ndarray | None, m: int) -> np.ndarray:
         """Prior mean (objective units) at m points of fidelities z: y_mean + slope z."""
