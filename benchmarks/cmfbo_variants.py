@@ -42,12 +42,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "beta4": {"beta_scale": 0.25},
     "beta10": {"beta_scale": 0.1},
     "npfit": {"numpy_fit": True},
-    "comp": {"competitive": True},
-    "sigq": {"sigma_at": "query"},
-    "trend": {"z_trend": True},
-    "gls": {"z_trend": True},  # z_trend after the GLS refinement (trend = its OLS first version)
-    "x2": {"exploit_every": 2},
-    "x3": {"exploit_every": 3},
+    "gls": {"z_trend": True},  # the trend by GLS (its first, OLS-only version was "trend", b017450)
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

@@ -30,12 +30,7 @@ from optuna_cmfbo.callbacks import trial_cost
 from optuna_cmfbo.core.acquisition import ucb_beta
 from optuna_cmfbo.core.boca import CostModel
 from optuna_cmfbo.core.gp import FidelityGP
-from optuna_cmfbo.core.progressive import (
-    ProgressiveResult,
-    ei_at_z_max,
-    epsilon_in_objective_units,
-    progressive_acquisition,
-)
+from optuna_cmfbo.core.progressive import epsilon_in_objective_units, progressive_acquisition
 from optuna_cmfbo.fidelity import normalized_fidelity
 from optuna_cmfbo.search_space import SearchSpace
 
@@ -132,6 +127,9 @@ class CMFBOSampler(FidelityGPSampler):
         numpy_fit: fit the GP's hyperparameters with ``core.likelihood`` (numpy, scipy's
             L-BFGS-B, analytic gradient) instead of GPy: the same product kernel and likelihood,
             a cheaper fit (``FidelityGP(numpy_fit=True)``).
+        z_trend: a GP prior mean linear in z (``FidelityGP(z_trend=True)``), so that x no
+            observation explains at z_max is predicted at the level of the z_max returns, not
+            at the mean of every return (mostly the higher ones of easy tasks).
         beta_scale: beta_t of the UCB is ``beta_scale`` times the paper's 0.2 d log(2t) (1:
             the paper's).
         refocus: when Algorithm 1 stops at an intermediate level at an x whose UCB at z_max
@@ -187,10 +185,7 @@ class CMFBOSampler(FidelityGPSampler):
         refocus: bool = False,
         beta_scale: float = 1.0,
         numpy_fit: bool = False,
-        competitive: bool = False,
-        sigma_at: str = "z_max",
         z_trend: bool = False,
-        exploit_every: int | None = None,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -250,9 +245,6 @@ class CMFBOSampler(FidelityGPSampler):
             )
         self._skip_levels = skip_levels
         self._refocus = bool(refocus)
-        self._competitive = bool(competitive)
-        self._sigma_at = sigma_at
-        self._exploit_every = exploit_every
         if not (
             isinstance(beta_scale, (int, float)) and math.isfinite(beta_scale) and beta_scale > 0
         ):
@@ -335,32 +327,7 @@ class CMFBOSampler(FidelityGPSampler):
                 def cost_ratio(z: float) -> float:
                     return float(model.predict(z)) / full
 
-        result = None
-        if self._exploit_every is not None and t % self._exploit_every == 0:
-            result = ei_at_z_max(
-                gp,
-                t=t,
-                n_starts=self._n_starts,
-                n_candidates=self._n_candidates,
-                rng=rng,
-                project=project,
-            )
-        exploit = result is not None
-        if result is None:
-            result = self._algorithm_1(study, gp, t, rng, project, epsilon, cost_ratio)
-        return self._proposal(gp, result, epsilon, exploit)
-
-    def _algorithm_1(
-        self,
-        study: optuna.Study,
-        gp: FidelityGP,
-        t: int,
-        rng: np.random.Generator,
-        project: Any,
-        epsilon: float,
-        cost_ratio: Any,
-    ) -> ProgressiveResult:
-        return progressive_acquisition(
+        result = progressive_acquisition(
             gp,
             t=t,
             beta=None if self._beta_scale == 1.0 else self._beta_scale * ucb_beta(t, gp.dim_x),
@@ -383,13 +350,7 @@ class CMFBOSampler(FidelityGPSampler):
             jump_cost=self._jump_cost,
             skip_levels=self._skip_levels,
             refocus=self._refocus,
-            competitive=self._competitive,
-            sigma_at=self._sigma_at,
         )
-
-    def _proposal(
-        self, gp: FidelityGP, result: ProgressiveResult, epsilon: float, exploit: bool
-    ) -> Proposal:
         sigma_path = [
             float(gp.predict(x[None, :], z)[1][0])
             for x, z in zip(result.x_path, result.z_path, strict=True)
@@ -400,8 +361,6 @@ class CMFBOSampler(FidelityGPSampler):
             "lengthscale_z": float(gp.hyperparameters.lengthscale_z),
             "redundant": bool(result.redundant),
         }
-        if exploit:
-            trace["exploit"] = True
         if result.skipped_from is not None:
             trace["skipped_from"] = float(result.skipped_from)
         if result.refocused_from is not None:

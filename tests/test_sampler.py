@@ -826,3 +826,30 @@ def test_skip_levels_gets_the_cost_model_of_the_trials(monkeypatch: pytest.Monke
     assert 0.0 < ratio(0.0) < ratio(0.5) < 1.0
     with pytest.raises(ValueError, match="skip_levels"):
         CMFBOSampler(skip_levels="top")
+
+
+def test_z_trend_gives_the_gp_a_prior_mean_that_falls_with_z(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+
+    slopes: dict[bool, list[float]] = {False: [], True: []}
+    original = sampler_module.progressive_acquisition
+
+    def objective(trial: optuna.Trial) -> float:
+        x = trial.suggest_float("x", 0.0, 1.0)
+        z = trial.suggest_float("z", 0.0, 1.0)
+        return float(np.exp(-((x - 0.4) ** 2) / 0.02) + 1.0 - z)  # easier tasks score higher
+
+    for on in (False, True):
+
+        def spy(gp: FidelityGP, *, _on: bool = on, **kwargs: Any) -> Any:
+            slopes[_on].append(gp.z_trend_slope)
+            return original(gp, **kwargs)
+
+        monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+        study = optuna.create_study(direction="maximize", sampler=CMFBOSampler(seed=0, z_trend=on))
+        study.enqueue_trial({"x": 0.9, "z": 1.0})  # two fidelities among the startup trials
+        study.optimize(objective, n_trials=10)
+    assert slopes[False] and all(s == 0.0 for s in slopes[False])
+    assert slopes[True] and all(s < -0.5 for s in slopes[True])

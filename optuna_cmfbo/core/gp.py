@@ -223,6 +223,16 @@ class FidelityGP:
             With any of the three options the hyperparameters are fitted by
             ``core.likelihood`` (scipy L-BFGS-B, analytic gradient) instead of GPy; all False:
             GPy, the kernel of eq. 7.
+        z_trend: a prior mean linear in z, a + b z, instead of the constant mean of the data:
+            a and b by least squares before the hyperparameter fit (which sees the residuals),
+            then by generalised least squares under the fitted kernel (universal kriging);
+            ``z_trend_slope`` is b. Predictions add the trend back.
+
+    NOTE (z_trend): with the constant mean, a point that no observation explains at z_max
+    is predicted at the mean of all data, most of them cheap low-z evaluations whose returns
+    are higher (on `curriculum` 0.8-0.95 where the values at z_max are mostly below 0.1), so
+    unexplored corners look good at z_max to UCB and EI alike. With the trend they are
+    predicted at the level of z_max.
 
     NOTE (priors): by maximum likelihood on 10-40 observations of 6-d Hartmann, most x length
     scales sat at the upper bound 20 and one or two at the lower bound 0.05 (a model that
@@ -363,6 +373,11 @@ class FidelityGP:
     def y_mean(self) -> float:
         """Mean used to standardise y (objective units)."""
         return self._y_mean
+
+    @property
+    def z_trend_slope(self) -> float:
+        """b of the prior mean y_mean + b z (``z_trend``); 0 without it."""
+        return self._trend_slope
 
     @property
     def y_scale(self) -> float:

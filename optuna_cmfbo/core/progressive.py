@@ -185,40 +185,6 @@ def _climb_at(
     return z, sigma, z_path, x_path
 
 
-class _CompetitiveAt:
-    """a(x) minus a penalty where x cannot be the best at fidelity z (``competitive``).
-
-    value(x) = a(x) - penalty * max(0, best - (mu(x, z) + sqrt(beta) sigma(x, z))),
-    best = max of mu(x_i, z) over the observed x_i: an x whose upper bound at the level z
-    falls short of a point already seen there is pushed out of the argmax.
-    """
-
-    def __init__(
-        self, inner: UCB, gp: FidelityGP, z: float, beta: float, penalty: float = 10.0
-    ) -> None:
-        self.inner = inner
-        self.gp = gp
-        self.z = z
-        self.sqrt_beta = float(np.sqrt(beta))
-        self.penalty = float(penalty)
-        self.best = float(np.max(gp.predict(gp.X_train, z)[0]))
-
-    def __call__(self, X: np.ndarray) -> np.ndarray:
-        mean, std, _, _ = self.gp.mean_and_std(X, self.z, self.z)
-        shortfall = np.maximum(self.best - (mean + self.sqrt_beta * std), 0.0)
-        return self.inner(X) - self.penalty * shortfall
-
-    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        value, grad = self.inner.value_and_grad(X)
-        mean, std, dmean, dstd = self.gp.mean_and_std(X, self.z, self.z, with_grad=True)
-        assert dmean is not None and dstd is not None
-        shortfall = self.best - (mean + self.sqrt_beta * std)
-        short = shortfall > 0
-        value = value - self.penalty * np.where(short, shortfall, 0.0)
-        grad = grad + self.penalty * np.where(short[:, None], dmean + self.sqrt_beta * dstd, 0.0)
-        return value, grad
-
-
 def variance_reduction(gp: FidelityGP, x: np.ndarray, z_obs: float, z_target: float) -> float:
     """Posterior variance at (x, z_target) that one noisy observation at (x, z_obs) removes.
 
@@ -271,46 +237,6 @@ def _cheapest_unknown(
     return float(grid[k]), float(sigmas[k]), [float(g) for g in grid[: k + 1]], [x] * (k + 1)
 
 
-def ei_at_z_max(
-    gp: FidelityGP,
-    *,
-    t: int,
-    z_max: float = 1.0,
-    n_starts: int = 10,
-    n_candidates: int = 2000,
-    rng: np.random.Generator,
-    beta: float | None = None,
-    max_iters: int = 100,
-    project: Projection | None = None,
-) -> ProgressiveResult | None:
-    """The multi-start argmax of log EI at z_max over the incumbent (the best posterior mean
-    at an observed z_max point), as a query at z_max; None while no z_max point is observed.
-
-    The reported acquisition value is the UCB of eq. 8 at that x (beta_t as in Algorithm 1).
-    """
-    best = _incumbent(gp, z_max)
-    if not np.isfinite(best):
-        return None
-    beta_t = ucb_beta(t, gp.dim_x) if beta is None else beta
-    with gp.blas_limit():
-        ucb_max = UCB(gp, z_max, beta_t, z_max)
-        x, _ = optimize_acquisition(
-            LogEI(gp, z_max, best),
-            dim=gp.dim_x,
-            rng=rng,
-            n_starts=n_starts,
-            n_candidates=n_candidates,
-            extra_candidates=gp.X_train,
-            max_iters=max_iters,
-        )
-        x, value = _projected(x, 0.0, ucb_max, project)
-        value = float(ucb_max(x[None, :])[0])
-        sigma = float(gp.predict(x[None, :], z_max)[1][0])
-    return ProgressiveResult(
-        x=x, z=float(z_max), z_path=[float(z_max)], sigma=sigma, acquisition=value, x_path=[x]
-    )
-
-
 def progressive_acquisition(
     gp: FidelityGP,
     *,
@@ -337,8 +263,6 @@ def progressive_acquisition(
     jump_cost: float | None = None,
     skip_levels: str | None = None,
     refocus: bool = False,
-    competitive: bool = False,
-    sigma_at: str = "z_max",
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -490,12 +414,10 @@ def progressive_acquisition(
 
     def global_argmax(z: float) -> tuple[UCB, np.ndarray, float, float]:
         """Multi-start argmax of a(x; z) (eq. 8), projected; with sigma(x, z)."""
-        acquisition = UCB(gp, z, beta_t, z_max if sigma_at == "z_max" else z)
+        acquisition = UCB(gp, z, beta_t, z_max)
         chooser: Acquisition = acquisition
         if use_ei and z >= z_max:
             chooser = LogEI(gp, z_max, ei_best())
-        elif competitive and z < z_max:
-            chooser = _CompetitiveAt(acquisition, gp, z, beta_t)
         x, value = optimize_acquisition(
             chooser,
             dim=gp.dim_x,
@@ -525,7 +447,7 @@ def progressive_acquisition(
 
         def climb_to(z: float, start: np.ndarray) -> tuple[UCB, np.ndarray, float, float]:
             """The argmax at fidelity z started at ``start`` (log EI at z_max when asked)."""
-            acquisition = UCB(gp, z, beta_t, z_max if sigma_at == "z_max" else z)
+            acquisition = UCB(gp, z, beta_t, z_max)
             if use_ei and z >= z_max:
                 x, _ = local(LogEI(gp, z_max, ei_best()), start.copy())
                 value = float(acquisition(x[None, :])[0])
