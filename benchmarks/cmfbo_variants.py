@@ -42,7 +42,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "beta4": {"beta_scale": 0.25},
     "beta10": {"beta_scale": 0.1},
     "npfit": {"numpy_fit": True},
-    "gls": {"z_trend": True},  # the trend by GLS (its first, OLS-only version was "trend", b017450)
+    "trend": {"z_trend": True},  # "gls" was its GLS form (commit c1abe57), dropped
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

@@ -433,10 +433,11 @@ def test_fidelity_options_off_is_the_product_kernel() -> None:
 
 
 def _level_shifted_data(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """60 points at z = 0 and 10 at z = 1 of y = g(x) + 0.5 (1 - z), g a bump at (0.3, 0.6)."""
-    X = rng.random((70, 2))
+    """60 points at z = 0 and 10 at z = 1 in [0, 0.6]^2 of y = g(x) + 0.5 (1 - z), g a bump of
+    width 0.1 at (0.3, 0.3)."""
+    X = 0.6 * rng.random((70, 2))
     z = np.r_[np.zeros(60), np.ones(10)]
-    g = np.exp(-((X - [0.3, 0.6]) ** 2).sum(1) / (2 * 0.3**2))
+    g = np.exp(-((X - [0.3, 0.3]) ** 2).sum(1) / (2 * 0.1**2))
     return X, z, g + 0.5 * (1.0 - z)
 
 
@@ -446,32 +447,23 @@ def test_z_trend_prior_mean_follows_the_level_of_each_fidelity() -> None:
     trend.fit(X, z, y)
     constant = FidelityGP(2, seed=0, priors=False)
     constant.fit(X, z, y)
-    # the slope of the returns' level with z is found (by GLS, on the residual of g)
+    # the slope of the level of the returns with z: the least-squares line of y on z
+    assert trend.z_trend_slope == pytest.approx(np.polyfit(z, y, 1)[0])
     assert trend.z_trend_slope == pytest.approx(-0.5, abs=0.1)
     assert constant.z_trend_slope == 0.0
     # a point whose own x no observation explains at z_max: the trend's level there, not the
     # level of all data (mostly the higher z = 0 returns)
-    far = np.array([[0.98, 0.02]])
+    far = np.array([[1.0, 1.0]])
     mean_far = trend.predict(far, 1.0)[0][0]
-    assert mean_far == pytest.approx(trend.y_mean + trend.z_trend_slope, abs=0.15)
+    assert mean_far == pytest.approx(trend.y_mean + trend.z_trend_slope, abs=0.1)
     assert trend.predict(far, 0.0)[0][0] - mean_far > 0.3
+    # the constant mean predicts it at the mean of all returns, 85 % of them at z = 0
+    assert constant.predict(far, 1.0)[0][0] - mean_far > 0.3
+    # with the level taken out, the shape in x is the same at every z: a long l_z
+    assert trend.hyperparameters.lengthscale_z > 5 * constant.hyperparameters.lengthscale_z
     # both interpolate the data they were fitted on
     np.testing.assert_allclose(trend.predict(X, z)[0], y, atol=0.05)
     np.testing.assert_allclose(constant.predict(X, z)[0], y, atol=0.05)
-
-
-def test_z_trend_is_not_fooled_by_where_z_max_was_queried() -> None:
-    # no effect of z at all, but z_max observed only near the optimum (as a sampler does):
-    # ordinary least squares would find a steep positive slope; GLS under the kernel does not
-    rng = np.random.default_rng(6)
-    X = np.vstack([rng.random((40, 2)), 0.3 + 0.05 * rng.standard_normal((8, 2))])
-    z = np.r_[np.zeros(40), np.ones(8)]
-    y = np.exp(-((X - 0.3) ** 2).sum(1) / (2 * 0.2**2))
-    ols_slope = np.polyfit(z, y, 1)[0]
-    gp = FidelityGP(2, seed=0, priors=False, z_trend=True)
-    gp.fit(X, z, y)
-    assert ols_slope > 0.4
-    assert abs(gp.z_trend_slope) < 0.25 * ols_slope
 
 
 def test_z_trend_gradients_and_pending_points() -> None:

@@ -224,8 +224,8 @@ class FidelityGP:
             ``core.likelihood`` (scipy L-BFGS-B, analytic gradient) instead of GPy; all False:
             GPy, the kernel of eq. 7.
         z_trend: a prior mean linear in z, a + b z, instead of the constant mean of the data:
-            a and b by least squares before the hyperparameter fit (which sees the residuals),
-            then by generalised least squares under the fitted kernel (universal kriging);
+            the least-squares line of y on z (the level of the returns observed at each
+            fidelity), fitted before the hyperparameters, which see the residuals;
             ``z_trend_slope`` is b. Predictions add the trend back.
 
     NOTE (z_trend): with the constant mean, a point that no observation explains at z_max
@@ -233,6 +233,11 @@ class FidelityGP:
     are higher (on `curriculum` 0.8-0.95 where the values at z_max are mostly below 0.1), so
     unexplored corners look good at z_max to UCB and EI alike. With the trend they are
     predicted at the level of z_max.
+    The line is the ordinary least squares on (z, y), not the generalised one under the
+    fitted kernel (universal kriging): the generalised one explains part of the low z_max
+    returns by where z_max was queried and predicts unexplored z_max points higher; on
+    `curriculum` it reached 5 % regret at a median cost of 29.3 (9/10 seeds) against 21.7
+    (10/10) for this rule, later on 8 of the 10 seeds (docs/race.md, "Fifth session").
 
     NOTE (priors): by maximum likelihood on 10-40 observations of 6-d Hartmann, most x length
     scales sat at the upper bound 20 and one or two at the lower bound 0.05 (a model that
@@ -433,8 +438,6 @@ class FidelityGP:
             if optimize and n >= 2:
                 self._optimize_hyperparameters(X, z, y_s)
             self._post = self._make_posterior(X, z, y_s)
-            if self._trend_slope != 0.0 and z is not None:
-                self._refine_trend(X, z, y)
         self._n_obs = n
         self._n_pending = 0
 
@@ -765,24 +768,6 @@ class FidelityGP:
         alpha = solve_triangular(L.T, solve_triangular(L, y_s, lower=True), lower=False)
         z_copy = None if z is None else z.copy()
         return _Posterior(X.copy(), z_copy, X_scaled, sq_norms, y_s.copy(), L, alpha, r)
-
-    def _refine_trend(self, X: np.ndarray, z: np.ndarray, y: np.ndarray) -> None:
-        """The trend a + b z by generalised least squares under the fitted kernel (universal
-        kriging), then the posterior on its residuals.
-
-        NOTE: the ordinary least squares of ``fit`` confounds x and z where the queries are not
-        random (z_max queried near the optimum, low z everywhere) and gave a slope that the
-        x structure explains; weighted by the kernel's inverse, points the x kernel already
-        explains count less.
-        """
-        post = self._post
-        assert post is not None
-        H = np.column_stack([np.ones_like(z), z])
-        A = solve_triangular(post.L, H, lower=True)
-        b = solve_triangular(post.L, y, lower=True)
-        (a, slope), *_ = np.linalg.lstsq(A, b, rcond=None)
-        self._y_mean, self._trend_slope = float(a), float(slope)
-        self._post = self._make_posterior(X, z, (y - self._mean_at(z, y.size)) / self._y_scale)
 
     def _mean_at(self, z: np.ndarray | None, m: int) -> np.ndarray:
         """Prior mean (objective units) at m points of fidelities z: y_mean + slope z."""
