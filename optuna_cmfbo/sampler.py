@@ -186,6 +186,7 @@ class CMFBOSampler(FidelityGPSampler):
         beta_scale: float = 1.0,
         numpy_fit: bool = False,
         z_trend: bool = False,
+        redundant_noise_floor: float = 0.0,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -246,6 +247,16 @@ class CMFBOSampler(FidelityGPSampler):
         self._skip_levels = skip_levels
         self._refocus = bool(refocus)
         if not (
+            isinstance(redundant_noise_floor, (int, float))
+            and math.isfinite(redundant_noise_floor)
+            and redundant_noise_floor >= 0
+        ):
+            raise ValueError(
+                "redundant_noise_floor must be a finite number >= 0, got "
+                f"redundant_noise_floor={redundant_noise_floor!r}"
+            )
+        self._redundant_noise_floor = float(redundant_noise_floor)
+        if not (
             isinstance(beta_scale, (int, float)) and math.isfinite(beta_scale) and beta_scale > 0
         ):
             raise ValueError(
@@ -293,8 +304,14 @@ class CMFBOSampler(FidelityGPSampler):
         """
         y_range = gp.y_range
         if y_range > 0 and math.isfinite(y_range):
-            return 0.1 * epsilon_in_objective_units(self._epsilon, y_range)
-        return 0.1 * self._epsilon
+            known = 0.1 * epsilon_in_objective_units(self._epsilon, y_range)
+        else:
+            known = 0.1 * self._epsilon
+        if self._redundant_noise_floor > 0:
+            noise_std = math.sqrt(gp.hyperparameters.noise) * gp.y_scale
+            if math.isfinite(noise_std):
+                known = max(known, self._redundant_noise_floor * noise_std)
+        return known
 
     def scaled_min_gain(self, gp: FidelityGP) -> float | None:
         """``min_gain`` in objective units: min_gain * (max(y) - min(y)) (None: off)."""
