@@ -130,6 +130,9 @@ class CMFBOSampler(FidelityGPSampler):
         z_trend: a GP prior mean linear in z (``FidelityGP(z_trend=True)``), so that x no
             observation explains at z_max is predicted at the level of the z_max returns, not
             at the mean of every return (mostly the higher ones of easy tasks).
+        redundant_noise_floor: the std below which a z_max query counts as known (the
+            fallback of ``avoid_redundant``) is at least this fraction of the GP's fitted noise
+            std; 0: a tenth of the range-scaled epsilon only (``redundant_epsilon``).
         beta_scale: beta_t of the UCB is ``beta_scale`` times the paper's 0.2 d log(2t) (1:
             the paper's).
         refocus: when Algorithm 1 stops at an intermediate level at an x whose UCB at z_max
@@ -293,7 +296,8 @@ class CMFBOSampler(FidelityGPSampler):
         return max(epsilon, noise_std) if math.isfinite(noise_std) else epsilon
 
     def redundant_epsilon(self, gp: FidelityGP) -> float:
-        """The std below which a z_max query is a re-evaluation: 0.1 * epsilon * y_range.
+        """The std below which a z_max query is a re-evaluation: 0.1 * epsilon * y_range, and
+        at least ``redundant_noise_floor`` * noise_std.
 
         NOTE: a tenth of the paper's threshold, without the noise floor of ``scaled_epsilon``.
         With the floored threshold (0.05 on the 3-d curriculum function, whose misfit the GP
@@ -301,6 +305,13 @@ class CMFBOSampler(FidelityGPSampler):
         (sigma 0.02-0.03, values 0.83-0.97 there), which is how that narrow optimum is found:
         4/10 runs within regret 0.1 instead of 7/10. The re-evaluations it is meant for had
         sigma 1e-4 (misleading function).
+
+        NOTE (``redundant_noise_floor``): with observation noise the latent std at a point
+        observed k times falls like noise_std / sqrt(k), so under noise 0.05 x range the
+        tenth of epsilon (0.002 x range) is reached after some 600 repeats: the fallback never
+        fired, and on `misleading` CMFBO re-evaluated the decoy's top at z_max to the end of
+        the budget (0/10 seeds within 5 %, final regret 0.405). With a floor of 0.3 noise_std
+        (one more observation would remove less than 9 % of the variance there) it leaves.
         """
         y_range = gp.y_range
         if y_range > 0 and math.isfinite(y_range):

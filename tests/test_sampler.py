@@ -196,6 +196,22 @@ def test_epsilon_is_floored_at_the_fitted_noise_std() -> None:
     assert sampler.scaled_epsilon(clean) == pytest.approx(0.02 * clean.y_range)
 
 
+def test_redundant_noise_floor_raises_the_known_threshold_to_a_share_of_the_noise() -> None:
+    rng = np.random.default_rng(0)
+    X, z = rng.random((30, 1)), rng.choice([0.0, 1.0], 30)
+    noisy = FidelityGP(1, seed=0)
+    noisy.fit(X, z, np.sin(6 * X[:, 0]) + rng.normal(0.0, 0.5, 30))
+    noise_std = math.sqrt(noisy.hyperparameters.noise) * noisy.y_scale
+    tenth = 0.1 * 0.02 * noisy.y_range
+    assert 0.3 * noise_std > tenth
+    assert _sampler().redundant_epsilon(noisy) == pytest.approx(tenth)  # default: no floor
+    floored = _sampler(redundant_noise_floor=0.3)
+    assert floored.redundant_epsilon(noisy) == pytest.approx(0.3 * noise_std)
+    clean = FidelityGP(1, seed=0)
+    clean.fit(X, z, np.sin(6 * X[:, 0]) + z)  # fitted noise near zero: the tenth stays
+    assert floored.redundant_epsilon(clean) == pytest.approx(0.1 * 0.02 * clean.y_range)
+
+
 def test_public_api_is_re_exported_lazily() -> None:
     import optuna_cmfbo
 
@@ -632,6 +648,8 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"beta_scale": 0.0}, "beta_scale"),
         ({"beta_scale": float("nan")}, "beta_scale"),
         ({"skip_levels": "top"}, "skip_levels"),
+        ({"redundant_noise_floor": -0.1}, "redundant_noise_floor"),
+        ({"redundant_noise_floor": float("inf")}, "redundant_noise_floor"),
     ],
 )
 def test_bad_arguments(kwargs: dict[str, Any], name: str) -> None:
