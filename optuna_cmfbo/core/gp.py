@@ -237,7 +237,7 @@ class FidelityGP:
     fitted kernel (universal kriging): the generalised one explains part of the low z_max
     returns by where z_max was queried and predicts unexplored z_max points higher; on
     `curriculum` it reached 5 % regret at a median cost of 29.3 (9/10 seeds) against 21.7
-    (10/10) for this rule, later on 8 of the 10 seeds (docs/race.md, "Fifth session").
+    (10/10) for this rule, later on 8 of the 10 seeds (docs/race.md, "Ten-seed races of issue 6").
 
     NOTE (priors): by maximum likelihood on 10-40 observations of 6-d Hartmann, most x length
     scales sat at the upper bound 20 and one or two at the lower bound 0.05 (a model that
