@@ -230,7 +230,8 @@ class FidelityGP:
 
     NOTE (z_trend): with the constant mean, a point that no observation explains at z_max
     is predicted at the mean of all data, most of them cheap low-z evaluations whose returns
-    are higher (on `curriculum` 0.8-0.95 where the values at z_max are mostly below 0.1), so
+    are higher (on `curriculum` a median of 0.93 at z = 0 in one run, where random search's
+    best of 40 points at z_max is 0.49), so
     unexplored corners look good at z_max to UCB and EI alike. With the trend they are
     predicted at the level of z_max.
     The line is the ordinary least squares on (z, y), not the generalised one under the
