@@ -292,7 +292,7 @@ class CMFBOSampler(FidelityGPSampler):
             epsilon = epsilon_in_objective_units(self._epsilon, y_range)
         else:
             epsilon = self._epsilon
-        noise_std = math.sqrt(gp.hyperparameters.noise) * gp.y_scale
+        noise_std = gp.noise_std(1.0)  # sqrt(noise) * y_scale: the noise at z_max
         return max(epsilon, noise_std) if math.isfinite(noise_std) else epsilon
 
     def redundant_epsilon(self, gp: FidelityGP) -> float:
@@ -319,7 +319,7 @@ class CMFBOSampler(FidelityGPSampler):
         else:
             known = 0.1 * self._epsilon
         if self._redundant_noise_floor > 0:
-            noise_std = math.sqrt(gp.hyperparameters.noise) * gp.y_scale
+            noise_std = gp.noise_std(1.0)  # sqrt(noise) * y_scale: the noise at z_max
             if math.isfinite(noise_std):
                 known = max(known, self._redundant_noise_floor * noise_std)
         return known
