@@ -143,6 +143,10 @@ class CMFBOSampler(FidelityGPSampler):
             fitted (``FidelityGP(fidelity_warp=True)``, a Kumaraswamy CDF as BoTorch's
             ``Warp``); with ``alpha=None`` Algorithm 1's steps of l_z are taken in w, so they
             are short in z where f changes fast with z and long where it does not.
+        fidelity_component: add to the GP's product kernel a component that only fidelities
+            near z_max show, s1^2 k_SE(x, x'; l1) z^p z'^p with its own ARD length scales
+            (``FidelityGP(fidelity_component=True)``), for parameters that matter only on hard
+            tasks; not with ``fidelity_lengthscales`` or ``fidelity_warp``.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -190,6 +194,7 @@ class CMFBOSampler(FidelityGPSampler):
         numpy_fit: bool = False,
         z_trend: bool = False,
         redundant_noise_floor: float = 0.0,
+        fidelity_component: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -231,6 +236,13 @@ class CMFBOSampler(FidelityGPSampler):
         self._gp_options["fidelity_warp"] = bool(fidelity_warp)
         self._gp_options["numpy_fit"] = bool(numpy_fit)
         self._gp_options["z_trend"] = bool(z_trend)
+        if fidelity_component and (fidelity_lengthscales or fidelity_warp):
+            raise ValueError(
+                "fidelity_component cannot be combined with fidelity_lengthscales or "
+                f"fidelity_warp, got fidelity_lengthscales={fidelity_lengthscales!r}, "
+                f"fidelity_warp={fidelity_warp!r}"
+            )
+        self._gp_options["fidelity_component"] = bool(fidelity_component)
         if z_max_acquisition not in ("ucb", "logei"):
             raise ValueError(
                 "z_max_acquisition must be 'ucb' or 'logei', got "

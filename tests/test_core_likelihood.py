@@ -124,3 +124,141 @@ def test_the_numpy_fit_of_the_product_kernel_matches_gpy(priors: bool) -> None:
     np.testing.assert_allclose(
         fits[True].predict(Xq, zq)[0], fits[False].predict(Xq, zq)[0], atol=2e-2
     )
+
+
+@pytest.mark.parametrize(
+    "layout",
+    [
+        Layout(3, False, False, component=True),
+        Layout(3, False, True, priors=True, component=True),
+    ],
+)
+def test_gradient_with_the_z_weighted_component_matches_finite_differences(
+    layout: Layout,
+) -> None:
+    rng = np.random.default_rng(4)
+    X, z, y = rng.random((25, 3)), rng.random(25), rng.standard_normal(25)
+    z[:3] = (0.0, 1.0, 0.5)  # phi(0) = 0, where the log of the power's gradient vanishes
+    theta = rng.normal(0.0, 0.3, layout.size)
+    if layout.noise_slope:
+        theta[6] = 0.2
+    theta[-1] = np.log(1.7)  # the power p
+    _assert_gradient_matches_finite_differences(theta, X, z, y, layout)
+
+
+def _brute_force_kernel(
+    X1: np.ndarray, z1: np.ndarray, X2: np.ndarray, z2: np.ndarray, hp: GPHyperparameters
+) -> np.ndarray:
+    """The component kernel written out pair by pair."""
+    assert hp.component_lengthscales is not None
+    K = np.empty((len(X1), len(X2)))
+    for i in range(len(X1)):
+        for j in range(len(X2)):
+            d0 = np.sum(((X1[i] - X2[j]) / hp.lengthscales_x) ** 2)
+            d1 = np.sum(((X1[i] - X2[j]) / hp.component_lengthscales) ** 2)
+            kz = np.exp(-0.5 * (z1[i] - z2[j]) ** 2 / hp.lengthscale_z**2)
+            weight = (z1[i] * z2[j]) ** hp.component_power
+            K[i, j] = (
+                hp.variance * np.exp(-0.5 * d0) * kz
+                + hp.component_variance * np.exp(-0.5 * d1) * weight
+            )
+    return K
+
+
+COMPONENT_HP = GPHyperparameters(
+    np.array([2.0, 0.4]),
+    0.7,
+    1.2,
+    0.01,
+    component_lengthscales=np.array([0.3, 3.0]),
+    component_variance=0.6,
+    component_power=2.0,
+)
+
+
+def test_the_component_gp_is_the_gp_of_its_kernel() -> None:
+    rng = np.random.default_rng(5)
+    X, z, y = rng.random((14, 2)), rng.random(14), rng.standard_normal(14)
+    gp = FidelityGP(2, fidelity_component=True)
+    gp.set_hyperparameters(COMPONENT_HP)
+    gp.fit(X, z, y, optimize=False)
+    y_s = (y - y.mean()) / y.std()
+    K = _brute_force_kernel(X, z, X, z, COMPONENT_HP) + 0.01 * np.eye(14)
+    sign, logdet = np.linalg.slogdet(K)
+    expected = -0.5 * y_s @ np.linalg.solve(K, y_s) - 0.5 * logdet - 7.0 * np.log(2 * np.pi)
+    assert sign > 0
+    assert gp.log_marginal_likelihood() == pytest.approx(expected, rel=1e-9)
+    layout = Layout(2, False, False, component=True)
+    theta = layout.pack(
+        COMPONENT_HP.lengthscales_x,
+        0.7,
+        1.2,
+        0.01,
+        0.0,
+        0.0,
+        component=(np.array([0.3, 3.0]), 0.6, 2.0),
+    )
+    power_prior = 0.5 * np.log(2.0) ** 2 / 0.75  # log p ~ N(0, 0.75), always on
+    value = negative_log_likelihood(theta, X, z, y_s, layout)[0]
+    assert -value == pytest.approx(expected - power_prior)
+    Xq, zq = rng.random((5, 2)), rng.random(5)
+    Kq = _brute_force_kernel(X, z, Xq, zq, COMPONENT_HP)
+    mean_s = Kq.T @ np.linalg.solve(K, y_s)
+    prior = 1.2 + 0.6 * zq**4
+    var_s = prior - np.einsum("ij,ij->j", Kq, np.linalg.solve(K, Kq))
+    mean, std = gp.predict(Xq, zq)
+    np.testing.assert_allclose(mean, y.mean() + y.std() * mean_s, rtol=1e-8)
+    np.testing.assert_allclose(std, y.std() * np.sqrt(var_s), rtol=1e-7)
+    # the covariance of one x at two fidelities, and the normalised correlation
+    cov = gp.posterior_covariance(Xq, zq, 1.0)
+    K1 = _brute_force_kernel(X, z, Xq, np.ones(5), COMPONENT_HP)
+    prior_cross = np.diag(_brute_force_kernel(Xq, zq, Xq, np.ones(5), COMPONENT_HP))
+    expected_cov = prior_cross - np.einsum("ij,ij->j", Kq, np.linalg.solve(K, K1))
+    np.testing.assert_allclose(cov, y.std() ** 2 * expected_cov, rtol=1e-7, atol=1e-12)
+    corr = gp.correlation(Xq, zq, Xq[:2], np.ones(2))
+    Kc = _brute_force_kernel(Xq, zq, Xq[:2], np.ones(2), COMPONENT_HP)
+    np.testing.assert_allclose(corr, Kc / np.sqrt(np.outer(prior, [1.8, 1.8])), rtol=1e-9)
+
+
+def test_the_component_gp_gradients_match_finite_differences() -> None:
+    rng = np.random.default_rng(6)
+    X, z, y = rng.random((14, 2)), rng.random(14), rng.standard_normal(14)
+    gp = FidelityGP(2, fidelity_component=True)
+    gp.set_hyperparameters(COMPONENT_HP)
+    gp.fit(X, z, y, optimize=False)
+    Xq = rng.random((4, 2))
+    mean, std, dmean, dstd = gp.mean_and_std(Xq, 0.6, 1.0, with_grad=True)
+    assert dmean is not None and dstd is not None
+    h = 1e-6
+    for j in range(2):
+        step = np.zeros(2)
+        step[j] = h
+        up = gp.mean_and_std(Xq + step, 0.6, 1.0)
+        down = gp.mean_and_std(Xq - step, 0.6, 1.0)
+        np.testing.assert_allclose(dmean[:, j], (up[0] - down[0]) / (2 * h), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(dstd[:, j], (up[1] - down[1]) / (2 * h), rtol=1e-5, atol=1e-7)
+
+
+def test_a_fit_with_the_component_finds_the_parameter_that_matters_only_near_z_max() -> None:
+    # f = a(x_0) (1 - z^2 + z^2 b(x_1)): x_1 matters only near z_max (race function `partial`)
+    rng = np.random.default_rng(7)
+    z = np.concatenate([rng.uniform(0.0, 0.3, 50), np.ones(15)])
+    X = rng.random((65, 2))
+    a = np.exp(-((X[:, 0] - 0.4) ** 2) / (2 * 0.15**2))
+    b = np.exp(-((X[:, 1] - 0.7) ** 2) / (2 * 0.12**2))
+    y = a * (1.0 - z**2 + z**2 * b)
+    gp = FidelityGP(2, fidelity_component=True, seed=0)
+    gp.fit(X, z, y)
+    hp = gp.hyperparameters
+    assert hp.component_lengthscales is not None
+    assert hp.component_lengthscales[1] < 0.5  # x_1 matters to the component
+    assert hp.lengthscales_x[1] > 2 * hp.component_lengthscales[1]
+    assert hp.component_variance > 0.05
+    plain = FidelityGP(2, numpy_fit=True, seed=0)
+    plain.fit(X, z, y)
+    assert gp.log_marginal_likelihood() > plain.log_marginal_likelihood()
+
+
+def test_the_component_cannot_be_combined_with_fidelity_lengthscales() -> None:
+    with pytest.raises(ValueError, match="fidelity_component"):
+        FidelityGP(2, fidelity_component=True, fidelity_lengthscales=True)

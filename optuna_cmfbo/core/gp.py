@@ -40,7 +40,7 @@ from optuna_cmfbo.core.kernel import (
     lengthscale_factor,
     scaled_sqdist,
 )
-from optuna_cmfbo.core.likelihood import Layout, negative_log_likelihood
+from optuna_cmfbo.core.likelihood import Layout, component_weight, negative_log_likelihood
 
 _logger = logging.getLogger(__name__)
 
@@ -59,6 +59,12 @@ _SLOPE_BOUNDS = (-0.5, 10.0)
 _NOISE_SLOPE_BOUNDS = (0.0, 10.0)
 # Bounds of the Kumaraswamy concentrations a_w, b_w of the warping of z (``fidelity_warp``).
 _WARP_BOUNDS = (0.2, 5.0)
+# The z-weighted component (``fidelity_component``): its variance s1^2 starts at
+# _COMPONENT_VARIANCE_START and may fall to _COMPONENT_VARIANCE_MIN (nothing but the product
+# kernel, near enough); the power p of its weight z^p lies in _COMPONENT_POWER_BOUNDS.
+_COMPONENT_VARIANCE_START = 0.05
+_COMPONENT_VARIANCE_MIN = 1e-3
+_COMPONENT_POWER_BOUNDS = (0.25, 4.0)
 
 _blas_controller: Any = None  # threadpoolctl.ThreadpoolController, created on first use
 
@@ -155,6 +161,10 @@ class GPHyperparameters:
         0: homoscedastic.
     warp_a, warp_b: the fidelity kernel is on w(z) = 1 - (1 - z^warp_a)^warp_b (a Kumaraswamy
         CDF, ``fidelity_warp=True``); 1, 1: on z itself.
+    component_lengthscales, component_variance, component_power: the z-weighted component
+        s1^2 k_SE(x, x'; l1) z^p z'^p added to the product kernel (``fidelity_component=True``):
+        l1 (d,) its own ARD length scales, s1^2 its variance at z_max, p the power of its weight;
+        None, 0, 1: no component.
     """
 
     lengthscales_x: np.ndarray
@@ -165,6 +175,9 @@ class GPHyperparameters:
     noise_slope: float = 0.0
     warp_a: float = 1.0
     warp_b: float = 1.0
+    component_lengthscales: np.ndarray | None = None
+    component_variance: float = 0.0
+    component_power: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -227,6 +240,11 @@ class FidelityGP:
             the least-squares line of y on z (the level of the returns observed at each
             fidelity), fitted before the hyperparameters, which see the residuals;
             ``z_trend_slope`` is b. Predictions add the trend back.
+        fidelity_component: add to the product kernel a component that only fidelities near
+            z_max show, s1^2 k_SE(x, x'; l1) z^p z'^p, with its own ARD length scales l1, its
+            variance s1^2 and the power p fitted (``core.likelihood``): a parameter that matters
+            only near z_max gets a short l1 while the low-z data set l_x long. Not with
+            ``fidelity_lengthscales`` or ``fidelity_warp``.
 
     NOTE (z_trend): with the constant mean, a point that no observation explains at z_max
     is predicted at the mean of all data, most of them cheap low-z evaluations whose returns
@@ -271,6 +289,7 @@ class FidelityGP:
         fidelity_warp: bool = False,
         numpy_fit: bool = False,
         z_trend: bool = False,
+        fidelity_component: bool = False,
     ) -> None:
         if dim_x < 1:
             raise ValueError(f"dim_x must be >= 1, got dim_x={dim_x!r}")
@@ -302,6 +321,12 @@ class FidelityGP:
             raise ValueError(
                 f"blas_threads must be >= 1 or None, got blas_threads={blas_threads!r}"
             )
+        if fidelity_component and (fidelity_lengthscales or fidelity_warp):
+            raise ValueError(
+                "fidelity_component cannot be combined with fidelity_lengthscales or "
+                f"fidelity_warp, got fidelity_lengthscales={fidelity_lengthscales!r}, "
+                f"fidelity_warp={fidelity_warp!r}"
+            )
         self._blas_threads = blas_threads
         self._priors = bool(priors)
         self._lengthscale_z_prior = bool(lengthscale_z_prior)
@@ -312,6 +337,7 @@ class FidelityGP:
         self._fidelity_warp = bool(fidelity_warp) and self._has_fidelity
         self._numpy_fit = bool(numpy_fit) and self._has_fidelity
         self._z_trend = bool(z_trend) and self._has_fidelity
+        self._fidelity_component = bool(fidelity_component) and self._has_fidelity
         self._trend_slope = 0.0
         self._layout = Layout(
             self._dim_x,
@@ -320,6 +346,7 @@ class FidelityGP:
             self._priors,
             self._lengthscale_z_prior,
             self._fidelity_warp,
+            self._fidelity_component,
         )
         self._rng = np.random.default_rng(seed)
         self._warm_start = bool(warm_start)
@@ -450,6 +477,7 @@ class FidelityGP:
             or self._fidelity_noise
             or self._fidelity_warp
             or self._numpy_fit
+            or self._fidelity_component
         ):
             self._optimize_numpy(X, z, y_s)
             return
@@ -488,6 +516,12 @@ class FidelityGP:
             bounds.append(_NOISE_SLOPE_BOUNDS)
         if lay.warp:
             bounds += [(log(_WARP_BOUNDS[0]), log(_WARP_BOUNDS[1]))] * 2
+        if lay.component:
+            bounds += [(log(self._ls_bounds[0]), log(self._ls_bounds[1]))] * self._dim_x
+            bounds += [
+                (log(_COMPONENT_VARIANCE_MIN), log(self._var_bounds[1])),
+                (log(_COMPONENT_POWER_BOUNDS[0]), log(_COMPONENT_POWER_BOUNDS[1])),
+            ]
         lo = np.array([b[0] for b in bounds])
         hi = np.array([b[1] for b in bounds])
         span = hi - lo
@@ -503,6 +537,7 @@ class FidelityGP:
                 start.noise_slope,
                 start.warp_a,
                 start.warp_b,
+                self._component_of(start),
             )
             theta0 = np.clip(theta0, lo + 1e-4 * span, hi - 1e-4 * span)
             if lay.slope:  # 0 (the product kernel) stays exactly 0: not a bound
@@ -517,6 +552,10 @@ class FidelityGP:
             # 80 points of `curriculum`): a cold start first fits the product kernel (a = c = 0),
             # then frees them.
             pinned = _pinned(bounds, lay)
+            if lay.component:  # the first stage keeps the component at its start
+                ci = lay.component_index
+                for j in range(ci, lay.size):
+                    pinned[j] = (float(theta0[j]), float(theta0[j]))
             stages = [bounds] if warm_run or pinned == bounds else [pinned, bounds]
             try:
                 with np.errstate(all="ignore"):
@@ -539,7 +578,10 @@ class FidelityGP:
                 continue
             l0, lz, s2, eta, a, c = lay.unpack(res.x)
             wa, wb = lay.unpack_warp(res.x)
-            hp = GPHyperparameters(l0, lz, s2, eta, a, c if lay.noise_slope else 0.0, wa, wb)
+            l1, s1, p = lay.unpack_component(res.x)
+            hp = GPHyperparameters(
+                l0, lz, s2, eta, a, c if lay.noise_slope else 0.0, wa, wb, l1, s1, p
+            )
             if best is None or log_lik > best[0]:
                 best = (log_lik, hp)
         # NOTE: as before the helper, this names fit() itself, not its caller (one frame
@@ -671,7 +713,19 @@ class FidelityGP:
             noise_slope=0.01 if self._fidelity_noise else 0.0,
             warp_a=1.0,
             warp_b=1.0,
+            component_lengthscales=np.full(self._dim_x, 0.5) if self._fidelity_component else None,
+            component_variance=_COMPONENT_VARIANCE_START if self._fidelity_component else 0.0,
+            component_power=1.0,
         )
+
+    def _component_of(self, hp: GPHyperparameters) -> tuple[np.ndarray, float, float] | None:
+        """(l1, s1^2, p) of hp for Layout.pack (the default's where hp has no component)."""
+        if not self._fidelity_component:
+            return None
+        if hp.component_lengthscales is None or not hp.component_variance > 0:
+            hp = self._default_hyperparameters()
+        assert hp.component_lengthscales is not None
+        return hp.component_lengthscales, hp.component_variance, hp.component_power
 
     def _random_hyperparameters(self) -> GPHyperparameters:
         def log_uniform(lo: float, hi: float, size: int | None = None) -> np.ndarray:
@@ -688,6 +742,11 @@ class FidelityGP:
             noise_slope=float(log_uniform(1e-4, 0.3)) if self._fidelity_noise else 0.0,
             warp_a=float(log_uniform(0.5, 2.0)) if self._fidelity_warp else 1.0,
             warp_b=float(log_uniform(0.5, 2.0)) if self._fidelity_warp else 1.0,
+            component_lengthscales=log_uniform(0.1, 2.0, self._dim_x)
+            if self._fidelity_component
+            else None,
+            component_variance=float(log_uniform(0.01, 1.0)) if self._fidelity_component else 0.0,
+            component_power=float(log_uniform(0.5, 2.0)) if self._fidelity_component else 1.0,
         )
 
     def _validated(self, hp: GPHyperparameters) -> GPHyperparameters:
@@ -717,8 +776,37 @@ class FidelityGP:
             raise ValueError(
                 f"warp_a and warp_b must be > 0, got warp_a={hp.warp_a!r}, warp_b={hp.warp_b!r}"
             )
+        l1: np.ndarray | None = None
+        s1, power = 0.0, 1.0
+        if self._has_fidelity and hp.component_variance != 0.0:
+            if not (np.isfinite(hp.component_variance) and hp.component_variance > 0):
+                raise ValueError(
+                    "component_variance must be >= 0, got "
+                    f"component_variance={hp.component_variance!r}"
+                )
+            l1 = np.asarray(hp.component_lengthscales, dtype=float).reshape(-1)
+            if l1.shape != (self._dim_x,) or not np.all(l1 > 0):
+                raise ValueError(
+                    f"component_lengthscales must be {self._dim_x} positive values with "
+                    f"component_variance > 0, got component_lengthscales="
+                    f"{hp.component_lengthscales!r}"
+                )
+            if not (np.isfinite(hp.component_power) and hp.component_power > 0):
+                raise ValueError(
+                    f"component_power must be > 0, got component_power={hp.component_power!r}"
+                )
+            l1, s1, power = l1.copy(), float(hp.component_variance), float(hp.component_power)
         return GPHyperparameters(
-            ls_x.copy(), ls_z, float(hp.variance), float(hp.noise), slope, noise_slope, *warp
+            ls_x.copy(),
+            ls_z,
+            float(hp.variance),
+            float(hp.noise),
+            slope,
+            noise_slope,
+            *warp,
+            l1,
+            s1,
+            power,
         )
 
     def _check_data(
@@ -764,11 +852,34 @@ class FidelityGP:
         if z is not None:
             wz = self.warp_fidelity(z)
             K *= fidelity_kernel(wz, wz, hp.lengthscale_z)
+        K1 = self._component(X, z, X, z)
+        if K1 is not None:
+            K += K1
         K[np.diag_indices_from(K)] += self._noise_at(z, X.shape[0])
         L = _robust_cholesky(K)
         alpha = solve_triangular(L.T, solve_triangular(L, y_s, lower=True), lower=False)
         z_copy = None if z is None else z.copy()
         return _Posterior(X.copy(), z_copy, X_scaled, sq_norms, y_s.copy(), L, alpha, r)
+
+    def _component(
+        self, X1: np.ndarray, z1: np.ndarray | None, X2: np.ndarray, z2: np.ndarray | None
+    ) -> np.ndarray | None:
+        """The z-weighted component s1^2 k_SE(x, x'; l1) z1^p z2^p, (n, m); None without it."""
+        hp = self._hp
+        l1 = hp.component_lengthscales
+        if l1 is None or hp.component_variance == 0.0 or z1 is None or z2 is None:
+            return None
+        phi1 = component_weight(z1, hp.component_power)[0]
+        phi2 = component_weight(z2, hp.component_power)[0]
+        kx1 = np.exp(-0.5 * scaled_sqdist(X1, X2, l1))
+        return hp.component_variance * kx1 * np.outer(phi1, phi2)
+
+    def _prior_variance(self, z: np.ndarray | None, m: int) -> np.ndarray:
+        """Prior variance k(p, p) (standardised units) at m points of fidelities z, (m,)."""
+        hp = self._hp
+        if z is None or hp.component_lengthscales is None or hp.component_variance == 0.0:
+            return np.full(m, hp.variance)
+        return hp.variance + hp.component_variance * component_weight(z, hp.component_power)[0] ** 2
 
     def _mean_at(self, z: np.ndarray | None, m: int) -> np.ndarray:
         """Prior mean (objective units) at m points of fidelities z: y_mean + slope z."""
@@ -885,9 +996,16 @@ class FidelityGP:
                     k_std = kx * fidelity_kernel(wz, self.warp_fidelity(zs), hp.lengthscale_z)
                 else:
                     k_std = k_mean
-        mean_s = k_mean.T @ post.alpha
-        v = solve_triangular(post.L, k_std, lower=True)  # (n, m)
-        var_s = np.maximum(hp.variance - np.einsum("ij,ij->j", v, v), _MIN_VARIANCE)
+        c_mean = self._component(post.X, post.z, Xq, zm)
+        c_std = c_mean
+        if c_mean is not None and zm is not None and zs is not None and not np.array_equal(zm, zs):
+            c_std = self._component(post.X, post.z, Xq, zs)
+        k_mean_all = k_mean if c_mean is None else k_mean + c_mean
+        k_std_all = k_std if c_std is None else k_std + c_std
+        mean_s = k_mean_all.T @ post.alpha
+        v = solve_triangular(post.L, k_std_all, lower=True)  # (n, m)
+        prior_var = self._prior_variance(zs, m)
+        var_s = np.maximum(prior_var - np.einsum("ij,ij->j", v, v), _MIN_VARIANCE)
         std_s = np.sqrt(var_s)
         mean = self._mean_at(zm, m) + self._y_scale * mean_s
         std = self._y_scale * std_s
@@ -905,6 +1023,15 @@ class FidelityGP:
         if f_std is not None:
             w_std = w_std * f_std
         dvar_s = 2.0 * (Xq * w_std.sum(0)[:, None] - w_std.T @ post.X) * inv_l2
+        if c_mean is not None and c_std is not None:
+            # the component's kernel has its own length scales l1 (its prior variance
+            # s1^2 phi(z)^2 does not depend on x)
+            assert hp.component_lengthscales is not None
+            inv_l1 = 1.0 / hp.component_lengthscales**2
+            w1 = post.alpha[:, None] * c_mean
+            dmean_s = dmean_s - (Xq * w1.sum(0)[:, None] - w1.T @ post.X) * inv_l1
+            w1 = u * c_std
+            dvar_s = dvar_s + 2.0 * (Xq * w1.sum(0)[:, None] - w1.T @ post.X) * inv_l1
         dstd_s = dvar_s / (2.0 * std_s[:, None])
         return mean, std, self._y_scale * dmean_s, self._y_scale * dstd_s
 
@@ -942,6 +1069,12 @@ class FidelityGP:
         D = self._cross_sqdist(Xq)
         ka, _ = self._cross_k(D, za)
         kb, _ = self._cross_k(D, zb)
+        ca = self._component(post.X, post.z, Xq, za)
+        if ca is not None:
+            ka = ka + ca
+            cb = self._component(post.X, post.z, Xq, zb)
+            assert cb is not None
+            kb = kb + cb
         prior = np.full(m, hp.variance)
         if post.z is not None and za is not None and zb is not None:
             dw = self.warp_fidelity(za) - self.warp_fidelity(zb)
@@ -950,6 +1083,11 @@ class FidelityGP:
                 ra = lengthscale_factor(za, hp.lengthscale_slope)
                 rb = lengthscale_factor(zb, hp.lengthscale_slope)
                 prior = prior * (2.0 * ra * rb / (ra**2 + rb**2)) ** (0.5 * self._dim_x)
+            if ca is not None:
+                p = hp.component_power
+                prior = prior + hp.component_variance * (
+                    component_weight(za, p)[0] * component_weight(zb, p)[0]
+                )
         va = solve_triangular(post.L, ka, lower=True)
         vb = solve_triangular(post.L, kb, lower=True)
         cov_s = prior - np.einsum("ij,ij->j", va, vb)
@@ -971,6 +1109,15 @@ class FidelityGP:
         if za is None or zb is None:
             return kernel_correlation(X1, za, X2, zb, hp.lengthscales_x, hp.lengthscale_z)
         wa, wb = self.warp_fidelity(za), self.warp_fidelity(zb)
+        c = self._component(X1, za, X2, zb)
+        if c is not None:  # k(p, p') / sqrt(k(p, p) k(p', p')): k(p, p) depends on z
+            k = hp.variance * kernel_correlation(
+                X1, wa, X2, wb, hp.lengthscales_x, hp.lengthscale_z
+            )
+            norm = np.sqrt(
+                np.outer(self._prior_variance(za, za.size), self._prior_variance(zb, zb.size))
+            )
+            return (k + c) / norm
         if hp.lengthscale_slope == 0.0:
             return kernel_correlation(X1, wa, X2, wb, hp.lengthscales_x, hp.lengthscale_z)
         D = scaled_sqdist(X1, X2, hp.lengthscales_x)

@@ -38,6 +38,8 @@ _NOISE_PRIOR = (1.1, 30.0)
 # log a_w, log b_w ~ Normal(0, 0.75). Without it the fit ran to the bounds (b_w = 0.2) on
 # 40-60 points of `curriculum`, and Algorithm 1's steps near z_max shrank to 0.05 in z.
 _WARP_LOG_PRIOR_VARIANCE = 0.75
+# The power p of the component's weight z^p carries the same kind of prior, log p ~ N(0, 0.75).
+_COMPONENT_LOG_POWER_PRIOR_VARIANCE = 0.75
 # A failed Cholesky factorisation returns this value (and a zero gradient) so that L-BFGS-B
 # backs off instead of stopping.
 _BAD_VALUE = 1e25
@@ -54,16 +56,37 @@ class Layout:
     priors: bool = False
     lengthscale_z_prior: bool = True
     warp: bool = False
+    component: bool = False
 
     @property
     def size(self) -> int:
-        return self.dim + 3 + int(self.slope) + int(self.noise_slope) + 2 * int(self.warp)
+        return self.component_index + (self.dim + 2) * int(self.component)
+
+    @property
+    def warp_index(self) -> int:
+        """Index of log a_w in theta (where it would be without ``warp``)."""
+        return self.dim + 3 + int(self.slope) + int(self.noise_slope)
+
+    @property
+    def component_index(self) -> int:
+        """Index of the first log l1 in theta (where it would be without ``component``)."""
+        return self.warp_index + 2 * int(self.warp)
 
     def unpack_warp(self, theta: np.ndarray) -> tuple[float, float]:
         """(a_w, b_w) of the warping w(z) = 1 - (1 - z^a_w)^b_w; (1, 1) without ``warp``."""
         if not self.warp:
             return 1.0, 1.0
-        return float(np.exp(theta[-2])), float(np.exp(theta[-1]))
+        i = self.warp_index
+        return float(np.exp(theta[i])), float(np.exp(theta[i + 1]))
+
+    def unpack_component(self, theta: np.ndarray) -> tuple[np.ndarray | None, float, float]:
+        """(l1 (d,), s1^2, p) of the z-weighted component; (None, 0, 1) without ``component``."""
+        if not self.component:
+            return None, 0.0, 1.0
+        i = self.component_index
+        l1 = np.exp(theta[i : i + self.dim])
+        s1, p = (float(v) for v in np.exp(theta[i + self.dim : i + self.dim + 2]))
+        return l1, s1, p
 
     def unpack(self, theta: np.ndarray) -> tuple[np.ndarray, float, float, float, float, float]:
         """(l0 (d,), l_z, s^2, eta, a, c); a = 0 and c = 0 where the layout has no entry."""
@@ -86,7 +109,9 @@ class Layout:
         c: float,
         warp_a: float = 1.0,
         warp_b: float = 1.0,
+        component: tuple[np.ndarray, float, float] | None = None,
     ) -> np.ndarray:
+        """theta from the parameter values; ``component`` is (l1 (d,), s1^2, p)."""
         parts = [np.log(np.asarray(l0, dtype=float)), np.log([lz, s2, eta])]
         if self.slope:
             parts.append(np.array([a]))
@@ -94,7 +119,25 @@ class Layout:
             parts.append(np.array([c]))
         if self.warp:
             parts.append(np.log([warp_a, warp_b]))
+        if self.component:
+            if component is None:
+                raise ValueError("a layout with a component needs component=(l1, s1^2, p)")
+            l1, s1, p = component
+            parts += [np.log(np.asarray(l1, dtype=float)), np.log([s1, p])]
         return np.concatenate(parts)
+
+
+def component_weight(z: np.ndarray, p: float) -> tuple[np.ndarray, np.ndarray]:
+    """phi(z) = z^p, the weight of the z-weighted component, and d phi / d log p, both (n,).
+
+    z in [0, 1] (clipped), z_max = 1: phi(z_max) = 1, phi(0) = 0 (the component is what only
+    fidelities near z_max show); d phi / d log p = p z^p log z (0 at z = 0).
+    """
+    z = np.clip(np.asarray(z, dtype=float).reshape(-1), 0.0, 1.0)
+    phi = z**p
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_z = np.where(z > 0, np.log(np.where(z > 0, z, 1.0)), 0.0)
+    return phi, p * phi * log_z
 
 
 def negative_log_likelihood(
@@ -122,6 +165,11 @@ def negative_log_likelihood(
     Ks = s2 * kx * np.exp(-0.5 * dz2 / lz**2)
     noise = eta + c * u**2
     K = Ks.copy()
+    l1, s1, p = layout.unpack_component(theta)
+    if l1 is not None:
+        phi, dphi = component_weight(z, p)
+        K1 = s1 * np.exp(-0.5 * scaled_sqdist(X, X, l1)) * np.outer(phi, phi)
+        K += K1
     K[np.diag_indices(n)] += noise
     try:
         L = np.linalg.cholesky(K)
@@ -157,11 +205,27 @@ def negative_log_likelihood(
         G = WK * dz / lz**2
         grad_ll[i] = -0.5 * float(np.sum(G * (dw_da[:, None] - dw_da[None, :])))
         grad_ll[i + 1] = -0.5 * float(np.sum(G * (dw_db[:, None] - dw_db[None, :])))
-        log_w = theta[-2:]
+        log_w = theta[i : i + 2]
         nll += 0.5 * float(log_w @ log_w) / _WARP_LOG_PRIOR_VARIANCE
         grad_ll[i : i + 2] -= log_w / _WARP_LOG_PRIOR_VARIANCE
+        i += 2
+    if l1 is not None:
+        # dK1/dlog l1_j = K1 (x_j - x'_j)^2 / l1_j^2; dK1/dlog s1^2 = K1;
+        # dK1/dlog p = s1^2 k1 (dphi phi'^T + phi dphi'^T)
+        M1 = W * K1
+        Xs1 = X / l1
+        grad_ll[i : i + d] = M1.sum(1) @ Xs1**2 - np.sum(Xs1 * (M1 @ Xs1), axis=0)
+        grad_ll[i + d] = 0.5 * float(M1.sum())
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(phi > 0, dphi / np.where(phi > 0, phi, 1.0), 0.0)
+        grad_ll[i + d + 1] = float(np.sum(M1 * ratio[:, None]))  # symmetric: twice the half
+        log_p = float(theta[i + d + 1])
+        nll += 0.5 * log_p**2 / _COMPONENT_LOG_POWER_PRIOR_VARIANCE
+        grad_ll[i + d + 1] -= log_p / _COMPONENT_LOG_POWER_PRIOR_VARIANCE
     if layout.priors:
         ls_index = list(range(d)) + ([d] if layout.lengthscale_z_prior else [])
+        if l1 is not None:
+            ls_index += list(range(layout.component_index, layout.component_index + d))
         ls = np.exp(theta[ls_index])
         rate = _LENGTHSCALE_PRIOR_RATE
         nll += rate * float(np.sum(ls**2 + ls**-2))
@@ -172,4 +236,8 @@ def negative_log_likelihood(
         shape, b = _NOISE_PRIOR
         nll -= (shape - 1.0) * np.log(eta) - b * eta
         grad_ll[d + 2] += (shape - 1.0) - b * eta
+        if l1 is not None:
+            shape, b = _VARIANCE_PRIOR
+            nll -= (shape - 1.0) * np.log(s1) - b * s1
+            grad_ll[layout.component_index + d] += (shape - 1.0) - b * s1
     return float(nll), -grad_ll
