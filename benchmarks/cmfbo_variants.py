@@ -45,6 +45,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "trend": {"z_trend": True},  # "gls" was its GLS form (commit c1abe57), dropped
     "rn3": {"redundant_noise_floor": 0.3},
     "comp": {"fidelity_component": True},
+    "flat": {"flat_lengthscale": 10.0},
+    "cheap": {"cheap_fallback": True},
     "rn5": {"redundant_noise_floor": 0.5},
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},

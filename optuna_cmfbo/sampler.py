@@ -147,6 +147,10 @@ class CMFBOSampler(FidelityGPSampler):
             near z_max show, s1^2 k_SE(x, x'; l1) z^p z'^p with its own ARD length scales
             (``FidelityGP(fidelity_component=True)``), for parameters that matter only on hard
             tasks; not with ``fidelity_lengthscales`` or ``fidelity_warp``.
+        flat_lengthscale: x coordinates whose fitted length scales are all at least this
+            (scaled units; the fit's upper bound is 20) keep a random value in the acquisition's
+            multi-start search instead of running to a bound of the box
+            (``progressive_acquisition(flat_lengthscale=)``); None: all are optimised.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -195,6 +199,7 @@ class CMFBOSampler(FidelityGPSampler):
         z_trend: bool = False,
         redundant_noise_floor: float = 0.0,
         fidelity_component: bool = False,
+        flat_lengthscale: float | None = None,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -261,6 +266,16 @@ class CMFBOSampler(FidelityGPSampler):
             )
         self._skip_levels = skip_levels
         self._refocus = bool(refocus)
+        if flat_lengthscale is not None and not (
+            isinstance(flat_lengthscale, (int, float))
+            and math.isfinite(flat_lengthscale)
+            and flat_lengthscale > 0
+        ):
+            raise ValueError(
+                "flat_lengthscale must be None or a finite number > 0, got "
+                f"flat_lengthscale={flat_lengthscale!r}"
+            )
+        self._flat_lengthscale = None if flat_lengthscale is None else float(flat_lengthscale)
         if not (
             isinstance(redundant_noise_floor, (int, float))
             and math.isfinite(redundant_noise_floor)
@@ -390,6 +405,7 @@ class CMFBOSampler(FidelityGPSampler):
             jump_cost=self._jump_cost,
             skip_levels=self._skip_levels,
             refocus=self._refocus,
+            flat_lengthscale=self._flat_lengthscale,
         )
         sigma_path = [
             float(gp.predict(x[None, :], z)[1][0])

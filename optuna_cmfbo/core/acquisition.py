@@ -138,10 +138,12 @@ def maximize(
     *,
     bounds: np.ndarray | None = None,
     max_iters: int = 100,
+    fixed: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """Multi-start L-BFGS-B with analytic gradients from starts (k, d) within bounds (d, 2).
 
-    bounds defaults to [0,1]^d. Returns the best local optimum x (d,) and its value.
+    bounds defaults to [0,1]^d. fixed: a mask (d,) of coordinates each start keeps at its own
+    value (see ``flat_dimensions``). Returns the best local optimum x (d,) and its value.
     """
     starts = np.atleast_2d(np.asarray(starts, dtype=float))
     k, d = starts.shape
@@ -153,6 +155,13 @@ def maximize(
     if box.shape != (d, 2) or not np.all(box[:, 0] <= box[:, 1]):
         raise ValueError(f"bounds must have shape ({d}, 2) with low <= high, got bounds={bounds!r}")
     x0 = np.clip(starts, box[:, 0], box[:, 1])
+    per_start = np.repeat(box[None, :, :], k, axis=0)  # (k, d, 2)
+    if fixed is not None:
+        mask = np.asarray(fixed, dtype=bool).reshape(-1)
+        if mask.shape != (d,):
+            raise ValueError(f"fixed must have shape ({d},), got fixed={fixed!r}")
+        per_start[:, mask, 0] = x0[:, mask]
+        per_start[:, mask, 1] = x0[:, mask]
 
     def negative_sum(flat: np.ndarray) -> tuple[float, np.ndarray]:
         values, grads = acquisition.value_and_grad(flat.reshape(k, d))
@@ -164,10 +173,11 @@ def maximize(
             x0.reshape(-1),
             jac=True,
             method="L-BFGS-B",
-            bounds=np.tile(box, (k, 1)),
+            bounds=per_start.reshape(k * d, 2),
             options={"maxiter": max_iters},
         )
-        candidates = np.vstack([np.clip(result.x.reshape(k, d), box[:, 0], box[:, 1]), x0])
+        optima = np.clip(result.x.reshape(k, d), per_start[:, :, 0], per_start[:, :, 1])
+        candidates = np.vstack([optima, x0])
         values = acquisition(candidates)
     best = int(np.argmax(values))
     return candidates[best].copy(), float(values[best])
@@ -182,11 +192,13 @@ def optimize_acquisition(
     n_candidates: int = 2000,
     extra_candidates: np.ndarray | None = None,
     max_iters: int = 100,
+    fixed: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """argmax of the acquisition on [0,1]^dim: random pre-screen, then multi-start L-BFGS-B.
 
     The n_starts best of n_candidates uniform points (plus extra_candidates (p, dim), e.g. the
-    observed x) start maximize(). Returns x (dim,) and its value.
+    observed x) start maximize(); coordinates in the mask ``fixed`` (dim,) keep their random
+    (or observed) value. Returns x (dim,) and its value.
     """
     if n_starts < 1:
         raise ValueError(f"n_starts must be >= 1, got n_starts={n_starts!r}")
@@ -202,4 +214,25 @@ def optimize_acquisition(
         values = acquisition(candidates)
     n_best = min(n_starts, candidates.shape[0])
     top = np.argpartition(-values, n_best - 1)[:n_best]
-    return maximize(acquisition, candidates[top], max_iters=max_iters)
+    return maximize(acquisition, candidates[top], max_iters=max_iters, fixed=fixed)
+
+
+def flat_dimensions(gp: FidelityGP, lengthscale: float | None) -> np.ndarray | None:
+    """Mask (d,) of the x coordinates whose fitted length scales are all >= ``lengthscale``.
+
+    The x length scale and, with ``fidelity_component``, the component's. In such a coordinate
+    the acquisition is nearly flat and a quasi-Newton step runs to a bound of the box; kept at
+    a random value instead, queries spread along it, so that data can show whether it matters
+    after all (at high fidelity, say). None where no coordinate is flat or ``lengthscale`` is
+    None.
+    """
+    if lengthscale is None:
+        return None
+    if not lengthscale > 0:
+        raise ValueError(f"lengthscale must be > 0 or None, got lengthscale={lengthscale!r}")
+    hp = gp.hyperparameters
+    ls = np.asarray(hp.lengthscales_x, dtype=float)
+    if hp.component_lengthscales is not None and hp.component_variance > 0:
+        ls = np.minimum(ls, np.asarray(hp.component_lengthscales, dtype=float))
+    mask = ls >= lengthscale
+    return mask if mask.any() else None

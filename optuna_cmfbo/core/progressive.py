@@ -31,6 +31,7 @@ from optuna_cmfbo.core.acquisition import (
     UCB,
     Acquisition,
     LogEI,
+    flat_dimensions,
     maximize,
     optimize_acquisition,
     ucb_beta,
@@ -124,14 +125,16 @@ class _StdAtFidelity:
         return std, dstd
 
 
-def _default_local_optimizer(max_iters: int, radius: np.ndarray | None) -> LocalOptimizer:
+def _default_local_optimizer(
+    max_iters: int, radius: np.ndarray | None, fixed: np.ndarray | None = None
+) -> LocalOptimizer:
     def local(acquisition: Acquisition, x0: np.ndarray) -> tuple[np.ndarray, float]:
         bounds = None
         if radius is not None:
             bounds = np.column_stack(
                 [np.clip(x0 - radius, 0.0, 1.0), np.clip(x0 + radius, 0.0, 1.0)]
             )
-        return maximize(acquisition, x0[None, :], bounds=bounds, max_iters=max_iters)
+        return maximize(acquisition, x0[None, :], bounds=bounds, max_iters=max_iters, fixed=fixed)
 
     return local
 
@@ -263,6 +266,7 @@ def progressive_acquisition(
     jump_cost: float | None = None,
     skip_levels: str | None = None,
     refocus: bool = False,
+    flat_lengthscale: float | None = None,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -333,6 +337,16 @@ def progressive_acquisition(
             point already seen), query instead the global argmax of that UCB at z_max at the
             first fidelity of Algorithm 1's climb from z_min (fixed x) that the model does not
             know there.
+        flat_lengthscale: the x coordinates whose fitted length scales are all at least this
+            (``core.acquisition.flat_dimensions``) are not optimised: each multi-start keeps
+            its random (or observed) value there and a raised step keeps the previous x_t's;
+            None: every coordinate is optimised.
+
+    NOTE (flat_lengthscale): on `partial` the low fidelities do not show x_2, x_3, whose
+    length scales the fit set at the bound 20; the acquisition is then nearly flat in them and
+    L-BFGS-B ran each start to a corner: 344 of 350 z_max queries of 10 seeds had x_2, x_3 at 0
+    or 1, where f(x, z_max) is about 0, so the z_max data never showed that x_2, x_3 matter
+    (final regret 0.995 on every seed; docs/race.md, "Ten-seed races of issue 6").
 
     NOTE (refocus): on `curriculum` (3 seeds, until the 5 % target) 12-16 of the 15-18 cost
     units spent at intermediate levels went to x whose value at z_max is below 0.5 (the
@@ -404,8 +418,9 @@ def progressive_acquisition(
             "skip_levels must be None, 'z_max', 'any' or 'promising', got "
             f"skip_levels={skip_levels!r}"
         )
+    fixed = flat_dimensions(gp, flat_lengthscale)
     if local_optimizer is None:
-        local = _default_local_optimizer(max_iters, radius)
+        local = _default_local_optimizer(max_iters, radius, fixed)
     else:
         local = local_optimizer
 
@@ -429,6 +444,7 @@ def progressive_acquisition(
             n_candidates=n_candidates,
             extra_candidates=gp.X_train,
             max_iters=max_iters,
+            fixed=fixed,
         )
         x, value = _projected(x, value, acquisition, project)
         if chooser is not acquisition:
@@ -517,6 +533,7 @@ def progressive_acquisition(
                     n_starts=n_starts,
                     n_candidates=n_candidates,
                     max_iters=max_iters,
+                    fixed=fixed,
                 )
                 x, _ = _projected(x, 0.0, acquisition, project)
             if converged:
