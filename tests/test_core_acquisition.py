@@ -7,6 +7,7 @@ import pytest
 
 from optuna_cmfbo.core.acquisition import (
     UCB,
+    flat_dimensions,
     maximize,
     optimize_acquisition,
     ucb,
@@ -154,3 +155,70 @@ def test_log_ei_is_stable_and_its_gradient_is_right() -> None:
         np.testing.assert_allclose(
             grad[:, j], (acq(Xq + e) - acq(Xq - e)) / (2 * h), rtol=1e-5, atol=1e-6
         )
+
+
+def test_maximize_keeps_fixed_coordinates_at_each_start() -> None:
+    starts = np.array([[0.1, 0.2], [0.9, 0.7]])
+    x, value = maximize(_Quadratic(np.array([0.5, 0.5])), starts, fixed=np.array([False, True]))
+    # the free coordinate reaches the optimum, the fixed one stays at the better start's
+    assert x[0] == pytest.approx(0.5, abs=1e-5)
+    assert x[1] in (0.2, 0.7)
+    assert x[1] == pytest.approx(0.7)  # (0.5, 0.7) beats (0.5, 0.2)
+    with pytest.raises(ValueError, match="fixed"):
+        maximize(_Quadratic(np.zeros(2)), starts, fixed=np.array([True]))
+
+
+def _gp_flat_in_x1() -> FidelityGP:
+    rng = np.random.default_rng(1)
+    X, z = rng.random((12, 2)), rng.random(12)
+    y = -((X[:, 0] - 0.6) ** 2)
+    gp = FidelityGP(2)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.3, 20.0]), 0.5, 1.0, 1e-4))
+    gp.fit(X, z, y, optimize=False)
+    return gp
+
+
+def test_flat_dimensions_are_those_with_long_length_scales() -> None:
+    gp = _gp_flat_in_x1()
+    np.testing.assert_array_equal(flat_dimensions(gp, 10.0), [False, True])
+    assert flat_dimensions(gp, 25.0) is None
+    assert flat_dimensions(gp, None) is None
+    with pytest.raises(ValueError, match="lengthscale"):
+        flat_dimensions(gp, 0.0)
+    # a short length scale of the z-weighted component makes the coordinate count
+    comp = FidelityGP(2, fidelity_component=True)
+    comp.set_hyperparameters(
+        GPHyperparameters(
+            np.array([0.3, 20.0]),
+            0.5,
+            1.0,
+            1e-4,
+            component_lengthscales=np.array([20.0, 0.2]),
+            component_variance=0.5,
+        )
+    )
+    assert flat_dimensions(comp, 10.0) is None
+
+
+def test_a_flat_coordinate_keeps_a_random_value_instead_of_a_bound() -> None:
+    gp = _gp_flat_in_x1()
+    acquisition = UCB(gp, 1.0, 4.0, 1.0)
+    free = [
+        optimize_acquisition(acquisition, dim=2, rng=np.random.default_rng(s), n_candidates=200)[0]
+        for s in range(6)
+    ]
+    fixed = [
+        optimize_acquisition(
+            acquisition,
+            dim=2,
+            rng=np.random.default_rng(s),
+            n_candidates=200,
+            fixed=flat_dimensions(gp, 10.0),
+        )[0]
+        for s in range(6)
+    ]
+    # optimised, the flat coordinate runs to a bound; kept, it takes values inside the box
+    assert all(x[1] in (0.0, 1.0) for x in free)
+    assert all(0.0 < x[1] < 1.0 for x in fixed)
+    assert np.ptp([x[1] for x in fixed]) > 0.1
+    assert all(abs(x[0] - y[0]) < 0.1 for x, y in zip(free, fixed, strict=True))

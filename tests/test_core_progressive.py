@@ -459,3 +459,32 @@ def test_refocus_replaces_an_unpromising_intermediate_stop_by_the_ucb_argmax_at_
     # A stop at a promising x (the top) is kept.
     top = lambda x: np.array([0.25])  # noqa: E731
     assert _run(gp, epsilon, project=top, refocus=True).refocused_from is None
+
+
+def test_a_flat_coordinate_is_kept_along_the_climb_and_off_the_bounds() -> None:
+    # x_1 has length scale 20 (the fit's bound): the data never showed it matter
+    x_grid = np.linspace(0.0, 1.0, 11)
+    X = np.column_stack([np.tile(x_grid, 3), np.random.default_rng(0).random(33)])
+    z = np.repeat([0.0, 0.25, 0.5], 11)
+    y = np.sin(2 * np.pi * X[:, 0])
+    gp = FidelityGP(2)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.2, 20.0]), L_Z, 1.0, 1e-6))
+    gp.fit(X, z, y, optimize=False)
+    free = [_run_seeded(gp, s) for s in range(4)]
+    kept = [_run_seeded(gp, s, flat_lengthscale=10.0) for s in range(4)]
+    assert all(r.x[1] in (0.0, 1.0) for r in free)
+    for result in kept:
+        assert 0.0 < result.x[1] < 1.0
+        assert len(result.z_path) > 1  # it climbed, and every step kept x_1
+        assert all(x[1] == result.x_path[0][1] for x in result.x_path)
+
+
+def _run_seeded(gp: FidelityGP, seed: int, **kwargs: Any) -> ProgressiveResult:
+    return progressive_acquisition(
+        gp,
+        t=10,
+        epsilon=0.1 * gp.y_range,
+        rng=np.random.default_rng(seed),
+        n_candidates=200,
+        **kwargs,
+    )

@@ -650,6 +650,10 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"skip_levels": "top"}, "skip_levels"),
         ({"redundant_noise_floor": -0.1}, "redundant_noise_floor"),
         ({"redundant_noise_floor": float("inf")}, "redundant_noise_floor"),
+        ({"flat_lengthscale": 0.0}, "flat_lengthscale"),
+        ({"flat_lengthscale": float("inf")}, "flat_lengthscale"),
+        ({"fidelity_component": True, "fidelity_warp": True}, "fidelity_component"),
+        ({"fidelity_component": True, "fidelity_lengthscales": True}, "fidelity_component"),
     ],
 )
 def test_bad_arguments(kwargs: dict[str, Any], name: str) -> None:
@@ -871,3 +875,31 @@ def test_z_trend_gives_the_gp_a_prior_mean_that_falls_with_z(
         study.optimize(objective, n_trials=10)
     assert slopes[False] and all(s == 0.0 for s in slopes[False])
     assert slopes[True] and all(s < -0.5 for s in slopes[True])
+
+
+def test_the_sampler_fits_the_z_weighted_component_and_keeps_flat_coordinates(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+
+    seen: list[tuple[float, float | None]] = []
+    original = sampler_module.progressive_acquisition
+
+    def spy(gp: FidelityGP, **kwargs: Any) -> Any:
+        seen.append((gp.hyperparameters.component_variance, kwargs["flat_lengthscale"]))
+        return original(gp, **kwargs)
+
+    def objective(trial: optuna.Trial) -> float:
+        x = trial.suggest_float("x", 0.0, 1.0)
+        w = trial.suggest_float("w", 0.0, 1.0)
+        z = trial.suggest_float("z", 0.0, 1.0)
+        return float(
+            np.exp(-((x - 0.4) ** 2) / 0.02) * (1.0 - z + z * np.exp(-((w - 0.7) ** 2) / 0.02))
+        )
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    sampler = CMFBOSampler(seed=0, fidelity_component=True, flat_lengthscale=10.0)
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    study.optimize(objective, n_trials=10)
+    assert len(seen) == 5  # after the 5 startup trials
+    assert all(variance > 0 and flat == 10.0 for variance, flat in seen)
