@@ -29,6 +29,9 @@ from optuna_cmfbo.test_functions import get_function
 # Variant name -> CMFBOSampler options; "+" joins variants ("ls+noise").
 OPTIONS: dict[str, dict[str, Any]] = {
     "base": {},
+    # the defaults before the sixth session (z_trend, redundant_noise_floor and flat_lengthscale
+    # off); the variant keys below measured against them
+    "old": {"z_trend": False, "redundant_noise_floor": 0.0, "flat_lengthscale": None},
     "ls": {"fidelity_lengthscales": True},
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},

@@ -129,10 +129,12 @@ class CMFBOSampler(FidelityGPSampler):
             a cheaper fit (``FidelityGP(numpy_fit=True)``).
         z_trend: a GP prior mean linear in z (``FidelityGP(z_trend=True)``), so that x no
             observation explains at z_max is predicted at the level of the z_max returns, not
-            at the mean of every return (mostly the higher ones of easy tasks).
+            at the mean of every return (mostly the higher ones of easy tasks). On by default
+            since the sixth session of issue 6 (False: the constant mean of the paper).
         redundant_noise_floor: the std below which a z_max query counts as known (the
             fallback of ``avoid_redundant``) is at least this fraction of the GP's fitted noise
-            std; 0: a tenth of the range-scaled epsilon only (``redundant_epsilon``).
+            std (default 0.3, since the sixth session of issue 6); 0: a tenth of the
+            range-scaled epsilon only (``redundant_epsilon``).
         beta_scale: beta_t of the UCB is ``beta_scale`` times the paper's 0.2 d log(2t) (1:
             the paper's).
         refocus: when Algorithm 1 stops at an intermediate level at an x whose UCB at z_max
@@ -150,7 +152,8 @@ class CMFBOSampler(FidelityGPSampler):
         flat_lengthscale: x coordinates whose fitted length scales are all at least this
             (scaled units; the fit's upper bound is 20) keep a random value in the acquisition's
             multi-start search instead of running to a bound of the box
-            (``progressive_acquisition(flat_lengthscale=)``); None: all are optimised.
+            (``progressive_acquisition(flat_lengthscale=)``); default 10 (since the sixth
+            session of issue 6); None: all are optimised, as before.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -196,10 +199,10 @@ class CMFBOSampler(FidelityGPSampler):
         refocus: bool = False,
         beta_scale: float = 1.0,
         numpy_fit: bool = False,
-        z_trend: bool = False,
-        redundant_noise_floor: float = 0.0,
+        z_trend: bool = True,
+        redundant_noise_floor: float = 0.3,
         fidelity_component: bool = False,
-        flat_lengthscale: float | None = None,
+        flat_lengthscale: float | None = 10.0,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")

@@ -204,8 +204,9 @@ def test_redundant_noise_floor_raises_the_known_threshold_to_a_share_of_the_nois
     noise_std = math.sqrt(noisy.hyperparameters.noise) * noisy.y_scale
     tenth = 0.1 * 0.02 * noisy.y_range
     assert 0.3 * noise_std > tenth
-    assert _sampler().redundant_epsilon(noisy) == pytest.approx(tenth)  # default: no floor
-    floored = _sampler(redundant_noise_floor=0.3)
+    off = _sampler(redundant_noise_floor=0.0)
+    assert off.redundant_epsilon(noisy) == pytest.approx(tenth)  # 0: no floor
+    floored = _sampler()  # the default since the sixth session of issue 6: 0.3
     assert floored.redundant_epsilon(noisy) == pytest.approx(0.3 * noise_std)
     clean = FidelityGP(1, seed=0)
     clean.fit(X, z, np.sin(6 * X[:, 0]) + z)  # fitted noise near zero: the tenth stays
@@ -694,7 +695,10 @@ def test_a_pruned_trial_and_the_next_proposal(policy: str) -> None:
 
     def next_query(pruned_trials: str | None) -> tuple[list[int], float]:
         options = {} if pruned_trials is None else {"pruned_trials": pruned_trials}
-        sampler = CMFBOSampler(seed=0, n_startup_trials=1, **options)
+        # without the noise floor of the redundancy fallback: with it (the default), the
+        # fitted noise of these five points makes the z_max query count as known, and the
+        # fallback's global argmax (x = 1) replaces the query whose place this test checks
+        sampler = CMFBOSampler(seed=0, n_startup_trials=1, redundant_noise_floor=0.0, **options)
         study = optuna.create_study(direction="maximize", sampler=sampler)
         for x, value in [(0.1, 0.2), (0.3, 0.4), (0.5, 0.5), (0.9, 0.3)]:
             study.add_trial(

@@ -9,9 +9,13 @@ The model (z in [0, 1], z_max = 1, u = 1 - z):
     noise variance at z: eta + c u^2      (eta at z_max; c = 0: homoscedastic)
 
 With a = 0 and c = 0 it is the product SE kernel of paper eq. 7 (core.kernel.product_kernel).
+With ``component`` the kernel has one more term, s1^2 exp(-0.5 D1) z^p z'^p, D1 the squared
+distance of x under its own length scales l1: a part of f that only fidelities near z_max show
+(``FidelityGP(fidelity_component=True)``; not with a != 0 or the warping of z).
 GPy has no such kernel, so the fit is done here with scipy's L-BFGS-B on
 
-    theta = (log l0 (d), log l_z, log s^2, log eta, [a], [c])
+    theta = (log l0 (d), log l_z, log s^2, log eta, [a], [c], [log a_w, log b_w],
+             [log l1 (d), log s1^2, log p])
 
 ([a] with fidelity_lengthscales, [c] with fidelity_noise; a and c linear, so that 0 is inside
 their bounds and has a gradient), returning the negative log
