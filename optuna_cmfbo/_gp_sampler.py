@@ -54,7 +54,7 @@ from optuna.trial import FrozenTrial, TrialState
 
 from optuna_cmfbo import _optuna_private, _proposals
 from optuna_cmfbo import attributes as attrs
-from optuna_cmfbo.core.acquisition import UCB, optimize_acquisition, ucb_beta
+from optuna_cmfbo.core.acquisition import UCB, flat_dimensions, optimize_acquisition, ucb_beta
 from optuna_cmfbo.core.gp import FidelityGP
 from optuna_cmfbo.core.transfer import select_source
 from optuna_cmfbo.search_space import SearchSpace, validate_fidelity_distribution
@@ -637,23 +637,34 @@ def ucb_at_z_max(
     n_candidates: int,
     rng: np.random.Generator,
     project: Projection | None = None,
+    flat_lengthscale: float | None = None,
 ) -> Proposal:
     """GP-UCB (Srinivas et al. 2010): argmax mu(x, z_max) + sqrt(beta_t) sigma(x, z_max).
 
     beta_t = 0.2 d log(2t) as in paper eq. 8. Multi-start L-BFGS-B from the best of
     ``n_candidates`` random points and the training x; the argmax is then projected onto
     representable values (``project``) and sigma / the acquisition are read there. The query is
-    at z_max (z = 1), or has no z for a GP without fidelity.
+    at z_max (z = 1), or has no z for a GP without fidelity. Coordinates whose fitted length
+    scales are at least ``flat_lengthscale`` keep their random start value
+    (``core.acquisition.flat_dimensions``); None: every coordinate is optimised.
     """
     z = 1.0 if gp.has_fidelity else None
     acquisition = UCB(gp, z, ucb_beta(t, gp.dim_x), z)
+    fixed = flat_dimensions(gp, flat_lengthscale)
+    observed = gp.X_train
+    if fixed is not None:
+        # the observed x start searches too: with their own values in the flat coordinates a
+        # start at the best x repeats them (a bound reached before the coordinate was flat)
+        observed = observed.copy()
+        observed[:, fixed] = rng.random((observed.shape[0], int(fixed.sum())))
     x, value = optimize_acquisition(
         acquisition,
         dim=gp.dim_x,
         rng=rng,
         n_starts=n_starts,
         n_candidates=n_candidates,
-        extra_candidates=gp.X_train,
+        extra_candidates=observed,
+        fixed=fixed,
     )
     if project is not None:
         x = project(x)

@@ -42,6 +42,9 @@ __all__ = ["BOCASampler", "GPUCBSampler"]
 
 _logger = logging.getLogger(__name__)
 
+# GPUCBSampler's default flat_lengthscale (see its NOTE).
+FLAT_LENGTHSCALE = 1.5
+
 
 class GPUCBSampler(FidelityGPSampler):
     """Single-fidelity GP-UCB: every query, the startup ones included, at z_max.
@@ -58,12 +61,51 @@ class GPUCBSampler(FidelityGPSampler):
         n_starts: L-BFGS-B starts of the acquisition search (see CMFBOSampler).
         n_candidates: random points scored to pick those starts (see CMFBOSampler).
         pruned_trials: what the GP does with PRUNED trials (see CMFBOSampler).
+        flat_lengthscale: x coordinates whose fitted length scales are at least this keep a
+            random value in the acquisition search instead of running to a bound of the box
+            (``core.acquisition.flat_dimensions``); None: every coordinate is optimised.
+
+    NOTE (flat_lengthscale): ``FLAT_LENGTHSCALE`` below. GP-UCB's GP is fitted with priors
+    (its length scales stay below about 4), so its flat coordinates are those longer than 1.5,
+    not CMFBO's 10: on hartmann6 every GP-UCB proposal had a coordinate on a bound, and the
+    final regret (10 seeds, 40 evaluations) fell from 0.534 to 0.241 with them kept random
+    (docs/race.md, "Sixth session of issue 6").
     """
 
     _phase_name = "gp-ucb"
     _startup_z = 1.0
 
-    # NOTE: the constructor is FidelityGPSampler's, whose arguments are the ones listed above.
+    def __init__(
+        self,
+        *,
+        fidelity_param: str = "z",
+        n_startup_trials: int = 5,
+        transfer: bool = False,
+        seed: int | None = None,
+        n_starts: int = 10,
+        n_candidates: int = 2000,
+        pruned_trials: str = "last_value",
+        flat_lengthscale: float | None = FLAT_LENGTHSCALE,
+    ) -> None:
+        super().__init__(
+            fidelity_param=fidelity_param,
+            n_startup_trials=n_startup_trials,
+            transfer=transfer,
+            seed=seed,
+            n_starts=n_starts,
+            n_candidates=n_candidates,
+            pruned_trials=pruned_trials,
+        )
+        if flat_lengthscale is not None and not (
+            isinstance(flat_lengthscale, (int, float))
+            and math.isfinite(flat_lengthscale)
+            and flat_lengthscale > 0
+        ):
+            raise ValueError(
+                "flat_lengthscale must be None or a finite number > 0, got "
+                f"flat_lengthscale={flat_lengthscale!r}"
+            )
+        self._flat_lengthscale = None if flat_lengthscale is None else float(flat_lengthscale)
 
     def _propose(
         self,
@@ -74,7 +116,15 @@ class GPUCBSampler(FidelityGPSampler):
         t: int,
         rng: np.random.Generator,
     ) -> Proposal:
-        return ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, rng, projection(space))
+        return ucb_at_z_max(
+            gp,
+            t,
+            self._n_starts,
+            self._n_candidates,
+            rng,
+            projection(space),
+            flat_lengthscale=self._flat_lengthscale,
+        )
 
 
 class BOCASampler(FidelityGPSampler):

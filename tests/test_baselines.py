@@ -105,6 +105,30 @@ def test_gpucb_same_seed_same_sequence() -> None:
     assert run() == run()
 
 
+@pytest.mark.parametrize("value", [0.0, -1.0, float("inf"), float("nan")])
+def test_gpucb_bad_flat_lengthscale(value: float) -> None:
+    with pytest.raises(ValueError, match="flat_lengthscale"):
+        GPUCBSampler(flat_lengthscale=value)
+
+
+def test_gpucb_keeps_a_coordinate_that_does_not_matter_off_the_bounds() -> None:
+    def objective(trial: optuna.Trial) -> float:
+        x = trial.suggest_float("x", 0.0, 1.0)
+        trial.suggest_float("w", 0.0, 1.0)  # no effect: its length scale is fitted long
+        trial.suggest_float("z", 0.0, 1.0)
+        return float(np.exp(-((x - 0.35) ** 2) / 0.02))
+
+    def w_on_bounds(flat: float | None) -> int:
+        sampler = GPUCBSampler(seed=0, n_startup_trials=4, flat_lengthscale=flat, **FAST)
+        study = optuna.create_study(direction="maximize", sampler=sampler)
+        study.optimize(objective, n_trials=16)
+        # from the 4th GP trial on, when the fit has made w's length scale longer than 1.5
+        return sum(t.params["w"] in (0.0, 1.0) for t in study.trials[7:])
+
+    assert w_on_bounds(None) >= 3  # optimised, w runs to a bound of [0, 1] and stays there
+    assert w_on_bounds(1.5) == 0  # the default: kept at random values
+
+
 # ---------------------------------------------------------------- BOCA
 def test_boca_uses_grid_fidelities_and_learns_the_cost_model() -> None:
     sampler = BOCASampler(seed=0, n_startup_trials=3, n_fidelities=11, **FAST)
