@@ -31,7 +31,13 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "base": {},
     # the defaults before the sixth session (z_trend, redundant_noise_floor and flat_lengthscale
     # off); the variant keys below measured against them
-    "old": {"z_trend": False, "redundant_noise_floor": 0.0, "flat_lengthscale": None},
+    "old": {
+        "z_trend": False,
+        "redundant_noise_floor": 0.0,
+        "flat_lengthscale": None,
+        "numpy_fit": False,
+    },
+    "gpy": {"numpy_fit": False},  # the new defaults with the GPy fit
     "ls": {"fidelity_lengthscales": True},
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},

@@ -650,21 +650,18 @@ def ucb_at_z_max(
     """
     z = 1.0 if gp.has_fidelity else None
     acquisition = UCB(gp, z, ucb_beta(t, gp.dim_x), z)
-    fixed = flat_dimensions(gp, flat_lengthscale)
-    observed = gp.X_train
-    if fixed is not None:
-        # the observed x start searches too: with their own values in the flat coordinates a
-        # start at the best x repeats them (a bound reached before the coordinate was flat)
-        observed = observed.copy()
-        observed[:, fixed] = rng.random((observed.shape[0], int(fixed.sum())))
+    # NOTE: the observed x are starts too, with their own values in the flat coordinates (a
+    # start at the best x may keep a bound it reached before the coordinate was flat). Giving
+    # them random values there as well was measured and dropped: hartmann6's final regret 0.414
+    # against 0.241 (10 seeds; docs/race.md, "Sixth session of issue 6").
     x, value = optimize_acquisition(
         acquisition,
         dim=gp.dim_x,
         rng=rng,
         n_starts=n_starts,
         n_candidates=n_candidates,
-        extra_candidates=observed,
-        fixed=fixed,
+        extra_candidates=gp.X_train,
+        fixed=flat_dimensions(gp, flat_lengthscale),
     )
     if project is not None:
         x = project(x)

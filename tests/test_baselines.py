@@ -111,22 +111,37 @@ def test_gpucb_bad_flat_lengthscale(value: float) -> None:
         GPUCBSampler(flat_lengthscale=value)
 
 
-def test_gpucb_keeps_a_coordinate_that_does_not_matter_off_the_bounds() -> None:
+def test_gpucb_does_not_optimise_a_coordinate_that_does_not_matter(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import optuna_cmfbo._gp_sampler as gp_sampler
+
+    masks: list[list[bool] | None] = []
+    original = gp_sampler.optimize_acquisition
+
+    def spy(acquisition: Any, **kwargs: Any) -> Any:
+        fixed = kwargs.get("fixed")
+        masks.append(None if fixed is None else [bool(v) for v in fixed])
+        return original(acquisition, **kwargs)
+
     def objective(trial: optuna.Trial) -> float:
-        x = trial.suggest_float("x", 0.0, 1.0)
         trial.suggest_float("w", 0.0, 1.0)  # no effect: its length scale is fitted long
+        x = trial.suggest_float("x", 0.0, 1.0)
         trial.suggest_float("z", 0.0, 1.0)
         return float(np.exp(-((x - 0.35) ** 2) / 0.02))
 
-    def w_on_bounds(flat: float | None) -> int:
+    monkeypatch.setattr(gp_sampler, "optimize_acquisition", spy)
+    for flat in (None, 1.5):
+        masks.clear()
         sampler = GPUCBSampler(seed=0, n_startup_trials=4, flat_lengthscale=flat, **FAST)
         study = optuna.create_study(direction="maximize", sampler=sampler)
-        study.optimize(objective, n_trials=16)
-        # from the 4th GP trial on, when the fit has made w's length scale longer than 1.5
-        return sum(t.params["w"] in (0.0, 1.0) for t in study.trials[7:])
-
-    assert w_on_bounds(None) >= 3  # optimised, w runs to a bound of [0, 1] and stays there
-    assert w_on_bounds(1.5) == 0  # the default: kept at random values
+        study.optimize(objective, n_trials=12)
+        assert len(masks) >= 8  # one per GP trial, more where a proposal repeated a trial
+        if flat is None:
+            assert all(m is None for m in masks)
+        else:  # w (the GP's first column) once its length scale is > 1.5, x never
+            assert [True, False] in masks
+            assert all(m in (None, [True, False]) for m in masks)
 
 
 # ---------------------------------------------------------------- BOCA
