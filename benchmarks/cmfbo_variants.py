@@ -35,9 +35,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
         "z_trend": False,
         "redundant_noise_floor": 0.0,
         "flat_lengthscale": None,
-        "numpy_fit": False,
     },
-    "gpy": {"numpy_fit": False},  # the new defaults with the GPy fit
     "ls": {"fidelity_lengthscales": True},
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},

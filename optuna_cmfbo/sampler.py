@@ -126,8 +126,9 @@ class CMFBOSampler(FidelityGPSampler):
             (``progressive_acquisition(jump_cost=)``); None: off.
         numpy_fit: fit the GP's hyperparameters with ``core.likelihood`` (numpy, scipy's
             L-BFGS-B, analytic gradient) instead of GPy: the same product kernel and likelihood,
-            a cheaper fit (``FidelityGP(numpy_fit=True)``). On by default since the sixth
-            session of issue 6 (a trial at 100 / 7 + z in 0.05 s instead of 0.17 s); False: GPy.
+            a cheaper fit (``FidelityGP(numpy_fit=True)``): a trial at 100 / 7 + z in 0.05 s
+            instead of 0.17 s, but under noise 0.05 `misleading` reached the target on 4/10
+            seeds instead of 9/10 (docs/race.md, "Sixth session of issue 6"), so not the default.
         z_trend: a GP prior mean linear in z (``FidelityGP(z_trend=True)``), so that x no
             observation explains at z_max is predicted at the level of the z_max returns, not
             at the mean of every return (mostly the higher ones of easy tasks). On by default
@@ -199,7 +200,7 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_warp: bool = False,
         refocus: bool = False,
         beta_scale: float = 1.0,
-        numpy_fit: bool = True,
+        numpy_fit: bool = False,
         z_trend: bool = True,
         redundant_noise_floor: float = 0.3,
         fidelity_component: bool = False,
