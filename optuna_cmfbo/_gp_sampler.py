@@ -65,6 +65,7 @@ __all__ = [
     "Proposal",
     "collect_observations",
     "relative_search_space",
+    "checked_flat_lengthscale",
     "ucb_at_z_max",
 ]
 
@@ -628,6 +629,25 @@ class FidelityGPSampler(BaseSampler):
 
 def _fresh_seed() -> int:
     return int(np.random.default_rng().integers(2**63 - 1))
+
+
+def checked_flat_lengthscale(flat_lengthscale: float | None) -> float | None:
+    """The ``flat_lengthscale`` argument of a sampler as a float, or None.
+
+    Raises ValueError unless it is None or a finite number > 0.
+    """
+    if flat_lengthscale is None:
+        return None
+    if not (
+        isinstance(flat_lengthscale, (int, float))
+        and math.isfinite(flat_lengthscale)
+        and flat_lengthscale > 0
+    ):
+        raise ValueError(
+            "flat_lengthscale must be None or a finite number > 0, got "
+            f"flat_lengthscale={flat_lengthscale!r}"
+        )
+    return float(flat_lengthscale)
 
 
 def ucb_at_z_max(

@@ -29,6 +29,7 @@ from optuna_cmfbo._gp_sampler import (
     FidelityGPSampler,
     Observations,
     Proposal,
+    checked_flat_lengthscale,
     projection,
     ucb_at_z_max,
 )
@@ -96,16 +97,7 @@ class GPUCBSampler(FidelityGPSampler):
             n_candidates=n_candidates,
             pruned_trials=pruned_trials,
         )
-        if flat_lengthscale is not None and not (
-            isinstance(flat_lengthscale, (int, float))
-            and math.isfinite(flat_lengthscale)
-            and flat_lengthscale > 0
-        ):
-            raise ValueError(
-                "flat_lengthscale must be None or a finite number > 0, got "
-                f"flat_lengthscale={flat_lengthscale!r}"
-            )
-        self._flat_lengthscale = None if flat_lengthscale is None else float(flat_lengthscale)
+        self._flat_lengthscale = checked_flat_lengthscale(flat_lengthscale)
 
     def _propose(
         self,

@@ -23,6 +23,7 @@ from optuna_cmfbo._gp_sampler import (
     FidelityGPSampler,
     Observations,
     Proposal,
+    checked_flat_lengthscale,
     projection,
     ucb_at_z_max,
 )
@@ -271,16 +272,7 @@ class CMFBOSampler(FidelityGPSampler):
             )
         self._skip_levels = skip_levels
         self._refocus = bool(refocus)
-        if flat_lengthscale is not None and not (
-            isinstance(flat_lengthscale, (int, float))
-            and math.isfinite(flat_lengthscale)
-            and flat_lengthscale > 0
-        ):
-            raise ValueError(
-                "flat_lengthscale must be None or a finite number > 0, got "
-                f"flat_lengthscale={flat_lengthscale!r}"
-            )
-        self._flat_lengthscale = None if flat_lengthscale is None else float(flat_lengthscale)
+        self._flat_lengthscale = checked_flat_lengthscale(flat_lengthscale)
         if not (
             isinstance(redundant_noise_floor, (int, float))
             and math.isfinite(redundant_noise_floor)
