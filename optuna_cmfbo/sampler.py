@@ -30,7 +30,7 @@ from optuna_cmfbo._gp_sampler import (
 from optuna_cmfbo.callbacks import trial_cost
 from optuna_cmfbo.core.acquisition import ucb_beta
 from optuna_cmfbo.core.boca import CostModel
-from optuna_cmfbo.core.gp import FidelityGP
+from optuna_cmfbo.core.gp import FidelityGP, check_component_options
 from optuna_cmfbo.core.progressive import epsilon_in_objective_units, progressive_acquisition
 from optuna_cmfbo.fidelity import normalized_fidelity
 from optuna_cmfbo.search_space import SearchSpace
@@ -247,12 +247,7 @@ class CMFBOSampler(FidelityGPSampler):
         self._gp_options["fidelity_warp"] = bool(fidelity_warp)
         self._gp_options["numpy_fit"] = bool(numpy_fit)
         self._gp_options["z_trend"] = bool(z_trend)
-        if fidelity_component and (fidelity_lengthscales or fidelity_warp):
-            raise ValueError(
-                "fidelity_component cannot be combined with fidelity_lengthscales or "
-                f"fidelity_warp, got fidelity_lengthscales={fidelity_lengthscales!r}, "
-                f"fidelity_warp={fidelity_warp!r}"
-            )
+        check_component_options(fidelity_component, fidelity_lengthscales, fidelity_warp)
         self._gp_options["fidelity_component"] = bool(fidelity_component)
         if z_max_acquisition not in ("ucb", "logei"):
             raise ValueError(

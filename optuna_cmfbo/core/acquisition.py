@@ -230,9 +230,5 @@ def flat_dimensions(gp: FidelityGP, lengthscale: float | None) -> np.ndarray | N
         return None
     if not lengthscale > 0:
         raise ValueError(f"lengthscale must be > 0 or None, got lengthscale={lengthscale!r}")
-    hp = gp.hyperparameters
-    ls = np.asarray(hp.lengthscales_x, dtype=float)
-    if hp.component_lengthscales is not None and hp.component_variance > 0:
-        ls = np.minimum(ls, np.asarray(hp.component_lengthscales, dtype=float))
-    mask = ls >= lengthscale
+    mask = gp.hyperparameters.shortest_lengthscales_x >= lengthscale
     return mask if mask.any() else None

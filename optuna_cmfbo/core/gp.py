@@ -179,6 +179,31 @@ class GPHyperparameters:
     component_variance: float = 0.0
     component_power: float = 1.0
 
+    @property
+    def has_component(self) -> bool:
+        """Whether the kernel has the z-weighted component (l1 set and s1^2 > 0)."""
+        return self.component_lengthscales is not None and self.component_variance > 0
+
+    @property
+    def shortest_lengthscales_x(self) -> np.ndarray:
+        """(d,) the shorter of each x length scale and the component's (l_x without it)."""
+        ls = np.asarray(self.lengthscales_x, dtype=float)
+        if self.has_component:
+            ls = np.minimum(ls, np.asarray(self.component_lengthscales, dtype=float))
+        return ls
+
+
+def check_component_options(
+    fidelity_component: bool, fidelity_lengthscales: bool, fidelity_warp: bool
+) -> None:
+    """Raise ValueError if ``fidelity_component`` is combined with an option it excludes."""
+    if fidelity_component and (fidelity_lengthscales or fidelity_warp):
+        raise ValueError(
+            "fidelity_component cannot be combined with fidelity_lengthscales or "
+            f"fidelity_warp, got fidelity_lengthscales={fidelity_lengthscales!r}, "
+            f"fidelity_warp={fidelity_warp!r}"
+        )
+
 
 @dataclass(frozen=True)
 class _Posterior:
@@ -321,12 +346,7 @@ class FidelityGP:
             raise ValueError(
                 f"blas_threads must be >= 1 or None, got blas_threads={blas_threads!r}"
             )
-        if fidelity_component and (fidelity_lengthscales or fidelity_warp):
-            raise ValueError(
-                "fidelity_component cannot be combined with fidelity_lengthscales or "
-                f"fidelity_warp, got fidelity_lengthscales={fidelity_lengthscales!r}, "
-                f"fidelity_warp={fidelity_warp!r}"
-            )
+        check_component_options(fidelity_component, fidelity_lengthscales, fidelity_warp)
         self._blas_threads = blas_threads
         self._priors = bool(priors)
         self._lengthscale_z_prior = bool(lengthscale_z_prior)
@@ -722,7 +742,7 @@ class FidelityGP:
         """(l1, s1^2, p) of hp for Layout.pack (the default's where hp has no component)."""
         if not self._fidelity_component:
             return None
-        if hp.component_lengthscales is None or not hp.component_variance > 0:
+        if not hp.has_component:
             hp = self._default_hyperparameters()
         assert hp.component_lengthscales is not None
         return hp.component_lengthscales, hp.component_variance, hp.component_power
@@ -867,7 +887,7 @@ class FidelityGP:
         """The z-weighted component s1^2 k_SE(x, x'; l1) z1^p z2^p, (n, m); None without it."""
         hp = self._hp
         l1 = hp.component_lengthscales
-        if l1 is None or hp.component_variance == 0.0 or z1 is None or z2 is None:
+        if l1 is None or not hp.has_component or z1 is None or z2 is None:
             return None
         phi1 = component_weight(z1, hp.component_power)[0]
         phi2 = component_weight(z2, hp.component_power)[0]
@@ -877,7 +897,7 @@ class FidelityGP:
     def _prior_variance(self, z: np.ndarray | None, m: int) -> np.ndarray:
         """Prior variance k(p, p) (standardised units) at m points of fidelities z, (m,)."""
         hp = self._hp
-        if z is None or hp.component_lengthscales is None or hp.component_variance == 0.0:
+        if z is None or not hp.has_component:
             return np.full(m, hp.variance)
         return hp.variance + hp.component_variance * component_weight(z, hp.component_power)[0] ** 2
 

@@ -398,10 +398,8 @@ def progressive_acquisition(
     warp = gp if alpha is None and (hp.warp_a, hp.warp_b) != (1.0, 1.0) else None
     beta_t = ucb_beta(t, gp.dim_x) if beta is None else beta
     if local_radius is None:
-        widths = 0.5 * np.asarray(hp.lengthscales_x, dtype=float)
-        if hp.component_lengthscales is not None and hp.component_variance > 0:
-            # what only z_max shows varies on the component's own length scales too
-            widths = np.minimum(widths, 0.5 * np.asarray(hp.component_lengthscales, dtype=float))
+        # with the z-weighted component, what only z_max shows varies on its length scales too
+        widths = 0.5 * hp.shortest_lengthscales_x
     else:
         widths = np.broadcast_to(np.asarray(local_radius, dtype=float), (gp.dim_x,)).copy()
     if not np.all(widths > 0):
