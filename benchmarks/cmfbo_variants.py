@@ -35,7 +35,10 @@ OPTIONS: dict[str, dict[str, Any]] = {
         "z_trend": False,
         "redundant_noise_floor": 0.0,
         "flat_lengthscale": None,
+        "fidelity_noise": False,
     },
+    # the defaults of the sixth session (fidelity_noise off; on since the seventh)
+    "d6": {"fidelity_noise": False},
     "ls": {"fidelity_lengthscales": True},
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},

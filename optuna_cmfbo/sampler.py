@@ -118,7 +118,9 @@ class CMFBOSampler(FidelityGPSampler):
             with a fitted (``FidelityGP(fidelity_lengthscales=True)``).
         fidelity_noise: a noise variance that depends on z, eta + c (1 - z)^2 with c fitted
             (``FidelityGP(fidelity_noise=True)``); the noise floor of epsilon is then the
-            fitted noise std at each fidelity Algorithm 1 looks at.
+            fitted noise std at each fidelity Algorithm 1 looks at. On by default since the
+            seventh session of issue 6: low fidelities noisier than z_max (RL returns of easy
+            tasks) are read as noise, not signal (docs/race.md, "Seventh session of issue 6").
         z_max_acquisition: ``"ucb"`` (paper eq. 8) or ``"logei"``: a step at z_max chooses
             its x by log EI at z_max (``progressive_acquisition(z_max_acquisition=)``).
         jump_cost: a fraction of a full evaluation's cost: when Algorithm 1 stops at a z < z_max
@@ -194,7 +196,7 @@ class CMFBOSampler(FidelityGPSampler):
         priors: bool = False,
         cheap_fallback: bool = False,
         fidelity_lengthscales: bool = False,
-        fidelity_noise: bool = False,
+        fidelity_noise: bool = True,
         z_max_acquisition: str = "ucb",
         jump_cost: float | None = None,
         skip_levels: str | None = None,

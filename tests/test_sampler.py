@@ -737,30 +737,38 @@ def moving_quadratic(trial: optuna.Trial) -> float:
     return float(1.0 - np.sum((x - c) ** 2))
 
 
-def _cost_after_the_optimum(sampler: CMFBOSampler) -> tuple[float, float, float]:
-    """(z_max cost, total cost) of the trials after the optimum was found, and the final best."""
+def _cost_after_the_optimum(sampler: CMFBOSampler) -> tuple[float, float, float, float]:
+    """After the optimum was found: z_max cost, total cost, the final best, and the largest
+    distance of a z_max query from the optimum (0.7, 0.4) (0 without one)."""
     study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(moving_quadratic, n_trials=60)
     z = np.array([t.params["z"] for t in study.trials])
+    x = np.array([[t.params["x0"], t.params["x1"]] for t in study.trials])
     value = np.array([t.value for t in study.trials])
     cost = 0.1 + z**2
     best = np.maximum.accumulate(np.where(z == 1.0, value, -np.inf))
     found = int(np.nonzero(best >= 0.99)[0][0])  # raises if the optimum was never found
     assert found < 40
-    later = slice(found + 1, None)
-    return float(cost[later][z[later] == 1.0].sum()), float(cost[later].sum()), float(best[-1])
+    later = np.arange(len(z)) > found
+    top = later & (z == 1.0)
+    far = float(np.max(np.linalg.norm(x[top] - [0.7, 0.4], axis=1))) if top.any() else 0.0
+    return float(cost[top].sum()), float(cost[later].sum()), float(best[-1]), far
 
 
 def test_after_convergence_the_budget_buys_cheap_fidelities() -> None:
     # NOTE (issue 6): the optimum (1.0 at (0.7, 0.4)) is found within ~20 trials; with the
     # fallback's climb (the default, cheap_fallback=False) the remaining ~40 trials went to
     # z_max at corners and far points: 45.1 of the 45.4 cost units after the optimum (seed 0).
-    at_z_max, total, best = _cost_after_the_optimum(CMFBOSampler(seed=0, cheap_fallback=True))
+    at_z_max, total, best, _ = _cost_after_the_optimum(CMFBOSampler(seed=0, cheap_fallback=True))
     assert at_z_max <= 0.5 * total
     assert best >= 0.99
     # min_gain: no full evaluation once no x can beat the incumbent by 2% of the range.
-    at_z_max, total, best = _cost_after_the_optimum(CMFBOSampler(seed=0, min_gain=0.02))
-    assert at_z_max <= 0.3 * total
+    # NOTE (seventh session): with fidelity_noise (the default since) three z_max queries
+    # follow the optimum, all within 0.09 of it (0.9925, 0.9921, then 0.997: refinement, whose
+    # UCB beat the incumbent by more than min_gain), 3.3 of 10.7 cost units; before, none.
+    at_z_max, total, best, far = _cost_after_the_optimum(CMFBOSampler(seed=0, min_gain=0.02))
+    assert at_z_max <= 0.5 * total
+    assert far <= 0.15  # no corner or far-off point at z_max
     assert best >= 0.99
 
 

@@ -38,6 +38,16 @@ class Acquisition(Protocol):
         ...
 
 
+def value_scale(acquisition: Acquisition) -> float:
+    """The unit of an acquisition's values: its ``value_scale`` attribute, 1 without one.
+
+    ``maximize`` divides values and gradients by it, so that L-BFGS-B's tolerances (an
+    absolute one on the projected gradient) act the same for an objective and 1000 times it.
+    """
+    scale = float(getattr(acquisition, "value_scale", 1.0))
+    return scale if np.isfinite(scale) and scale > 0 else 1.0
+
+
 def _blas_limit(acquisition: Acquisition) -> contextlib.AbstractContextManager[Any]:
     """The BLAS thread limit of the acquisition's GP, if it has one."""
     gp = getattr(acquisition, "gp", None)
@@ -65,6 +75,11 @@ class UCB:
         self.z_mean = z_mean
         self.z_std = z_std
         self.sqrt_beta = float(np.sqrt(beta))
+
+    @property
+    def value_scale(self) -> float:
+        """Values are in objective units: the GP's y standardisation scale."""
+        return self.gp.y_scale
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         mean, std, _, _ = self.gp.mean_and_std(X, self.z_mean, self.z_std)
@@ -163,9 +178,14 @@ def maximize(
         per_start[:, mask, 0] = x0[:, mask]
         per_start[:, mask, 1] = x0[:, mask]
 
+    # NOTE: in objective units, the optimiser's absolute gradient tolerance stopped the starts
+    # at different points for y and 1000 y - 50 (2.9e-5 apart in x on a 3-point study of
+    # tests/test_sampler.py, where a fit with fidelity_noise then took another optimum).
+    unit = value_scale(acquisition)
+
     def negative_sum(flat: np.ndarray) -> tuple[float, np.ndarray]:
         values, grads = acquisition.value_and_grad(flat.reshape(k, d))
-        return -float(values.sum()), -grads.reshape(-1)
+        return -float(values.sum()) / unit, -grads.reshape(-1) / unit
 
     with _blas_limit(acquisition):
         result = minimize(

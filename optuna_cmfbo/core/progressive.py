@@ -116,6 +116,11 @@ class _StdAtFidelity:
         self.gp = gp
         self.z = z
 
+    @property
+    def value_scale(self) -> float:
+        """Values are in objective units: the GP's y standardisation scale."""
+        return self.gp.y_scale
+
     def __call__(self, X: np.ndarray) -> np.ndarray:
         return self.gp.mean_and_std(X, self.z, self.z)[1]
 
