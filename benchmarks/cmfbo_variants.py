@@ -58,6 +58,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "flat": {"flat_lengthscale": 10.0},
     "cheap": {"cheap_fallback": True},
     "rn5": {"redundant_noise_floor": 0.5},
+    "ks": {"known_surface": True},
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

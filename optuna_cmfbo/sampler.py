@@ -112,6 +112,10 @@ class CMFBOSampler(FidelityGPSampler):
         cheap_fallback: with ``avoid_redundant``, when the UCB argmax at z_max is known too,
             query the most uncertain x of z_max at the cheapest fidelity below z_max the GP does
             not know there, instead of a climb from z_min by alpha (which may jump to z_max).
+        known_surface: with ``avoid_redundant``, when the UCB argmax at z_max is known and even
+            the most uncertain x of z_max has sigma below epsilon (the model knows the z_max
+            surface), query that x at the cheapest fidelity the GP does not know there instead
+            of the climb that ends at z_max (``progressive_acquisition(known_surface=)``).
         priors: fit the GP by maximum a posteriori with the priors of Optuna's GPSampler
             (``FidelityGP(priors=True)``, the baselines' default) instead of maximum likelihood.
         fidelity_lengthscales: x length scales that depend on z, l_x(z) = l_x0 (1 + a (1 - z))
@@ -195,6 +199,7 @@ class CMFBOSampler(FidelityGPSampler):
         min_gain: float | None = None,
         priors: bool = False,
         cheap_fallback: bool = False,
+        known_surface: bool = False,
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = True,
         z_max_acquisition: str = "ucb",
@@ -242,6 +247,7 @@ class CMFBOSampler(FidelityGPSampler):
             )
         self._min_gain = None if min_gain is None else float(min_gain)
         self._cheap_fallback = bool(cheap_fallback)
+        self._known_surface = bool(known_surface)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -393,6 +399,7 @@ class CMFBOSampler(FidelityGPSampler):
             redundant_epsilon=self.redundant_epsilon(gp),
             min_gain=self.scaled_min_gain(gp),
             cheap_fallback=self._cheap_fallback,
+            known_surface=self._known_surface,
             epsilon_floor=gp.noise_std if self._gp_options["fidelity_noise"] else None,
             z_max_acquisition=self._z_max_acquisition,
             cost_ratio=cost_ratio,

@@ -272,6 +272,7 @@ def progressive_acquisition(
     skip_levels: str | None = None,
     refocus: bool = False,
     flat_lengthscale: float | None = None,
+    known_surface: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -313,6 +314,12 @@ def progressive_acquisition(
             well, query the most uncertain x of z_max at the cheapest fidelity below z_max that
             the model does not know there (a grid of 20; z_min if it knows them all) instead of
             Algorithm 1's climb with step alpha, which with l_z >= 1 goes straight to z_max.
+        known_surface: with ``redundant_fallback``, when the UCB argmax at z_max is known and
+            so is the most uncertain x of z_max (sigma(x, z_max) below epsilon at z_max: the
+            model knows the whole z_max surface to Algorithm 1's precision), query that x at the
+            cheapest fidelity below z_max the model does not know there (as ``cheap_fallback``;
+            z_min if it knows them all) instead of the climb, which ends at z_max. When some x
+            of z_max is still uncertain, the climb is kept.
         epsilon_floor: z -> a lower bound of the threshold at fidelity z (objective units),
             e.g. the fitted noise std at z of a GP whose noise depends on z: sigma(x_t, z_t)
             is compared with max(epsilon, epsilon_floor(z_t)). None: epsilon at every z.
@@ -454,6 +461,19 @@ def progressive_acquisition(
             value = float(acquisition(x[None, :])[0])
         return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
 
+    def most_uncertain(z: float, acquisition: UCB) -> np.ndarray:
+        """argmax_x sigma(x, z), projected onto the points that can be evaluated."""
+        x, _ = optimize_acquisition(
+            _StdAtFidelity(gp, z),
+            dim=gp.dim_x,
+            rng=rng,
+            n_starts=n_starts,
+            n_candidates=n_candidates,
+            max_iters=max_iters,
+            fixed=fixed,
+        )
+        return _projected(x, 0.0, acquisition, project)[0]
+
     if epsilon_floor is None:
         eps_at = _constant(float(epsilon))
     else:
@@ -527,25 +547,21 @@ def progressive_acquisition(
             acquisition, x, value, sigma = global_argmax(z)
             x_path[-1] = x
             converged = value < threshold
+            surface_known = False
             if sigma < known:
                 # Sure of its UCB argmax too: the most uncertain x of the original objective.
-                x, _ = optimize_acquisition(
-                    _StdAtFidelity(gp, z_max),
-                    dim=gp.dim_x,
-                    rng=rng,
-                    n_starts=n_starts,
-                    n_candidates=n_candidates,
-                    max_iters=max_iters,
-                    fixed=fixed,
-                )
-                x, _ = _projected(x, 0.0, acquisition, project)
-            if converged:
-                # No x may beat the incumbent by min_gain at z_max: no full evaluation; the
-                # cheapest fidelity below z_max that the model does not know at x.
+                x = most_uncertain(z_max, acquisition)
+                widest = float(gp.predict(x[None, :], z_max)[1][0])
+                surface_known = known_surface and widest < eps_at(z_max)
+            if converged or (sigma < known and (cheap_fallback or surface_known)):
+                # converged: no x may beat the incumbent by min_gain at z_max; no full
+                # evaluation: the cheapest fidelity below z_max that the model does not know at
+                # x; if it knows them all, the most uncertain x at z_min (not a repeat).
                 z, sigma, z_path, x_path = _cheapest_unknown(gp, x, z_min, z_max, eps_at)
-                value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
-            elif sigma < known and cheap_fallback:
-                z, sigma, z_path, x_path = _cheapest_unknown(gp, x, z_min, z_max, eps_at)
+                if z <= z_min and sigma < eps_at(z_min):
+                    x = most_uncertain(z_min, acquisition)
+                    sigma = float(gp.predict(x[None, :], z_min)[1][0])
+                    x_path = [x]
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
             elif sigma < known:
                 # Climb again, from z_min, at that x; query the first z it does not know.
