@@ -222,3 +222,27 @@ def test_a_flat_coordinate_keeps_a_random_value_instead_of_a_bound() -> None:
     assert all(0.0 < x[1] < 1.0 for x in fixed)
     assert np.ptp([x[1] for x in fixed]) > 0.1
     assert all(abs(x[0] - y[0]) < 0.1 for x, y in zip(free, fixed, strict=True))
+
+
+def _gp_of_scaled(scale: float, shift: float) -> FidelityGP:
+    rng = np.random.default_rng(0)
+    X, z = rng.random((8, 2)), rng.random(8)
+    y = -np.sum((X - 0.6) ** 2, axis=1) + 0.1 * z
+    gp = FidelityGP(2)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.4, 0.4]), 0.5, 1.0, 1e-4))
+    gp.fit(X, z, scale * y + shift, optimize=False)
+    return gp
+
+
+def test_maximize_finds_the_same_point_whatever_the_unit_of_the_objective() -> None:
+    # The acquisition is in objective units; L-BFGS-B's gradient tolerance is absolute, so
+    # without dividing by the GP's y scale an objective 1e-4 times as large (returns that differ
+    # by 1e-4, as on the morphology task) stopped its starts short of the optimum.
+    starts = np.array([[0.1, 0.2], [0.9, 0.3]])
+    found = []
+    for scale, shift in ((1.0, 0.0), (1e-4, 0.3), (1e3, -50.0)):
+        acquisition = UCB(_gp_of_scaled(scale, shift), 1.0, beta=1.0)
+        assert acquisition.value_scale == pytest.approx(acquisition.gp.y_scale)
+        found.append(maximize(acquisition, starts)[0])
+    assert found[1] == pytest.approx(found[0], abs=1e-6)
+    assert found[2] == pytest.approx(found[0], abs=1e-6)

@@ -297,6 +297,72 @@ def test_cheap_fallback_queries_the_cheapest_unknown_fidelity_below_z_max() -> N
     assert below < epsilon  # the grid point below is known: the cheapest unknown one
 
 
+def _gp_with_a_gap_at_half(z_max_up_to: float = 1.0) -> FidelityGP:
+    """Data at z = 0, 0.25, 0.75 (every x), 0.5 (x <= 0.5) and z_max (x <= z_max_up_to)."""
+    x_grid = np.linspace(0.0, 1.0, 21)
+    top = x_grid[x_grid <= z_max_up_to + 1e-9]
+    X = np.concatenate([x_grid, x_grid, x_grid[x_grid <= 0.5], x_grid, top])[:, None]
+    z = np.concatenate(
+        [
+            np.full(21, 0.0),
+            np.full(21, 0.25),
+            np.full(11, 0.5),
+            np.full(21, 0.75),
+            np.ones(top.size),
+        ]
+    )
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.2]), L_Z, 1.0, 1e-6))
+    gp.fit(X, z, np.sin(2 * np.pi * X[:, 0]) * (1.0 + 0.2 * z), optimize=False)
+    return gp
+
+
+def test_known_surface_sends_a_known_z_max_to_the_cheapest_unknown_fidelity() -> None:
+    # Every x of z_max is known (data on the whole grid): the climb of the fallback (alpha = 1)
+    # would query z_max anyway; known_surface takes the cheapest fidelity it does not know.
+    gp = _gp_with_a_gap_at_half()
+    epsilon = 0.1 * gp.y_range
+    assert _run(gp, epsilon, alpha=1.0, redundant_fallback=True).z == 1.0
+    result = _run(gp, epsilon, alpha=1.0, redundant_fallback=True, known_surface=True)
+    assert result.redundant
+    assert 0.25 < result.z < 1.0  # inside the gap at z = 0.5, below z_max
+    assert result.sigma >= epsilon
+
+
+def test_known_surface_keeps_the_climb_while_some_x_of_z_max_is_uncertain() -> None:
+    # z_max has no data above x = 0.7 (where f is low, so the UCB argmax near x = 0.25 is still
+    # known): the most uncertain x of z_max is not known, and the climb goes there as before.
+    gp = _gp_with_a_gap_at_half(z_max_up_to=0.7)
+    epsilon = 0.1 * gp.y_range
+    result = _run(gp, epsilon, alpha=1.0, redundant_fallback=True, known_surface=True)
+    assert result.redundant
+    assert result.z == 1.0 and result.x[0] > 0.7
+    assert result.sigma >= epsilon
+
+
+def test_a_fallback_that_knows_every_fidelity_queries_the_most_uncertain_cheap_x() -> None:
+    # epsilon so large that every point counts as known: the most uncertain x of z_max (x near
+    # 1: z_max has data on x <= 0.8 only) is known at z_min too, and querying it there would
+    # repeat what the model knows; instead the most uncertain x at z_min (x near 0: z_min has
+    # data on x >= 0.2 only).
+    x_grid = np.linspace(0.0, 1.0, 21)
+    parts = [
+        (x_grid[x_grid >= 0.2 - 1e-9], 0.0),
+        (x_grid, 0.5),
+        (x_grid[x_grid <= 0.8 + 1e-9], 1.0),
+    ]
+    X = np.concatenate([xs for xs, _ in parts])[:, None]
+    z = np.concatenate([np.full(xs.size, level) for xs, level in parts])
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.2]), L_Z, 1.0, 1e-6))
+    gp.fit(X, z, np.sin(2 * np.pi * X[:, 0]) * (1.0 + 0.2 * z), optimize=False)
+    result = _run(gp, 1e9, alpha=1.0, redundant_fallback=True, known_surface=True)
+    assert result.redundant and result.z == 0.0
+    assert result.x[0] < 0.1
+    sigma_cheap = gp.predict(np.linspace(0, 1, 201)[:, None], 0.0)[1]
+    assert result.sigma == pytest.approx(float(np.max(sigma_cheap)), rel=0.05)
+
+
 def test_epsilon_floor_raises_the_threshold_per_fidelity() -> None:
     # Data at z = 0 and 0.25: with epsilon = 0.1 range z stops at 0.5 (first test). A floor
     # above sigma at 0.5 only lets it climb further, a floor of 0 changes nothing.

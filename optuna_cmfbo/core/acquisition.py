@@ -178,14 +178,18 @@ def maximize(
         per_start[:, mask, 0] = x0[:, mask]
         per_start[:, mask, 1] = x0[:, mask]
 
-    # NOTE: in objective units, the optimiser's absolute gradient tolerance stopped the starts
-    # at different points for y and 1000 y - 50 (2.9e-5 apart in x on a 3-point study of
-    # tests/test_sampler.py, where a fit with fidelity_noise then took another optimum).
+    # NOTE: in objective units, the optimiser's tolerances (an absolute one on the projected
+    # gradient, one relative to max(|f|, 1)) stopped the starts at different points for y and
+    # 1000 y - 50 (2.9e-5 apart in x on a 3-point study of tests/test_sampler.py, where a fit
+    # with fidelity_noise then took another optimum). It minimises the sum's change from the
+    # starts, in the acquisition's unit: the same iterations for any unit and offset of y.
     unit = value_scale(acquisition)
+    with _blas_limit(acquisition):
+        origin = float(acquisition(x0).sum())
 
     def negative_sum(flat: np.ndarray) -> tuple[float, np.ndarray]:
         values, grads = acquisition.value_and_grad(flat.reshape(k, d))
-        return -float(values.sum()) / unit, -grads.reshape(-1) / unit
+        return -(float(values.sum()) - origin) / unit, -grads.reshape(-1) / unit
 
     with _blas_limit(acquisition):
         result = minimize(
