@@ -36,9 +36,11 @@ OPTIONS: dict[str, dict[str, Any]] = {
         "redundant_noise_floor": 0.0,
         "flat_lengthscale": None,
         "fidelity_noise": False,
+        "known_surface": False,
     },
-    # the defaults of the sixth session (fidelity_noise off; on since the seventh)
-    "d6": {"fidelity_noise": False},
+    # the defaults of the sixth session (fidelity_noise and known_surface off; on since the
+    # seventh)
+    "d6": {"fidelity_noise": False, "known_surface": False},
     "ls": {"fidelity_lengthscales": True},
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},

@@ -115,7 +115,11 @@ class CMFBOSampler(FidelityGPSampler):
         known_surface: with ``avoid_redundant``, when the UCB argmax at z_max is known and even
             the most uncertain x of z_max has sigma below epsilon (the model knows the z_max
             surface), query that x at the cheapest fidelity the GP does not know there instead
-            of the climb that ends at z_max (``progressive_acquisition(known_surface=)``).
+            of the climb that ends at z_max (``progressive_acquisition(known_surface=)``). On by
+            default since the seventh session of issue 6: it leaves the cost to a 5 % regret
+            unchanged on the race functions and, once the optimum is known, stops the full
+            evaluations at points whose answer the model knows (docs/sampler.md, "When the
+            sampler has converged").
         priors: fit the GP by maximum a posteriori with the priors of Optuna's GPSampler
             (``FidelityGP(priors=True)``, the baselines' default) instead of maximum likelihood.
         fidelity_lengthscales: x length scales that depend on z, l_x(z) = l_x0 (1 + a (1 - z))
@@ -199,7 +203,7 @@ class CMFBOSampler(FidelityGPSampler):
         min_gain: float | None = None,
         priors: bool = False,
         cheap_fallback: bool = False,
-        known_surface: bool = False,
+        known_surface: bool = True,
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = True,
         z_max_acquisition: str = "ucb",

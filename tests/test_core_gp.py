@@ -418,6 +418,22 @@ def test_fidelity_noise_fits_noise_that_falls_with_z() -> None:
     assert gp.with_pending(Xp, 1.0).predict(Xp, 1.0)[1][0] < gp.predict(Xp, 1.0)[1][0]
 
 
+def test_fidelity_noise_keeps_a_constant_noise_on_few_points() -> None:
+    # The same data as above, first 12 points: too few to tell a noise that falls with z from
+    # signal (on a peaky function the fit called every low-fidelity difference noise), so c = 0
+    # below 20 points; from 20 on it is fitted.
+    rng = np.random.default_rng(2)
+    n = 80
+    X = rng.random((n, 2))
+    z = rng.random(n)
+    y = np.sin(3 * X[:, 0]) + X[:, 1] + rng.standard_normal(n) * 0.3 * (1 - z)
+    gp = FidelityGP(2, seed=0, priors=False, fidelity_noise=True)
+    gp.fit(X[:12], z[:12], y[:12])
+    assert gp.hyperparameters.noise_slope == 0.0
+    gp.fit(X[:40], z[:40], y[:40])
+    assert gp.hyperparameters.noise_slope > 0
+
+
 def test_fidelity_options_off_is_the_product_kernel() -> None:
     # a = c = 0: the same posterior as the product kernel of eq. 7
     rng = np.random.default_rng(4)

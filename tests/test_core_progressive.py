@@ -340,6 +340,14 @@ def test_known_surface_keeps_the_climb_while_some_x_of_z_max_is_uncertain() -> N
     assert result.sigma >= epsilon
 
 
+def test_known_surface_keeps_the_climb_before_any_z_max_observation() -> None:
+    # No data at z_max, and an epsilon so large that the model counts as sure of it anyway:
+    # without one z_max observation the study would have no answer, so the climb is kept.
+    gp = _gp_with_data_at([0.0, 0.25, 0.5, 0.75])
+    result = _run(gp, 1e9, alpha=1.0, redundant_fallback=True, known_surface=True)
+    assert result.redundant and result.z == 1.0
+
+
 def test_a_fallback_that_knows_every_fidelity_queries_the_most_uncertain_cheap_x() -> None:
     # epsilon so large that every point counts as known: the most uncertain x of z_max (x near
     # 1: z_max has data on x <= 0.8 only) is known at z_min too, and querying it there would

@@ -107,8 +107,12 @@ def test_sampler_decides_z_from_the_first_trial_and_attributes_are_visible() -> 
 
 def test_epsilon_decides_how_far_z_rises() -> None:
     # sigma < epsilon * range always holds for a huge epsilon: every GP query climbs to z_max
-    # in steps of alpha (paper Algorithm 1).
-    study = optuna.create_study(direction="maximize", sampler=_sampler(epsilon=50.0, alpha=0.4))
+    # in steps of alpha (paper Algorithm 1). (known_surface would count the z_max surface as
+    # known after the first z_max observation and go to z_min: the huge epsilon tests the
+    # climb, so it is off here and in the tests below that use one.)
+    study = optuna.create_study(
+        direction="maximize", sampler=_sampler(epsilon=50.0, alpha=0.4, known_surface=False)
+    )
     study.optimize(curriculum, n_trials=6)
     for trial in study.trials[3:]:
         assert trial.params["z"] == 1.0
@@ -135,7 +139,7 @@ def test_the_trace_records_what_algorithm_1_compared() -> None:
 
 
 def test_alpha_none_steps_by_the_fitted_length_scale() -> None:
-    sampler = _sampler(epsilon=50.0)
+    sampler = _sampler(epsilon=50.0, known_surface=False)
     study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(curriculum, n_trials=5)
     assert sampler._gp is not None
@@ -280,7 +284,9 @@ def _with_checkpoint(trial: optuna.Trial) -> float:
 
 
 def test_transfer_names_the_most_correlated_trial_with_a_checkpoint() -> None:
-    sampler = _sampler(epsilon=50.0, alpha=0.5)  # every GP query climbs to z_max
+    sampler = _sampler(
+        epsilon=50.0, alpha=0.5, known_surface=False
+    )  # every GP query climbs to z_max
     study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(_with_checkpoint, n_trials=7)
     for trial in study.trials[:3]:  # startup, at z_min: no warm start
@@ -309,7 +315,7 @@ def test_transfer_names_the_most_correlated_trial_with_a_checkpoint() -> None:
 
 
 def test_transfer_false_writes_no_warm_start() -> None:
-    sampler = _sampler(epsilon=50.0, alpha=0.5, transfer=False)
+    sampler = _sampler(epsilon=50.0, alpha=0.5, transfer=False, known_surface=False)
     study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(_with_checkpoint, n_trials=6)
     assert max(t.params["z"] for t in study.trials) > 0.0
@@ -757,8 +763,16 @@ def _cost_after_the_optimum(sampler: CMFBOSampler) -> tuple[float, float, float,
 
 def test_after_convergence_the_budget_buys_cheap_fidelities() -> None:
     # NOTE (issue 6): the optimum (1.0 at (0.7, 0.4)) is found within ~20 trials; with the
-    # fallback's climb (the default, cheap_fallback=False) the remaining ~40 trials went to
-    # z_max at corners and far points: 45.1 of the 45.4 cost units after the optimum (seed 0).
+    # fallback's climb alone (known_surface=False, the default before the seventh session) the
+    # remaining ~40 trials went to z_max at corners and far points whose answer the model knew:
+    # 47.3 of the 47.5 cost units after the optimum (seed 0). With known_surface (the default)
+    # a handful of z_max queries where sigma(x, z_max) >= epsilon, then cheap ones: 7.7 of 11.6.
+    at_z_max, total, best, _ = _cost_after_the_optimum(CMFBOSampler(seed=0, known_surface=False))
+    assert at_z_max >= 0.9 * total
+    at_z_max, total, best, _ = _cost_after_the_optimum(CMFBOSampler(seed=0))
+    assert at_z_max <= 12.0  # of about 45 trials: at most about 11 full evaluations
+    assert total <= 20.0
+    assert best >= 0.99
     at_z_max, total, best, _ = _cost_after_the_optimum(CMFBOSampler(seed=0, cheap_fallback=True))
     assert at_z_max <= 0.5 * total
     assert best >= 0.99

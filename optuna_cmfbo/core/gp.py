@@ -57,6 +57,8 @@ _WARM_FACTR = 1e10
 # noise variance eta + c (1 - z)^2 (standardised units).
 _SLOPE_BOUNDS = (-0.5, 10.0)
 _NOISE_SLOPE_BOUNDS = (0.0, 10.0)
+# Observations below which ``fidelity_noise`` keeps c = 0 (a noise that does not depend on z).
+_NOISE_SLOPE_MIN_POINTS = 20
 # Bounds of the Kumaraswamy concentrations a_w, b_w of the warping of z (``fidelity_warp``).
 _WARP_BOUNDS = (0.2, 5.0)
 # The z-weighted component (``fidelity_component``): its variance s1^2 starts at
@@ -533,7 +535,11 @@ class FidelityGP:
         if lay.slope:
             bounds.append(_SLOPE_BOUNDS)
         if lay.noise_slope:
-            bounds.append(_NOISE_SLOPE_BOUNDS)
+            # NOTE: with few points a noise that grows towards z_min explains every low-fidelity
+            # difference as noise (OptunaHub example, 6-12 points: l_z fitted at 0.05 then 20,
+            # the answer at z_max 0.17 instead of 0.93); c stays 0 until enough points.
+            few = X.shape[0] < _NOISE_SLOPE_MIN_POINTS
+            bounds.append((0.0, 0.0) if few else _NOISE_SLOPE_BOUNDS)
         if lay.warp:
             bounds += [(log(_WARP_BOUNDS[0]), log(_WARP_BOUNDS[1]))] * 2
         if lay.component:

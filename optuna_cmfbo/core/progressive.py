@@ -319,7 +319,7 @@ def progressive_acquisition(
             model knows the whole z_max surface to Algorithm 1's precision), query that x at the
             cheapest fidelity below z_max the model does not know there (as ``cheap_fallback``;
             z_min if it knows them all) instead of the climb, which ends at z_max. When some x
-            of z_max is still uncertain, the climb is kept.
+            of z_max is still uncertain, or no x has been observed at z_max, the climb is kept.
         epsilon_floor: z -> a lower bound of the threshold at fidelity z (objective units),
             e.g. the fitted noise std at z of a GP whose noise depends on z: sigma(x_t, z_t)
             is compared with max(epsilon, epsilon_floor(z_t)). None: epsilon at every z.
@@ -552,7 +552,13 @@ def progressive_acquisition(
                 # Sure of its UCB argmax too: the most uncertain x of the original objective.
                 x = most_uncertain(z_max, acquisition)
                 widest = float(gp.predict(x[None, :], z_max)[1][0])
-                surface_known = known_surface and widest < eps_at(z_max)
+                # NOTE: only once some x was observed at z_max: a long l_z can make the model
+                # sure of z_max from easy tasks alone, and the study would then have no answer.
+                surface_known = (
+                    known_surface
+                    and widest < eps_at(z_max)
+                    and bool(np.isfinite(_incumbent(gp, z_max)))
+                )
             if converged or (sigma < known and (cheap_fallback or surface_known)):
                 # converged: no x may beat the incumbent by min_gain at z_max; no full
                 # evaluation: the cheapest fidelity below z_max that the model does not know at
