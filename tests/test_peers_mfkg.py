@@ -109,3 +109,23 @@ def test_importing_the_package_does_not_import_botorch() -> None:
 def test_bad_arguments_raise_value_error(kwargs: dict[str, object], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         MFKGSampler(**kwargs)  # type: ignore[arg-type]
+
+
+def test_a_failed_knowledge_gradient_step_queries_the_recommendation(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    # A NotPSDError of a fantasy model's Cholesky ended 4 of 10 race runs on `curriculum`;
+    # the sampler now logs it and queries the posterior-mean argmax at z_max instead.
+    import botorch.acquisition
+    from linear_operator.utils.errors import NotPSDError
+
+    class Failing:
+        def __init__(self, *args: object, **kwargs: object) -> None:
+            raise NotPSDError("Matrix not positive definite after repeatedly adding jitter")
+
+    monkeypatch.setattr(botorch.acquisition, "qMultiFidelityKnowledgeGradient", Failing)
+    with caplog.at_level("WARNING", logger="optuna_cmfbo.peers.mfkg"):
+        study = _study(seed=0, n_trials=5)
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
+    assert [t.params["z"] for t in study.trials[3:]] == [1.0, 1.0]
+    assert "knowledge-gradient step failed" in caplog.text

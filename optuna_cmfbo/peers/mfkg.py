@@ -217,6 +217,7 @@ class MFKGSampler(BaseSampler):
         from botorch.models.transforms.outcome import Standardize
         from botorch.optim import optimize_acqf
         from gpytorch.mlls import ExactMarginalLogLikelihood
+        from linear_operator.utils.errors import NotPSDError
 
         dtype = torch.double
         d = X.shape[1] - 1
@@ -256,23 +257,35 @@ class MFKGSampler(BaseSampler):
             )
             if recommend:
                 return best_x.detach().numpy().reshape(-1)
-            kg = qMultiFidelityKnowledgeGradient(
-                model=model,
-                num_fantasies=self._num_fantasies,
-                current_value=None if best_mean is None else best_mean.detach(),
-                cost_aware_utility=InverseCostWeightedUtility(
-                    cost_model=self._cost_model(costs, fidelity, d)
-                ),
-                project=lambda Z: project_to_target_fidelity(Z, {d: 1.0}, d + 1),
-            )
-            candidate, _ = optimize_acqf(
-                kg,
-                bounds=bounds,
-                q=1,
-                num_restarts=self._num_restarts,
-                raw_samples=self._raw_samples,
-                options=options,
-            )
+            try:
+                kg = qMultiFidelityKnowledgeGradient(
+                    model=model,
+                    num_fantasies=self._num_fantasies,
+                    current_value=None if best_mean is None else best_mean.detach(),
+                    cost_aware_utility=InverseCostWeightedUtility(
+                        cost_model=self._cost_model(costs, fidelity, d)
+                    ),
+                    project=lambda Z: project_to_target_fidelity(Z, {d: 1.0}, d + 1),
+                )
+                candidate, _ = optimize_acqf(
+                    kg,
+                    bounds=bounds,
+                    q=1,
+                    num_restarts=self._num_restarts,
+                    raw_samples=self._raw_samples,
+                    options=options,
+                )
+            except (NotPSDError, RuntimeError, ValueError) as exc:
+                # NOTE: on `curriculum` 4 of 10 race runs ended in a NotPSDError of a fantasy
+                # model's Cholesky (jitter up to 1e-3) after 90-130 trials; the study then
+                # stopped. The recommendation at z_max keeps it going.
+                _logger.warning(
+                    "MFKG: the knowledge-gradient step failed (%s: %s); querying the "
+                    "recommendation at z_max instead",
+                    type(exc).__name__,
+                    exc,
+                )
+                return best_x.detach().numpy().reshape(-1)
             return candidate.detach().numpy().reshape(-1).clip(0.0, 1.0)
 
     def _cost_model(
