@@ -401,12 +401,17 @@ def test_fidelity_lengthscales_fit_a_width_that_shrinks_with_z() -> None:
     assert err_v < err_p
 
 
-def test_fidelity_noise_fits_noise_that_falls_with_z() -> None:
+def _noise_falling_with_z(n: int = 80) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n points of a smooth function in 2-d plus noise of std 0.3 (1 - z)."""
     rng = np.random.default_rng(2)
-    n = 80
     X = rng.random((n, 2))
     z = rng.random(n)
     y = np.sin(3 * X[:, 0]) + X[:, 1] + rng.standard_normal(n) * 0.3 * (1 - z)
+    return X, z, y
+
+
+def test_fidelity_noise_fits_noise_that_falls_with_z() -> None:
+    X, z, y = _noise_falling_with_z()
     gp = FidelityGP(2, seed=0, priors=False, fidelity_noise=True)
     gp.fit(X, z, y)
     assert gp.hyperparameters.noise_slope > 0
@@ -422,11 +427,7 @@ def test_fidelity_noise_keeps_a_constant_noise_on_few_points() -> None:
     # The same data as above, first 12 points: too few to tell a noise that falls with z from
     # signal (on a peaky function the fit called every low-fidelity difference noise), so c = 0
     # below 20 points; from 20 on it is fitted.
-    rng = np.random.default_rng(2)
-    n = 80
-    X = rng.random((n, 2))
-    z = rng.random(n)
-    y = np.sin(3 * X[:, 0]) + X[:, 1] + rng.standard_normal(n) * 0.3 * (1 - z)
+    X, z, y = _noise_falling_with_z()
     gp = FidelityGP(2, seed=0, priors=False, fidelity_noise=True)
     gp.fit(X[:12], z[:12], y[:12])
     assert gp.hyperparameters.noise_slope == 0.0
