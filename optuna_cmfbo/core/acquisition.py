@@ -184,14 +184,14 @@ def maximize(
     # with fidelity_noise then took another optimum). It minimises the sum's change from the
     # starts, in the acquisition's unit: the same iterations for any unit and offset of y.
     unit = value_scale(acquisition)
-    with _blas_limit(acquisition):
-        origin = float(acquisition(x0).sum())
+    origin = 0.0
 
     def negative_sum(flat: np.ndarray) -> tuple[float, np.ndarray]:
         values, grads = acquisition.value_and_grad(flat.reshape(k, d))
         return -(float(values.sum()) - origin) / unit, -grads.reshape(-1) / unit
 
     with _blas_limit(acquisition):
+        origin = float(acquisition(x0).sum())
         result = minimize(
             negative_sum,
             x0.reshape(-1),

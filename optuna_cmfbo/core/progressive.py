@@ -461,8 +461,8 @@ def progressive_acquisition(
             value = float(acquisition(x[None, :])[0])
         return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
 
-    def most_uncertain(z: float, acquisition: UCB) -> np.ndarray:
-        """argmax_x sigma(x, z), projected onto the points that can be evaluated."""
+    def most_uncertain(z: float, acquisition: UCB) -> tuple[np.ndarray, float]:
+        """argmax_x sigma(x, z), projected onto the points that can be evaluated; its sigma."""
         x, _ = optimize_acquisition(
             _StdAtFidelity(gp, z),
             dim=gp.dim_x,
@@ -472,7 +472,8 @@ def progressive_acquisition(
             max_iters=max_iters,
             fixed=fixed,
         )
-        return _projected(x, 0.0, acquisition, project)[0]
+        x = _projected(x, 0.0, acquisition, project)[0]
+        return x, float(gp.predict(x[None, :], z)[1][0])
 
     if epsilon_floor is None:
         eps_at = _constant(float(epsilon))
@@ -550,8 +551,7 @@ def progressive_acquisition(
             surface_known = False
             if sigma < known:
                 # Sure of its UCB argmax too: the most uncertain x of the original objective.
-                x = most_uncertain(z_max, acquisition)
-                widest = float(gp.predict(x[None, :], z_max)[1][0])
+                x, widest = most_uncertain(z_max, acquisition)
                 # NOTE: only once some x was observed at z_max: a long l_z can make the model
                 # sure of z_max from easy tasks alone, and the study would then have no answer.
                 surface_known = (
@@ -565,8 +565,7 @@ def progressive_acquisition(
                 # x; if it knows them all, the most uncertain x at z_min (not a repeat).
                 z, sigma, z_path, x_path = _cheapest_unknown(gp, x, z_min, z_max, eps_at)
                 if z <= z_min and sigma < eps_at(z_min):
-                    x = most_uncertain(z_min, acquisition)
-                    sigma = float(gp.predict(x[None, :], z_min)[1][0])
+                    x, sigma = most_uncertain(z_min, acquisition)
                     x_path = [x]
                 value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
             elif sigma < known:
