@@ -20,7 +20,7 @@ import optuna
 from cmfbo_variants import options_of
 
 from optuna_cmfbo import CMFBOSampler
-from optuna_cmfbo.attributes import COST
+from optuna_cmfbo.attributes import COST, SIGMA, TRACE
 
 
 def moving_quadratic(trial: optuna.Trial) -> float:
@@ -31,7 +31,9 @@ def moving_quadratic(trial: optuna.Trial) -> float:
     return float(1.0 - np.sum((x - c) ** 2))
 
 
-def after_the_optimum(sampler: CMFBOSampler) -> tuple[float, float, float] | None:
+def after_the_optimum(
+    sampler: CMFBOSampler, dump: bool = False
+) -> tuple[float, float, float] | None:
     study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(moving_quadratic, n_trials=60)
     z = np.array([t.params["z"] for t in study.trials])
@@ -42,6 +44,15 @@ def after_the_optimum(sampler: CMFBOSampler) -> tuple[float, float, float] | Non
     if hits.size == 0:
         return None
     later = slice(int(hits[0]) + 1, None)
+    if dump:  # the z_max queries after the optimum: x, value, sigma(x, z_max), epsilon
+        for t in study.trials[later]:
+            if t.params["z"] == 1.0:
+                trace = t.user_attrs.get(TRACE, {})
+                print(
+                    f"    trial {t.number}: x=({t.params['x0']:.3f}, {t.params['x1']:.3f}) "
+                    f"value={t.value:.4f} sigma={t.user_attrs.get(SIGMA, float('nan')):.4f} "
+                    f"epsilon={trace.get('epsilon', float('nan')):.4f}"
+                )
     return float(cost[later][z[later] == 1.0].sum()), float(cost[later].sum()), float(best[-1])
 
 
@@ -49,13 +60,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--variants", default="base")
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--dump", action="store_true", help="print the later z_max queries")
     args = parser.parse_args()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     print("| variant | seed | z_max cost after the optimum | cost after it | share | final best |")
     print("|---|---|---|---|---|---|")
     for variant in args.variants.split(","):
         for seed in range(args.seeds):
-            out = after_the_optimum(CMFBOSampler(seed=seed, **options_of(variant)))
+            out = after_the_optimum(CMFBOSampler(seed=seed, **options_of(variant)), dump=args.dump)
             if out is None:
                 print(f"| {variant} | {seed} | optimum not found | | | |", flush=True)
                 continue

@@ -766,7 +766,7 @@ def test_after_convergence_the_budget_buys_cheap_fidelities() -> None:
     # fallback's climb alone (known_surface=False, the default before the seventh session) the
     # remaining ~40 trials went to z_max at corners and far points whose answer the model knew:
     # 47.3 of the 47.5 cost units after the optimum (seed 0). With known_surface (the default)
-    # a handful of z_max queries where sigma(x, z_max) >= epsilon, then cheap ones: 7.7 of 11.6.
+    # a handful of z_max queries where sigma(x, z_max) >= epsilon, then cheap ones: 4.4 of 8.6.
     at_z_max, total, best, _ = _cost_after_the_optimum(CMFBOSampler(seed=0, known_surface=False))
     assert at_z_max >= 0.9 * total
     at_z_max, total, best, _ = _cost_after_the_optimum(CMFBOSampler(seed=0))
@@ -777,9 +777,8 @@ def test_after_convergence_the_budget_buys_cheap_fidelities() -> None:
     assert at_z_max <= 0.5 * total
     assert best >= 0.99
     # min_gain: no full evaluation once no x can beat the incumbent by 2% of the range.
-    # NOTE (seventh session): with fidelity_noise (the default since) three z_max queries
-    # follow the optimum, all within 0.09 of it (0.9925, 0.9921, then 0.997: refinement, whose
-    # UCB beat the incumbent by more than min_gain), 3.3 of 10.7 cost units; before, none.
+    # NOTE (seventh session): with fidelity_noise (the default since) a few z_max queries
+    # follow the optimum, near it: refinements whose UCB beat the incumbent by min_gain.
     at_z_max, total, best, far = _cost_after_the_optimum(CMFBOSampler(seed=0, min_gain=0.02))
     assert at_z_max <= 0.5 * total
     assert far <= 0.15  # no corner or far-off point at z_max
