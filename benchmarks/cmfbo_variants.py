@@ -61,6 +61,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "cheap": {"cheap_fallback": True},
     "rn5": {"redundant_noise_floor": 0.5},
     "ks": {"known_surface": True},
+    "xc": {"explore_correlation": True},
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

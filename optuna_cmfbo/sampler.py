@@ -120,6 +120,10 @@ class CMFBOSampler(FidelityGPSampler):
             unchanged on the race functions and, once the optimum is known, stops the full
             evaluations at points whose answer the model knows (docs/sampler.md, "When the
             sampler has converged").
+        explore_correlation: weight the exploration term of eq. 8 at a level z < z_max by the
+            fitted correlation of z with z_max (``progressive_acquisition(
+            explore_correlation=)``): a cheap level explores only as much of the z_max
+            uncertainty as it can carry. Off by default (eq. 8 as written).
         priors: fit the GP by maximum a posteriori with the priors of Optuna's GPSampler
             (``FidelityGP(priors=True)``, the baselines' default) instead of maximum likelihood.
         fidelity_lengthscales: x length scales that depend on z, l_x(z) = l_x0 (1 + a (1 - z))
@@ -204,6 +208,7 @@ class CMFBOSampler(FidelityGPSampler):
         priors: bool = False,
         cheap_fallback: bool = False,
         known_surface: bool = True,
+        explore_correlation: bool = False,
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = True,
         z_max_acquisition: str = "ucb",
@@ -252,6 +257,7 @@ class CMFBOSampler(FidelityGPSampler):
         self._min_gain = None if min_gain is None else float(min_gain)
         self._cheap_fallback = bool(cheap_fallback)
         self._known_surface = bool(known_surface)
+        self._explore_correlation = bool(explore_correlation)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -404,6 +410,7 @@ class CMFBOSampler(FidelityGPSampler):
             min_gain=self.scaled_min_gain(gp),
             cheap_fallback=self._cheap_fallback,
             known_surface=self._known_surface,
+            explore_correlation=self._explore_correlation,
             epsilon_floor=gp.noise_std if self._gp_options["fidelity_noise"] else None,
             z_max_acquisition=self._z_max_acquisition,
             cost_ratio=cost_ratio,

@@ -562,3 +562,33 @@ def _run_seeded(gp: FidelityGP, seed: int, **kwargs: Any) -> ProgressiveResult:
         n_candidates=200,
         **kwargs,
     )
+
+
+def _gp_known_left_half(l_z: float) -> FidelityGP:
+    """A bump at x = 0.25 observed at z = 0 and z_max on x <= 0.5; nothing on x > 0.5."""
+    x_left = np.linspace(0.0, 0.5, 11)
+    X = np.concatenate([x_left, x_left])[:, None]
+    z = np.concatenate([np.zeros(11), np.ones(11)])
+    y = np.exp(-0.5 * ((X[:, 0] - 0.25) / 0.1) ** 2)
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.1]), l_z, 1.0, 1e-6))
+    gp.fit(X, z, y, optimize=False)
+    return gp
+
+
+def test_explore_correlation_keeps_an_uncorrelated_level_on_its_own_mean() -> None:
+    # l_z = 0.25: z_min and z_max are nearly uncorrelated (rho = exp(-8)). Eq. 8 at z_min
+    # chooses the unexplored right half for its sigma at z_max; weighted by rho, the z_min step
+    # follows the mean at z_min, the bump at 0.25.
+    gp = _gp_known_left_half(0.25)
+    plain = _run(gp, 0.0, beta=25.0)
+    weighted = _run(gp, 0.0, beta=25.0, explore_correlation=True)
+    assert plain.x_path[0][0] > 0.5
+    assert abs(weighted.x_path[0][0] - 0.25) < 0.05
+
+
+def test_explore_correlation_changes_nothing_when_the_levels_are_correlated() -> None:
+    gp = _gp_known_left_half(20.0)  # rho(z_min) = exp(-1 / 800): nearly 1
+    plain = _run(gp, 0.0, beta=25.0)
+    weighted = _run(gp, 0.0, beta=25.0, explore_correlation=True)
+    np.testing.assert_allclose(weighted.x_path[0], plain.x_path[0], atol=1e-3)

@@ -273,6 +273,7 @@ def progressive_acquisition(
     refocus: bool = False,
     flat_lengthscale: float | None = None,
     known_surface: bool = False,
+    explore_correlation: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -354,6 +355,12 @@ def progressive_acquisition(
             its random (or observed) value there and a raised step keeps the previous x_t's;
             None: every coordinate is optimised.
 
+        explore_correlation: the exploration term of a(x; z) at a level z < z_max is weighted
+            by the fitted correlation of the fidelities, rho(z) = k((x, z), (x, z_max)) / s^2
+            (the fidelity kernel at equal x): a(x; z) = mu(x, z) + sqrt(beta_t) rho(z)
+            sigma(x, z_max), the part of the z_max uncertainty that the level's correlation
+            can carry. False: eq. 8 as written (rho = 1 at every level).
+
     NOTE (flat_lengthscale): on `partial` the low fidelities do not show x_2, x_3, whose
     length scales the fit set at the bound 20; the acquisition is then nearly flat in them and
     L-BFGS-B ran each start to a corner: 344 of 350 z_max queries of 10 seeds had x_2, x_3 at 0
@@ -409,6 +416,15 @@ def progressive_acquisition(
     hp = gp.hyperparameters
     warp = gp if alpha is None and (hp.warp_a, hp.warp_b) != (1.0, 1.0) else None
     beta_t = ucb_beta(t, gp.dim_x) if beta is None else beta
+    origin = np.zeros((1, gp.dim_x))
+
+    def beta_at(z: float) -> float:
+        """beta_t, times rho(z)^2 with ``explore_correlation`` (1 at z_max)."""
+        if not explore_correlation or z >= z_max:
+            return beta_t
+        rho = float(gp.correlation(origin, z, origin, z_max)[0, 0])
+        return beta_t * min(max(rho, 0.0), 1.0) ** 2
+
     if local_radius is None:
         # with the z-weighted component, what only z_max shows varies on its length scales too
         widths = 0.5 * hp.shortest_lengthscales_x
@@ -442,7 +458,7 @@ def progressive_acquisition(
 
     def global_argmax(z: float) -> tuple[UCB, np.ndarray, float, float]:
         """Multi-start argmax of a(x; z) (eq. 8), projected; with sigma(x, z)."""
-        acquisition = UCB(gp, z, beta_t, z_max)
+        acquisition = UCB(gp, z, beta_at(z), z_max)
         chooser: Acquisition = acquisition
         if use_ei and z >= z_max:
             chooser = LogEI(gp, z_max, ei_best())
@@ -490,7 +506,7 @@ def progressive_acquisition(
 
         def climb_to(z: float, start: np.ndarray) -> tuple[UCB, np.ndarray, float, float]:
             """The argmax at fidelity z started at ``start`` (log EI at z_max when asked)."""
-            acquisition = UCB(gp, z, beta_t, z_max)
+            acquisition = UCB(gp, z, beta_at(z), z_max)
             if use_ei and z >= z_max:
                 x, _ = local(LogEI(gp, z_max, ei_best()), start.copy())
                 value = float(acquisition(x[None, :])[0])
@@ -509,7 +525,7 @@ def progressive_acquisition(
             refocused_from = z
             _, x, _, _ = global_argmax(z_max)
             z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
-            acquisition = UCB(gp, z, beta_t, z_max)
+            acquisition = UCB(gp, z, beta_at(z), z_max)
             value = float(acquisition(x[None, :])[0])
         skipped_from = None
         promising = True
@@ -567,11 +583,11 @@ def progressive_acquisition(
                 if z <= z_min and sigma < eps_at(z_min):
                     x, sigma = most_uncertain(z_min, acquisition)
                     x_path = [x]
-                value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
+                value = float(UCB(gp, z, beta_at(z), z_max)(x[None, :])[0])
             elif sigma < known:
                 # Climb again, from z_min, at that x; query the first z it does not know.
                 z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
-                value = float(UCB(gp, z, beta_t, z_max)(x[None, :])[0])
+                value = float(UCB(gp, z, beta_at(z), z_max)(x[None, :])[0])
     return ProgressiveResult(
         x=x,
         z=z,
