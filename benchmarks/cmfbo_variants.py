@@ -37,10 +37,13 @@ OPTIONS: dict[str, dict[str, Any]] = {
         "flat_lengthscale": None,
         "fidelity_noise": False,
         "known_surface": False,
+        "explore_correlation": False,
     },
     # the defaults of the sixth session (fidelity_noise and known_surface off; on since the
     # seventh)
-    "d6": {"fidelity_noise": False, "known_surface": False},
+    "d6": {"fidelity_noise": False, "known_surface": False, "explore_correlation": False},
+    # the defaults of the seventh session (explore_correlation off; on since the eighth)
+    "d7": {"explore_correlation": False},
     "ls": {"fidelity_lengthscales": True},
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},

@@ -123,7 +123,8 @@ class CMFBOSampler(FidelityGPSampler):
         explore_correlation: weight the exploration term of eq. 8 at a level z < z_max by the
             fitted correlation of z with z_max (``progressive_acquisition(
             explore_correlation=)``): a cheap level explores only as much of the z_max
-            uncertainty as it can carry. Off by default (eq. 8 as written).
+            uncertainty as it can carry. On by default since the eighth session of issue 6
+            (docs/race.md, "Eighth session of issue 6"); ``False`` is eq. 8 as written.
         priors: fit the GP by maximum a posteriori with the priors of Optuna's GPSampler
             (``FidelityGP(priors=True)``, the baselines' default) instead of maximum likelihood.
         fidelity_lengthscales: x length scales that depend on z, l_x(z) = l_x0 (1 + a (1 - z))
@@ -208,7 +209,7 @@ class CMFBOSampler(FidelityGPSampler):
         priors: bool = False,
         cheap_fallback: bool = False,
         known_surface: bool = True,
-        explore_correlation: bool = False,
+        explore_correlation: bool = True,
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = True,
         z_max_acquisition: str = "ucb",
