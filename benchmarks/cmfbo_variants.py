@@ -61,6 +61,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "rn3": {"redundant_noise_floor": 0.3},
     "comp": {"fidelity_component": True},
     "flat": {"flat_lengthscale": 10.0},
+    "flat2": {"flat_lengthscale": 2.0},
+    "flat1": {"flat_lengthscale": 1.0},
     "cheap": {"cheap_fallback": True},
     "rn5": {"redundant_noise_floor": 0.5},
     "ks": {"known_surface": True},
