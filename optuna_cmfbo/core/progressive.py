@@ -354,7 +354,6 @@ def progressive_acquisition(
             (``core.acquisition.flat_dimensions``) are not optimised: each multi-start keeps
             its random (or observed) value there and a raised step keeps the previous x_t's;
             None: every coordinate is optimised.
-
         explore_correlation: the exploration term of a(x; z) at a level z < z_max is weighted
             by the fitted correlation of the fidelities, rho(z) = k((x, z), (x, z_max)) / s^2
             (the fidelity kernel at equal x): a(x; z) = mu(x, z) + sqrt(beta_t) rho(z)
