@@ -766,7 +766,7 @@ def test_after_convergence_the_budget_buys_cheap_fidelities() -> None:
     # fallback's climb alone (known_surface=False, the default before the seventh session) the
     # remaining ~40 trials went to z_max at corners and far points whose answer the model knew:
     # 47.3 of the 47.5 cost units after the optimum (seed 0). With known_surface (the default)
-    # a handful of z_max queries where sigma(x, z_max) >= epsilon, then cheap ones: 4.4 of 8.6.
+    # a handful of z_max queries where sigma(x, z_max) >= epsilon, then cheap ones: 6.6 of 10.7.
     at_z_max, total, best, _ = _cost_after_the_optimum(CMFBOSampler(seed=0, known_surface=False))
     assert at_z_max >= 0.9 * total
     at_z_max, total, best, _ = _cost_after_the_optimum(CMFBOSampler(seed=0))
