@@ -67,6 +67,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "rn5": {"redundant_noise_floor": 0.5},
     "ks": {"known_surface": True},
     "xc": {"explore_correlation": True},
+    "conf": {"confirm": True},
+    "top": {"z_max_model": True},
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

@@ -13,6 +13,7 @@ argument: docs/sampler.md.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -23,10 +24,12 @@ from optuna_cmfbo._gp_sampler import (
     FidelityGPSampler,
     Observations,
     Proposal,
+    _gp_X,
     checked_flat_lengthscale,
     projection,
     ucb_at_z_max,
 )
+from optuna_cmfbo.baselines import FLAT_LENGTHSCALE
 from optuna_cmfbo.callbacks import trial_cost
 from optuna_cmfbo.core.acquisition import ucb_beta
 from optuna_cmfbo.core.boca import CostModel
@@ -125,6 +128,9 @@ class CMFBOSampler(FidelityGPSampler):
             explore_correlation=)``): a cheap level explores only as much of the z_max
             uncertainty as it can carry. On by default since the eighth session of issue 6
             (docs/race.md, "Eighth session of issue 6"); ``False`` is eq. 8 as written.
+        confirm: before Algorithm 1, evaluate at z_max the observed x whose posterior mean at
+            z_max is the largest, when that mean beats the best z_max point's by epsilon and
+            the model is not sure of it there (``progressive_acquisition(confirm=)``).
         priors: fit the GP by maximum a posteriori with the priors of Optuna's GPSampler
             (``FidelityGP(priors=True)``, the baselines' default) instead of maximum likelihood.
         fidelity_lengthscales: x length scales that depend on z, l_x(z) = l_x0 (1 + a (1 - z))
@@ -210,6 +216,8 @@ class CMFBOSampler(FidelityGPSampler):
         cheap_fallback: bool = False,
         known_surface: bool = True,
         explore_correlation: bool = True,
+        confirm: bool = False,
+        z_max_model: bool = False,
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = True,
         z_max_acquisition: str = "ucb",
@@ -259,6 +267,8 @@ class CMFBOSampler(FidelityGPSampler):
         self._cheap_fallback = bool(cheap_fallback)
         self._known_surface = bool(known_surface)
         self._explore_correlation = bool(explore_correlation)
+        self._confirm = bool(confirm)
+        self._z_max_model = bool(z_max_model)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -371,6 +381,32 @@ class CMFBOSampler(FidelityGPSampler):
             return epsilon_in_objective_units(self._min_gain, y_range)
         return self._min_gain
 
+    def _z_max_fallback(
+        self, gp: FidelityGP, space: SearchSpace, obs: Observations, rng: np.random.Generator
+    ) -> Callable[[], np.ndarray | None]:
+        """``z_max_model``'s callable: GP-UCB's query from a GP on the z_max observations alone
+        (``GPUCBSampler``'s model and acquisition), None with fewer than 2 of them."""
+
+        def propose() -> np.ndarray | None:
+            if obs.z is None:
+                return None
+            top = np.abs(obs.z - 1.0) <= 1e-9
+            if int(np.sum(top)) < 2:
+                return None
+            single = FidelityGP(gp.dim_x, has_fidelity=False, seed=self._seed)
+            single.fit(_gp_X(space, obs.X)[top], None, obs.y[top])
+            return ucb_at_z_max(
+                single,
+                int(np.sum(top)) + 1,
+                self._n_starts,
+                self._n_candidates,
+                rng,
+                projection(space),
+                flat_lengthscale=FLAT_LENGTHSCALE,
+            ).x
+
+        return propose
+
     def _propose(
         self,
         study: optuna.Study,
@@ -412,6 +448,8 @@ class CMFBOSampler(FidelityGPSampler):
             cheap_fallback=self._cheap_fallback,
             known_surface=self._known_surface,
             explore_correlation=self._explore_correlation,
+            confirm=self._confirm,
+            z_max_fallback=self._z_max_fallback(gp, space, obs, rng) if self._z_max_model else None,
             epsilon_floor=gp.noise_std if self._gp_options["fidelity_noise"] else None,
             z_max_acquisition=self._z_max_acquisition,
             cost_ratio=cost_ratio,
@@ -434,6 +472,10 @@ class CMFBOSampler(FidelityGPSampler):
             trace["skipped_from"] = float(result.skipped_from)
         if result.refocused_from is not None:
             trace["refocused_from"] = float(result.refocused_from)
+        if result.confirmed:
+            trace["confirmed"] = True
+        if result.from_z_max_fallback:
+            trace["z_max_model"] = True
         return Proposal(
             x=result.x,
             z=float(result.z),

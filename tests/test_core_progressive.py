@@ -592,3 +592,83 @@ def test_explore_correlation_changes_nothing_when_the_levels_are_correlated() ->
     plain = _run(gp, 0.0, beta=25.0)
     weighted = _run(gp, 0.0, beta=25.0, explore_correlation=True)
     np.testing.assert_allclose(weighted.x_path[0], plain.x_path[0], atol=1e-3)
+
+
+def _gp_best_seen_below_z_max(y_high: float) -> FidelityGP:
+    """Low values observed at z_max on x <= 0.3; one point x = 0.7 at z = 0.8 worth y_high."""
+    x_top = np.linspace(0.0, 0.3, 4)
+    X = np.concatenate([x_top, [0.7]])[:, None]
+    z = np.concatenate([np.ones(4), [0.8]])
+    y = np.concatenate([np.full(4, 0.2), [y_high]])
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.15]), 1.0, 1.0, 1e-6))
+    gp.fit(X, z, y, optimize=False)
+    return gp
+
+
+def test_confirm_evaluates_the_best_point_seen_below_z_max_at_z_max() -> None:
+    gp = _gp_best_seen_below_z_max(1.0)
+    plain = _run(gp, 0.05 * gp.y_range)
+    confirmed = _run(gp, 0.05 * gp.y_range, confirm=True)
+    assert plain.z < 1.0  # Algorithm 1 stays low: sigma(x, z_min) is not below epsilon there
+    assert confirmed.confirmed
+    assert confirmed.z == 1.0 and confirmed.z_path == [1.0]
+    np.testing.assert_allclose(confirmed.x, [0.7])
+    assert confirmed.sigma >= 0.05 * gp.y_range
+
+
+def test_confirm_leaves_algorithm_1_alone_when_the_best_point_is_no_better() -> None:
+    # the z = 0.8 point is worth no more than the z_max points: nothing to confirm
+    gp = _gp_best_seen_below_z_max(0.2)
+    plain = _run(gp, 0.05 * gp.y_range)
+    confirmed = _run(gp, 0.05 * gp.y_range, confirm=True)
+    assert not confirmed.confirmed
+    np.testing.assert_allclose(confirmed.x, plain.x)
+    assert confirmed.z == plain.z
+
+
+def test_confirm_does_not_repeat_a_point_known_at_z_max() -> None:
+    # the best point has been evaluated at z_max: its sigma there is below the threshold
+    x = np.array([[0.2], [0.7], [0.7]])
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.15]), 1.0, 1.0, 1e-6))
+    gp.fit(x, np.array([1.0, 0.8, 1.0]), np.array([0.2, 1.0, 1.0]), optimize=False)
+    assert not _run(gp, 0.05 * gp.y_range, confirm=True).confirmed
+
+
+def test_z_max_fallback_replaces_the_global_argmax_of_a_redundant_query() -> None:
+    gp = _gp_known_top_unknown_half()
+    epsilon = 0.02 * gp.y_range
+    old = _run(gp, epsilon, beta=1.0, redundant_fallback=True)
+    assert old.redundant and old.x[0] > 0.5  # the global UCB argmax: the unknown half
+    calls: list[int] = []
+
+    def other() -> np.ndarray:
+        calls.append(1)
+        return np.array([0.7])
+
+    result = _run(gp, epsilon, beta=1.0, redundant_fallback=True, z_max_fallback=other)
+    assert calls and result.redundant and result.from_z_max_fallback and result.z == 1.0
+    np.testing.assert_allclose(result.x, [0.7])
+    assert result.sigma == pytest.approx(float(gp.predict(np.array([[0.7]]), 1.0)[1][0]))
+
+
+def test_z_max_fallback_is_ignored_where_this_gp_knows_z_max_or_it_has_no_query() -> None:
+    gp = _gp_known_top_unknown_half()
+    epsilon = 0.02 * gp.y_range
+    old = _run(gp, epsilon, beta=1.0, redundant_fallback=True)
+    # x = 0.25 is observed at z_max: a repeat, so the GP's own fallback is kept
+    known = _run(
+        gp, epsilon, beta=1.0, redundant_fallback=True, z_max_fallback=lambda: np.array([0.25])
+    )
+    none = _run(gp, epsilon, beta=1.0, redundant_fallback=True, z_max_fallback=lambda: None)
+    for result in (known, none):
+        assert not result.from_z_max_fallback
+        np.testing.assert_allclose(result.x, old.x)
+        assert result.z == old.z
+
+    # no redundant query: the callable is not asked
+    def fail() -> np.ndarray:
+        raise AssertionError("asked without a redundant query")
+
+    _run(gp, epsilon, beta=1.0, z_max_fallback=fail)

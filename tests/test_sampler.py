@@ -928,3 +928,34 @@ def test_the_sampler_fits_the_z_weighted_component_and_keeps_flat_coordinates(
     study.optimize(objective, n_trials=10)
     assert len(seen) == 5  # after the 5 startup trials
     assert all(variance > 0 and flat == 10.0 for variance, flat in seen)
+
+
+def _misleading_study(**kwargs: Any) -> optuna.Study:
+    from optuna_cmfbo.test_functions import get_function
+
+    study = optuna.create_study(direction="maximize", sampler=_sampler(**kwargs))
+    study.optimize(get_function("misleading").make_objective(), n_trials=30)
+    return study
+
+
+def test_z_max_model_queries_the_x_of_a_gp_on_the_z_max_trials_alone() -> None:
+    study = _misleading_study(z_max_model=True)
+    chosen = [t for t in study.trials if t.user_attrs.get(attrs.TRACE, {}).get("z_max_model")]
+    assert chosen, "no redundant query went to the z_max model in 30 trials"
+    for trial in chosen:
+        assert trial.params["z"] == 1.0 and trial.user_attrs[attrs.TRACE]["redundant"]
+        before = [t for t in study.trials[: trial.number] if t.params["z"] == 1.0]
+        assert len(before) >= 2
+    plain = _misleading_study()
+    assert not any(t.user_attrs.get(attrs.TRACE, {}).get("z_max_model") for t in plain.trials)
+
+
+def test_confirm_sends_an_observed_x_to_z_max() -> None:
+    study = _misleading_study(confirm=True)
+    chosen = [t for t in study.trials if t.user_attrs.get(attrs.TRACE, {}).get("confirmed")]
+    assert chosen, "confirm never fired in 30 trials"
+    for trial in chosen:
+        assert trial.params["z"] == 1.0
+        x = (trial.params["x_0"], trial.params["x_1"])
+        seen = [(t.params["x_0"], t.params["x_1"]) for t in study.trials[: trial.number]]
+        assert x in seen  # an observed x, evaluated again at z_max

@@ -913,6 +913,10 @@ class FidelityGP:
             return np.full(m, self._y_mean)
         return self._y_mean + self._trend_slope * np.broadcast_to(z, (m,))
 
+    def prior_mean(self, z: float) -> float:
+        """The prior mean at fidelity z (objective units): y_mean, plus the trend's slope z."""
+        return float(self._mean_at(np.array([float(z)]), 1)[0])
+
     def _noise_at(self, z: np.ndarray | None, n: int) -> np.ndarray:
         """Noise variance (standardised units) of n observations at z: noise + c (1 - z)^2."""
         hp = self._hp

@@ -61,7 +61,9 @@ class ProgressiveResult:
     at a point already known (sigma < epsilon) and x is the global argmax of a(x; z_max)
     instead (``redundant_fallback=True``); skipped_from: the fidelity at which Algorithm 1
     stopped when ``skip_levels`` sent the query to a higher one (None: not skipped);
-    refocused_from: the same when ``refocus`` replaced an unpromising intermediate stop.
+    refocused_from: the same when ``refocus`` replaced an unpromising intermediate stop;
+    confirmed: the query is ``confirm``'s z_max evaluation of the best observed x;
+    from_z_max_fallback: x is ``z_max_fallback``'s query (the redundant query's replacement).
     """
 
     x: np.ndarray
@@ -73,6 +75,8 @@ class ProgressiveResult:
     redundant: bool = False
     skipped_from: float | None = None
     refocused_from: float | None = None
+    confirmed: bool = False
+    from_z_max_fallback: bool = False
 
 
 def epsilon_in_objective_units(epsilon: float, y_range: float) -> float:
@@ -162,6 +166,24 @@ def _incumbent(gp: FidelityGP, z_max: float) -> float:
     if not np.any(at_top):
         return -np.inf
     return float(np.max(gp.predict(gp.X_train[at_top], z_max)[0]))
+
+
+def _confirm_candidate(
+    gp: FidelityGP, z_max: float, known: float, margin: float
+) -> tuple[np.ndarray, float] | None:
+    """``confirm``'s query: the observed x of the largest lower bound mu - sigma at z_max, and
+    sigma(x, z_max) there, if sigma >= known and the bound beats the incumbent (the prior mean
+    at z_max without one) by margin; None otherwise.
+    """
+    mean, std = gp.predict(gp.X_train, z_max)
+    lower = mean - std
+    k = int(np.argmax(lower))
+    incumbent = _incumbent(gp, z_max)
+    if not np.isfinite(incumbent):
+        incumbent = float(gp.prior_mean(z_max))
+    if std[k] >= known and lower[k] > incumbent + margin:
+        return gp.X_train[k].copy(), float(std[k])
+    return None
 
 
 EpsilonAt = Callable[[float], float]
@@ -274,6 +296,8 @@ def progressive_acquisition(
     flat_lengthscale: float | None = None,
     known_surface: bool = False,
     explore_correlation: bool = False,
+    confirm: bool = False,
+    z_max_fallback: Callable[[], np.ndarray | None] | None = None,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -359,6 +383,18 @@ def progressive_acquisition(
             (the fidelity kernel at equal x): a(x; z) = mu(x, z) + sqrt(beta_t) rho(z)
             sigma(x, z_max), the part of the z_max uncertainty that the level's correlation
             can carry. False: eq. 8 as written (rho = 1 at every level).
+        confirm: before Algorithm 1, take the observed x (any fidelity) with the largest
+            lower bound mu(x, z_max) - sigma(x, z_max); if the model is not sure of it there
+            (sigma(x, z_max) >= the redundancy threshold, ``redundant_epsilon``) and the bound
+            beats the incumbent (the best mean at an x observed at z_max; the prior mean at
+            z_max before one exists) by ``epsilon``, query it at z_max: a point the model
+            already believes better than every z_max point is evaluated where it counts.
+            False: no such step.
+        z_max_fallback: with ``redundant_fallback``, a callable giving the x of another
+            model's z_max query (e.g. GP-UCB on the z_max observations alone), or None when it
+            has none: a redundant z_max query goes there instead of the global argmax of a(x;
+            z_max) whenever this GP is not sure of that x at z_max either (sigma >= the
+            redundancy threshold). None: no such model.
 
     NOTE (flat_lengthscale): on `partial` the low fidelities do not show x_2, x_3, whose
     length scales the fit set at the bound 20; the acquisition is then nearly flat in them and
@@ -498,7 +534,22 @@ def progressive_acquisition(
         def eps_at(z: float) -> float:
             return max(float(epsilon), float(floor(z)))
 
+    known = epsilon if redundant_epsilon is None else redundant_epsilon
     with gp.blas_limit():
+        if confirm:
+            top = _confirm_candidate(gp, z_max, known, float(epsilon))
+            if top is not None:
+                x, sigma = top
+                value = float(UCB(gp, z_max, beta_t, z_max)(x[None, :])[0])
+                return ProgressiveResult(
+                    x=x,
+                    z=float(z_max),
+                    z_path=[float(z_max)],
+                    sigma=sigma,
+                    acquisition=value,
+                    x_path=[x],
+                    confirmed=True,
+                )
         z = float(z_min)
         acquisition, x, value, sigma = global_argmax(z)
         z_path, x_path = [z], [x]
@@ -553,13 +604,25 @@ def progressive_acquisition(
             acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
             x_path.append(x)
-        known = epsilon if redundant_epsilon is None else redundant_epsilon
         threshold = -np.inf
         if redundant_fallback and min_gain is not None and z >= z_max:
             threshold = _incumbent(gp, z_max) + min_gain
 
         redundant = bool(redundant_fallback and z >= z_max and (sigma < known or value < threshold))
-        if redundant:
+        x_other = None
+        if redundant and z_max_fallback is not None:
+            x_other = z_max_fallback()
+            if x_other is not None:
+                x_other = np.asarray(x_other, dtype=float).reshape(gp.dim_x)
+                if float(gp.predict(x_other[None, :], z_max)[1][0]) < known:
+                    x_other = None
+        if redundant and x_other is not None:
+            x = x_other
+            acquisition = UCB(gp, z, beta_at(z), z_max)
+            value = float(acquisition(x[None, :])[0])
+            sigma = float(gp.predict(x[None, :], z)[1][0])
+            x_path[-1] = x
+        elif redundant:
             acquisition, x, value, sigma = global_argmax(z)
             x_path[-1] = x
             converged = value < threshold
@@ -597,4 +660,5 @@ def progressive_acquisition(
         redundant=redundant,
         skipped_from=skipped_from,
         refocused_from=refocused_from,
+        from_z_max_fallback=x_other is not None,
     )
