@@ -65,6 +65,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "flat1": {"flat_lengthscale": 1.0},
     "cheap": {"cheap_fallback": True},
     "rn5": {"redundant_noise_floor": 0.5},
+    "rn8": {"redundant_noise_floor": 0.8},
     "ks": {"known_surface": True},
     "xc": {"explore_correlation": True},
     "conf": {"confirm": True},
