@@ -41,9 +41,16 @@ OPTIONS: dict[str, dict[str, Any]] = {
     },
     # the defaults of the sixth session (fidelity_noise and known_surface off; on since the
     # seventh)
-    "d6": {"fidelity_noise": False, "known_surface": False, "explore_correlation": False},
+    "d6": {
+        "fidelity_noise": False,
+        "known_surface": False,
+        "explore_correlation": False,
+        "redundant_noise_floor": 0.3,
+    },
     # the defaults of the seventh session (explore_correlation off; on since the eighth)
-    "d7": {"explore_correlation": False},
+    "d7": {"explore_correlation": False, "redundant_noise_floor": 0.3},
+    # the defaults of the eighth session (redundant_noise_floor 0.3; 0.5 since the ninth)
+    "d8": {"redundant_noise_floor": 0.3},
     "ls": {"fidelity_lengthscales": True},
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},

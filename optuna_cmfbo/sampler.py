@@ -157,8 +157,8 @@ class CMFBOSampler(FidelityGPSampler):
             since the sixth session of issue 6 (False: the constant mean of the paper).
         redundant_noise_floor: the std below which a z_max query counts as known (the
             fallback of ``avoid_redundant``) is at least this fraction of the GP's fitted noise
-            std (default 0.3, since the sixth session of issue 6); 0: a tenth of the
-            range-scaled epsilon only (``redundant_epsilon``).
+            std (default 0.5 since the ninth session of issue 6, 0.3 since the sixth); 0: a
+            tenth of the range-scaled epsilon only (``redundant_epsilon``).
         beta_scale: beta_t of the UCB is ``beta_scale`` times the paper's 0.2 d log(2t) (1:
             the paper's).
         refocus: when Algorithm 1 stops at an intermediate level at an x whose UCB at z_max
@@ -228,7 +228,7 @@ class CMFBOSampler(FidelityGPSampler):
         beta_scale: float = 1.0,
         numpy_fit: bool = False,
         z_trend: bool = True,
-        redundant_noise_floor: float = 0.3,
+        redundant_noise_floor: float = 0.5,
         fidelity_component: bool = False,
         flat_lengthscale: float | None = 10.0,
     ) -> None:
@@ -360,6 +360,12 @@ class CMFBOSampler(FidelityGPSampler):
         fired, and on `misleading` CMFBO re-evaluated the decoy's top at z_max to the end of
         the budget (0/10 seeds within 5 %, final regret 0.405). With a floor of 0.3 noise_std
         (one more observation would remove less than 9 % of the variance there) it leaves.
+        With 0.3 it still left after some 11 repeats (noisy `misleading`, 13 z_max
+        evaluations of the decoy's top in a row; 33.8 cost units to 5 % against GPSampler's
+        16); with 0.5 (under 20 % of the variance) after about 4: 22.0 (10 seeds), and
+        noisy `biased-noisy` 3/10 -> 5/10 seeds, noisy `curriculum` 5/10 -> 4/10 (docs/race.md,
+        "Ninth session of issue 6"). 0.8 reached 16.3 on noisy `misleading` but left the
+        refinements near `curriculum`'s and `narrowing`'s optimum too soon (3/10, 1/10).
         """
         y_range = gp.y_range
         if y_range > 0 and math.isfinite(y_range):

@@ -210,8 +210,11 @@ def test_redundant_noise_floor_raises_the_known_threshold_to_a_share_of_the_nois
     assert 0.3 * noise_std > tenth
     off = _sampler(redundant_noise_floor=0.0)
     assert off.redundant_epsilon(noisy) == pytest.approx(tenth)  # 0: no floor
-    floored = _sampler()  # the default since the sixth session of issue 6: 0.3
-    assert floored.redundant_epsilon(noisy) == pytest.approx(0.3 * noise_std)
+    floored = _sampler()  # the default since the ninth session of issue 6: 0.5
+    assert floored.redundant_epsilon(noisy) == pytest.approx(0.5 * noise_std)
+    assert _sampler(redundant_noise_floor=0.3).redundant_epsilon(noisy) == pytest.approx(
+        0.3 * noise_std
+    )
     clean = FidelityGP(1, seed=0)
     clean.fit(X, z, np.sin(6 * X[:, 0]) + z)  # fitted noise near zero: the tenth stays
     assert floored.redundant_epsilon(clean) == pytest.approx(0.1 * 0.02 * clean.y_range)
