@@ -128,9 +128,16 @@ class CMFBOSampler(FidelityGPSampler):
             explore_correlation=)``): a cheap level explores only as much of the z_max
             uncertainty as it can carry. On by default since the eighth session of issue 6
             (docs/race.md, "Eighth session of issue 6"); ``False`` is eq. 8 as written.
-        confirm: before Algorithm 1, evaluate at z_max the observed x whose posterior mean at
-            z_max is the largest, when that mean beats the best z_max point's by epsilon and
-            the model is not sure of it there (``progressive_acquisition(confirm=)``).
+        confirm: before Algorithm 1, evaluate at z_max the observed x whose lower bound
+            mu(x, z_max) - sigma(x, z_max) is the largest, when that bound beats the best
+            z_max point's mean by epsilon and the model is not sure of x there
+            (``progressive_acquisition(confirm=)``). Opt-in: mixed over the race functions
+            (docs/race.md, "Ninth session of issue 6").
+        z_max_model: with ``avoid_redundant``, a redundant z_max query takes its x from
+            GP-UCB on the z_max trials alone (``GPUCBSampler``'s model and acquisition, at least
+            2 z_max trials) where this GP is not sure of that x at z_max either
+            (``progressive_acquisition(z_max_fallback=)``). Opt-in: no help on `misleading`
+            or `partial` (docs/race.md, "Ninth session of issue 6").
         priors: fit the GP by maximum a posteriori with the priors of Optuna's GPSampler
             (``FidelityGP(priors=True)``, the baselines' default) instead of maximum likelihood.
         fidelity_lengthscales: x length scales that depend on z, l_x(z) = l_x0 (1 + a (1 - z))
