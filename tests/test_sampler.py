@@ -622,11 +622,16 @@ def test_no_known_point_is_re_evaluated_at_z_max() -> None:
 
 
 def test_redundant_epsilon_is_a_tenth_of_the_range_scaled_epsilon() -> None:
-    sampler = _sampler(epsilon=0.05)
+    sampler = _sampler(epsilon=0.05, redundant_noise_floor=0.0)
     study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(curriculum, n_trials=5)
-    assert sampler._gp is not None
-    assert sampler.redundant_epsilon(sampler._gp) == pytest.approx(0.1 * 0.05 * sampler._gp.y_range)
+    gp = sampler._gp
+    assert gp is not None
+    tenth = 0.1 * 0.05 * gp.y_range
+    assert sampler.redundant_epsilon(gp) == pytest.approx(tenth)
+    # the default noise floor only raises it, to half the fitted noise std at z_max
+    floored = _sampler(epsilon=0.05)
+    assert floored.redundant_epsilon(gp) == pytest.approx(max(tenth, 0.5 * gp.noise_std(1.0)))
 
 
 def test_max_lengthscale_z_bounds_the_fit() -> None:
