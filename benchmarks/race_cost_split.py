@@ -19,6 +19,7 @@ import collections
 import csv
 import math
 
+from optuna_cmfbo.fidelity import FULL_FIDELITY_TOLERANCE
 from optuna_cmfbo.test_functions import get_function
 
 
@@ -30,7 +31,8 @@ def cost_split(
     count: dict[str, int] = collections.defaultdict(int)
     for row in sorted(rows, key=lambda r: int(r["trial"])):
         z = float(row["z"])
-        level = "z = 0" if z <= 1e-9 else ("z_max" if z >= 1.0 - 1e-9 else "0 < z < 1")
+        top = z >= 1.0 - FULL_FIDELITY_TOLERANCE
+        level = "z = 0" if z <= FULL_FIDELITY_TOLERANCE else ("z_max" if top else "0 < z < 1")
         cost[level] += float(row["cost"])
         count[level] += 1
         best = float(row["best_z_max"])

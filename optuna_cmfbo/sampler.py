@@ -35,7 +35,7 @@ from optuna_cmfbo.core.acquisition import ucb_beta
 from optuna_cmfbo.core.boca import CostModel
 from optuna_cmfbo.core.gp import FidelityGP, check_component_options
 from optuna_cmfbo.core.progressive import epsilon_in_objective_units, progressive_acquisition
-from optuna_cmfbo.fidelity import normalized_fidelity
+from optuna_cmfbo.fidelity import FULL_FIDELITY_TOLERANCE, normalized_fidelity
 from optuna_cmfbo.search_space import SearchSpace
 
 __all__ = ["CMFBOSampler"]
@@ -403,14 +403,15 @@ class CMFBOSampler(FidelityGPSampler):
         def propose() -> np.ndarray | None:
             if obs.z is None:
                 return None
-            top = np.abs(obs.z - 1.0) <= 1e-9
-            if int(np.sum(top)) < 2:
+            top = obs.z >= 1.0 - FULL_FIDELITY_TOLERANCE  # as fidelity.is_z_max, vectorised
+            n_top = int(np.count_nonzero(top))
+            if n_top < 2:
                 return None
             single = FidelityGP(gp.dim_x, has_fidelity=False, seed=self._seed)
             single.fit(_gp_X(space, obs.X)[top], None, obs.y[top])
             return ucb_at_z_max(
                 single,
-                int(np.sum(top)) + 1,
+                n_top + 1,
                 self._n_starts,
                 self._n_candidates,
                 rng,
