@@ -501,12 +501,15 @@ class FidelityGPSampler(BaseSampler):
         space: SearchSpace,
         names: Sequence[str],
         obs: Observations | None = None,
+        *,
+        failed: bool = False,
     ) -> list[dict[str, Any]]:
         """Parameters of the other trials (``_proposals.known_proposals``) in this space;
-        with ``obs``, those not among its observations (RUNNING, enqueued, or finished since)."""
+        with ``obs``, those not among its observations (RUNNING, enqueued, or finished since);
+        with ``failed``, FAIL trials too."""
         exclude = () if obs is None else {t.number for t in obs.trials}
         found = _proposals.known_proposals(
-            study, trial, _load_proposal, _has_proposal, exclude=exclude
+            study, trial, _load_proposal, _has_proposal, exclude=exclude, failed=failed
         )
         return [p for p in found if _contains(space, p, names)]
 
@@ -531,7 +534,8 @@ class FidelityGPSampler(BaseSampler):
         while True:
             with _proposals.turn(study, trial, timeout=_PROPOSAL_WAIT_S) as wait:
                 waited += wait
-                known = self._known_points(study, trial, space, names)
+                # a failed point too: its retry may not have been added yet
+                known = self._known_points(study, trial, space, names, failed=True)
                 close = _proposals.close_proposals(space, names, params, known, _DUPLICATE_TOL)
                 if close and moves == _MAX_REPROPOSALS:
                     # NOTE: seen at a corner of the cube that an observation already holds: the

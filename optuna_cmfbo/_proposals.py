@@ -4,7 +4,8 @@ Two workers that fit the same GP at the same moment propose the same point, each
 other's proposal is visible. The rule that prevents it (used by ``FidelityGPSampler``): after the
 acquisition optimisation a trial takes its :func:`turn` and, while it holds it, compares its
 proposal with the :func:`known_proposals` of the other trials (RUNNING trials that saved a
-proposal or set a parameter, enqueued trials with fixed parameters, and every COMPLETE or PRUNED
+proposal or set a parameter, WAITING trials with parameters (enqueued, or a retry of a failed
+trial), failed trials (whose retry may be about to be added), and every COMPLETE or PRUNED
 trial, including those that finished after its GP was fitted); if one lies within ``tol``
 (max-norm in the unit cube of (x, z), :func:`close_proposals`) it conditions on it and proposes
 again; then it saves its final proposal and gives the turn up. Turns are mutually exclusive, so
@@ -94,25 +95,32 @@ def known_proposals(
     is_saved: Callable[[FrozenTrial], bool],
     *,
     exclude: Collection[int] = (),
+    failed: bool = False,
 ) -> list[dict[str, Any]]:
     """The parameters of the other trials that are, will be or were evaluated.
 
     Read from the storage now: RUNNING trials that saved a proposal (``is_saved``), set a
-    parameter or were enqueued with fixed parameters; WAITING trials with fixed parameters (a
-    retry, a confirmation trial); COMPLETE and PRUNED trials. FAIL trials are left out (a failed
-    point is not being evaluated; its retry, if any, is a WAITING or RUNNING trial). ``load``
-    reads a trial's parameters (saved proposal, fixed and set parameters); trials whose number is
-    in ``exclude`` (e.g. the GP's observations) are skipped.
+    parameter or were enqueued with fixed parameters; WAITING trials with fixed parameters
+    (``enqueue_trial``), parameters (a retry: ``RetryFailedTrialCallback`` adds one with the
+    failed trial's parameters) or a saved proposal; COMPLETE and PRUNED trials. FAIL trials
+    only with ``failed`` (a failed point is not being evaluated, but a retry of it may be about
+    to be added: a proposal should not repeat it). ``load`` reads a trial's parameters (saved
+    proposal, fixed and set parameters); trials whose number is in ``exclude`` (e.g. the GP's
+    observations) are skipped.
+
+    NOTE: before WAITING trials with parameters counted, a worker proposed the parameters of a
+    killed trial whose retry was waiting to be picked up, and evaluated them as a new trial
+    (tests/test_cli_optimize_postgres.py, a CI run and 1 of 2 runs under load, docs/cluster.md).
     """
     found = []
     for t in _optuna_private.uncached_trials(study):
         if t.number == trial.number or t.number in exclude:
             continue
         fixed = "fixed_params" in t.system_attrs
-        if t.state == TrialState.RUNNING:
+        if t.state in (TrialState.RUNNING, TrialState.WAITING):
             known = bool(t.params) or fixed or is_saved(t)
-        elif t.state == TrialState.WAITING:
-            known = fixed
+        elif t.state == TrialState.FAIL:
+            known = failed and (bool(t.params) or is_saved(t))
         else:
             known = t.state in (TrialState.COMPLETE, TrialState.PRUNED)
         if known:

@@ -50,7 +50,19 @@ def _no_duplicates(trials: list[FrozenTrial]) -> None:
         if "failed_trial" in b.system_attrs and b.system_attrs["failed_trial"] == a.number:
             continue  # a retry (RetryFailedTrialCallback) repeats its failed trial on purpose
         gap = float(np.max(np.abs(_vector(a) - _vector(b))))
-        assert gap > 1e-3, f"trials {a.number} and {b.number} have the same parameters"
+        assert gap > 1e-3, (
+            f"trials {a.number} and {b.number} have the same parameters: "
+            + "; ".join(_describe(t) for t in (a, b))
+        )
+
+
+def _describe(trial: FrozenTrial) -> str:
+    """What a failure of ``_no_duplicates`` needs to tell where a repeat came from."""
+    return (
+        f"trial {trial.number} {trial.state.name} params={trial.params} "
+        f"system_attrs={trial.system_attrs} worker={trial.user_attrs.get('worker')} "
+        f"phase={trial.user_attrs.get(attributes.PHASE)}"
+    )
 
 
 def _in_budget_cost(trials: list[FrozenTrial]) -> float:

@@ -107,7 +107,7 @@ def test_a_lower_ticket_goes_first_and_a_later_one_waits() -> None:
     assert waited >= 0.2
 
 
-def test_known_proposals_are_running_enqueued_and_finished_trials_but_not_failed() -> None:
+def test_known_proposals_are_running_waiting_and_finished_trials_and_failed_ones_if_asked() -> None:
     study = optuna.create_study()
     x = FloatDistribution(0.0, 1.0)
     values: dict[str, float] = {}
@@ -122,14 +122,28 @@ def test_known_proposals_are_running_enqueued_and_finished_trials_but_not_failed
     values["running"] = float(running.params["x"])
     study.ask()  # RUNNING, nothing known yet
     me = study.ask({"x": x})
-    study.enqueue_trial({"x": 0.5})  # WAITING with fixed parameters (a retry)
+    study.enqueue_trial({"x": 0.5})  # WAITING with fixed parameters
+    # WAITING with parameters, as RetryFailedTrialCallback adds the retry of a failed trial
+    study.add_trial(
+        optuna.trial.create_trial(
+            state=TrialState.WAITING,
+            params={"x": 0.25},
+            distributions={"x": x},
+            system_attrs={"failed_trial": failed.number},
+        )
+    )
+    study.add_trial(optuna.trial.create_trial(state=TrialState.WAITING))  # nothing known
 
     found = _proposals.known_proposals(
         study, _frozen(study, me), _params, lambda t: False, exclude={0}
     )
     got = sorted(p["x"] for p in found)
-    wanted = sorted([values["complete"], values["pruned"], 0.5, values["running"]])
+    wanted = sorted([values["complete"], values["pruned"], 0.5, 0.25, values["running"]])
     assert got == pytest.approx(wanted)
+    with_failed = _proposals.known_proposals(
+        study, _frozen(study, me), _params, lambda t: False, exclude={0}, failed=True
+    )
+    assert sorted(p["x"] for p in with_failed) == pytest.approx(sorted([*wanted, values["failed"]]))
 
 
 def test_close_proposals_uses_the_max_norm_in_the_unit_cube() -> None:

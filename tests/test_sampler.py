@@ -343,7 +343,9 @@ def test_same_seed_same_sequence_and_reseed_changes_it() -> None:
 
 
 # ---------------------------------------------------------------- parallel workers
-def test_two_workers_on_one_sqlite_study_get_different_proposals(tmp_path: Path) -> None:
+def test_two_workers_on_one_sqlite_study_get_different_proposals(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     storage = f"sqlite:///{tmp_path / 'workers.db'}"
     seeding = optuna.create_study(storage=storage, study_name="w", direction="maximize")
     seeding.sampler = _sampler(seed=1)
@@ -365,10 +367,11 @@ def test_two_workers_on_one_sqlite_study_get_different_proposals(tmp_path: Path)
     assert frozen_b.system_attrs[N_PENDING_KEY] == 1
     assert not np.allclose(p_a, p_b, atol=1e-3)
 
-    # The same proposal for trial b (same seed, same trial number, same observations) once
-    # trial a is no longer running: only the pending point made b go elsewhere.
-    worker_a.tell(trial_a, state=TrialState.FAIL)
+    # The same proposal for trial b (same seed, same trial number, same observations) when
+    # it knows nothing of trial a: only the pending point made b go elsewhere. (A FAIL trial
+    # would not do: a proposal never repeats a failed point either.)
     fresh = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+    monkeypatch.setattr(CMFBOSampler, "_known_points", lambda *args, **kwargs: [])
     again = fresh.sampler.sample_relative(
         fresh, fresh._storage.get_trial(trial_b._trial_id), dict(frozen_a.distributions)
     )
@@ -475,6 +478,59 @@ def test_a_trial_that_finished_while_this_one_was_fitting_is_not_proposed_again(
     assert frozen_b.system_attrs[N_OBSERVATIONS_KEY] == 4  # a was not among b's observations
     assert frozen_b.system_attrs[N_PENDING_KEY] == 1  # but b conditioned on it
     gap = max(abs(trial_a.params[k] - frozen_b.params[k]) for k in ("x", "y", "z"))
+    assert gap > 1e-3
+
+
+def test_the_waiting_retry_of_a_killed_trial_is_not_proposed_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Seen in tests/test_cli_optimize_postgres.py (a CI run, 1 of 2 runs under load): a worker
+    # killed mid-trial, its trial failed by the heartbeat and its retry added as a WAITING
+    # trial with the same parameters; another worker fitted the same observations and proposed
+    # that point again (trials 6 and 7, 2e-13 apart): WAITING trials counted only if enqueued.
+    from optuna.storages import RetryFailedTrialCallback
+
+    storage = f"sqlite:///{tmp_path / 'workers.db'}"
+    seeding = optuna.create_study(storage=storage, study_name="w", direction="maximize")
+    seeding.sampler = _sampler(seed=1)
+    seeding.optimize(curriculum, n_trials=4)
+    worker_a = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+    worker_b = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+    trial_a = worker_a.ask()
+    curriculum(trial_a)  # its parameters are set; then it is killed
+    original = CMFBOSampler._fit
+    retries: list[int] = []
+
+    def kill_a_then_fit(self: CMFBOSampler, *args: Any) -> Any:
+        if self is worker_b.sampler and not retries:
+            worker_a._storage.set_trial_state_values(trial_a._trial_id, TrialState.FAIL)
+            RetryFailedTrialCallback()(worker_a, worker_a._storage.get_trial(trial_a._trial_id))
+            retries.append(len(worker_a.trials) - 1)
+        return original(self, *args)
+
+    monkeypatch.setattr(CMFBOSampler, "_fit", kill_a_then_fit)
+    trial_b = worker_b.ask()
+    curriculum(trial_b)
+    retry = worker_b._storage.get_trial(worker_b.trials[retries[0]]._trial_id)
+    assert retry.state == TrialState.WAITING and retry.params == trial_a.params
+    frozen_b = worker_b._storage.get_trial(trial_b._trial_id)
+    assert frozen_b.system_attrs[N_OBSERVATIONS_KEY] == 4
+    assert frozen_b.system_attrs[N_PENDING_KEY] == 1  # conditioned on the waiting retry
+    gap = max(abs(trial_a.params[k] - frozen_b.params[k]) for k in ("x", "y", "z"))
+    assert gap > 1e-3
+
+
+def test_a_failed_point_is_not_proposed_again() -> None:
+    # The GP leaves FAIL trials out, so the next proposal saw the same data and went back to the
+    # failed point: an objective that fails there would fail on every later trial too.
+    study = optuna.create_study(direction="maximize", sampler=_sampler(seed=1))
+    study.optimize(curriculum, n_trials=4)
+    failed = study.ask()
+    curriculum(failed)
+    study.tell(failed, state=TrialState.FAIL)
+    following = study.ask()
+    curriculum(following)
+    gap = max(abs(failed.params[k] - following.params[k]) for k in ("x", "y", "z"))
     assert gap > 1e-3
 
 
