@@ -77,6 +77,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "xc": {"explore_correlation": True},
     "conf": {"confirm": True},
     "top": {"z_max_model": True},
+    "spread": {"spread_flat": True},
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

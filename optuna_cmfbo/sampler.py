@@ -185,6 +185,9 @@ class CMFBOSampler(FidelityGPSampler):
             multi-start search instead of running to a bound of the box
             (``progressive_acquisition(flat_lengthscale=)``); default 10 (since the sixth
             session of issue 6); None: all are optimised, as before.
+        spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the
+            space-filling value farthest from the trials that inform its fidelity instead of
+            a start's value (``progressive_acquisition(spread_flat=)``). Opt-in while measured.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -238,6 +241,7 @@ class CMFBOSampler(FidelityGPSampler):
         redundant_noise_floor: float = 0.5,
         fidelity_component: bool = False,
         flat_lengthscale: float | None = 10.0,
+        spread_flat: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -276,6 +280,7 @@ class CMFBOSampler(FidelityGPSampler):
         self._explore_correlation = bool(explore_correlation)
         self._confirm = bool(confirm)
         self._z_max_model = bool(z_max_model)
+        self._spread_flat = bool(spread_flat)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -471,6 +476,7 @@ class CMFBOSampler(FidelityGPSampler):
             skip_levels=self._skip_levels,
             refocus=self._refocus,
             flat_lengthscale=self._flat_lengthscale,
+            spread_flat=self._spread_flat,
         )
         sigma_path = [
             float(gp.predict(x[None, :], z)[1][0])

@@ -15,6 +15,7 @@ from optuna_cmfbo.core.acquisition import Acquisition, maximize
 from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters
 from optuna_cmfbo.core.progressive import (
     ProgressiveResult,
+    _spread_flat,
     epsilon_in_objective_units,
     progressive_acquisition,
 )
@@ -551,6 +552,53 @@ def test_a_flat_coordinate_is_kept_along_the_climb_and_off_the_bounds() -> None:
         assert 0.0 < result.x[1] < 1.0
         assert len(result.z_path) > 1  # it climbed, and every step kept x_1
         assert all(x[1] == result.x_path[0][1] for x in result.x_path)
+
+
+def _gp_flat_x1(X: np.ndarray, z: np.ndarray, l_z: float = L_Z) -> FidelityGP:
+    """sin(2 pi x_0) at the given rows; x_1 has length scale 20 (flat)."""
+    gp = FidelityGP(2)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.2, 20.0]), l_z, 1.0, 1e-6))
+    gp.fit(X, z, np.sin(2 * np.pi * X[:, 0]), optimize=False)
+    return gp
+
+
+def test_spread_flat_moves_a_flat_coordinate_away_from_the_rows_seen() -> None:
+    # every row has x_1 in [0, 0.2]: the farthest value is near 1
+    rng = np.random.default_rng(0)
+    x_grid = np.linspace(0.0, 1.0, 11)
+    X = np.column_stack([np.tile(x_grid, 3), 0.2 * rng.random(33)])
+    gp = _gp_flat_x1(X, np.repeat([0.0, 0.25, 0.5], 11))
+    for seed in range(4):
+        kept = _run_seeded(gp, seed, flat_lengthscale=10.0)
+        spread = _run_seeded(gp, seed, flat_lengthscale=10.0, spread_flat=True)
+        assert spread.x[1] > 0.9
+        assert spread.x[0] == kept.x[0] and spread.z == kept.z  # only the flat coordinate
+        assert np.array_equal(spread.x_path[-1], spread.x)
+    # without flat coordinates nothing moves
+    for seed in range(2):
+        plain = _run_seeded(gp, seed, spread_flat=False)
+        assert np.array_equal(_run_seeded(gp, seed, spread_flat=True).x, plain.x)
+
+
+def test_spread_flat_counts_only_the_rows_that_inform_the_query_fidelity() -> None:
+    # z = 0 rows hold x_1 in [0.8, 1]; z_max rows x_1 in [0, 0.2]; l_z short: z = 0 says
+    # nothing of z_max, so a z_max query goes near x_1 = 1 and a z = 0 query near x_1 = 0
+    rng = np.random.default_rng(1)
+    X = np.vstack(
+        [
+            np.column_stack([rng.random(8), 0.8 + 0.2 * rng.random(8)]),
+            np.column_stack([rng.random(8), 0.2 * rng.random(8)]),
+        ]
+    )
+    z = np.repeat([0.0, 1.0], 8)
+    gp = _gp_flat_x1(X, z, l_z=0.1)
+    fixed = np.array([False, True])
+    x = np.array([0.3, 0.5])
+    at_top = _spread_flat(gp, x, 1.0, fixed, np.random.default_rng(0))
+    at_bottom = _spread_flat(gp, x, 0.0, fixed, np.random.default_rng(0))
+    assert at_top[0] == 0.3 and at_top[1] > 0.9
+    assert at_bottom[0] == 0.3 and at_bottom[1] < 0.1
+    assert _spread_flat(gp, x, 1.0, None, np.random.default_rng(0)) is x
 
 
 def _run_seeded(gp: FidelityGP, seed: int, **kwargs: Any) -> ProgressiveResult:

@@ -48,6 +48,7 @@ Projection = Callable[[np.ndarray], np.ndarray]
 # alpha = l_z is clipped strictly inside its bounds by the fit, so with l_z at an upper bound
 # of 0.5 two steps gave z = 0.99999, an evaluation that costs a full one but is not at z_max
 # (it never counts as the answer).
+_SPREAD_CANDIDATES = 512  # uniform draws of ``spread_flat``'s flat coordinates
 _Z_TOLERANCE = 1e-4
 
 
@@ -155,6 +156,39 @@ def _projected(
         return x, value
     x_p = np.asarray(project(x), dtype=float).reshape(x.shape)
     return x_p, float(acquisition(x_p[None, :])[0])
+
+
+def _spread_flat(
+    gp: FidelityGP,
+    x: np.ndarray,
+    z: float,
+    fixed: np.ndarray | None,
+    rng: np.random.Generator,
+    n_candidates: int = _SPREAD_CANDIDATES,
+) -> np.ndarray:
+    """x with its flat coordinates (``fixed``) moved to the value farthest from the rows that
+    inform fidelity z (fitted fidelity correlation >= 0.5 with z), among ``n_candidates``
+    uniform draws; x itself where nothing is flat or no row informs z.
+
+    The model is indifferent to those coordinates, so any value is as good to it; a
+    space-filling one lets the data show whether they matter at z after all.
+    """
+    if fixed is None or not np.any(fixed):
+        return x
+    z_train = gp.z_train
+    X_train = gp.X_train
+    if z_train is None or X_train.shape[0] == 0:
+        return x
+    origin = np.zeros((1, gp.dim_x))
+    rho = gp.correlation(np.repeat(origin, z_train.size, axis=0), z_train, origin, z)[:, 0]
+    informing = X_train[rho >= 0.5][:, fixed]
+    if informing.shape[0] == 0:
+        return x
+    candidates = rng.random((n_candidates, int(np.sum(fixed))))
+    gaps = np.min(np.sum((candidates[:, None, :] - informing[None, :, :]) ** 2, axis=2), axis=1)
+    spread = x.copy()
+    spread[fixed] = candidates[int(np.argmax(gaps))]
+    return spread
 
 
 def _incumbent(gp: FidelityGP, z_max: float) -> float:
@@ -298,6 +332,7 @@ def progressive_acquisition(
     explore_correlation: bool = False,
     confirm: bool = False,
     z_max_fallback: Callable[[], np.ndarray | None] | None = None,
+    spread_flat: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -395,6 +430,10 @@ def progressive_acquisition(
             has none: a redundant z_max query goes there instead of the global argmax of a(x;
             z_max) whenever this GP is not sure of that x at z_max either (sigma >= the
             redundancy threshold). None: no such model.
+        spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the value
+            farthest from the rows that inform its fidelity (fitted fidelity correlation >=
+            0.5), among uniform draws, instead of a start's value (``_spread_flat``). Not for
+            ``confirm``'s or ``z_max_fallback``'s queries.
 
     NOTE (flat_lengthscale): on `partial` the low fidelities do not show x_2, x_3, whose
     length scales the fit set at the bound 20; the acquisition is then nearly flat in them and
@@ -650,6 +689,16 @@ def progressive_acquisition(
                 # Climb again, from z_min, at that x; query the first z it does not know.
                 z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
                 value = float(UCB(gp, z, beta_at(z), z_max)(x[None, :])[0])
+    if spread_flat and x_other is None:
+        spread = _spread_flat(gp, x, z, fixed, rng)
+        if spread is not x:
+            if project is not None:
+                spread = np.asarray(project(spread), dtype=float).reshape(gp.dim_x)
+            if np.array_equal(x_path[-1], x):
+                x_path[-1] = spread
+            x = spread
+            value = float(UCB(gp, z, beta_at(z), z_max)(x[None, :])[0])
+            sigma = float(gp.predict(x[None, :], z)[1][0])
     return ProgressiveResult(
         x=x,
         z=z,
