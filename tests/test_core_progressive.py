@@ -601,6 +601,40 @@ def test_spread_flat_counts_only_the_rows_that_inform_the_query_fidelity() -> No
     assert _spread_flat(gp, x, 1.0, None, np.random.default_rng(0)) is x
 
 
+def test_promising_start_leaves_a_z_min_top_that_z_max_has_shown_poor() -> None:
+    # z = 0 peaks at x = 0.9, where three z_max trials are 0; the z_max incumbent (0.5) is at
+    # x = 0.2. l_z = 0.1: z = 0 says nothing of z_max, and with explore_correlation the z_min
+    # step is mu(x, 0) alone: it goes back to x = 0.9 on every query.
+    x_grid = np.linspace(0.0, 1.0, 11)
+    X = np.concatenate([x_grid, [0.85, 0.9, 0.95, 0.2]])[:, None]
+    z = np.concatenate([np.zeros(11), np.ones(4)])
+    y = np.concatenate([np.exp(-((x_grid - 0.9) ** 2) / (2 * 0.2**2)), [0.0, 0.0, 0.0, 0.5]])
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.15]), 0.1, 1.0, 1e-6))
+    gp.fit(X, z, y, optimize=False)
+    from optuna_cmfbo.core.acquisition import UCB, ucb_beta
+
+    options: dict[str, Any] = {"explore_correlation": True, "redundant_fallback": True}
+    top = UCB(gp, 1.0, ucb_beta(10, 1), 1.0)  # t = 10 as in _run_seeded
+    incumbent = float(gp.predict(np.array([[0.2]]), 1.0)[0][0])
+    for seed in range(3):
+        plain = _run_seeded(gp, seed, **options)
+        start = _run_seeded(gp, seed, promising_start=True, **options).x_path[0]
+        assert abs(plain.x_path[0][0] - 0.9) < 0.02
+        assert top(plain.x_path[0][None])[0] < incumbent - 0.1
+        assert abs(start[0] - 0.9) > 0.2
+        assert top(start[None])[0] >= incumbent - 1e-3
+    # before any z_max trial there is no incumbent: the z_min step is eq. 8 as written
+    low = np.arange(11)
+    gp_low = FidelityGP(1)
+    gp_low.set_hyperparameters(GPHyperparameters(np.array([0.15]), 0.1, 1.0, 1e-6))
+    gp_low.fit(X[low], z[low], y[low], optimize=False)
+    assert np.array_equal(
+        _run_seeded(gp_low, 0, promising_start=True, **options).x_path[0],
+        _run_seeded(gp_low, 0, **options).x_path[0],
+    )
+
+
 def _run_seeded(gp: FidelityGP, seed: int, **kwargs: Any) -> ProgressiveResult:
     return progressive_acquisition(
         gp,

@@ -158,6 +158,33 @@ def _projected(
     return x_p, float(acquisition(x_p[None, :])[0])
 
 
+class _Promising:
+    """a(x) - w relu(best - UCB(x, z_max)): the acquisition, penalised where the UCB at z_max
+    cannot reach ``best`` (the incumbent's posterior mean there; ``promising_start``)."""
+
+    def __init__(self, acquisition: UCB, top: UCB, best: float, weight: float) -> None:
+        self.acquisition = acquisition
+        self.top = top
+        self.best = best
+        self.weight = weight
+        self.gp = acquisition.gp
+
+    @property
+    def value_scale(self) -> float:
+        return self.acquisition.value_scale
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        gap = np.maximum(self.best - self.top(X), 0.0)
+        return self.acquisition(X) - self.weight * gap
+
+    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        value, grad = self.acquisition.value_and_grad(X)
+        top, top_grad = self.top.value_and_grad(X)
+        short = top < self.best
+        penalty = self.weight * np.where(short, self.best - top, 0.0)
+        return value - penalty, grad + self.weight * short[:, None] * top_grad
+
+
 def _spread_flat(
     gp: FidelityGP,
     x: np.ndarray,
@@ -333,6 +360,7 @@ def progressive_acquisition(
     confirm: bool = False,
     z_max_fallback: Callable[[], np.ndarray | None] | None = None,
     spread_flat: bool = False,
+    promising_start: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -434,6 +462,10 @@ def progressive_acquisition(
             farthest from the rows that inform its fidelity (fitted fidelity correlation >=
             0.5), among uniform draws, instead of a start's value (``_spread_flat``). Not for
             ``confirm``'s or ``z_max_fallback``'s queries.
+        promising_start: once some x was observed at z_max, the z_min step maximises eq. 8
+            penalised by 10 x the amount by which UCB(x, z_max) falls short of the incumbent's
+            posterior mean at z_max (``_Promising``): Algorithm 1 starts where a full
+            evaluation could still beat the incumbent.
 
     NOTE (flat_lengthscale): on `partial` the low fidelities do not show x_2, x_3, whose
     length scales the fit set at the bound 20; the acquisition is then nearly flat in them and
@@ -530,12 +562,14 @@ def progressive_acquisition(
             return best
         return float(np.max(gp.predict(gp.X_train, z_max)[0]))
 
-    def global_argmax(z: float) -> tuple[UCB, np.ndarray, float, float]:
+    def global_argmax(z: float, promising: bool = False) -> tuple[UCB, np.ndarray, float, float]:
         """Multi-start argmax of a(x; z) (eq. 8), projected; with sigma(x, z)."""
         acquisition = UCB(gp, z, beta_at(z), z_max)
         chooser: Acquisition = acquisition
         if use_ei and z >= z_max:
             chooser = LogEI(gp, z_max, ei_best())
+        elif promising and z < z_max and np.isfinite(best := _incumbent(gp, z_max)):
+            chooser = _Promising(acquisition, UCB(gp, z_max, beta_t, z_max), best, 10.0)
         x, value = optimize_acquisition(
             chooser,
             dim=gp.dim_x,
@@ -590,7 +624,7 @@ def progressive_acquisition(
                     confirmed=True,
                 )
         z = float(z_min)
-        acquisition, x, value, sigma = global_argmax(z)
+        acquisition, x, value, sigma = global_argmax(z, promising=promising_start)
         z_path, x_path = [z], [x]
 
         def climb_to(z: float, start: np.ndarray) -> tuple[UCB, np.ndarray, float, float]:
