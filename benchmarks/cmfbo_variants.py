@@ -79,7 +79,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "top": {"z_max_model": True},
     "spread": {"spread_flat": True},
     "hnoise": {"fidelity_noise": False},
-    "prom": {"promising_start": True},  # one noise variance for every fidelity
+    "prom": {"promising_start": "incumbent"},
+    "prom2": {"promising_start": "observed"},  # one noise variance for every fidelity
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

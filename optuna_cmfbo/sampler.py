@@ -188,9 +188,11 @@ class CMFBOSampler(FidelityGPSampler):
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the
             space-filling value farthest from the trials that inform its fidelity instead of
             a start's value (``progressive_acquisition(spread_flat=)``). Opt-in while measured.
-        promising_start: once a trial reached z_max, Algorithm 1 starts (its z_min step) where
-            UCB(x, z_max) reaches the incumbent's posterior mean at z_max
-            (``progressive_acquisition(promising_start=)``). Opt-in while measured.
+        promising_start: ``"incumbent"``: once a trial reached z_max, Algorithm 1 starts (its
+            z_min step) where UCB(x, z_max) reaches the incumbent's posterior mean at z_max;
+            ``"observed"``: where it reaches the best posterior mean at z_max of any observed
+            x (``progressive_acquisition(promising_start=)``). None (default): eq. 8. Opt-in:
+            mixed (docs/race.md, "Tenth session of issue 6").
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -245,7 +247,7 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_component: bool = False,
         flat_lengthscale: float | None = 10.0,
         spread_flat: bool = False,
-        promising_start: bool = False,
+        promising_start: str | None = None,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -285,7 +287,12 @@ class CMFBOSampler(FidelityGPSampler):
         self._confirm = bool(confirm)
         self._z_max_model = bool(z_max_model)
         self._spread_flat = bool(spread_flat)
-        self._promising_start = bool(promising_start)
+        if promising_start not in (None, "incumbent", "observed"):
+            raise ValueError(
+                "promising_start must be None, 'incumbent' or 'observed', got "
+                f"promising_start={promising_start!r}"
+            )
+        self._promising_start = promising_start
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)

@@ -619,18 +619,23 @@ def test_promising_start_leaves_a_z_min_top_that_z_max_has_shown_poor() -> None:
     incumbent = float(gp.predict(np.array([[0.2]]), 1.0)[0][0])
     for seed in range(3):
         plain = _run_seeded(gp, seed, **options)
-        start = _run_seeded(gp, seed, promising_start=True, **options).x_path[0]
+        start = _run_seeded(gp, seed, promising_start="incumbent", **options).x_path[0]
         assert abs(plain.x_path[0][0] - 0.9) < 0.02
         assert top(plain.x_path[0][None])[0] < incumbent - 0.1
         assert abs(start[0] - 0.9) > 0.2
         assert top(start[None])[0] >= incumbent - 1e-3
+        # "observed": the reference is the best z_max mean of any observed x (never below the
+        # incumbent's; here the same 0.5, at x = 0.2)
+        reference = float(np.max(gp.predict(X, 1.0)[0]))
+        observed = _run_seeded(gp, seed, promising_start="observed", **options).x_path[0]
+        assert top(observed[None])[0] >= reference - 1e-3
     # before any z_max trial there is no incumbent: the z_min step is eq. 8 as written
     low = np.arange(11)
     gp_low = FidelityGP(1)
     gp_low.set_hyperparameters(GPHyperparameters(np.array([0.15]), 0.1, 1.0, 1e-6))
     gp_low.fit(X[low], z[low], y[low], optimize=False)
     assert np.array_equal(
-        _run_seeded(gp_low, 0, promising_start=True, **options).x_path[0],
+        _run_seeded(gp_low, 0, promising_start="incumbent", **options).x_path[0],
         _run_seeded(gp_low, 0, **options).x_path[0],
     )
 

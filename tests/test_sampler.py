@@ -719,6 +719,8 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"beta_scale": 0.0}, "beta_scale"),
         ({"beta_scale": float("nan")}, "beta_scale"),
         ({"skip_levels": "top"}, "skip_levels"),
+        ({"promising_start": True}, "promising_start"),
+        ({"promising_start": "best"}, "promising_start"),
         ({"redundant_noise_floor": -0.1}, "redundant_noise_floor"),
         ({"redundant_noise_floor": float("inf")}, "redundant_noise_floor"),
         ({"flat_lengthscale": 0.0}, "flat_lengthscale"),

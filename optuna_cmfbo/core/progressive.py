@@ -360,7 +360,7 @@ def progressive_acquisition(
     confirm: bool = False,
     z_max_fallback: Callable[[], np.ndarray | None] | None = None,
     spread_flat: bool = False,
-    promising_start: bool = False,
+    promising_start: str | None = None,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -462,10 +462,12 @@ def progressive_acquisition(
             farthest from the rows that inform its fidelity (fitted fidelity correlation >=
             0.5), among uniform draws, instead of a start's value (``_spread_flat``). Not for
             ``confirm``'s or ``z_max_fallback``'s queries.
-        promising_start: once some x was observed at z_max, the z_min step maximises eq. 8
-            penalised by 10 x the amount by which UCB(x, z_max) falls short of the incumbent's
-            posterior mean at z_max (``_Promising``): Algorithm 1 starts where a full
-            evaluation could still beat the incumbent.
+        promising_start: ``"incumbent"``: once some x was observed at z_max, the z_min step
+            maximises eq. 8 penalised by 10 x the amount by which UCB(x, z_max) falls short of
+            the incumbent's posterior mean at z_max (``_Promising``): Algorithm 1 starts where
+            a full evaluation could still beat the incumbent. ``"observed"``: the same with
+            the best posterior mean at z_max over every observed x (any fidelity) as the
+            reference, as ``refocus`` uses. None: eq. 8 as written.
 
     NOTE (flat_lengthscale): on `partial` the low fidelities do not show x_2, x_3, whose
     length scales the fit set at the bound 20; the acquisition is then nearly flat in them and
@@ -545,6 +547,11 @@ def progressive_acquisition(
             f"z_max_acquisition={z_max_acquisition!r}"
         )
     use_ei = z_max_acquisition == "logei"
+    if promising_start not in (None, "incumbent", "observed"):
+        raise ValueError(
+            "promising_start must be None, 'incumbent' or 'observed', got "
+            f"promising_start={promising_start!r}"
+        )
     if skip_levels not in (None, "z_max", "any", "promising"):
         raise ValueError(
             "skip_levels must be None, 'z_max', 'any' or 'promising', got "
@@ -562,13 +569,17 @@ def progressive_acquisition(
             return best
         return float(np.max(gp.predict(gp.X_train, z_max)[0]))
 
-    def global_argmax(z: float, promising: bool = False) -> tuple[UCB, np.ndarray, float, float]:
+    def global_argmax(
+        z: float, promising: str | None = None
+    ) -> tuple[UCB, np.ndarray, float, float]:
         """Multi-start argmax of a(x; z) (eq. 8), projected; with sigma(x, z)."""
         acquisition = UCB(gp, z, beta_at(z), z_max)
         chooser: Acquisition = acquisition
         if use_ei and z >= z_max:
             chooser = LogEI(gp, z_max, ei_best())
-        elif promising and z < z_max and np.isfinite(best := _incumbent(gp, z_max)):
+        elif promising is not None and z < z_max and np.isfinite(best := _incumbent(gp, z_max)):
+            if promising == "observed":
+                best = max(best, float(np.max(gp.predict(gp.X_train, z_max)[0])))
             chooser = _Promising(acquisition, UCB(gp, z_max, beta_t, z_max), best, 10.0)
         x, value = optimize_acquisition(
             chooser,
