@@ -38,6 +38,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
         "fidelity_noise": False,
         "known_surface": False,
         "explore_correlation": False,
+        "promising_start": None,
     },
     # the defaults of the sixth session (fidelity_noise and known_surface off; on since the
     # seventh)
@@ -46,11 +47,14 @@ OPTIONS: dict[str, dict[str, Any]] = {
         "known_surface": False,
         "explore_correlation": False,
         "redundant_noise_floor": 0.3,
+        "promising_start": None,
     },
     # the defaults of the seventh session (explore_correlation off; on since the eighth)
-    "d7": {"explore_correlation": False, "redundant_noise_floor": 0.3},
+    "d7": {"explore_correlation": False, "redundant_noise_floor": 0.3, "promising_start": None},
     # the defaults of the eighth session (redundant_noise_floor 0.3; 0.5 since the ninth)
-    "d8": {"redundant_noise_floor": 0.3},
+    "d8": {"redundant_noise_floor": 0.3, "promising_start": None},
+    # the defaults of the ninth session (promising_start None; "observed" since the tenth)
+    "d9": {"promising_start": None},
     "ls": {"fidelity_lengthscales": True},
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},
@@ -78,9 +82,9 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "conf": {"confirm": True},
     "top": {"z_max_model": True},
     "spread": {"spread_flat": True},
-    "hnoise": {"fidelity_noise": False},
+    "hnoise": {"fidelity_noise": False},  # one noise variance for every fidelity
     "prom": {"promising_start": "incumbent"},
-    "prom2": {"promising_start": "observed"},  # one noise variance for every fidelity
+    "prom2": {"promising_start": "observed"},  # the default since the tenth session
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

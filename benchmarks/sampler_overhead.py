@@ -70,11 +70,14 @@ def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
     raise ValueError(f"sampler must be 'cmfbo', 'cmfbo~<variant>' or 'gp', got sampler={name!r}")
 
 
-def prefilled_study(case: Case, seed: int) -> tuple[optuna.Study, Curriculum]:
+def prefilled_study(
+    case: Case, seed: int, z_max_share: float = 0.0
+) -> tuple[optuna.Study, Curriculum]:
     fn = Curriculum(dim=case.dim)
     rng = np.random.default_rng(seed)
     X = rng.random((case.n_trials, case.dim))
     z = rng.random(case.n_trials)
+    z[: int(round(z_max_share * case.n_trials))] = 1.0  # trials at z_max, as real studies have
     values = fn.value(X, z)
     costs = fn.cost(z)
     distributions: dict[str, BaseDistribution] = {"z": FloatDistribution(0.0, 1.0)}
@@ -99,8 +102,8 @@ def warm_up(sampler: str) -> None:
     study.optimize(fn.make_objective(), n_trials=1)
 
 
-def time_case(case: Case, asks: int, seed: int) -> Timing:
-    study, fn = prefilled_study(case, seed)
+def time_case(case: Case, asks: int, seed: int, z_max_share: float = 0.0) -> Timing:
+    study, fn = prefilled_study(case, seed, z_max_share)
     overheads = []
     for _ in range(asks):
         start = time.perf_counter()
@@ -139,23 +142,35 @@ def main() -> None:
     )
     parser.add_argument("--asks", type=int, default=6, help="timed trials per case (>= 2)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--z-max-share",
+        type=float,
+        default=0.0,
+        help="share of the pre-filled trials at z = 1 (default 0: z uniform, as before; the "
+        "rules that act once a trial reached z_max, e.g. promising_start, need some)",
+    )
     args = parser.parse_args()
     if args.asks < 2:
         raise SystemExit(f"--asks must be >= 2, got {args.asks}")
+    if not 0.0 <= args.z_max_share <= 1.0:
+        raise SystemExit(f"--z-max-share must be in [0, 1], got {args.z_max_share}")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
 
     for name in dict.fromkeys(case.sampler for case in args.cases):
         warm_up(name)
     load_before = os.getloadavg()
-    timings = [time_case(case, args.asks, args.seed) for case in args.cases]
+    timings = [time_case(case, args.asks, args.seed, args.z_max_share) for case in args.cases]
     load_after = os.getloadavg()
 
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
         f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} (1 min)"
     )
-    print(f"optuna {optuna.__version__}; {args.asks} timed trials per case (ask + suggests + tell)")
+    print(
+        f"optuna {optuna.__version__}; {args.asks} timed trials per case (ask + suggests + tell); "
+        f"{args.z_max_share:g} of the pre-filled trials at z = 1"
+    )
     print()
     print(
         "| sampler | finished trials | dims | first trial (s) | median of the rest (s) "

@@ -188,11 +188,12 @@ class CMFBOSampler(FidelityGPSampler):
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the
             space-filling value farthest from the trials that inform its fidelity instead of
             a start's value (``progressive_acquisition(spread_flat=)``). Opt-in while measured.
-        promising_start: ``"incumbent"``: once a trial reached z_max, Algorithm 1 starts (its
-            z_min step) where UCB(x, z_max) reaches the incumbent's posterior mean at z_max;
-            ``"observed"``: where it reaches the best posterior mean at z_max of any observed
-            x (``progressive_acquisition(promising_start=)``). None (default): eq. 8. Opt-in:
-            mixed (docs/race.md, "Tenth session of issue 6").
+        promising_start: ``"observed"`` (default since the tenth session of issue 6): once a
+            trial reached z_max, Algorithm 1 starts (its z_min step) where UCB(x, z_max)
+            reaches the best posterior mean at z_max of any observed x; ``"incumbent"``: of the
+            z_max trials only; None: eq. 8 as written, the ninth session's sampler
+            (``progressive_acquisition(promising_start=)``; docs/race.md, "Tenth session of
+            issue 6").
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -247,7 +248,7 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_component: bool = False,
         flat_lengthscale: float | None = 10.0,
         spread_flat: bool = False,
-        promising_start: str | None = None,
+        promising_start: str | None = "observed",
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")

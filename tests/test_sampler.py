@@ -447,18 +447,26 @@ def test_without_the_check_simultaneous_workers_propose_the_same_point(
     assert np.max(np.abs(p_a - p_b)) < 1e-3  # one point (the check's tolerance): what it prevents
 
 
+def _seeded_workers(tmp_path: Path) -> tuple[optuna.Study, optuna.Study]:
+    """Two same-seed workers on one SQLite study of 4 finished trials."""
+    storage = f"sqlite:///{tmp_path / 'workers.db'}"
+    seeding = optuna.create_study(storage=storage, study_name="w", direction="maximize")
+    seeding.sampler = _sampler(seed=1)
+    seeding.optimize(curriculum, n_trials=4)
+    a, b = (
+        optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+        for _ in range(2)
+    )
+    return a, b
+
+
 def test_a_trial_that_finished_while_this_one_was_fitting_is_not_proposed_again(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # Issue 8's duplicate (seen with 4 workers on PostgreSQL): trial a finished after trial b had
     # read the observations but before b read the RUNNING trials, so b's GP knew nothing of a
     # and b proposed a's point again (two trials 3e-6 apart).
-    storage = f"sqlite:///{tmp_path / 'workers.db'}"
-    seeding = optuna.create_study(storage=storage, study_name="w", direction="maximize")
-    seeding.sampler = _sampler(seed=1)
-    seeding.optimize(curriculum, n_trials=4)
-    worker_a = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
-    worker_b = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+    worker_a, worker_b = _seeded_workers(tmp_path)
     trial_a = worker_a.ask()
     value_a = curriculum(trial_a)
     original = CMFBOSampler._fit
@@ -490,12 +498,7 @@ def test_the_waiting_retry_of_a_killed_trial_is_not_proposed_again(
     # that point again (trials 6 and 7, 2e-13 apart): WAITING trials counted only if enqueued.
     from optuna.storages import RetryFailedTrialCallback
 
-    storage = f"sqlite:///{tmp_path / 'workers.db'}"
-    seeding = optuna.create_study(storage=storage, study_name="w", direction="maximize")
-    seeding.sampler = _sampler(seed=1)
-    seeding.optimize(curriculum, n_trials=4)
-    worker_a = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
-    worker_b = optuna.load_study(storage=storage, study_name="w", sampler=_sampler(seed=3))
+    worker_a, worker_b = _seeded_workers(tmp_path)
     trial_a = worker_a.ask()
     curriculum(trial_a)  # its parameters are set; then it is killed
     original = CMFBOSampler._fit
