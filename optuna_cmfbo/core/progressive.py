@@ -160,7 +160,7 @@ def _projected(
 
 class _Promising:
     """a(x) - w relu(best - UCB(x, z_max)): the acquisition, penalised where the UCB at z_max
-    cannot reach ``best`` (the incumbent's posterior mean there; ``promising_start``)."""
+    cannot reach ``best`` (a posterior mean at z_max: ``promising_start``)."""
 
     def __init__(self, acquisition: UCB, top: UCB, best: float, weight: float) -> None:
         self.acquisition = acquisition
