@@ -291,11 +291,15 @@ def variance_reduction(gp: FidelityGP, x: np.ndarray, z_obs: float, z_target: fl
     return cov * cov / denominator
 
 
+def _best_observed_mean(gp: FidelityGP, z_max: float) -> float:
+    """The best posterior mean at z_max over every observed x (any fidelity)."""
+    return float(np.max(gp.predict(gp.X_train, z_max)[0]))
+
+
 def _ucb_reaches_best_mean(gp: FidelityGP, x: np.ndarray, z_max: float, beta_t: float) -> bool:
-    """Whether the UCB of (x, z_max) reaches the best posterior mean at z_max over every
-    observed x (``refocus`` and ``skip_levels="promising"``)."""
-    best_mean = float(np.max(gp.predict(gp.X_train, z_max)[0]))
-    return float(UCB(gp, z_max, beta_t, z_max)(x[None, :])[0]) >= best_mean
+    """Whether the UCB of (x, z_max) reaches ``_best_observed_mean`` (``refocus`` and
+    ``skip_levels="promising"``)."""
+    return float(UCB(gp, z_max, beta_t, z_max)(x[None, :])[0]) >= _best_observed_mean(gp, z_max)
 
 
 def _levels_above(
@@ -565,9 +569,7 @@ def progressive_acquisition(
 
     def ei_best() -> float:
         best = _incumbent(gp, z_max)
-        if np.isfinite(best):
-            return best
-        return float(np.max(gp.predict(gp.X_train, z_max)[0]))
+        return best if np.isfinite(best) else _best_observed_mean(gp, z_max)
 
     def global_argmax(
         z: float, promising: str | None = None
@@ -578,8 +580,8 @@ def progressive_acquisition(
         if use_ei and z >= z_max:
             chooser = LogEI(gp, z_max, ei_best())
         elif promising is not None and z < z_max and np.isfinite(best := _incumbent(gp, z_max)):
-            if promising == "observed":
-                best = max(best, float(np.max(gp.predict(gp.X_train, z_max)[0])))
+            if promising == "observed":  # the incumbent's rows are among them: never lower
+                best = _best_observed_mean(gp, z_max)
             chooser = _Promising(acquisition, UCB(gp, z_max, beta_t, z_max), best, 10.0)
         x, value = optimize_acquisition(
             chooser,
