@@ -503,3 +503,39 @@ def test_z_trend_gradients_and_pending_points() -> None:
     believer = gp.with_pending(x_p, 1.0)
     np.testing.assert_allclose(believer.predict(x_p, 1.0)[0], gp.predict(x_p, 1.0)[0], atol=1e-8)
     assert believer.predict(x_p, 1.0)[1][0] < 0.5 * gp.predict(x_p, 1.0)[1][0]
+
+
+HP_COMPONENT = GPHyperparameters(
+    np.array([0.3, 0.6]),
+    0.4,
+    1.5,
+    0.01,
+    component_lengthscales=np.array([0.5, 0.2]),
+    component_variance=0.5,
+)
+
+
+@pytest.mark.parametrize(("hp", "component"), [(HP, False), (HP_Z, False), (HP_COMPONENT, True)])
+def test_means_and_std_is_one_mean_and_std_per_fidelity(
+    hp: GPHyperparameters, component: bool
+) -> None:
+    # several means and one std in one evaluation: what each separate evaluation gives
+    rng = np.random.default_rng(4)
+    X, z, y = rng.random((9, 2)), rng.random(9), rng.standard_normal(9)
+    gp = FidelityGP(2, seed=0, fidelity_component=component)
+    gp.set_hyperparameters(hp)
+    gp.fit(X, z, y, optimize=False)
+    Xq = rng.random((5, 2))
+    means, std, dmeans, dstd = gp.means_and_std(Xq, (0.0, 1.0, 0.4), 1.0, with_grad=True)
+    assert dmeans is not None and dstd is not None and len(means) == len(dmeans) == 3
+    for z_mean, mean, dmean in zip((0.0, 1.0, 0.4), means, dmeans, strict=True):
+        m1, s1, dm1, ds1 = gp.mean_and_std(Xq, z_mean, 1.0, with_grad=True)
+        np.testing.assert_allclose(mean, m1, rtol=1e-12)
+        np.testing.assert_allclose(dmean, dm1, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(std, s1, rtol=1e-12)
+        np.testing.assert_allclose(dstd, ds1, rtol=1e-12, atol=1e-14)
+    # the means differ by fidelity (the test would pass trivially otherwise)
+    assert np.max(np.abs(means[0] - means[1])) > 1e-3
+    plain, _, none_grad, _ = gp.means_and_std(Xq, (0.4,), 1.0)
+    np.testing.assert_allclose(plain[0], means[2], rtol=1e-12)
+    assert none_grad is None

@@ -15,6 +15,7 @@ from optuna_cmfbo.core.acquisition import Acquisition, maximize
 from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters
 from optuna_cmfbo.core.progressive import (
     ProgressiveResult,
+    _Promising,
     _spread_flat,
     epsilon_in_objective_units,
     progressive_acquisition,
@@ -759,3 +760,26 @@ def test_z_max_fallback_is_ignored_where_this_gp_knows_z_max_or_it_has_no_query(
         raise AssertionError("asked without a redundant query")
 
     _run(gp, epsilon, beta=1.0, z_max_fallback=fail)
+
+
+def test_promising_penalty_from_one_joint_evaluation() -> None:
+    # _Promising takes both UCBs from one GP evaluation: the same values and gradients as the
+    # two UCBs evaluated apart, with the penalty binding at some of the points and not others
+    from optuna_cmfbo.core.acquisition import UCB
+
+    rng = np.random.default_rng(5)
+    gp = _gp_with_data_at([0.0, 1.0])
+    acquisition, top = UCB(gp, 0.0, 4.0, 1.0), UCB(gp, 1.0, 2.0, 1.0)
+    X = rng.random((40, 1))
+    best = float(np.median(top(X)))
+    chooser = _Promising(acquisition, top, best, 10.0)
+    value, grad = chooser.value_and_grad(X)
+    a, da = acquisition.value_and_grad(X)
+    t, dt = top.value_and_grad(X)
+    short = t < best
+    assert 0 < short.sum() < X.shape[0]
+    np.testing.assert_allclose(value, a - 10.0 * np.maximum(best - t, 0.0), rtol=1e-12)
+    np.testing.assert_allclose(grad, da + 10.0 * short[:, None] * dt, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(chooser(X), value, rtol=1e-12)
+    with pytest.raises(ValueError, match="share"):
+        _Promising(acquisition, UCB(gp, 1.0, 2.0, 0.5), best, 10.0)

@@ -23,6 +23,7 @@ import contextlib
 import copy
 import logging
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -998,72 +999,92 @@ class FidelityGP:
         Returns mean (m,), std (m,) in objective units and, with with_grad, their gradients
         with respect to x, dmean_dX (m, d) and dstd_dX (m, d); else None for both.
         """
+        means, std, dmeans, dstd = self.means_and_std(Xq, (z_mean,), z_std, with_grad=with_grad)
+        return means[0], std, None if dmeans is None else dmeans[0], dstd
+
+    def means_and_std(
+        self,
+        Xq: np.ndarray,
+        z_means: Sequence[np.ndarray | float | None],
+        z_std: np.ndarray | float | None,
+        *,
+        with_grad: bool = False,
+    ) -> tuple[list[np.ndarray], np.ndarray, list[np.ndarray] | None, np.ndarray | None]:
+        """Posterior means at (x, z) for each z of ``z_means`` and the std at (x, z_std).
+
+        One evaluation shares the cross distances and the triangular solves of the std among
+        several acquisitions at the same x (``mean_and_std`` is the case of one mean). Returns
+        the means (each (m,)), the std (m,) and, with with_grad, their gradients with respect
+        to x (each (m, d)); else None for both.
+        """
         Xq = self._check_query(Xq)
         m = Xq.shape[0]
         post = self._require_posterior()
         hp = self._hp
-        zm = self._check_z(z_mean, m, "z_mean")
         zs = self._check_z(z_std, m, "z_std")
-        f_mean: np.ndarray | None = None
-        f_std: np.ndarray | None = None
-        if post.r is not None and zm is not None and zs is not None:
-            D = self._cross_sqdist(Xq)
-            k_mean, f_mean = self._cross_k(D, zm)
-            if np.array_equal(zm, zs):
-                k_std, f_std = k_mean, f_mean
+        zms = [self._check_z(z, m, "z_mean") for z in z_means]
+        with_z = post.z is not None and zs is not None and all(z is not None for z in zms)
+        D = self._cross_sqdist(Xq)
+        kx = None if post.r is not None and with_z else hp.variance * np.exp(-0.5 * D)
+
+        def cross(zq: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+            """k(train, (xq, zq)) without the component, the length-scale factor, the component."""
+            if post.r is not None and with_z:
+                k, factor = self._cross_k(D, zq)
             else:
-                k_std, f_std = self._cross_k(D, zs)
-        else:
-            kx = hp.variance * self._cross_kx(Xq)  # (n, m)
-            if post.z is None or zm is None or zs is None:
-                k_mean = kx
-                k_std = kx
-            else:
-                wz = self.warp_fidelity(post.z)
-                k_mean = kx * fidelity_kernel(wz, self.warp_fidelity(zm), hp.lengthscale_z)
-                same = np.array_equal(zm, zs)
-                if not same:
-                    k_std = kx * fidelity_kernel(wz, self.warp_fidelity(zs), hp.lengthscale_z)
+                assert kx is not None
+                factor = None
+                if not with_z or post.z is None or zq is None:
+                    k = kx
                 else:
-                    k_std = k_mean
-        c_mean = self._component(post.X, post.z, Xq, zm)
-        c_std = c_mean
-        if c_mean is not None and zm is not None and zs is not None and not np.array_equal(zm, zs):
-            c_std = self._component(post.X, post.z, Xq, zs)
-        k_mean_all = k_mean if c_mean is None else k_mean + c_mean
+                    wz = self.warp_fidelity(post.z)
+                    k = kx * fidelity_kernel(wz, self.warp_fidelity(zq), hp.lengthscale_z)
+            return k, factor, self._component(post.X, post.z, Xq, zq)
+
+        k_std, f_std, c_std = cross(zs)
+        parts = [(k_std, f_std, c_std) if _same_z(zm, zs) else cross(zm) for zm in zms]
         k_std_all = k_std if c_std is None else k_std + c_std
-        mean_s = k_mean_all.T @ post.alpha
         v = solve_triangular(post.L, k_std_all, lower=True)  # (n, m)
         prior_var = self._prior_variance(zs, m)
         var_s = np.maximum(prior_var - np.einsum("ij,ij->j", v, v), _MIN_VARIANCE)
         std_s = np.sqrt(var_s)
-        mean = self._mean_at(zm, m) + self._y_scale * mean_s
         std = self._y_scale * std_s
+        means = [
+            self._mean_at(zm, m) + self._y_scale * ((k if c is None else k + c).T @ post.alpha)
+            for zm, (k, _, c) in zip(zms, parts, strict=True)
+        ]
         if not with_grad:
-            return mean, std, None, None
+            return means, std, None, None
         inv_l2 = 1.0 / hp.lengthscales_x**2
+        inv_l1 = None
+        if hp.component_lengthscales is not None:
+            inv_l1 = 1.0 / hp.component_lengthscales**2
         # d k_i / d x = -k_i (x - X_i) / l^2, contracted with weights w_i (no (n, m, d) tensor);
         # with z-dependent x length scales each k_i carries the factor 2 / (r_i^2 + r_q^2).
-        w_mean = post.alpha[:, None] * k_mean
-        if f_mean is not None:
-            w_mean = w_mean * f_mean
-        dmean_s = -(Xq * w_mean.sum(0)[:, None] - w_mean.T @ post.X) * inv_l2
+        dmeans = []
+        for k, factor, c in parts:
+            w_mean = post.alpha[:, None] * k
+            if factor is not None:
+                w_mean = w_mean * factor
+            dmean_s = -(Xq * w_mean.sum(0)[:, None] - w_mean.T @ post.X) * inv_l2
+            if c is not None:
+                # the component's kernel has its own length scales l1 (its prior variance
+                # s1^2 phi(z)^2 does not depend on x)
+                assert inv_l1 is not None
+                w1 = post.alpha[:, None] * c
+                dmean_s = dmean_s - (Xq * w1.sum(0)[:, None] - w1.T @ post.X) * inv_l1
+            dmeans.append(self._y_scale * dmean_s)
         u = solve_triangular(post.L.T, v, lower=False)  # (K + noise I)^-1 k_std
         w_std = u * k_std
         if f_std is not None:
             w_std = w_std * f_std
         dvar_s = 2.0 * (Xq * w_std.sum(0)[:, None] - w_std.T @ post.X) * inv_l2
-        if c_mean is not None and c_std is not None:
-            # the component's kernel has its own length scales l1 (its prior variance
-            # s1^2 phi(z)^2 does not depend on x)
-            assert hp.component_lengthscales is not None
-            inv_l1 = 1.0 / hp.component_lengthscales**2
-            w1 = post.alpha[:, None] * c_mean
-            dmean_s = dmean_s - (Xq * w1.sum(0)[:, None] - w1.T @ post.X) * inv_l1
+        if c_std is not None:
+            assert inv_l1 is not None
             w1 = u * c_std
             dvar_s = dvar_s + 2.0 * (Xq * w1.sum(0)[:, None] - w1.T @ post.X) * inv_l1
         dstd_s = dvar_s / (2.0 * std_s[:, None])
-        return mean, std, self._y_scale * dmean_s, self._y_scale * dstd_s
+        return means, std, dmeans, self._y_scale * dstd_s
 
     def predict(self, X: np.ndarray, z: np.ndarray | float | None) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean (m,) and std (m,) of the latent f (noise-free), objective units."""
@@ -1211,6 +1232,13 @@ def _inside(values: np.ndarray, bounds: tuple[float, float]) -> np.ndarray:
     lo, hi = bounds
     span = hi - lo
     return np.clip(np.asarray(values, dtype=float), lo + 1e-4 * span, hi - 1e-4 * span)
+
+
+def _same_z(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    """Whether two query fidelities (None without a fidelity) are the same."""
+    if a is None or b is None:
+        return a is None and b is None
+    return bool(np.array_equal(a, b))
 
 
 def _robust_cholesky(K: np.ndarray) -> np.ndarray:

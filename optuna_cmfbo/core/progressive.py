@@ -158,11 +158,23 @@ def _projected(
     return x_p, float(acquisition(x_p[None, :])[0])
 
 
+# L-BFGS-B iterations of the z_min search with the promising penalty. Its optimum lies on the
+# kink where UCB(x, z_max) = best, and the batched starts zigzag along it up to the iteration
+# limit; past 30 iterations they gained at most 2.7e-4 of the y scale in the acquisition (12
+# searches at 100 trials, 7 + z, tenth session's default), at half the sampler's time.
+_PROMISING_ITERS = 30
+
+
 class _Promising:
     """a(x) - w relu(best - UCB(x, z_max)): the acquisition, penalised where the UCB at z_max
-    cannot reach ``best`` (a posterior mean at z_max: ``promising_start``)."""
+    cannot reach ``best`` (a posterior mean at z_max: ``promising_start``).
+
+    Both UCBs take the std at z_max, so one GP evaluation gives both (``means_and_std``).
+    """
 
     def __init__(self, acquisition: UCB, top: UCB, best: float, weight: float) -> None:
+        if top.gp is not acquisition.gp or top.z_std != acquisition.z_std:
+            raise ValueError("the two UCBs of _Promising must share their GP and std fidelity")
         self.acquisition = acquisition
         self.top = top
         self.best = best
@@ -173,13 +185,27 @@ class _Promising:
     def value_scale(self) -> float:
         return self.acquisition.value_scale
 
+    def _parts(
+        self, X: np.ndarray, with_grad: bool
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """The acquisition and UCB(x, z_max) at X, and their gradients with with_grad."""
+        a, t = self.acquisition, self.top
+        means, std, dmeans, dstd = self.gp.means_and_std(
+            X, (a.z_mean, t.z_mean), a.z_std, with_grad=with_grad
+        )
+        value = means[0] + a.sqrt_beta * std
+        top = means[1] + t.sqrt_beta * std
+        if dmeans is None or dstd is None:
+            return value, top, None, None
+        return value, top, dmeans[0] + a.sqrt_beta * dstd, dmeans[1] + t.sqrt_beta * dstd
+
     def __call__(self, X: np.ndarray) -> np.ndarray:
-        gap = np.maximum(self.best - self.top(X), 0.0)
-        return self.acquisition(X) - self.weight * gap
+        value, top, _, _ = self._parts(X, with_grad=False)
+        return value - self.weight * np.maximum(self.best - top, 0.0)
 
     def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        value, grad = self.acquisition.value_and_grad(X)
-        top, top_grad = self.top.value_and_grad(X)
+        value, top, grad, top_grad = self._parts(X, with_grad=True)
+        assert grad is not None and top_grad is not None
         short = top < self.best
         penalty = self.weight * np.where(short, self.best - top, 0.0)
         return value - penalty, grad + self.weight * short[:, None] * top_grad
@@ -583,6 +609,7 @@ def progressive_acquisition(
             if promising == "observed":  # the incumbent's rows are among them: never lower
                 best = _best_observed_mean(gp, z_max)
             chooser = _Promising(acquisition, UCB(gp, z_max, beta_t, z_max), best, 10.0)
+        penalised = isinstance(chooser, _Promising)
         x, value = optimize_acquisition(
             chooser,
             dim=gp.dim_x,
@@ -590,7 +617,7 @@ def progressive_acquisition(
             n_starts=n_starts,
             n_candidates=n_candidates,
             extra_candidates=gp.X_train,
-            max_iters=max_iters,
+            max_iters=min(max_iters, _PROMISING_ITERS) if penalised else max_iters,
             fixed=fixed,
         )
         x, value = _projected(x, value, acquisition, project)
