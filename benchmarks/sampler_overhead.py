@@ -18,6 +18,7 @@ Usage::
     python benchmarks/sampler_overhead.py                     # the issue's three cases
     python benchmarks/sampler_overhead.py --cases gp:200:12 --asks 3
     python benchmarks/sampler_overhead.py --cases cmfbo~noise:200:12,gp:200:12   # an option set
+    OMP_NUM_THREADS=1 python benchmarks/sampler_overhead.py --clock cpu   # on a loaded machine
 """
 
 from __future__ import annotations
@@ -102,21 +103,33 @@ def warm_up(sampler: str) -> None:
     study.optimize(fn.make_objective(), n_trials=1)
 
 
-def time_case(case: Case, asks: int, seed: int, z_max_share: float = 0.0) -> Timing:
-    study, fn = prefilled_study(case, seed, z_max_share)
-    overheads = []
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+
+
+def time_cases(
+    cases: list[Case], asks: int, seed: int, z_max_share: float = 0.0, clock: str = "wall"
+) -> list[Timing]:
+    """``asks`` timed trials of each case, interleaved (one of each case per round), so that a
+    change in the machine's load falls on every case alike."""
+    now = CLOCKS[clock]
+    studies = [prefilled_study(case, seed, z_max_share) for case in cases]
+    overheads: list[list[float]] = [[] for _ in cases]
     for _ in range(asks):
-        start = time.perf_counter()
-        trial = study.ask()
-        z = trial.suggest_float("z", 0.0, 1.0)
-        x = np.array([trial.suggest_float(name, 0.0, 1.0) for name in fn.param_names])
-        asked = time.perf_counter()
-        value = float(fn.value(x[None, :], z)[0])  # the objective: not timed
-        trial.set_user_attr(COST, float(fn.cost(z)[0]))
-        told = time.perf_counter()
-        study.tell(trial, value)
-        overheads.append((asked - start) + (time.perf_counter() - told))
-    return Timing(case=case, first=overheads[0], rest=overheads[1:])
+        for (study, fn), spent in zip(studies, overheads, strict=True):
+            start = now()
+            trial = study.ask()
+            z = trial.suggest_float("z", 0.0, 1.0)
+            x = np.array([trial.suggest_float(name, 0.0, 1.0) for name in fn.param_names])
+            asked = now()
+            value = float(fn.value(x[None, :], z)[0])  # the objective: not timed
+            trial.set_user_attr(COST, float(fn.cost(z)[0]))
+            told = now()
+            study.tell(trial, value)
+            spent.append((asked - start) + (now() - told))
+    return [
+        Timing(case=case, first=spent[0], rest=spent[1:])
+        for case, spent in zip(cases, overheads, strict=True)
+    ]
 
 
 def parse_cases(text: str) -> list[Case]:
@@ -149,6 +162,13 @@ def main() -> None:
         help="share of the pre-filled trials at z = 1 (default 0: z uniform, as before; the "
         "rules that act once a trial reached z_max, e.g. promising_start, need some)",
     )
+    parser.add_argument(
+        "--clock",
+        choices=sorted(CLOCKS),
+        default="wall",
+        help="wall: elapsed seconds; cpu: this process's CPU seconds, which other processes on "
+        "a shared machine inflate far less (run with one BLAS thread: OMP_NUM_THREADS=1)",
+    )
     args = parser.parse_args()
     if args.asks < 2:
         raise SystemExit(f"--asks must be >= 2, got {args.asks}")
@@ -160,7 +180,7 @@ def main() -> None:
     for name in dict.fromkeys(case.sampler for case in args.cases):
         warm_up(name)
     load_before = os.getloadavg()
-    timings = [time_case(case, args.asks, args.seed, args.z_max_share) for case in args.cases]
+    timings = time_cases(args.cases, args.asks, args.seed, args.z_max_share, args.clock)
     load_after = os.getloadavg()
 
     print(
@@ -168,7 +188,8 @@ def main() -> None:
         f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} (1 min)"
     )
     print(
-        f"optuna {optuna.__version__}; {args.asks} timed trials per case (ask + suggests + tell); "
+        f"optuna {optuna.__version__}; {args.asks} timed trials per case (ask + suggests + tell), "
+        f"the cases interleaved; {args.clock} clock; "
         f"{args.z_max_share:g} of the pre-filled trials at z = 1"
     )
     print()
