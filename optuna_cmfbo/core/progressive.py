@@ -158,13 +158,6 @@ def _projected(
     return x_p, float(acquisition(x_p[None, :])[0])
 
 
-# L-BFGS-B iterations of the z_min search with the promising penalty. Its optimum lies on the
-# kink where UCB(x, z_max) = best, and the batched starts zigzag along it up to the iteration
-# limit; past 30 iterations they gained at most 2.7e-4 of the y scale in the acquisition (12
-# searches at 100 trials, 7 + z, tenth session's default), at half the sampler's time.
-_PROMISING_ITERS = 30
-
-
 class _Promising:
     """a(x) - w relu(best - UCB(x, z_max)): the acquisition, penalised where the UCB at z_max
     cannot reach ``best`` (a posterior mean at z_max: ``promising_start``).
@@ -609,7 +602,6 @@ def progressive_acquisition(
             if promising == "observed":  # the incumbent's rows are among them: never lower
                 best = _best_observed_mean(gp, z_max)
             chooser = _Promising(acquisition, UCB(gp, z_max, beta_t, z_max), best, 10.0)
-        penalised = isinstance(chooser, _Promising)
         x, value = optimize_acquisition(
             chooser,
             dim=gp.dim_x,
@@ -617,7 +609,7 @@ def progressive_acquisition(
             n_starts=n_starts,
             n_candidates=n_candidates,
             extra_candidates=gp.X_train,
-            max_iters=min(max_iters, _PROMISING_ITERS) if penalised else max_iters,
+            max_iters=max_iters,
             fixed=fixed,
         )
         x, value = _projected(x, value, acquisition, project)
