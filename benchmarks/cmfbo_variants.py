@@ -81,6 +81,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "xc": {"explore_correlation": True},
     "conf": {"confirm": True},
     "top": {"z_max_model": True},
+    "topei": {"z_max_model": "logei"},
     "spread": {"spread_flat": True},
     "hnoise": {"fidelity_noise": False},  # one noise variance for every fidelity
     "prom": {"promising_start": "incumbent"},

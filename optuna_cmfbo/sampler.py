@@ -31,7 +31,7 @@ from optuna_cmfbo._gp_sampler import (
 )
 from optuna_cmfbo.baselines import FLAT_LENGTHSCALE
 from optuna_cmfbo.callbacks import trial_cost
-from optuna_cmfbo.core.acquisition import ucb_beta
+from optuna_cmfbo.core.acquisition import LogEI, flat_dimensions, optimize_acquisition, ucb_beta
 from optuna_cmfbo.core.boca import CostModel
 from optuna_cmfbo.core.gp import FidelityGP, check_component_options
 from optuna_cmfbo.core.progressive import epsilon_in_objective_units, progressive_acquisition
@@ -233,7 +233,7 @@ class CMFBOSampler(FidelityGPSampler):
         known_surface: bool = True,
         explore_correlation: bool = True,
         confirm: bool = False,
-        z_max_model: bool = False,
+        z_max_model: bool | str = False,
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = True,
         z_max_acquisition: str = "ucb",
@@ -286,7 +286,14 @@ class CMFBOSampler(FidelityGPSampler):
         self._known_surface = bool(known_surface)
         self._explore_correlation = bool(explore_correlation)
         self._confirm = bool(confirm)
-        self._z_max_model = bool(z_max_model)
+        if z_max_model not in (False, True, "ucb", "logei"):
+            raise ValueError(
+                "z_max_model must be False, True, 'ucb' or 'logei', got "
+                f"z_max_model={z_max_model!r}"
+            )
+        self._z_max_model: str | None = (
+            None if z_max_model is False else "ucb" if z_max_model is True else str(z_max_model)
+        )
         self._spread_flat = bool(spread_flat)
         if promising_start not in (None, "incumbent", "observed"):
             raise ValueError(
@@ -415,8 +422,9 @@ class CMFBOSampler(FidelityGPSampler):
     def _z_max_fallback(
         self, gp: FidelityGP, space: SearchSpace, obs: Observations, rng: np.random.Generator
     ) -> Callable[[], np.ndarray | None]:
-        """``z_max_model``'s callable: GP-UCB's query from a GP on the z_max observations alone
-        (``GPUCBSampler``'s model and acquisition), None with fewer than 2 of them."""
+        """``z_max_model``'s callable: GP-UCB's query (``"logei"``: log EI's over the best
+        posterior mean) from a GP on the z_max observations alone (``GPUCBSampler``'s model),
+        None with fewer than 2 of them."""
 
         def propose() -> np.ndarray | None:
             if obs.z is None:
@@ -426,7 +434,20 @@ class CMFBOSampler(FidelityGPSampler):
             if n_top < 2:
                 return None
             single = FidelityGP(gp.dim_x, has_fidelity=False, seed=self._seed)
-            single.fit(_gp_X(space, obs.X)[top], None, obs.y[top])
+            X_top = _gp_X(space, obs.X)[top]
+            single.fit(X_top, None, obs.y[top])
+            if self._z_max_model == "logei":
+                best = float(np.max(single.predict(X_top, None)[0]))
+                x, _ = optimize_acquisition(
+                    LogEI(single, None, best),
+                    dim=gp.dim_x,
+                    rng=rng,
+                    n_starts=self._n_starts,
+                    n_candidates=self._n_candidates,
+                    extra_candidates=X_top,
+                    fixed=flat_dimensions(single, FLAT_LENGTHSCALE),
+                )
+                return np.asarray(projection(space)(x), dtype=float)
             return ucb_at_z_max(
                 single,
                 n_top + 1,
@@ -481,7 +502,9 @@ class CMFBOSampler(FidelityGPSampler):
             known_surface=self._known_surface,
             explore_correlation=self._explore_correlation,
             confirm=self._confirm,
-            z_max_fallback=self._z_max_fallback(gp, space, obs, rng) if self._z_max_model else None,
+            z_max_fallback=(
+                self._z_max_fallback(gp, space, obs, rng) if self._z_max_model is not None else None
+            ),
             epsilon_floor=gp.noise_std if self._gp_options["fidelity_noise"] else None,
             z_max_acquisition=self._z_max_acquisition,
             cost_ratio=cost_ratio,
