@@ -134,10 +134,12 @@ class CMFBOSampler(FidelityGPSampler):
             (``progressive_acquisition(confirm=)``). Opt-in: mixed over the race functions
             (docs/race.md, "Ninth session of issue 6").
         z_max_model: with ``avoid_redundant``, a redundant z_max query takes its x from
-            GP-UCB on the z_max trials alone (``GPUCBSampler``'s model and acquisition, at least
-            2 z_max trials) where this GP is not sure of that x at z_max either
-            (``progressive_acquisition(z_max_fallback=)``). Opt-in: no help on `misleading`
-            or `partial` (docs/race.md, "Ninth session of issue 6").
+            GP-UCB on the z_max trials alone (``True`` or ``"ucb"``: ``GPUCBSampler``'s model
+            and acquisition; ``"logei"``: log EI over that GP's best mean at a z_max trial; at
+            least 2 z_max trials) where this GP is not sure of that x at z_max either
+            (``progressive_acquisition(z_max_fallback=)``). Other values raise ``ValueError``.
+            Opt-in: no help on `misleading` or `partial` (docs/race.md, "Ninth session" and
+            "Eleventh session of issue 6").
         priors: fit the GP by maximum a posteriori with the priors of Optuna's GPSampler
             (``FidelityGP(priors=True)``, the baselines' default) instead of maximum likelihood.
         fidelity_lengthscales: x length scales that depend on z, l_x(z) = l_x0 (1 + a (1 - z))

@@ -724,6 +724,7 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"skip_levels": "top"}, "skip_levels"),
         ({"promising_start": True}, "promising_start"),
         ({"promising_start": "best"}, "promising_start"),
+        ({"z_max_model": "ei"}, "z_max_model"),
         ({"redundant_noise_floor": -0.1}, "redundant_noise_floor"),
         ({"redundant_noise_floor": float("inf")}, "redundant_noise_floor"),
         ({"flat_lengthscale": 0.0}, "flat_lengthscale"),
@@ -1007,8 +1008,11 @@ def _misleading_study(**kwargs: Any) -> optuna.Study:
     return study
 
 
-def test_z_max_model_queries_the_x_of_a_gp_on_the_z_max_trials_alone() -> None:
-    study = _misleading_study(z_max_model=True)
+@pytest.mark.parametrize("z_max_model", [True, "logei"])
+def test_z_max_model_queries_the_x_of_a_gp_on_the_z_max_trials_alone(
+    z_max_model: bool | str,
+) -> None:
+    study = _misleading_study(z_max_model=z_max_model)
     chosen = [t for t in study.trials if t.user_attrs.get(attrs.TRACE, {}).get("z_max_model")]
     assert chosen, "no redundant query went to the z_max model in 30 trials"
     for trial in chosen:
