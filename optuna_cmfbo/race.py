@@ -383,6 +383,27 @@ def study_name(function: str, sampler: str, seed: int, noise: float = 0.0) -> st
     return f"{name}-noise{noise:g}" if noise > 0 else name
 
 
+def _fail_stale_trials(study: optuna.Study) -> None:
+    """Mark FAIL the trials a killed race left RUNNING or WAITING in ``study``.
+
+    One process runs a race study, so at its start any such trial is a leftover: left as it is,
+    a CMFBO sampler would count its point as pending and wait for its proposal turn on every
+    trial (10 s each) of the resumed run.
+    """
+    from optuna.trial import TrialState
+
+    stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING))
+    for trial in stale:
+        study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
+    if stale:
+        _logger.info(
+            "%s: failed %d trial(s) left running by an earlier run: %s",
+            study.study_name,
+            len(stale),
+            [t.number for t in stale],
+        )
+
+
 def run_one(
     function: str,
     sampler: str,
@@ -430,6 +451,7 @@ def run_one(
             study_name=study_name(function, sampler, seed, noise),
             load_if_exists=True,
         )
+        _fail_stale_trials(study)
         start = time.perf_counter()
         if not callback.exhausted(study):
             study.optimize(

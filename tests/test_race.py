@@ -297,6 +297,25 @@ def test_race_on_a_new_sqlite_storage_with_two_workers_resumes(tmp_path: Path) -
         assert 0 < r.seconds_per_trial <= first_seconds[(r.sampler, r.seed)]
 
 
+def test_a_resumed_run_fails_the_trial_a_killed_run_left_running(tmp_path: Path) -> None:
+    # a killed race leaves its last trial RUNNING; the resumed run fails it (one process runs a
+    # race study) instead of counting it as a pending point and waiting for it on every trial
+    import optuna
+    from optuna.trial import TrialState
+
+    storage = f"sqlite:///{tmp_path / 'race.db'}"
+    name = race.study_name("misleading", "cmfbo", 0)
+    study = optuna.create_study(direction="maximize", storage=storage, study_name=name)
+    left = study.ask()
+    left.suggest_float("z", 0.0, 1.0)
+    run = race.run_one("misleading", "cmfbo", 0, 1.0, storage=storage)
+    states = {t.number: t.state for t in optuna.load_study(study_name=name, storage=storage).trials}
+    assert states[left.number] == TrialState.FAIL
+    assert TrialState.RUNNING not in states.values()
+    assert sum(s == TrialState.COMPLETE for s in states.values()) >= 2
+    assert np.isnan(run.value[0]) and np.isfinite(run.value[1:]).all()
+
+
 def test_read_trials_csv_gives_back_the_race(tiny_race: Path) -> None:
     runs = race.read_trials_csv(tiny_race / "race_misleading_trials.csv")
     config = RaceConfig(function="misleading", samplers=TINY_SAMPLERS, seeds=(0, 1), budget=4.0,
