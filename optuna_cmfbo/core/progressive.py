@@ -229,32 +229,6 @@ class _Capped:
         return np.where(capped, low + self.slack, value), np.where(capped[:, None], low_grad, grad)
 
 
-class _Penalised:
-    """a(x) - w relu(best - bound(x)): ``fallback_cap``'s most uncertain x, among those whose
-    low-fidelity bound (plus the slack, in ``best``) still reaches the best z_max mean."""
-
-    def __init__(self, acquisition: Acquisition, bound: UCB, best: float, weight: float) -> None:
-        self.acquisition = acquisition
-        self.bound = bound
-        self.best = best
-        self.weight = weight
-        self.gp = bound.gp
-
-    @property
-    def value_scale(self) -> float:
-        return self.gp.y_scale
-
-    def __call__(self, X: np.ndarray) -> np.ndarray:
-        return self.acquisition(X) - self.weight * np.maximum(self.best - self.bound(X), 0.0)
-
-    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        value, grad = self.acquisition.value_and_grad(X)
-        bound, bound_grad = self.bound.value_and_grad(X)
-        short = bound < self.best
-        penalty = self.weight * np.where(short, self.best - bound, 0.0)
-        return value - penalty, grad + self.weight * short[:, None] * bound_grad
-
-
 def _cap_slack(gp: FidelityGP, low: UCB, z_max: float) -> float:
     """The largest excess of mu(x_i, z_max) over UCB(x_i, z_min) at the x observed at z_max
     (0 if none exceeds it, -inf without such x): how far z_max has been seen above the low
@@ -551,10 +525,8 @@ def progressive_acquisition(
             z_max maximises min(a(x; z_max), UCB(x, z_min) + slack), slack the largest excess
             of mu(x_i, z_max) over UCB(x_i, z_min) at the x seen at z_max (``_cap_slack``): no
             full evaluation where the easiest task's upper bound, plus what z_max has been
-            seen to add to it, is low (MF-GP-UCB's least bound over fidelities); when that
-            argmax is known too, the most uncertain x at z_max is sought among the x whose
-            UCB(x, z_min) + slack reaches the best z_max mean of an observed x. Without a
-            z_max trial, the uncapped searches.
+            seen to add to it, is low (MF-GP-UCB's least bound over fidelities). Without a
+            z_max trial, the uncapped argmax.
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the value
             farthest from the rows that inform its fidelity (fitted fidelity correlation >=
             0.5), among uniform draws, instead of a start's value (``_spread_flat``). Not for
@@ -696,20 +668,10 @@ def progressive_acquisition(
             value = float(acquisition(x[None, :])[0])
         return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
 
-    def most_uncertain(z: float, acquisition: UCB, cap: bool = False) -> tuple[np.ndarray, float]:
-        """argmax_x sigma(x, z), projected onto the points that can be evaluated; its sigma.
-
-        With ``cap`` (z = z_max): among the x where UCB(x, z_min) plus ``_cap_slack`` reaches
-        the best z_max mean of an observed x (penalised elsewhere)."""
-        chooser: Acquisition = _StdAtFidelity(gp, z)
-        if cap and z >= z_max:
-            low = UCB(gp, z_min, beta_t, z_min)
-            slack = _cap_slack(gp, low, z_max)
-            if np.isfinite(slack):
-                best = _best_observed_mean(gp, z_max) - slack
-                chooser = _Penalised(chooser, low, best, 10.0)
+    def most_uncertain(z: float, acquisition: UCB) -> tuple[np.ndarray, float]:
+        """argmax_x sigma(x, z), projected onto the points that can be evaluated; its sigma."""
         x, _ = optimize_acquisition(
-            chooser,
+            _StdAtFidelity(gp, z),
             dim=gp.dim_x,
             rng=rng,
             n_starts=n_starts,
@@ -823,7 +785,7 @@ def progressive_acquisition(
             surface_known = False
             if sigma < known:
                 # Sure of its UCB argmax too: the most uncertain x of the original objective.
-                x, widest = most_uncertain(z_max, acquisition, cap=fallback_cap)
+                x, widest = most_uncertain(z_max, acquisition)
                 # NOTE: only once some x was observed at z_max: a long l_z can make the model
                 # sure of z_max from easy tasks alone, and the study would then have no answer.
                 surface_known = (
