@@ -82,7 +82,6 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "conf": {"confirm": True},
     "top": {"z_max_model": True},
     "topei": {"z_max_model": "logei"},
-    "cap": {"fallback_cap": True},
     "spread": {"spread_flat": True},
     "hnoise": {"fidelity_noise": False},  # one noise variance for every fidelity
     "prom": {"promising_start": "incumbent"},

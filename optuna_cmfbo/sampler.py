@@ -187,9 +187,6 @@ class CMFBOSampler(FidelityGPSampler):
             multi-start search instead of running to a bound of the box
             (``progressive_acquisition(flat_lengthscale=)``); default 10 (since the sixth
             session of issue 6); None: all are optimised, as before.
-        fallback_cap: with ``avoid_redundant``, a redundant z_max query's x maximises the UCB
-            at z_max capped by the easiest task's UCB plus the largest excess seen at z_max
-            over it (``progressive_acquisition(fallback_cap=)``). Opt-in while measured.
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the
             space-filling value farthest from the trials that inform its fidelity instead of
             a start's value (``progressive_acquisition(spread_flat=)``). Opt-in while measured.
@@ -253,7 +250,6 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_component: bool = False,
         flat_lengthscale: float | None = 10.0,
         spread_flat: bool = False,
-        fallback_cap: bool = False,
         promising_start: str | None = "observed",
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
@@ -301,7 +297,6 @@ class CMFBOSampler(FidelityGPSampler):
             None if z_max_model is False else "ucb" if z_max_model is True else str(z_max_model)
         )
         self._spread_flat = bool(spread_flat)
-        self._fallback_cap = bool(fallback_cap)
         if promising_start not in (None, "incumbent", "observed"):
             raise ValueError(
                 "promising_start must be None, 'incumbent' or 'observed', got "
@@ -520,7 +515,6 @@ class CMFBOSampler(FidelityGPSampler):
             refocus=self._refocus,
             flat_lengthscale=self._flat_lengthscale,
             spread_flat=self._spread_flat,
-            fallback_cap=self._fallback_cap,
             promising_start=self._promising_start,
         )
         sigma_path = [

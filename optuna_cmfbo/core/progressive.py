@@ -204,45 +204,6 @@ class _Promising:
         return value - penalty, grad + self.weight * short[:, None] * top_grad
 
 
-class _Capped:
-    """min(a(x), UCB(x, z_min) + slack): the z_max acquisition, capped by the low fidelity's
-    upper bound (``fallback_cap``), as MF-GP-UCB's bound is the least of every fidelity's
-    (Kandasamy et al. 2016), with the bias bound ``slack`` taken from the data."""
-
-    def __init__(self, acquisition: UCB, low: UCB, slack: float) -> None:
-        self.acquisition = acquisition
-        self.low = low
-        self.slack = slack
-        self.gp = acquisition.gp
-
-    @property
-    def value_scale(self) -> float:
-        return self.acquisition.value_scale
-
-    def __call__(self, X: np.ndarray) -> np.ndarray:
-        return np.minimum(self.acquisition(X), self.low(X) + self.slack)
-
-    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        value, grad = self.acquisition.value_and_grad(X)
-        low, low_grad = self.low.value_and_grad(X)
-        capped = low + self.slack < value
-        return np.where(capped, low + self.slack, value), np.where(capped[:, None], low_grad, grad)
-
-
-def _cap_slack(gp: FidelityGP, low: UCB, z_max: float) -> float:
-    """The largest excess of mu(x_i, z_max) over UCB(x_i, z_min) at the x observed at z_max
-    (0 if none exceeds it, -inf without such x): how far z_max has been seen above the low
-    fidelity's bound."""
-    z_train = gp.z_train
-    if z_train is None:
-        return -np.inf
-    at_top = np.abs(z_train - z_max) <= _Z_TOLERANCE
-    if not np.any(at_top):
-        return -np.inf
-    X = gp.X_train[at_top]
-    return max(0.0, float(np.max(gp.predict(X, z_max)[0] - low(X))))
-
-
 def _spread_flat(
     gp: FidelityGP,
     x: np.ndarray,
@@ -423,7 +384,6 @@ def progressive_acquisition(
     z_max_fallback: Callable[[], np.ndarray | None] | None = None,
     spread_flat: bool = False,
     promising_start: str | None = None,
-    fallback_cap: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -521,12 +481,6 @@ def progressive_acquisition(
             has none: a redundant z_max query goes there instead of the global argmax of a(x;
             z_max) whenever this GP is not sure of that x at z_max either (sigma >= the
             redundancy threshold). None: no such model.
-        fallback_cap: with ``redundant_fallback``, the redundant query's global argmax at
-            z_max maximises min(a(x; z_max), UCB(x, z_min) + slack), slack the largest excess
-            of mu(x_i, z_max) over UCB(x_i, z_min) at the x seen at z_max (``_cap_slack``): no
-            full evaluation where the easiest task's upper bound, plus what z_max has been
-            seen to add to it, is low (MF-GP-UCB's least bound over fidelities). Without a
-            z_max trial, the uncapped argmax.
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the value
             farthest from the rows that inform its fidelity (fitted fidelity correlation >=
             0.5), among uniform draws, instead of a start's value (``_spread_flat``). Not for
@@ -637,17 +591,12 @@ def progressive_acquisition(
         return best if np.isfinite(best) else _best_observed_mean(gp, z_max)
 
     def global_argmax(
-        z: float, promising: str | None = None, cap: bool = False
+        z: float, promising: str | None = None
     ) -> tuple[UCB, np.ndarray, float, float]:
         """Multi-start argmax of a(x; z) (eq. 8), projected; with sigma(x, z)."""
         acquisition = UCB(gp, z, beta_at(z), z_max)
         chooser: Acquisition = acquisition
-        if cap and z >= z_max:
-            low = UCB(gp, z_min, beta_t, z_min)
-            slack = _cap_slack(gp, low, z_max)
-            if np.isfinite(slack):
-                chooser = _Capped(acquisition, low, slack)
-        elif use_ei and z >= z_max:
+        if use_ei and z >= z_max:
             chooser = LogEI(gp, z_max, ei_best())
         elif promising is not None and z < z_max and np.isfinite(best := _incumbent(gp, z_max)):
             if promising == "observed":  # the incumbent's rows are among them: never lower
@@ -779,7 +728,7 @@ def progressive_acquisition(
             sigma = float(gp.predict(x[None, :], z)[1][0])
             x_path[-1] = x
         elif redundant:
-            acquisition, x, value, sigma = global_argmax(z, cap=fallback_cap)
+            acquisition, x, value, sigma = global_argmax(z)
             x_path[-1] = x
             converged = value < threshold
             surface_known = False
