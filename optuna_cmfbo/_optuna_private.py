@@ -79,6 +79,18 @@ def set_trial_system_attr(study: optuna.Study, trial: FrozenTrial, key: str, val
     study._storage.set_trial_system_attr(trial._trial_id, key, value)
 
 
+def fail_trial(study: optuna.Study, trial: FrozenTrial) -> None:
+    """Mark ``trial`` (RUNNING or WAITING) FAIL without the sampler's ``after_trial``.
+
+    ``study.tell(number, state=FAIL)`` is public but takes RUNNING trials only and calls the
+    study's sampler back for a trial this process never sampled; the storage, through the
+    trial's id, does neither.
+    """
+    from optuna.trial import TrialState
+
+    study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
+
+
 def live_trial(study: optuna.Study, trial: FrozenTrial) -> optuna.Trial:
     """A ``Trial`` handle on ``trial`` (finished or not), for APIs that take one.
 

@@ -392,9 +392,11 @@ def _fail_stale_trials(study: optuna.Study) -> None:
     """
     from optuna.trial import TrialState
 
+    from optuna_cmfbo._optuna_private import fail_trial
+
     stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING))
     for trial in stale:
-        study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
+        fail_trial(study, trial)
     if stale:
         _logger.info(
             "%s: failed %d trial(s) left running by an earlier run: %s",

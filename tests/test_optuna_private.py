@@ -81,3 +81,15 @@ def test_live_trial_handles_a_finished_trial() -> None:
     live = _optuna_private.live_trial(study, study.trials[2])
     assert isinstance(live, optuna.Trial) and live.number == 2
     assert live.params == {"x": study.trials[2].params["x"]}
+
+
+def test_fail_trial_fails_a_running_and_a_waiting_trial(tmp_path: Path) -> None:
+    study = _study(f"sqlite:///{tmp_path / 'fail.db'}")
+    study.ask()
+    study.enqueue_trial({"x": 0.5})
+    left = study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING))
+    assert {t.state for t in left} == {TrialState.RUNNING, TrialState.WAITING}
+    for trial in left:
+        _optuna_private.fail_trial(study, trial)
+    assert [t.state for t in study.trials[3:]] == [TrialState.FAIL, TrialState.FAIL]
+    assert [t.state for t in study.trials[:3]] == [TrialState.COMPLETE] * 3
