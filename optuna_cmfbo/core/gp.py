@@ -41,7 +41,11 @@ from optuna_cmfbo.core.kernel import (
     lengthscale_factor,
     scaled_sqdist,
 )
-from optuna_cmfbo.core.likelihood import Layout, component_weight, negative_log_likelihood
+from optuna_cmfbo.core.likelihood import (
+    Layout,
+    component_phi,
+    negative_log_likelihood,
+)
 
 _logger = logging.getLogger(__name__)
 
@@ -889,24 +893,43 @@ class FidelityGP:
         return _Posterior(X.copy(), z_copy, X_scaled, sq_norms, y_s.copy(), L, alpha, r)
 
     def _component(
-        self, X1: np.ndarray, z1: np.ndarray | None, X2: np.ndarray, z2: np.ndarray | None
+        self,
+        X1: np.ndarray,
+        z1: np.ndarray | None,
+        X2: np.ndarray,
+        z2: np.ndarray | None,
+        scaled_kx1: np.ndarray | None = None,
     ) -> np.ndarray | None:
-        """The z-weighted component s1^2 k_SE(x, x'; l1) z1^p z2^p, (n, m); None without it."""
+        """The z-weighted component s1^2 k_SE(x, x'; l1) z1^p z2^p, (n, m); None without it.
+
+        ``scaled_kx1``: s1^2 k_SE(X1, X2; l1) if already computed (``_component_x``), e.g. for
+        the same points at another z2.
+        """
+        hp = self._hp
+        if z1 is None or z2 is None:
+            return None
+        if scaled_kx1 is None:
+            scaled_kx1 = self._component_x(X1, X2)
+            if scaled_kx1 is None:
+                return None
+        phi1 = component_phi(z1, hp.component_power)
+        phi2 = component_phi(z2, hp.component_power)
+        return scaled_kx1 * np.outer(phi1, phi2)
+
+    def _component_x(self, X1: np.ndarray, X2: np.ndarray) -> np.ndarray | None:
+        """s1^2 k_SE(X1, X2; l1), the component's x part (n, m); None without a component."""
         hp = self._hp
         l1 = hp.component_lengthscales
-        if l1 is None or not hp.has_component or z1 is None or z2 is None:
+        if l1 is None or not hp.has_component:
             return None
-        phi1 = component_weight(z1, hp.component_power)[0]
-        phi2 = component_weight(z2, hp.component_power)[0]
-        kx1 = np.exp(-0.5 * scaled_sqdist(X1, X2, l1))
-        return hp.component_variance * kx1 * np.outer(phi1, phi2)
+        return hp.component_variance * np.exp(-0.5 * scaled_sqdist(X1, X2, l1))
 
     def _prior_variance(self, z: np.ndarray | None, m: int) -> np.ndarray:
         """Prior variance k(p, p) (standardised units) at m points of fidelities z, (m,)."""
         hp = self._hp
         if z is None or not hp.has_component:
             return np.full(m, hp.variance)
-        return hp.variance + hp.component_variance * component_weight(z, hp.component_power)[0] ** 2
+        return hp.variance + hp.component_variance * component_phi(z, hp.component_power) ** 2
 
     def _mean_at(self, z: np.ndarray | None, m: int) -> np.ndarray:
         """Prior mean (objective units) at m points of fidelities z: y_mean + slope z."""
@@ -1026,6 +1049,8 @@ class FidelityGP:
         with_z = post.z is not None and zs is not None and all(z is not None for z in zms)
         D = self._cross_sqdist(Xq)
         kx = None if post.r is not None and with_z else hp.variance * np.exp(-0.5 * D)
+        # the component's x part, shared by every z of the query
+        kx1 = self._component_x(post.X, Xq) if post.z is not None else None
 
         def cross(zq: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
             """k(train, (xq, zq)) without the component, the length-scale factor, the component."""
@@ -1039,7 +1064,8 @@ class FidelityGP:
                 else:
                     wz = self.warp_fidelity(post.z)
                     k = kx * fidelity_kernel(wz, self.warp_fidelity(zq), hp.lengthscale_z)
-            return k, factor, self._component(post.X, post.z, Xq, zq)
+            c = None if kx1 is None else self._component(post.X, post.z, Xq, zq, kx1)
+            return k, factor, c
 
         k_std, f_std, c_std = cross(zs)
         parts = [(k_std, f_std, c_std) if _same_z(zm, zs) else cross(zm) for zm in zms]
@@ -1120,10 +1146,11 @@ class FidelityGP:
         D = self._cross_sqdist(Xq)
         ka, _ = self._cross_k(D, za)
         kb, _ = self._cross_k(D, zb)
-        ca = self._component(post.X, post.z, Xq, za)
+        kx1 = self._component_x(post.X, Xq) if post.z is not None else None
+        ca = None if kx1 is None else self._component(post.X, post.z, Xq, za, kx1)
         if ca is not None:
             ka = ka + ca
-            cb = self._component(post.X, post.z, Xq, zb)
+            cb = self._component(post.X, post.z, Xq, zb, kx1)
             assert cb is not None
             kb = kb + cb
         prior = np.full(m, hp.variance)
@@ -1137,7 +1164,7 @@ class FidelityGP:
             if ca is not None:
                 p = hp.component_power
                 prior = prior + hp.component_variance * (
-                    component_weight(za, p)[0] * component_weight(zb, p)[0]
+                    component_phi(za, p) * component_phi(zb, p)
                 )
         va = solve_triangular(post.L, ka, lower=True)
         vb = solve_triangular(post.L, kb, lower=True)

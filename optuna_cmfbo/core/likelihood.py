@@ -131,6 +131,11 @@ class Layout:
         return np.concatenate(parts)
 
 
+def component_phi(z: np.ndarray, p: float) -> np.ndarray:
+    """phi(z) = z^p (n,), z clipped to [0, 1]: ``component_weight`` without its derivative."""
+    return np.clip(np.asarray(z, dtype=float).reshape(-1), 0.0, 1.0) ** p
+
+
 def component_weight(z: np.ndarray, p: float) -> tuple[np.ndarray, np.ndarray]:
     """phi(z) = z^p, the weight of the z-weighted component, and d phi / d log p, both (n,).
 
@@ -138,7 +143,7 @@ def component_weight(z: np.ndarray, p: float) -> tuple[np.ndarray, np.ndarray]:
     fidelities near z_max show); d phi / d log p = p z^p log z (0 at z = 0).
     """
     z = np.clip(np.asarray(z, dtype=float).reshape(-1), 0.0, 1.0)
-    phi = z**p
+    phi = component_phi(z, p)
     with np.errstate(divide="ignore", invalid="ignore"):
         log_z = np.where(z > 0, np.log(np.where(z > 0, z, 1.0)), 0.0)
     return phi, p * phi * log_z
