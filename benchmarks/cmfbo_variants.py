@@ -60,6 +60,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "priors": {"priors": True},
     "ei": {"z_max_acquisition": "logei"},
     "jump": {"jump_cost": 0.5},
+    "j7": {"jump_cost": 0.7},
+    "j9": {"jump_cost": 0.9},
     "skip": {"skip_levels": "z_max"},
     "skipany": {"skip_levels": "any"},
     "skipgood": {"skip_levels": "promising"},
