@@ -65,6 +65,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "e01": {"epsilon": 0.01},
     "e04": {"epsilon": 0.04},
     "e08": {"epsilon": 0.08},
+    "e15": {"epsilon": 0.15},
+    "e25": {"epsilon": 0.25},
     "a3": {"alpha": 0.34},
     "a5": {"alpha": 0.5},
     "skip": {"skip_levels": "z_max"},
