@@ -7,7 +7,12 @@ import pytest
 from scipy.optimize import approx_fprime
 
 from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters
-from optuna_cmfbo.core.likelihood import Layout, negative_log_likelihood
+from optuna_cmfbo.core.likelihood import (
+    Layout,
+    component_phi,
+    component_weight,
+    negative_log_likelihood,
+)
 
 
 def _assert_gradient_matches_finite_differences(
@@ -237,6 +242,13 @@ def test_the_component_gp_gradients_match_finite_differences() -> None:
         down = gp.mean_and_std(Xq - step, 0.6, 1.0)
         np.testing.assert_allclose(dmean[:, j], (up[0] - down[0]) / (2 * h), rtol=1e-5, atol=1e-7)
         np.testing.assert_allclose(dstd[:, j], (up[1] - down[1]) / (2 * h), rtol=1e-5, atol=1e-7)
+
+
+def test_component_phi_is_the_weight_of_component_weight_with_z_clipped() -> None:
+    z = np.array([-0.5, 0.0, 0.25, 0.9, 1.0, 1.5])
+    phi = component_phi(z, 2.5)
+    np.testing.assert_array_equal(phi, component_weight(z, 2.5)[0])
+    np.testing.assert_allclose(phi, [0.0, 0.0, 0.25**2.5, 0.9**2.5, 1.0, 1.0])
 
 
 def test_a_fit_with_the_component_finds_the_parameter_that_matters_only_near_z_max() -> None:
