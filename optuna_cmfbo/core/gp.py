@@ -1064,8 +1064,7 @@ class FidelityGP:
                 else:
                     wz = self.warp_fidelity(post.z)
                     k = kx * fidelity_kernel(wz, self.warp_fidelity(zq), hp.lengthscale_z)
-            c = None if kx1 is None else self._component(post.X, post.z, Xq, zq, kx1)
-            return k, factor, c
+            return k, factor, self._component(post.X, post.z, Xq, zq, kx1)
 
         k_std, f_std, c_std = cross(zs)
         parts = [(k_std, f_std, c_std) if _same_z(zm, zs) else cross(zm) for zm in zms]
@@ -1147,7 +1146,7 @@ class FidelityGP:
         ka, _ = self._cross_k(D, za)
         kb, _ = self._cross_k(D, zb)
         kx1 = self._component_x(post.X, Xq) if post.z is not None else None
-        ca = None if kx1 is None else self._component(post.X, post.z, Xq, za, kx1)
+        ca = self._component(post.X, post.z, Xq, za, kx1)
         if ca is not None:
             ka = ka + ca
             cb = self._component(post.X, post.z, Xq, zb, kx1)
