@@ -29,7 +29,6 @@ from optuna_cmfbo.test_functions import get_function
 # Variant name -> CMFBOSampler options; "+" joins variants ("ls+noise").
 OPTIONS: dict[str, dict[str, Any]] = {
     "base": {},
-    "xei": {"x_selection": "z_max_logei"},
     # the defaults before the sixth session (z_trend, redundant_noise_floor and flat_lengthscale
     # off); the variant keys below measured against them
     "old": {

@@ -196,9 +196,6 @@ class CMFBOSampler(FidelityGPSampler):
             z_max trials only; None: eq. 8 as written, the ninth session's sampler
             (``progressive_acquisition(promising_start=)``; docs/race.md, "Tenth session of
             issue 6").
-        x_selection: ``"z_min"`` (Algorithm 1) or ``"z_max_logei"``: x by log EI at z_max,
-            then Algorithm 1's climb at that x picks the fidelity
-            (``progressive_acquisition(x_selection=)``). Opt-in while measured.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -254,7 +251,6 @@ class CMFBOSampler(FidelityGPSampler):
         flat_lengthscale: float | None = 10.0,
         spread_flat: bool = False,
         promising_start: str | None = "observed",
-        x_selection: str = "z_min",
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -307,11 +303,6 @@ class CMFBOSampler(FidelityGPSampler):
                 f"promising_start={promising_start!r}"
             )
         self._promising_start = promising_start
-        if x_selection not in ("z_min", "z_max_logei"):
-            raise ValueError(
-                f"x_selection must be 'z_min' or 'z_max_logei', got x_selection={x_selection!r}"
-            )
-        self._x_selection = x_selection
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -525,7 +516,6 @@ class CMFBOSampler(FidelityGPSampler):
             flat_lengthscale=self._flat_lengthscale,
             spread_flat=self._spread_flat,
             promising_start=self._promising_start,
-            x_selection=self._x_selection,
         )
         sigma_path = [
             float(gp.predict(x[None, :], z)[1][0])

@@ -384,7 +384,6 @@ def progressive_acquisition(
     z_max_fallback: Callable[[], np.ndarray | None] | None = None,
     spread_flat: bool = False,
     promising_start: str | None = None,
-    x_selection: str = "z_min",
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -492,13 +491,6 @@ def progressive_acquisition(
             a full evaluation could still beat the incumbent. ``"observed"``: the same with
             the best posterior mean at z_max over every observed x (any fidelity) as the
             reference, as ``refocus`` uses. None: eq. 8 as written.
-        x_selection: ``"z_min"`` (Algorithm 1): x is the argmax of eq. 8 at z_min, refined
-            locally at each raised step. ``"z_max_logei"``: x is the global argmax of log EI
-            at z_max over the incumbent (as ``z_max_acquisition="logei"``), and the query is
-            Algorithm 1's climb at that fixed x from z_min: the first fidelity whose sigma(x, z)
-            reaches epsilon(z), z_max if the model knows every level below (the x a full
-            evaluation would be spent on is chosen first, the fidelity then by the paper's
-            rule). ``promising_start`` does not apply then.
 
     NOTE (flat_lengthscale): on `partial` the low fidelities do not show x_2, x_3, whose
     length scales the fit set at the bound 20; the acquisition is then nearly flat in them and
@@ -578,10 +570,6 @@ def progressive_acquisition(
             f"z_max_acquisition={z_max_acquisition!r}"
         )
     use_ei = z_max_acquisition == "logei"
-    if x_selection not in ("z_min", "z_max_logei"):
-        raise ValueError(
-            f"x_selection must be 'z_min' or 'z_max_logei', got x_selection={x_selection!r}"
-        )
     if promising_start not in (None, "incumbent", "observed"):
         raise ValueError(
             "promising_start must be None, 'incumbent' or 'observed', got "
@@ -668,24 +656,8 @@ def progressive_acquisition(
                     confirmed=True,
                 )
         z = float(z_min)
-        if x_selection == "z_max_logei":
-            x, _ = optimize_acquisition(
-                LogEI(gp, z_max, ei_best()),
-                dim=gp.dim_x,
-                rng=rng,
-                n_starts=n_starts,
-                n_candidates=n_candidates,
-                extra_candidates=gp.X_train,
-                max_iters=max_iters,
-                fixed=fixed,
-            )
-            x = _projected(x, 0.0, UCB(gp, z_max, beta_t, z_max), project)[0]
-            z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
-            acquisition = UCB(gp, z, beta_at(z), z_max)
-            value = float(acquisition(x[None, :])[0])
-        else:
-            acquisition, x, value, sigma = global_argmax(z, promising=promising_start)
-            z_path, x_path = [z], [x]
+        acquisition, x, value, sigma = global_argmax(z, promising=promising_start)
+        z_path, x_path = [z], [x]
 
         def climb_to(z: float, start: np.ndarray) -> tuple[UCB, np.ndarray, float, float]:
             """The argmax at fidelity z started at ``start`` (log EI at z_max when asked)."""
