@@ -135,6 +135,7 @@ def main() -> None:
     target = fn.optimal_value - 0.05 * fn.value_range()
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print(f"{args.function}, noise {args.noise:g}, budget {args.budget:g}, seeds {list(seeds)}")
+    print(f"numerics: {race.numerics()}")
     print(
         "| variant | cost to 5 % per seed | median (reached) | final regret (median) | "
         "z_max share | s / trial |"

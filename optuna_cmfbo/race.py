@@ -41,6 +41,7 @@ import functools
 import logging
 import math
 import os
+import platform
 import time
 import traceback
 import warnings
@@ -67,6 +68,7 @@ __all__ = [
     "SamplerSummary",
     "format_markdown",
     "make_sampler",
+    "numerics",
     "plot_race",
     "read_trials_csv",
     "run_one",
@@ -375,6 +377,61 @@ def _timed(base: optuna.samplers.BaseSampler) -> _TimedSampler:
     cls = type("TimedSampler", (_TimedSampler, optuna.samplers.BaseSampler), {})
     sampler: _TimedSampler = cls(base)
     return sampler
+
+
+def _parse_cpuinfo(text: str, default: str) -> tuple[str, bool]:
+    """(the first "model name", whether the first "flags" line has avx512f) of /proc/cpuinfo."""
+    model, avx512 = default, False
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        if key.strip() == "model name" and value.strip() and model == default:
+            model = value.strip()
+        elif key.strip() == "flags":
+            avx512 = "avx512f" in value.split()
+            break
+    return model, avx512
+
+
+def _cpu_model() -> tuple[str, bool]:
+    """(the CPU's model name, whether it has AVX-512) from /proc/cpuinfo where there is one."""
+    default = platform.processor() or platform.machine()
+    try:
+        text = Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return default, False
+    return _parse_cpuinfo(text, default)
+
+
+def numerics() -> str:
+    """What decides the last bits of a run: CPU, AVX-512, BLAS kernel, numpy and scipy versions.
+
+    NOTE: the same sampler, seed and package versions gave other runs on another machine
+    (docs/race.md, twelfth session of issue 6): BLAS and numpy pick their kernels by CPU
+    (OpenBLAS's DYNAMIC_ARCH: Haswell on AVX2, SkylakeX on AVX-512), and the GP fits amplify
+    the last bits. Screens print this line so that figures from two machines are compared only
+    where it is the same.
+    """
+    import numpy
+    import scipy
+
+    model, avx512 = _cpu_model()
+    blas = "BLAS unknown"
+    try:
+        from threadpoolctl import threadpool_info
+
+        for info in threadpool_info():
+            if info.get("user_api") == "blas":
+                blas = (
+                    f"BLAS {info.get('internal_api', '?')} {info.get('version', '?')} "
+                    f"{info.get('architecture', '?')}"
+                )
+                break
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        pass
+    return (
+        f"{model}; {'AVX-512' if avx512 else 'no AVX-512'}; {blas}; "
+        f"numpy {numpy.__version__}, scipy {scipy.__version__}"
+    )
 
 
 def study_name(function: str, sampler: str, seed: int, noise: float = 0.0) -> str:

@@ -328,3 +328,19 @@ def test_read_trials_csv_gives_back_the_race(tiny_race: Path) -> None:
         return [line.rsplit("|", 2)[0] for line in text.splitlines() if line.startswith("| ")]
 
     assert strip(again) == strip(written)
+
+
+def test_numerics_names_the_cpu_blas_and_versions() -> None:
+    import scipy
+
+    line = race.numerics()
+    assert f"numpy {np.__version__}" in line and f"scipy {scipy.__version__}" in line
+    assert "BLAS" in line and "AVX-512" in line
+
+
+def test_cpuinfo_parsing_finds_the_model_and_avx512() -> None:
+    text = "processor\t: 0\nmodel name\t: Some CPU 9000\nflags\t\t: fpu sse2 avx2 avx512f\n"
+    assert race._parse_cpuinfo(text, "x86_64") == ("Some CPU 9000", True)
+    no_avx = "model name : Other\nflags : fpu avx2 avx512_bf16\nflags : avx512f\n"
+    assert race._parse_cpuinfo(no_avx, "x86_64") == ("Other", False)
+    assert race._parse_cpuinfo("", "x86_64") == ("x86_64", False)
