@@ -109,3 +109,17 @@ def test_fidelity_x_kernel_is_the_se_kernel_at_equal_factors_and_positive_defini
     np.testing.assert_allclose(np.diag(k), 1.0)
     with pytest.raises(ValueError, match="slope"):
         lengthscale_factor(np.array([0.0]), -1.0)
+
+
+def test_fidelity_kernel_at_one_query_fidelity_equals_the_elementwise_formula() -> None:
+    rng = np.random.default_rng(3)
+    z1 = rng.random(37)
+    for z2 in (np.full(250, 1.0), np.full(2, 0.3)):
+        expected = np.exp(-0.5 * ((z1[:, None] - z2[None, :]) / 0.41) ** 2)
+        got = fidelity_kernel(z1, z2, 0.41)
+        assert got.shape == (37, z2.size) and got.flags.writeable
+        np.testing.assert_array_equal(got, expected)  # the same values, bit for bit
+    mixed = np.array([1.0, 0.5, 1.0])
+    np.testing.assert_array_equal(
+        fidelity_kernel(z1, mixed, 0.41), np.exp(-0.5 * ((z1[:, None] - mixed) / 0.41) ** 2)
+    )

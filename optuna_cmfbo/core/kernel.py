@@ -64,6 +64,12 @@ def fidelity_kernel(z1: np.ndarray, z2: np.ndarray, lengthscale_z: float) -> np.
         raise ValueError(f"lengthscale_z must be > 0, got lengthscale_z={lengthscale_z!r}")
     if np.isinf(lengthscale_z):
         return np.ones((z1.size, z2.size))
+    if z2.size > 1 and np.all(z2 == z2[0]):
+        # NOTE: the acquisition's queries share one fidelity (2000 candidates at z_max, say):
+        # one column of n exponentials, repeated, instead of n x m; the same values elementwise.
+        # It was a fifth of GP.means_and_std's time on 100 rows and 2000 candidates.
+        column = np.exp(-0.5 * ((z1 - z2[0]) / lengthscale_z) ** 2)
+        return np.repeat(column[:, None], z2.size, axis=1)
     diff = (z1[:, None] - z2[None, :]) / lengthscale_z
     return np.exp(-0.5 * diff**2)
 
