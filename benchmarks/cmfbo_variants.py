@@ -39,6 +39,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
         "known_surface": False,
         "explore_correlation": False,
         "promising_start": None,
+        "fidelity_component": False,
+        "z_max_acquisition": "ucb",
     },
     # the defaults of the sixth session (fidelity_noise and known_surface off; on since the
     # seventh)
@@ -48,13 +50,29 @@ OPTIONS: dict[str, dict[str, Any]] = {
         "explore_correlation": False,
         "redundant_noise_floor": 0.3,
         "promising_start": None,
+        "fidelity_component": False,
+        "z_max_acquisition": "ucb",
     },
     # the defaults of the seventh session (explore_correlation off; on since the eighth)
-    "d7": {"explore_correlation": False, "redundant_noise_floor": 0.3, "promising_start": None},
+    "d7": {
+        "explore_correlation": False,
+        "redundant_noise_floor": 0.3,
+        "promising_start": None,
+        "fidelity_component": False,
+        "z_max_acquisition": "ucb",
+    },
     # the defaults of the eighth session (redundant_noise_floor 0.3; 0.5 since the ninth)
-    "d8": {"redundant_noise_floor": 0.3, "promising_start": None},
+    "d8": {
+        "redundant_noise_floor": 0.3,
+        "promising_start": None,
+        "fidelity_component": False,
+        "z_max_acquisition": "ucb",
+    },
+    # the defaults of the twelfth session (no component, UCB at z_max; comp+ei since the
+    # thirteenth): the variant keys "comp", "ei", "comp+ei" are the same as "base" since then
+    "d12": {"fidelity_component": False, "z_max_acquisition": "ucb"},
     # the defaults of the ninth session (promising_start None; "observed" since the tenth)
-    "d9": {"promising_start": None},
+    "d9": {"promising_start": None, "fidelity_component": False, "z_max_acquisition": "ucb"},
     "ls": {"fidelity_lengthscales": True},
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},

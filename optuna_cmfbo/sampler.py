@@ -149,8 +149,11 @@ class CMFBOSampler(FidelityGPSampler):
             fitted noise std at each fidelity Algorithm 1 looks at. On by default since the
             seventh session of issue 6: low fidelities noisier than z_max (RL returns of easy
             tasks) are read as noise, not signal (docs/race.md, "Seventh session of issue 6").
-        z_max_acquisition: ``"ucb"`` (paper eq. 8) or ``"logei"``: a step at z_max chooses
-            its x by log EI at z_max (``progressive_acquisition(z_max_acquisition=)``).
+        z_max_acquisition: ``"logei"`` (default since the thirteenth session of issue 6) or
+            ``"ucb"`` (paper eq. 8): a step at z_max chooses its x by log EI at z_max over the
+            incumbent, Optuna GPSampler's acquisition, instead of the UCB
+            (``progressive_acquisition(z_max_acquisition=)``; docs/race.md, "Thirteenth
+            session of issue 6").
         jump_cost: a fraction of a full evaluation's cost: when Algorithm 1 stops at a z < z_max
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
@@ -181,7 +184,10 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_component: add to the GP's product kernel a component that only fidelities
             near z_max show, s1^2 k_SE(x, x'; l1) z^p z'^p with its own ARD length scales
             (``FidelityGP(fidelity_component=True)``), for parameters that matter only on hard
-            tasks; not with ``fidelity_lengthscales`` or ``fidelity_warp``.
+            tasks; not with ``fidelity_lengthscales`` or ``fidelity_warp``. None (default):
+            on, unless one of those two is asked for (on by default since the thirteenth
+            session of issue 6, with ``z_max_acquisition="logei"``); ``False``: the twelfth
+            session's sampler with ``z_max_acquisition="ucb"``.
         flat_lengthscale: x coordinates whose fitted length scales are all at least this
             (scaled units; the fit's upper bound is 20) keep a random value in the acquisition's
             multi-start search instead of running to a bound of the box
@@ -238,7 +244,7 @@ class CMFBOSampler(FidelityGPSampler):
         z_max_model: bool | str = False,
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = True,
-        z_max_acquisition: str = "ucb",
+        z_max_acquisition: str = "logei",
         jump_cost: float | None = None,
         skip_levels: str | None = None,
         fidelity_warp: bool = False,
@@ -247,7 +253,7 @@ class CMFBOSampler(FidelityGPSampler):
         numpy_fit: bool = False,
         z_trend: bool = True,
         redundant_noise_floor: float = 0.5,
-        fidelity_component: bool = False,
+        fidelity_component: bool | None = None,
         flat_lengthscale: float | None = 10.0,
         spread_flat: bool = False,
         promising_start: str | None = "observed",
@@ -310,6 +316,8 @@ class CMFBOSampler(FidelityGPSampler):
         self._gp_options["fidelity_warp"] = bool(fidelity_warp)
         self._gp_options["numpy_fit"] = bool(numpy_fit)
         self._gp_options["z_trend"] = bool(z_trend)
+        if fidelity_component is None:  # the default: on, unless an option it excludes is asked
+            fidelity_component = not (fidelity_lengthscales or fidelity_warp)
         check_component_options(fidelity_component, fidelity_lengthscales, fidelity_warp)
         self._gp_options["fidelity_component"] = bool(fidelity_component)
         if z_max_acquisition not in ("ucb", "logei"):

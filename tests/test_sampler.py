@@ -738,6 +738,15 @@ def test_bad_arguments(kwargs: dict[str, Any], name: str) -> None:
         CMFBOSampler(**kwargs)
 
 
+def test_the_default_has_the_component_unless_an_option_excludes_it() -> None:
+    assert CMFBOSampler()._gp_options["fidelity_component"] is True
+    assert CMFBOSampler()._z_max_acquisition == "logei"
+    # asking for an option the component excludes turns the default component off, no error
+    assert CMFBOSampler(fidelity_warp=True)._gp_options["fidelity_component"] is False
+    assert CMFBOSampler(fidelity_lengthscales=True)._gp_options["fidelity_component"] is False
+    assert CMFBOSampler(fidelity_component=False)._gp_options["fidelity_component"] is False
+
+
 def test_empty_fidelity_range_is_a_clear_error() -> None:
     def objective(trial: optuna.Trial) -> float:
         trial.suggest_float("z", 1.0, 1.0)
