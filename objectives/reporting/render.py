@@ -204,8 +204,11 @@ def render_checkpoint(
     else:
         raise ValueError(f"checkpoint metadata names an unknown objective={kind!r}")
     known = {f.name for f in dataclasses.fields(PPOConfig)}
-    saved = {k: v for k, v in checkpoints.read_ppo_config(checkpoint).items() if k in known}
-    config = PPOConfig(**(saved | {"num_envs": 1, "num_workers": 0}))
+    saved: dict[str, Any] = {
+        k: v for k, v in checkpoints.read_ppo_config(checkpoint).items() if k in known
+    }
+    saved.update(num_envs=1, num_workers=0)
+    config = PPOConfig(**saved)
     steps = int(meta["episode_steps"]) if max_steps is None else int(max_steps)
     with PPOTrainer(env_fn_from_metadata(meta), config) as trainer:
         trainer.warm_start(checkpoint)
