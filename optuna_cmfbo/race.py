@@ -406,10 +406,11 @@ def numerics() -> str:
     """What decides the last bits of a run: CPU, AVX-512, BLAS kernel, numpy and scipy versions.
 
     NOTE: the same sampler, seed and package versions gave other runs on another machine
-    (docs/race.md, twelfth session of issue 6): BLAS and numpy pick their kernels by CPU
-    (OpenBLAS's DYNAMIC_ARCH: Haswell on AVX2, SkylakeX on AVX-512), and the GP fits amplify
-    the last bits. Screens print this line so that figures from two machines are compared only
-    where it is the same.
+    (docs/race.md, twelfth and thirteenth sessions of issue 6: an Intel Xeon and an AMD EPYC,
+    both with OpenBLAS's Haswell kernels), and the GP fits amplify the last bits. OpenBLAS
+    (DYNAMIC_ARCH) and numpy's own loops pick their kernels by CPU, AVX-512 among them; which
+    of them made the difference is not known. Screens print this line so that figures from two
+    machines are compared only where it is the same.
     """
     import numpy
     import scipy
