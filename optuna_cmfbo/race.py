@@ -420,13 +420,16 @@ def numerics() -> str:
     try:
         from threadpoolctl import threadpool_info
 
-        for info in threadpool_info():
-            if info.get("user_api") == "blas":
-                blas = (
-                    f"BLAS {info.get('internal_api', '?')} {info.get('version', '?')} "
-                    f"{info.get('architecture', '?')}"
-                )
-                break
+        # numpy and scipy each bundle their own OpenBLAS: every loaded one, by its file
+        found = [
+            f"{Path(str(info.get('filepath', '?'))).parent.name}: "
+            f"{info.get('internal_api', '?')} {info.get('version', '?')} "
+            f"{info.get('architecture', '?')}"
+            for info in threadpool_info()
+            if info.get("user_api") == "blas"
+        ]
+        if found:
+            blas = "BLAS " + ", ".join(sorted(set(found)))
     except ImportError:  # pragma: no cover - threadpoolctl is a dependency
         pass
     return (
