@@ -26,6 +26,10 @@ import numpy as np
 from optuna_cmfbo import race
 from optuna_cmfbo.test_functions import get_function
 
+# The twelfth session's sampler: no z-weighted component, UCB at z_max (the defaults since the
+# thirteenth session are the component and log EI); every earlier default's variant sets it too.
+_D12: dict[str, Any] = {"fidelity_component": False, "z_max_acquisition": "ucb"}
+
 # Variant name -> CMFBOSampler options; "+" joins variants ("ls+noise").
 OPTIONS: dict[str, dict[str, Any]] = {
     "base": {},
@@ -39,8 +43,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
         "known_surface": False,
         "explore_correlation": False,
         "promising_start": None,
-        "fidelity_component": False,
-        "z_max_acquisition": "ucb",
+        **_D12,
     },
     # the defaults of the sixth session (fidelity_noise and known_surface off; on since the
     # seventh)
@@ -50,29 +53,26 @@ OPTIONS: dict[str, dict[str, Any]] = {
         "explore_correlation": False,
         "redundant_noise_floor": 0.3,
         "promising_start": None,
-        "fidelity_component": False,
-        "z_max_acquisition": "ucb",
+        **_D12,
     },
     # the defaults of the seventh session (explore_correlation off; on since the eighth)
     "d7": {
         "explore_correlation": False,
         "redundant_noise_floor": 0.3,
         "promising_start": None,
-        "fidelity_component": False,
-        "z_max_acquisition": "ucb",
+        **_D12,
     },
     # the defaults of the eighth session (redundant_noise_floor 0.3; 0.5 since the ninth)
     "d8": {
         "redundant_noise_floor": 0.3,
         "promising_start": None,
-        "fidelity_component": False,
-        "z_max_acquisition": "ucb",
+        **_D12,
     },
     # the defaults of the twelfth session (no component, UCB at z_max; comp+ei since the
     # thirteenth): the variant keys "comp", "ei", "comp+ei" are the same as "base" since then
-    "d12": {"fidelity_component": False, "z_max_acquisition": "ucb"},
+    "d12": dict(_D12),
     # the defaults of the ninth session (promising_start None; "observed" since the tenth)
-    "d9": {"promising_start": None, "fidelity_component": False, "z_max_acquisition": "ucb"},
+    "d9": {"promising_start": None, **_D12},
     "ls": {"fidelity_lengthscales": True},
     "noise": {"fidelity_noise": True},
     "priors": {"priors": True},
