@@ -113,6 +113,9 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "hnoise": {"fidelity_noise": False},  # one noise variance for every fidelity
     "prom": {"promising_start": "incumbent"},
     "prom2": {"promising_start": "observed"},  # the default since the tenth session
+    "ps0": {"promising_smoothing": 0.0},  # the kinked shortfall of promising_start
+    "ps01": {"promising_smoothing": 0.01},
+    "ps05": {"promising_smoothing": 0.05},
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

@@ -202,6 +202,11 @@ class CMFBOSampler(FidelityGPSampler):
             z_max trials only; None: eq. 8 as written, the ninth session's sampler
             (``progressive_acquisition(promising_start=)``; docs/race.md, "Tenth session of
             issue 6").
+        promising_smoothing: with ``promising_start``, the shortfall of UCB(x, z_max) below
+            the best mean enters the z_min step's penalty as a softplus of this width (a
+            fraction of the GP's y scale) instead of max(shortfall, 0), whose kink made the
+            multi-start L-BFGS-B take several times the evaluations
+            (``progressive_acquisition(promising_smoothing=)``); 0: the kink itself.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -257,6 +262,7 @@ class CMFBOSampler(FidelityGPSampler):
         flat_lengthscale: float | None = 10.0,
         spread_flat: bool = False,
         promising_start: str | None = "observed",
+        promising_smoothing: float = 0.0,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -309,6 +315,16 @@ class CMFBOSampler(FidelityGPSampler):
                 f"promising_start={promising_start!r}"
             )
         self._promising_start = promising_start
+        if not (
+            isinstance(promising_smoothing, (int, float))
+            and math.isfinite(promising_smoothing)
+            and promising_smoothing >= 0
+        ):
+            raise ValueError(
+                "promising_smoothing must be a finite number >= 0, got "
+                f"promising_smoothing={promising_smoothing!r}"
+            )
+        self._promising_smoothing = float(promising_smoothing)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -524,6 +540,7 @@ class CMFBOSampler(FidelityGPSampler):
             flat_lengthscale=self._flat_lengthscale,
             spread_flat=self._spread_flat,
             promising_start=self._promising_start,
+            promising_smoothing=self._promising_smoothing,
         )
         sigma_path = [
             float(gp.predict(x[None, :], z)[1][0])

@@ -29,7 +29,7 @@ from typing import Any
 
 import GPy
 import numpy as np
-from scipy.linalg import solve_triangular
+from scipy.linalg import get_lapack_funcs, solve_triangular
 from scipy.optimize import minimize
 
 from optuna_cmfbo.core.kernel import (
@@ -224,6 +224,10 @@ class _Posterior:
     L: np.ndarray  # (n, n)
     alpha: np.ndarray  # (n,)
     r: np.ndarray | None = None  # (n,) length-scale factors r(z) when lengthscale_slope != 0
+    w: np.ndarray | None = None  # (n,) the fidelities as the kernel sees them (warp_fidelity(z))
+    X_scaled1: np.ndarray | None = None  # (n, d) X / component_lengthscales (with a component)
+    sq_norms1: np.ndarray | None = None  # (n,) squared row norms of X_scaled1
+    phi: np.ndarray | None = None  # (n,) the component's weights z^p of the training rows
 
 
 class FidelityGP:
@@ -890,7 +894,18 @@ class FidelityGP:
         L = _robust_cholesky(K)
         alpha = solve_triangular(L.T, solve_triangular(L, y_s, lower=True), lower=False)
         z_copy = None if z is None else z.copy()
-        return _Posterior(X.copy(), z_copy, X_scaled, sq_norms, y_s.copy(), L, alpha, r)
+        w = X_scaled1 = sq_norms1 = phi = None
+        if z is not None:
+            w = self.warp_fidelity(z).copy()
+            if hp.has_component:
+                assert hp.component_lengthscales is not None
+                X_scaled1 = X / np.asarray(hp.component_lengthscales, dtype=float).reshape(-1)
+                sq_norms1 = (X_scaled1**2).sum(1)
+                phi = component_phi(z, hp.component_power)
+        return _Posterior(
+            X.copy(), z_copy, X_scaled, sq_norms, y_s.copy(), L, alpha, r, w, X_scaled1,
+            sq_norms1, phi,
+        )
 
     def _component(
         self,
@@ -977,8 +992,55 @@ class FidelityGP:
         """|(x_i - xq_j)/l|^2, shape (n, m)."""
         post = self._require_posterior()
         Xq_s = Xq / self._hp.lengthscales_x
-        sq = post.sq_norms[:, None] + (Xq_s**2).sum(1)[None, :] - 2.0 * (post.X_scaled @ Xq_s.T)
-        return np.maximum(sq, 0.0)
+        cross = post.X_scaled @ Xq_s.T
+        cross *= 2.0
+        sq = post.sq_norms[:, None] + (Xq_s**2).sum(1)[None, :]
+        sq -= cross
+        return np.maximum(sq, 0.0, out=sq)
+
+    def _cross_component_x(self, Xq: np.ndarray) -> np.ndarray | None:
+        """s1^2 k_SE(X_train, Xq; l1), the component's x part (n, m); None without it.
+
+        ``_component_x(post.X, Xq)``, the same values, from the training rows scaled once per
+        posterior; the arrays written in place.
+        """
+        post = self._require_posterior()
+        hp = self._hp
+        if post.X_scaled1 is None or post.sq_norms1 is None or not hp.has_component:
+            return None
+        assert hp.component_lengthscales is not None
+        Bs = Xq / np.asarray(hp.component_lengthscales, dtype=float).reshape(-1)
+        cross = post.X_scaled1 @ Bs.T
+        cross *= 2.0
+        sq = post.sq_norms1[:, None] + (Bs**2).sum(1)[None, :]
+        sq -= cross
+        np.maximum(sq, 0.0, out=sq)
+        sq *= -0.5
+        np.exp(sq, out=sq)
+        sq *= hp.component_variance
+        return sq
+
+    def _cross_fidelity(self, zq: np.ndarray) -> np.ndarray:
+        """The fidelity kernel between the training rows and the queries at zq: (n, m), or a
+        column (n, 1) that broadcasts where every query has the same fidelity (the same values
+        as ``fidelity_kernel``, without repeating the column)."""
+        post = self._require_posterior()
+        assert post.w is not None
+        wq = self.warp_fidelity(zq)
+        lz = self._hp.lengthscale_z
+        if wq.size > 1 and not np.isinf(lz) and np.all(wq == wq[0]):
+            return np.exp(-0.5 * ((post.w - wq[0]) / lz) ** 2)[:, None]
+        return fidelity_kernel(post.w, wq, lz)
+
+    def _cross_phi(self, zq: np.ndarray) -> np.ndarray:
+        """np.outer(phi(z_train), phi(zq)) (n, m) of the component, or the column (n, 1) that
+        broadcasts to it where every query has the same fidelity."""
+        post = self._require_posterior()
+        assert post.phi is not None
+        phi_q = component_phi(zq, self._hp.component_power)
+        if phi_q.size > 1 and np.all(phi_q == phi_q[0]):
+            return (post.phi * phi_q[0])[:, None]
+        return np.outer(post.phi, phi_q)
 
     def _cross_kx(self, Xq: np.ndarray) -> np.ndarray:
         """exp(-0.5 |(x_i - xq_j)/l|^2), shape (n, m)."""
@@ -1006,6 +1068,8 @@ class FidelityGP:
             Xq = Xq[None, :]
         if Xq.ndim != 2 or Xq.shape[1] != self._dim_x:
             raise ValueError(f"X must have shape (m, {self._dim_x}), got X.shape={Xq.shape}")
+        if not np.isfinite(Xq).all():
+            raise ValueError(f"X must be finite, got X={Xq!r}")
         return Xq
 
     def mean_and_std(
@@ -1048,9 +1112,13 @@ class FidelityGP:
         zms = [self._check_z(z, m, "z_mean") for z in z_means]
         with_z = post.z is not None and zs is not None and all(z is not None for z in zms)
         D = self._cross_sqdist(Xq)
-        kx = None if post.r is not None and with_z else hp.variance * np.exp(-0.5 * D)
+        kx = None
+        if post.r is None or not with_z:  # variance * exp(-0.5 D), in place of D's array
+            kx = np.multiply(D, -0.5)
+            np.exp(kx, out=kx)
+            kx *= hp.variance
         # the component's x part, shared by every z of the query
-        kx1 = self._component_x(post.X, Xq) if post.z is not None else None
+        kx1 = self._cross_component_x(Xq) if with_z else None
 
         def cross(zq: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
             """k(train, (xq, zq)) without the component, the length-scale factor, the component."""
@@ -1059,25 +1127,27 @@ class FidelityGP:
             else:
                 assert kx is not None
                 factor = None
-                if not with_z or post.z is None or zq is None:
+                if not with_z or zq is None:
                     k = kx
                 else:
-                    wz = self.warp_fidelity(post.z)
-                    k = kx * fidelity_kernel(wz, self.warp_fidelity(zq), hp.lengthscale_z)
-            return k, factor, self._component(post.X, post.z, Xq, zq, kx1)
+                    k = kx * self._cross_fidelity(zq)
+            c = None
+            if kx1 is not None and zq is not None:
+                c = kx1 * self._cross_phi(zq)
+            return k, factor, c
 
         k_std, f_std, c_std = cross(zs)
         parts = [(k_std, f_std, c_std) if _same_z(zm, zs) else cross(zm) for zm in zms]
         k_std_all = k_std if c_std is None else k_std + c_std
-        v = solve_triangular(post.L, k_std_all, lower=True)  # (n, m)
+        v = _solve_lower(post.L, k_std_all)  # (n, m)
         prior_var = self._prior_variance(zs, m)
         var_s = np.maximum(prior_var - np.einsum("ij,ij->j", v, v), _MIN_VARIANCE)
         std_s = np.sqrt(var_s)
         std = self._y_scale * std_s
-        means = [
-            self._mean_at(zm, m) + self._y_scale * ((k if c is None else k + c).T @ post.alpha)
-            for zm, (k, _, c) in zip(zms, parts, strict=True)
-        ]
+        means = []
+        for zm, (k, _, c) in zip(zms, parts, strict=True):
+            k_all = k_std_all if k is k_std and c is c_std else k if c is None else k + c
+            means.append(self._mean_at(zm, m) + self._y_scale * (k_all.T @ post.alpha))
         if not with_grad:
             return means, std, None, None
         inv_l2 = 1.0 / hp.lengthscales_x**2
@@ -1099,7 +1169,7 @@ class FidelityGP:
                 w1 = post.alpha[:, None] * c
                 dmean_s = dmean_s - (Xq * w1.sum(0)[:, None] - w1.T @ post.X) * inv_l1
             dmeans.append(self._y_scale * dmean_s)
-        u = solve_triangular(post.L.T, v, lower=False)  # (K + noise I)^-1 k_std
+        u = _solve_lower_transposed(post.L, v)  # (K + noise I)^-1 k_std
         w_std = u * k_std
         if f_std is not None:
             w_std = w_std * f_std
@@ -1265,6 +1335,32 @@ def _same_z(a: np.ndarray | None, b: np.ndarray | None) -> bool:
     if a is None or b is None:
         return a is None and b is None
     return bool(np.array_equal(a, b))
+
+
+_TRTRS = get_lapack_funcs("trtrs", (np.zeros((1, 1)),))
+
+
+def _solve_lower(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """L^-1 B for a lower-triangular L: ``solve_triangular(L, B, lower=True)``, the same LAPACK
+    call (so the same values) without its input checks, which were a tenth of an acquisition
+    evaluation on a few points (the posterior's L is finite; NaN queries are refused before)."""
+    if not L.flags.c_contiguous:
+        return np.asarray(solve_triangular(L, B, lower=True))
+    x, info = _TRTRS(L.T, B, overwrite_b=False, lower=False, trans=True, unitdiag=False)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"triangular solve failed (info {info})")
+    return np.asarray(x)
+
+
+def _solve_lower_transposed(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """L^-T B for a lower-triangular L: ``solve_triangular(L.T, B, lower=False)`` without its
+    input checks (see ``_solve_lower``)."""
+    if not L.flags.c_contiguous:
+        return np.asarray(solve_triangular(L.T, B, lower=False))
+    x, info = _TRTRS(L.T, B, overwrite_b=False, lower=False, trans=False, unitdiag=False)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"triangular solve failed (info {info})")
+    return np.asarray(x)
 
 
 def _robust_cholesky(K: np.ndarray) -> np.ndarray:

@@ -30,7 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cho_solve
+from scipy.linalg import get_lapack_funcs
 
 from optuna_cmfbo.core.kernel import fidelity_x_kernel, kumaraswamy_log_gradients, scaled_sqdist
 
@@ -149,6 +149,30 @@ def component_weight(z: np.ndarray, p: float) -> tuple[np.ndarray, np.ndarray]:
     return phi, p * phi * log_z
 
 
+_POTRS = get_lapack_funcs("potrs", (np.zeros((1, 1)),))
+
+
+def _cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """(L L^T)^-1 B for the lower Cholesky factor L: ``scipy.linalg.cho_solve((L, True), B)``,
+    the same LAPACK call without its input checks (L comes from a successful factorisation)."""
+    x, info = _POTRS(L, B, lower=True, overwrite_b=False)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"Cholesky solve failed (info {info})")
+    return np.asarray(x)
+
+
+def _sqdist(X: np.ndarray, lengthscales: np.ndarray) -> np.ndarray:
+    """``scaled_sqdist(X, X, lengthscales)`` without its input checks (the same values)."""
+    Xs = X / lengthscales
+    sq = (Xs**2).sum(1)
+    # NOTE: a second array, not Xs @ Xs.T, which numpy computes by another BLAS routine (syrk)
+    cross = Xs @ (X / lengthscales).T
+    cross *= 2.0
+    out = sq[:, None] + sq[None, :]
+    out -= cross
+    return np.maximum(out, 0.0, out=out)
+
+
 def negative_log_likelihood(
     theta: np.ndarray, X: np.ndarray, z: np.ndarray, y: np.ndarray, layout: Layout
 ) -> tuple[float, np.ndarray]:
@@ -156,7 +180,8 @@ def negative_log_likelihood(
     n, d = X.shape
     l0, lz, s2, eta, a, c = layout.unpack(theta)
     u = 1.0 - z
-    D = scaled_sqdist(X, X, l0)
+    D = _sqdist(X, l0)
+    two_over_R: np.ndarray | None = None
     if layout.slope:
         r = 1.0 + a * u
         if not np.all(r > 0):
@@ -164,7 +189,7 @@ def negative_log_likelihood(
         kx, two_over_R = fidelity_x_kernel(D, r, r, d)
     else:
         r = np.ones(n)
-        kx, two_over_R = np.exp(-0.5 * D), np.ones((n, n))
+        kx = np.exp(-0.5 * D)
     if layout.warp:
         wz, dw_da, dw_db = kumaraswamy_log_gradients(z, *layout.unpack_warp(theta))
     else:
@@ -177,20 +202,21 @@ def negative_log_likelihood(
     l1, s1, p = layout.unpack_component(theta)
     if l1 is not None:
         phi, dphi = component_weight(z, p)
-        K1 = s1 * np.exp(-0.5 * scaled_sqdist(X, X, l1)) * np.outer(phi, phi)
+        K1 = s1 * np.exp(-0.5 * _sqdist(X, l1)) * np.outer(phi, phi)
         K += K1
     K[np.diag_indices(n)] += noise
     try:
         L = np.linalg.cholesky(K)
     except np.linalg.LinAlgError:
         return _BAD_VALUE, np.zeros(layout.size)
-    alpha = cho_solve((L, True), y)
+    alpha = _cho_solve(L, y)
     nll = 0.5 * float(y @ alpha) + float(np.log(np.diag(L)).sum()) + 0.5 * n * np.log(2 * np.pi)
-    W = np.outer(alpha, alpha) - cho_solve((L, True), np.eye(n))
+    W = np.outer(alpha, alpha) - _cho_solve(L, np.eye(n))
     WK = W * Ks
     grad_ll = np.empty(layout.size)  # d log p / d theta = 0.5 sum(W * dK)
-    # length scales of x: dK/dlog l0_j = Ks (2 / R) (x_j - x'_j)^2 / l0_j^2
-    M = WK * two_over_R
+    # length scales of x: dK/dlog l0_j = Ks (2 / R) (x_j - x'_j)^2 / l0_j^2 (2 / R = 1 when the
+    # length scales do not depend on z)
+    M = WK if two_over_R is None else WK * two_over_R
     Xs = X / l0
     grad_ll[:d] = 0.5 * (2.0 * (M.sum(1) @ Xs**2) - 2.0 * np.sum(Xs * (M @ Xs), axis=0))
     grad_ll[d] = 0.5 * float(np.sum(WK * dz2)) / lz**2  # dK/dlog l_z = Ks dz^2 / l_z^2

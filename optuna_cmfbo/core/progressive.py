@@ -165,14 +165,20 @@ class _Promising:
     Both UCBs take the std at z_max, so one GP evaluation gives both (``means_and_std``).
     """
 
-    def __init__(self, acquisition: UCB, top: UCB, best: float, weight: float) -> None:
+    def __init__(
+        self, acquisition: UCB, top: UCB, best: float, weight: float, smoothing: float = 0.0
+    ) -> None:
         if top.gp is not acquisition.gp or top.z_std != acquisition.z_std:
             raise ValueError("the two UCBs of _Promising must share their GP and std fidelity")
+        if not (np.isfinite(smoothing) and smoothing >= 0):
+            raise ValueError(f"smoothing must be a finite number >= 0, got smoothing={smoothing!r}")
         self.acquisition = acquisition
         self.top = top
         self.best = best
         self.weight = weight
         self.gp = acquisition.gp
+        # the softplus width tau (objective units); 0: the relu itself
+        self.tau = float(smoothing) * float(acquisition.value_scale)
 
     @property
     def value_scale(self) -> float:
@@ -192,16 +198,27 @@ class _Promising:
             return value, top, None, None
         return value, top, dmeans[0] + a.sqrt_beta * dstd, dmeans[1] + t.sqrt_beta * dstd
 
+    def _shortfall(self, top: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """relu(best - top), or its softplus tau log(1 + exp((best - top) / tau)), and its
+        derivative with respect to -top (the step, or the logistic sigmoid)."""
+        gap = self.best - top
+        if self.tau == 0.0:
+            short = gap > 0
+            return np.where(short, gap, 0.0), short.astype(float)
+        scaled = gap / self.tau
+        return self.tau * np.logaddexp(0.0, scaled), 0.5 * (1.0 + np.tanh(0.5 * scaled))
+
     def __call__(self, X: np.ndarray) -> np.ndarray:
         value, top, _, _ = self._parts(X, with_grad=False)
-        return value - self.weight * np.maximum(self.best - top, 0.0)
+        if self.tau == 0.0:
+            return value - self.weight * np.maximum(self.best - top, 0.0)
+        return value - self.weight * self._shortfall(top)[0]
 
     def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         value, top, grad, top_grad = self._parts(X, with_grad=True)
         assert grad is not None and top_grad is not None
-        short = top < self.best
-        penalty = self.weight * np.where(short, self.best - top, 0.0)
-        return value - penalty, grad + self.weight * short[:, None] * top_grad
+        shortfall, slope = self._shortfall(top)
+        return value - self.weight * shortfall, grad + self.weight * slope[:, None] * top_grad
 
 
 def _spread_flat(
@@ -384,6 +401,7 @@ def progressive_acquisition(
     z_max_fallback: Callable[[], np.ndarray | None] | None = None,
     spread_flat: bool = False,
     promising_start: str | None = None,
+    promising_smoothing: float = 0.0,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -491,6 +509,15 @@ def progressive_acquisition(
             a full evaluation could still beat the incumbent. ``"observed"``: the same with
             the best posterior mean at z_max over every observed x (any fidelity) as the
             reference, as ``refocus`` uses. None: eq. 8 as written.
+        promising_smoothing: with ``promising_start``, the shortfall max(best - UCB, 0) is
+            replaced by its softplus tau log(1 + exp((best - UCB) / tau)), tau this fraction
+            of the GP's y scale (``value_scale``); 0: the shortfall itself.
+
+    NOTE (promising_smoothing): the shortfall's kink, with its weight 10, made the multi-start
+    L-BFGS-B of the z_min step (10 starts optimised as one 10 d vector) search along its line
+    again and again: 1514 acquisition evaluations in 8 trials on 100 rows of `curriculum`
+    (7 + z), up to 509 in one trial, where the softplus of width 0.01 took 595
+    (benchmarks/sampler_overhead.py, issue 6 item 6).
 
     NOTE (flat_lengthscale): on `partial` the low fidelities do not show x_2, x_3, whose
     length scales the fit set at the bound 20; the acquisition is then nearly flat in them and
@@ -575,6 +602,11 @@ def progressive_acquisition(
             "promising_start must be None, 'incumbent' or 'observed', got "
             f"promising_start={promising_start!r}"
         )
+    if not (np.isfinite(promising_smoothing) and promising_smoothing >= 0):
+        raise ValueError(
+            "promising_smoothing must be a finite number >= 0, got "
+            f"promising_smoothing={promising_smoothing!r}"
+        )
     if skip_levels not in (None, "z_max", "any", "promising"):
         raise ValueError(
             "skip_levels must be None, 'z_max', 'any' or 'promising', got "
@@ -601,7 +633,9 @@ def progressive_acquisition(
         elif promising is not None and z < z_max and np.isfinite(best := _incumbent(gp, z_max)):
             if promising == "observed":  # the incumbent's rows are among them: never lower
                 best = _best_observed_mean(gp, z_max)
-            chooser = _Promising(acquisition, UCB(gp, z_max, beta_t, z_max), best, 10.0)
+            chooser = _Promising(
+                acquisition, UCB(gp, z_max, beta_t, z_max), best, 10.0, promising_smoothing
+            )
         x, value = optimize_acquisition(
             chooser,
             dim=gp.dim_x,
