@@ -539,3 +539,70 @@ def test_means_and_std_is_one_mean_and_std_per_fidelity(
     plain, _, none_grad, _ = gp.means_and_std(Xq, (0.4,), 1.0)
     np.testing.assert_allclose(plain[0], means[2], rtol=1e-12)
     assert none_grad is None
+
+
+def test_direct_triangular_solves_equal_scipys_to_the_last_bit() -> None:
+    # the posterior's solves call LAPACK's trtrs as solve_triangular does, without its checks:
+    # the same values, for C-ordered factors and (through scipy) for others
+    from scipy.linalg import solve_triangular
+
+    from optuna_cmfbo.core.gp import _solve_lower, _solve_lower_transposed
+
+    rng = np.random.default_rng(3)
+    A = rng.random((30, 30))
+    L = np.linalg.cholesky(A @ A.T + 30 * np.eye(30))
+    B = rng.random((30, 7))
+    for factor in (L, np.asfortranarray(L)):
+        np.testing.assert_array_equal(_solve_lower(factor, B), solve_triangular(L, B, lower=True))
+        np.testing.assert_array_equal(
+            _solve_lower_transposed(factor, B), solve_triangular(L.T, B, lower=False)
+        )
+    singular = L.copy()
+    singular[4, 4] = 0.0
+    with pytest.raises(np.linalg.LinAlgError):
+        _solve_lower(singular, B)
+
+
+def test_queries_at_one_fidelity_take_the_same_values_as_an_array_of_fidelities() -> None:
+    # a scalar z (one column of the fidelity kernel and of the component's weights, broadcast)
+    # and the same z as an array give the same means, std and gradients, bit for bit, with
+    # and without the z-weighted component
+    rng = np.random.default_rng(4)
+    X, z = rng.random((25, 2)), rng.random(25)
+    y = np.sin(4 * X[:, 0]) + z * X[:, 1]
+    comp = GPHyperparameters(
+        np.array([0.3, 0.6]),
+        0.4,
+        1.5,
+        0.01,
+        component_lengthscales=np.array([0.2, 0.5]),
+        component_variance=0.3,
+        component_power=1.5,
+    )
+    Xq = rng.random((9, 2))
+    for hp in (HP, comp):
+        gp = _fixed_gp(X, z, y, hp)
+        scalar = gp.means_and_std(Xq, (0.3, 1.0), 1.0, with_grad=True)
+        array = gp.means_and_std(Xq, (np.full(9, 0.3), np.ones(9)), np.ones(9), with_grad=True)
+        assert scalar[2] is not None and array[2] is not None
+        for a, b in zip(
+            scalar[0] + [scalar[1]] + scalar[2] + [scalar[3]],
+            array[0] + [array[1]] + array[2] + [array[3]],
+            strict=True,
+        ):
+            np.testing.assert_array_equal(a, b)
+        # mixed fidelities still take the full kernel: each query as if alone
+        zq = rng.random(9)
+        mixed = gp.means_and_std(Xq, (zq,), zq)
+        for j in range(9):
+            alone = gp.means_and_std(Xq[j : j + 1], (zq[j],), zq[j])
+            np.testing.assert_allclose(mixed[0][0][j], alone[0][0][0], rtol=1e-12)
+            np.testing.assert_allclose(mixed[1][j], alone[1][0], rtol=1e-10)
+
+
+def test_a_query_with_nan_is_refused() -> None:
+    rng = np.random.default_rng(5)
+    X, z = rng.random((10, 2)), rng.random(10)
+    gp = _fixed_gp(X, z, X[:, 0] + z)
+    with pytest.raises(ValueError, match="finite"):
+        gp.predict(np.array([[0.5, np.nan]]), 1.0)

@@ -274,3 +274,21 @@ def test_a_fit_with_the_component_finds_the_parameter_that_matters_only_near_z_m
 def test_the_component_cannot_be_combined_with_fidelity_lengthscales() -> None:
     with pytest.raises(ValueError, match="fidelity_component"):
         FidelityGP(2, fidelity_component=True, fidelity_lengthscales=True)
+
+
+def test_the_likelihoods_own_solves_and_distances_equal_scipys_and_the_kernels() -> None:
+    # core.likelihood's check-free helpers: the same values as scipy's cho_solve and
+    # core.kernel.scaled_sqdist, bit for bit
+    from scipy.linalg import cho_solve
+
+    from optuna_cmfbo.core.kernel import scaled_sqdist
+    from optuna_cmfbo.core.likelihood import _cho_solve, _sqdist
+
+    rng = np.random.default_rng(8)
+    X = rng.random((40, 5))
+    ls = rng.uniform(0.1, 2.0, 5)
+    np.testing.assert_array_equal(_sqdist(X, ls), scaled_sqdist(X, X, ls))
+    K = np.exp(-0.5 * scaled_sqdist(X, X, ls)) + 0.1 * np.eye(40)
+    L = np.linalg.cholesky(K)
+    for B in (rng.random(40), np.eye(40)):
+        np.testing.assert_array_equal(_cho_solve(L, B), cho_solve((L, True), B))

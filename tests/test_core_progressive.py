@@ -783,3 +783,51 @@ def test_promising_penalty_from_one_joint_evaluation() -> None:
     np.testing.assert_allclose(chooser(X), value, rtol=1e-12)
     with pytest.raises(ValueError, match="share"):
         _Promising(acquisition, UCB(gp, 1.0, 2.0, 0.5), best, 10.0)
+
+
+def test_smoothed_promising_penalty_is_the_softplus_of_the_shortfall_with_its_gradient() -> None:
+    # with smoothing, the shortfall max(best - top, 0) becomes tau log(1 + exp((best - top) /
+    # tau)), tau = smoothing * y scale: close to the kink far from it, smooth across it, and
+    # its gradient the logistic weight of the top UCB's
+    from optuna_cmfbo.core.acquisition import UCB
+
+    rng = np.random.default_rng(6)
+    gp = _gp_with_data_at([0.0, 1.0])
+    acquisition, top = UCB(gp, 0.0, 4.0, 1.0), UCB(gp, 1.0, 2.0, 1.0)
+    X = rng.random((40, 1))
+    best = float(np.median(top(X)))
+    smooth = _Promising(acquisition, top, best, 10.0, 0.01)
+    tau = 0.01 * gp.y_scale
+    a, da = acquisition.value_and_grad(X)
+    t, dt = top.value_and_grad(X)
+    value, grad = smooth.value_and_grad(X)
+    shortfall = tau * np.log1p(np.exp((best - t) / tau))
+    np.testing.assert_allclose(value, a - 10.0 * shortfall, rtol=1e-10)
+    np.testing.assert_allclose(smooth(X), value, rtol=1e-12)
+    weight = 1.0 / (1.0 + np.exp(-(best - t) / tau))
+    np.testing.assert_allclose(grad, da + 10.0 * weight[:, None] * dt, rtol=1e-9, atol=1e-12)
+    # within tau log 2 of the kinked penalty everywhere, the same far from the kink
+    kinked = _Promising(acquisition, top, best, 10.0)(X)
+    assert np.all(np.abs(value - kinked) <= 10.0 * tau * np.log(2.0) + 1e-12)
+    far = np.abs(best - t) > 20 * tau
+    assert far.any()
+    np.testing.assert_allclose(value[far], kinked[far], rtol=1e-7, atol=1e-9 * gp.y_scale)
+    # the gradient against central differences of the value, points off the kink included
+    h = 1e-6
+    numeric = (smooth(X + h) - smooth(X - h)) / (2 * h)
+    inside = (X[:, 0] > h) & (X[:, 0] < 1 - h)
+    np.testing.assert_allclose(grad[inside, 0], numeric[inside], rtol=1e-4, atol=1e-6)
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="smoothing"):
+            _Promising(acquisition, top, best, 10.0, bad)
+
+
+def test_promising_smoothing_is_checked_and_zero_keeps_the_kinked_penalty() -> None:
+    gp = _gp_best_seen_below_z_max(0.9)
+    epsilon = 0.02 * gp.y_range
+    with pytest.raises(ValueError, match="promising_smoothing"):
+        _run(gp, epsilon, beta=1.0, promising_start="observed", promising_smoothing=-1.0)
+    kinked = _run(gp, epsilon, beta=1.0, promising_start="observed")
+    zero = _run(gp, epsilon, beta=1.0, promising_start="observed", promising_smoothing=0.0)
+    np.testing.assert_array_equal(kinked.x, zero.x)
+    assert kinked.z == zero.z

@@ -903,8 +903,18 @@ class FidelityGP:
                 sq_norms1 = (X_scaled1**2).sum(1)
                 phi = component_phi(z, hp.component_power)
         return _Posterior(
-            X.copy(), z_copy, X_scaled, sq_norms, y_s.copy(), L, alpha, r, w, X_scaled1,
-            sq_norms1, phi,
+            X.copy(),
+            z_copy,
+            X_scaled,
+            sq_norms,
+            y_s.copy(),
+            L,
+            alpha,
+            r,
+            w,
+            X_scaled1,
+            sq_norms1,
+            phi,
         )
 
     def _component(
@@ -1127,10 +1137,7 @@ class FidelityGP:
             else:
                 assert kx is not None
                 factor = None
-                if not with_z or zq is None:
-                    k = kx
-                else:
-                    k = kx * self._cross_fidelity(zq)
+                k = kx if not with_z or zq is None else kx * self._cross_fidelity(zq)
             c = None
             if kx1 is not None and zq is not None:
                 c = kx1 * self._cross_phi(zq)

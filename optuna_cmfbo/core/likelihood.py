@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import get_lapack_funcs
 
-from optuna_cmfbo.core.kernel import fidelity_x_kernel, kumaraswamy_log_gradients, scaled_sqdist
+from optuna_cmfbo.core.kernel import fidelity_x_kernel, kumaraswamy_log_gradients
 
 # Priors with ``priors=True``: those of core.gp (Optuna GPSampler's), on the parameter values.
 _LENGTHSCALE_PRIOR_RATE = 0.1
