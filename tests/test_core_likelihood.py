@@ -292,3 +292,22 @@ def test_the_likelihoods_own_solves_and_distances_equal_scipys_and_the_kernels()
     L = np.linalg.cholesky(K)
     for B in (rng.random(40), np.eye(40)):
         np.testing.assert_array_equal(_cho_solve(L, B), cho_solve((L, True), B))
+
+
+def test_precomputed_fidelity_pairs_give_the_same_likelihood() -> None:
+    # a fit computes the (z_i - z_j)^2 of its data once (fidelity_pairs) for every evaluation:
+    # the same value and gradient as computing them in each call, bit for bit
+    from optuna_cmfbo.core.likelihood import fidelity_pairs
+
+    rng = np.random.default_rng(9)
+    X, z, y = rng.random((30, 2)), rng.random(30), rng.standard_normal(30)
+    for layout in (
+        Layout(2, False, False),
+        Layout(2, True, True),
+        Layout(2, False, True, component=True),
+    ):
+        theta = rng.normal(0.0, 0.3, layout.size)
+        alone = negative_log_likelihood(theta, X, z, y, layout)
+        shared = negative_log_likelihood(theta, X, z, y, layout, fidelity_pairs(z))
+        assert alone[0] == shared[0]
+        np.testing.assert_array_equal(alone[1], shared[1])

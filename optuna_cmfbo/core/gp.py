@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import logging
+import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -44,6 +45,7 @@ from optuna_cmfbo.core.kernel import (
 from optuna_cmfbo.core.likelihood import (
     Layout,
     component_phi,
+    fidelity_pairs,
     negative_log_likelihood,
 )
 
@@ -561,6 +563,7 @@ class FidelityGP:
         hi = np.array([b[1] for b in bounds])
         span = hi - lo
         best: tuple[float, GPHyperparameters] | None = None
+        pairs = None if lay.warp else fidelity_pairs(z)
         for i, start in enumerate(starts):
             warm_run = not cold and i == 0
             theta0 = lay.pack(
@@ -598,7 +601,7 @@ class FidelityGP:
                         res = minimize(
                             negative_log_likelihood,
                             theta0,
-                            args=(X, z, y_s, lay),
+                            args=(X, z, y_s, lay, pairs),
                             jac=True,
                             method="L-BFGS-B",
                             bounds=stage,
@@ -865,6 +868,10 @@ class FidelityGP:
             return None
         if z is None:
             raise ValueError(f"{name} is required by a GP with a fidelity, got {name}=None")
+        if isinstance(z, float):  # the common case, one fidelity for every query
+            if not math.isfinite(z):
+                raise ValueError(f"{name} must be a finite float or shape ({m},), got {name}={z!r}")
+            return np.full(m, z)
         z_arr = np.asarray(z, dtype=float).reshape(-1)
         if z_arr.size == 1:
             z_arr = np.full(m, float(z_arr[0]))
@@ -1030,23 +1037,28 @@ class FidelityGP:
         sq *= hp.component_variance
         return sq
 
-    def _cross_fidelity(self, zq: np.ndarray) -> np.ndarray:
+    def _cross_fidelity(self, zq: np.ndarray, one: float | None = None) -> np.ndarray:
         """The fidelity kernel between the training rows and the queries at zq: (n, m), or a
         column (n, 1) that broadcasts where every query has the same fidelity (the same values
-        as ``fidelity_kernel``, without repeating the column)."""
+        as ``fidelity_kernel``, without repeating the column). one: that fidelity, if known."""
         post = self._require_posterior()
         assert post.w is not None
-        wq = self.warp_fidelity(zq)
         lz = self._hp.lengthscale_z
+        if one is not None and not np.isinf(lz):
+            w_one = self.warp_fidelity(one)[0]
+            return np.exp(-0.5 * ((post.w - w_one) / lz) ** 2)[:, None]
+        wq = self.warp_fidelity(zq)
         if wq.size > 1 and not np.isinf(lz) and np.all(wq == wq[0]):
             return np.exp(-0.5 * ((post.w - wq[0]) / lz) ** 2)[:, None]
         return fidelity_kernel(post.w, wq, lz)
 
-    def _cross_phi(self, zq: np.ndarray) -> np.ndarray:
+    def _cross_phi(self, zq: np.ndarray, one: float | None = None) -> np.ndarray:
         """np.outer(phi(z_train), phi(zq)) (n, m) of the component, or the column (n, 1) that
-        broadcasts to it where every query has the same fidelity."""
+        broadcasts to it where every query has the same fidelity (one, if known)."""
         post = self._require_posterior()
         assert post.phi is not None
+        if one is not None:
+            return (post.phi * component_phi(one, self._hp.component_power)[0])[:, None]
         phi_q = component_phi(zq, self._hp.component_power)
         if phi_q.size > 1 and np.all(phi_q == phi_q[0]):
             return (post.phi * phi_q[0])[:, None]
@@ -1130,21 +1142,29 @@ class FidelityGP:
         # the component's x part, shared by every z of the query
         kx1 = self._cross_component_x(Xq) if with_z else None
 
-        def cross(zq: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-            """k(train, (xq, zq)) without the component, the length-scale factor, the component."""
+        def cross(
+            zq: np.ndarray | None, one: float | None
+        ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+            """k(train, (xq, zq)) without the component, the length-scale factor, the component
+            (one: the fidelity of every query, where it is one float)."""
             if post.r is not None and with_z:
                 k, factor = self._cross_k(D, zq)
             else:
                 assert kx is not None
                 factor = None
-                k = kx if not with_z or zq is None else kx * self._cross_fidelity(zq)
+                k = kx if not with_z or zq is None else kx * self._cross_fidelity(zq, one)
             c = None
             if kx1 is not None and zq is not None:
-                c = kx1 * self._cross_phi(zq)
+                c = kx1 * self._cross_phi(zq, one)
             return k, factor, c
 
-        k_std, f_std, c_std = cross(zs)
-        parts = [(k_std, f_std, c_std) if _same_z(zm, zs) else cross(zm) for zm in zms]
+        one_std = z_std if isinstance(z_std, float) else None
+        k_std, f_std, c_std = cross(zs, one_std)
+        parts = []
+        for z_in, zm in zip(z_means, zms, strict=True):
+            one = z_in if isinstance(z_in, float) else None
+            same = one == one_std if one is not None and one_std is not None else _same_z(zm, zs)
+            parts.append((k_std, f_std, c_std) if same else cross(zm, one))
         k_std_all = k_std if c_std is None else k_std + c_std
         v = _solve_lower(post.L, k_std_all)  # (n, m)
         prior_var = self._prior_variance(zs, m)

@@ -131,7 +131,7 @@ class Layout:
         return np.concatenate(parts)
 
 
-def component_phi(z: np.ndarray, p: float) -> np.ndarray:
+def component_phi(z: np.ndarray | float, p: float) -> np.ndarray:
     """phi(z) = z^p (n,), z clipped to [0, 1]: ``component_weight`` without its derivative."""
     return np.clip(np.asarray(z, dtype=float).reshape(-1), 0.0, 1.0) ** p
 
@@ -173,10 +173,36 @@ def _sqdist(X: np.ndarray, lengthscales: np.ndarray) -> np.ndarray:
     return np.maximum(out, 0.0, out=out)
 
 
+@dataclass(frozen=True)
+class FidelityPairs:
+    """What ``negative_log_likelihood`` needs of the training fidelities that no parameter
+    changes (z itself, not its warping): dz2 = (z_i - z_j)^2 and -0.5 dz2, (n, n). A fit
+    computes them once for its many evaluations (``fidelity_pairs``)."""
+
+    dz2: np.ndarray
+    half_negative_dz2: np.ndarray
+
+
+def fidelity_pairs(z: np.ndarray) -> FidelityPairs:
+    """The FidelityPairs of the training fidelities z (n,)."""
+    dz = z[:, None] - z[None, :]
+    dz2 = dz**2
+    return FidelityPairs(dz2, -0.5 * dz2)
+
+
 def negative_log_likelihood(
-    theta: np.ndarray, X: np.ndarray, z: np.ndarray, y: np.ndarray, layout: Layout
+    theta: np.ndarray,
+    X: np.ndarray,
+    z: np.ndarray,
+    y: np.ndarray,
+    layout: Layout,
+    pairs: FidelityPairs | None = None,
 ) -> tuple[float, np.ndarray]:
-    """(-log p(y | X, z, theta) [- log prior], its gradient (layout.size,)) at theta."""
+    """(-log p(y | X, z, theta) [- log prior], its gradient (layout.size,)) at theta.
+
+    pairs: ``fidelity_pairs(z)``, if already computed (not used with ``layout.warp``, whose
+    pairs depend on theta); the same values either way.
+    """
     n, d = X.shape
     l0, lz, s2, eta, a, c = layout.unpack(theta)
     u = 1.0 - z
@@ -188,22 +214,34 @@ def negative_log_likelihood(
             return _BAD_VALUE, np.zeros(layout.size)
         kx, two_over_R = fidelity_x_kernel(D, r, r, d)
     else:
-        r = np.ones(n)
-        kx = np.exp(-0.5 * D)
+        kx = np.multiply(D, -0.5)  # exp(-0.5 D), D's own array kept for nothing else
+        np.exp(kx, out=kx)
     if layout.warp:
         wz, dw_da, dw_db = kumaraswamy_log_gradients(z, *layout.unpack_warp(theta))
+        dz = wz[:, None] - wz[None, :]
+        dz2 = dz**2
+        half_negative_dz2 = -0.5 * dz2
     else:
-        wz = z
-    dz = wz[:, None] - wz[None, :]
-    dz2 = dz**2
-    Ks = s2 * kx * np.exp(-0.5 * dz2 / lz**2)
+        if pairs is None:
+            pairs = fidelity_pairs(z)
+        dz2, half_negative_dz2 = pairs.dz2, pairs.half_negative_dz2
+    # Ks = s2 kx exp(-0.5 dz2 / l_z^2), the same operations in place
+    kz = half_negative_dz2 / lz**2
+    np.exp(kz, out=kz)
+    Ks = s2 * kx
+    Ks *= kz
     noise = eta + c * u**2
-    K = Ks.copy()
     l1, s1, p = layout.unpack_component(theta)
     if l1 is not None:
         phi, dphi = component_weight(z, p)
-        K1 = s1 * np.exp(-0.5 * _sqdist(X, l1)) * np.outer(phi, phi)
-        K += K1
+        K1 = _sqdist(X, l1)  # s1 exp(-0.5 D1) phi phi^T, in place
+        K1 *= -0.5
+        np.exp(K1, out=K1)
+        K1 *= s1
+        K1 *= np.outer(phi, phi)
+        K = Ks + K1
+    else:
+        K = Ks.copy()
     K[np.diag_indices(n)] += noise
     try:
         L = np.linalg.cholesky(K)
@@ -211,7 +249,8 @@ def negative_log_likelihood(
         return _BAD_VALUE, np.zeros(layout.size)
     alpha = _cho_solve(L, y)
     nll = 0.5 * float(y @ alpha) + float(np.log(np.diag(L)).sum()) + 0.5 * n * np.log(2 * np.pi)
-    W = np.outer(alpha, alpha) - _cho_solve(L, np.eye(n))
+    W = np.outer(alpha, alpha)
+    W -= _cho_solve(L, np.eye(n))
     WK = W * Ks
     grad_ll = np.empty(layout.size)  # d log p / d theta = 0.5 sum(W * dK)
     # length scales of x: dK/dlog l0_j = Ks (2 / R) (x_j - x'_j)^2 / l0_j^2 (2 / R = 1 when the
