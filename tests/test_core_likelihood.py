@@ -311,3 +311,22 @@ def test_precomputed_fidelity_pairs_give_the_same_likelihood() -> None:
         shared = negative_log_likelihood(theta, X, z, y, layout, fidelity_pairs(z))
         assert alone[0] == shared[0]
         np.testing.assert_array_equal(alone[1], shared[1])
+
+
+def test_factor_and_solve_gives_the_solve_log_determinant_and_inverse_or_none() -> None:
+    from optuna_cmfbo.core.likelihood import _factor_and_solve
+
+    rng = np.random.default_rng(10)
+    A = rng.random((50, 50))
+    K = A @ A.T + 5.0 * np.eye(50)
+    y = rng.standard_normal(50)
+    result = _factor_and_solve(K.copy(), y)
+    assert result is not None
+    alpha, log_det_half, K_inv = result
+    np.testing.assert_allclose(alpha, np.linalg.solve(K, y), rtol=1e-9)
+    assert log_det_half == pytest.approx(0.5 * np.linalg.slogdet(K)[1], rel=1e-12)
+    np.testing.assert_allclose(K_inv, np.linalg.inv(K), rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(K_inv, K_inv.T)
+    not_pd = K.copy()
+    not_pd[7, 7] = -1.0
+    assert _factor_and_solve(not_pd, y) is None

@@ -149,7 +149,29 @@ def component_weight(z: np.ndarray, p: float) -> tuple[np.ndarray, np.ndarray]:
     return phi, p * phi * log_z
 
 
-_POTRS = get_lapack_funcs("potrs", (np.zeros((1, 1)),))
+_POTRS, _POTRF, _POTRI = get_lapack_funcs(("potrs", "potrf", "potri"), (np.zeros((1, 1)),))
+
+
+def _factor_and_solve(K: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """(K^-1 y, log det(L), K^-1) of a symmetric positive-definite K (n, n), which is
+    overwritten; None if K is not positive definite.
+
+    LAPACK's potrf, potrs and potri on K's own memory (K.T is K in Fortran order): the inverse
+    from the factor (2 n^3 / 3 flops) instead of n solves of L L^T (2 n^3), a third of a
+    likelihood evaluation at n = 400 (``cho_solve((L, True), np.eye(n))`` took 7.1 ms, potri
+    2.5 ms).
+    """
+    c, info = _POTRF(K.T, lower=True, overwrite_a=True, clean=True)
+    if info != 0:
+        return None
+    L = np.asarray(c)
+    alpha = _cho_solve(L, y)
+    log_det_half = float(np.log(np.diag(L)).sum())
+    inv, info = _POTRI(L, lower=True, overwrite_c=True)  # L is not needed after this
+    if info != 0:
+        return None
+    inv = np.asarray(inv)  # its lower triangle; the upper one is L's zeros
+    return alpha, log_det_half, inv + np.tril(inv, -1).T
 
 
 def _cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -243,14 +265,13 @@ def negative_log_likelihood(
     else:
         K = Ks.copy()
     K[np.diag_indices(n)] += noise
-    try:
-        L = np.linalg.cholesky(K)
-    except np.linalg.LinAlgError:
+    factored = _factor_and_solve(K, y)
+    if factored is None:
         return _BAD_VALUE, np.zeros(layout.size)
-    alpha = _cho_solve(L, y)
-    nll = 0.5 * float(y @ alpha) + float(np.log(np.diag(L)).sum()) + 0.5 * n * np.log(2 * np.pi)
+    alpha, log_det_half, K_inv = factored
+    nll = 0.5 * float(y @ alpha) + log_det_half + 0.5 * n * np.log(2 * np.pi)
     W = np.outer(alpha, alpha)
-    W -= _cho_solve(L, np.eye(n))
+    W -= K_inv
     WK = W * Ks
     grad_ll = np.empty(layout.size)  # d log p / d theta = 0.5 sum(W * dK)
     # length scales of x: dK/dlog l0_j = Ks (2 / R) (x_j - x'_j)^2 / l0_j^2 (2 / R = 1 when the
