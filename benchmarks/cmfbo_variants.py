@@ -27,8 +27,13 @@ from optuna_cmfbo import race
 from optuna_cmfbo.test_functions import get_function
 
 # The twelfth session's sampler: no z-weighted component, UCB at z_max (the defaults since the
-# thirteenth session are the component and log EI); every earlier default's variant sets it too.
-_D12: dict[str, Any] = {"fidelity_component": False, "z_max_acquisition": "ucb"}
+# thirteenth session are the component and log EI), the kinked shortfall of promising_start (a
+# softplus since the fourteenth); every earlier default's variant sets it too.
+_D12: dict[str, Any] = {
+    "fidelity_component": False,
+    "z_max_acquisition": "ucb",
+    "promising_smoothing": 0.0,
+}
 
 # Variant name -> CMFBOSampler options; "+" joins variants ("ls+noise").
 OPTIONS: dict[str, dict[str, Any]] = {
@@ -113,9 +118,14 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "hnoise": {"fidelity_noise": False},  # one noise variance for every fidelity
     "prom": {"promising_start": "incumbent"},
     "prom2": {"promising_start": "observed"},  # the default since the tenth session
-    "ps0": {"promising_smoothing": 0.0},  # the kinked shortfall of promising_start
+    # the defaults of the thirteenth session (the kinked shortfall of promising_start; a
+    # softplus of width 0.05 since the fourteenth)
+    "d13": {"promising_smoothing": 0.0},
+    "ps0": {"promising_smoothing": 0.0},
     "ps01": {"promising_smoothing": 0.01},
     "ps05": {"promising_smoothing": 0.05},
+    "ps10": {"promising_smoothing": 0.1},
+    "ps20": {"promising_smoothing": 0.2},
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

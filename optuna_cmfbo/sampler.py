@@ -206,7 +206,9 @@ class CMFBOSampler(FidelityGPSampler):
             the best mean enters the z_min step's penalty as a softplus of this width (a
             fraction of the GP's y scale) instead of max(shortfall, 0), whose kink made the
             multi-start L-BFGS-B take several times the evaluations
-            (``progressive_acquisition(promising_smoothing=)``); 0: the kink itself.
+            (``progressive_acquisition(promising_smoothing=)``); default 0.05 since the
+            fourteenth session of issue 6; 0: the kink itself, the thirteenth session's
+            sampler.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -262,7 +264,7 @@ class CMFBOSampler(FidelityGPSampler):
         flat_lengthscale: float | None = 10.0,
         spread_flat: bool = False,
         promising_start: str | None = "observed",
-        promising_smoothing: float = 0.0,
+        promising_smoothing: float = 0.05,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
