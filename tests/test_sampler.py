@@ -750,6 +750,27 @@ def test_the_default_has_the_component_unless_an_option_excludes_it() -> None:
     assert CMFBOSampler(fidelity_component=False)._gp_options["fidelity_component"] is False
 
 
+def test_the_default_smooths_the_promising_shortfall(monkeypatch: pytest.MonkeyPatch) -> None:
+    # since the fourteenth session of issue 6 the z_min step's shortfall penalty is a softplus
+    # of width 0.05 (y scales); promising_smoothing=0 is the thirteenth session's kink
+    import optuna_cmfbo.sampler as sampler_module
+
+    seen: list[float] = []
+    original = sampler_module.progressive_acquisition
+
+    def recording(*args: Any, **kwargs: Any) -> Any:
+        seen.append(kwargs["promising_smoothing"])
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", recording)
+    for options, expected in (({}, 0.05), ({"promising_smoothing": 0.0}, 0.0)):
+        seen.clear()
+        optuna.create_study(direction="maximize", sampler=_sampler(**options)).optimize(
+            curriculum, n_trials=5
+        )
+        assert seen and all(value == expected for value in seen)
+
+
 def test_empty_fidelity_range_is_a_clear_error() -> None:
     def objective(trial: optuna.Trial) -> float:
         trial.suggest_float("z", 1.0, 1.0)
