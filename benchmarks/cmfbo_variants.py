@@ -124,6 +124,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "ps0": {"promising_smoothing": 0.0},
     "ps01": {"promising_smoothing": 0.01},
     "ps05": {"promising_smoothing": 0.05},
+    "sp3": {"promising_offset": 3.0},
+    "sp3b": {"promising_offset": 3.0, "promising_smoothing": 0.02},
     "ps10": {"promising_smoothing": 0.1},
     "ps20": {"promising_smoothing": 0.2},
     "r05": {"local_radius": 0.05},

@@ -209,6 +209,9 @@ class CMFBOSampler(FidelityGPSampler):
             (``progressive_acquisition(promising_smoothing=)``); default 0.05 since the
             fourteenth session of issue 6; 0: the kink itself, the thirteenth session's
             sampler.
+        promising_offset: the softplus's bend moved to a shortfall of this many widths
+            (``progressive_acquisition(promising_offset=)``): the penalty where UCB(x, z_max)
+            reaches the best mean is tau log(1 + e^-offset) instead of tau log 2.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -265,6 +268,7 @@ class CMFBOSampler(FidelityGPSampler):
         spread_flat: bool = False,
         promising_start: str | None = "observed",
         promising_smoothing: float = 0.05,
+        promising_offset: float = 0.0,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -327,6 +331,12 @@ class CMFBOSampler(FidelityGPSampler):
                 f"promising_smoothing={promising_smoothing!r}"
             )
         self._promising_smoothing = float(promising_smoothing)
+        if not (isinstance(promising_offset, (int, float)) and math.isfinite(promising_offset)):
+            raise ValueError(
+                "promising_offset must be a finite number, got "
+                f"promising_offset={promising_offset!r}"
+            )
+        self._promising_offset = float(promising_offset)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -543,6 +553,7 @@ class CMFBOSampler(FidelityGPSampler):
             spread_flat=self._spread_flat,
             promising_start=self._promising_start,
             promising_smoothing=self._promising_smoothing,
+            promising_offset=self._promising_offset,
         )
         sigma_path = [
             float(gp.predict(x[None, :], z)[1][0])

@@ -166,12 +166,22 @@ class _Promising:
     """
 
     def __init__(
-        self, acquisition: UCB, top: UCB, best: float, weight: float, smoothing: float = 0.0
+        self,
+        acquisition: UCB,
+        top: UCB,
+        best: float,
+        weight: float,
+        smoothing: float = 0.0,
+        offset: float = 0.0,
     ) -> None:
         if top.gp is not acquisition.gp or top.z_std != acquisition.z_std:
             raise ValueError("the two UCBs of _Promising must share their GP and std fidelity")
         if not (np.isfinite(smoothing) and smoothing >= 0):
             raise ValueError(f"smoothing must be a finite number >= 0, got smoothing={smoothing!r}")
+        if not np.isfinite(offset):
+            raise ValueError(f"offset must be a finite number, got offset={offset!r}")
+        # the softplus's argument is (best - top) / tau - offset
+        self.offset = float(offset)
         self.acquisition = acquisition
         self.top = top
         self.best = best
@@ -205,7 +215,7 @@ class _Promising:
         if self.tau == 0.0:
             short = gap > 0
             return np.where(short, gap, 0.0), short.astype(float)
-        scaled = gap / self.tau
+        scaled = gap / self.tau - self.offset
         return self.tau * np.logaddexp(0.0, scaled), 0.5 * (1.0 + np.tanh(0.5 * scaled))
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
@@ -402,6 +412,7 @@ def progressive_acquisition(
     spread_flat: bool = False,
     promising_start: str | None = None,
     promising_smoothing: float = 0.0,
+    promising_offset: float = 0.0,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -512,6 +523,11 @@ def progressive_acquisition(
         promising_smoothing: with ``promising_start``, the shortfall max(best - UCB, 0) is
             replaced by its softplus tau log(1 + exp((best - UCB) / tau)), tau this fraction
             of the GP's y scale (``value_scale``); 0: the shortfall itself.
+        promising_offset: the softplus of ``promising_smoothing`` taken of
+            (best - UCB) / tau - offset: a positive offset moves its bend to a shortfall of
+            offset x tau, so that the penalty where UCB reaches the best (tau log(1 + e^-offset))
+            and its slope there (weight x sigmoid(-offset)) are small, and the optimum of the
+            z_min step lies near the kink's, on the boundary, not inside the promising region.
 
     NOTE (promising_smoothing): the shortfall's kink, with its weight 10, made the multi-start
     L-BFGS-B of the z_min step (10 starts optimised as one 10 d vector) search along its line
@@ -607,6 +623,10 @@ def progressive_acquisition(
             "promising_smoothing must be a finite number >= 0, got "
             f"promising_smoothing={promising_smoothing!r}"
         )
+    if not np.isfinite(promising_offset):
+        raise ValueError(
+            f"promising_offset must be a finite number, got promising_offset={promising_offset!r}"
+        )
     if skip_levels not in (None, "z_max", "any", "promising"):
         raise ValueError(
             "skip_levels must be None, 'z_max', 'any' or 'promising', got "
@@ -634,7 +654,12 @@ def progressive_acquisition(
             if promising == "observed":  # the incumbent's rows are among them: never lower
                 best = _best_observed_mean(gp, z_max)
             chooser = _Promising(
-                acquisition, UCB(gp, z_max, beta_t, z_max), best, 10.0, promising_smoothing
+                acquisition,
+                UCB(gp, z_max, beta_t, z_max),
+                best,
+                10.0,
+                promising_smoothing,
+                promising_offset,
             )
         x, value = optimize_acquisition(
             chooser,
