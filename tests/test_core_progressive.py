@@ -822,6 +822,47 @@ def test_smoothed_promising_penalty_is_the_softplus_of_the_shortfall_with_its_gr
             _Promising(acquisition, top, best, 10.0, bad)
 
 
+def test_promising_offset_moves_the_softplus_bend_to_a_shortfall_of_offset_widths() -> None:
+    # offset c: tau log(1 + exp((best - top) / tau - c)); where UCB reaches the best the
+    # penalty is 10 tau log(1 + e^-c) and its slope 10 sigmoid(-c), both small for c = 3;
+    # gradient as before with the shifted logistic weight
+    from optuna_cmfbo.core.acquisition import UCB
+
+    rng = np.random.default_rng(7)
+    gp = _gp_with_data_at([0.0, 1.0])
+    acquisition, top = UCB(gp, 0.0, 4.0, 1.0), UCB(gp, 1.0, 2.0, 1.0)
+    X = rng.random((40, 1))
+    best = float(np.median(top(X)))
+    tau = 0.05 * gp.y_scale
+    shifted = _Promising(acquisition, top, best, 10.0, 0.05, 3.0)
+    a, da = acquisition.value_and_grad(X)
+    t, dt = top.value_and_grad(X)
+    value, grad = shifted.value_and_grad(X)
+    np.testing.assert_allclose(
+        value, a - 10.0 * tau * np.log1p(np.exp((best - t) / tau - 3.0)), rtol=1e-10
+    )
+    weight = 1.0 / (1.0 + np.exp(-((best - t) / tau - 3.0)))
+    np.testing.assert_allclose(grad, da + 10.0 * weight[:, None] * dt, rtol=1e-9, atol=1e-12)
+    # at the boundary best = top: a twentieth of the unshifted softplus's penalty
+    at = _Promising(acquisition, top, float(t[0]), 10.0, 0.05, 3.0)
+    plain = _Promising(acquisition, top, float(t[0]), 10.0, 0.05)
+    penalty = a[0] - at(X[:1])[0]
+    np.testing.assert_allclose(penalty, 10.0 * tau * np.log1p(np.exp(-3.0)), rtol=1e-9)
+    assert penalty < (a[0] - plain(X[:1])[0]) / 14
+    for bad in (float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="offset"):
+            _Promising(acquisition, top, best, 10.0, 0.05, bad)
+    with pytest.raises(ValueError, match="promising_offset"):
+        _run(
+            _gp_best_seen_below_z_max(0.9),
+            0.01,
+            beta=1.0,
+            promising_start="observed",
+            promising_smoothing=0.05,
+            promising_offset=float("nan"),
+        )
+
+
 def test_promising_smoothing_is_checked_and_zero_keeps_the_kinked_penalty() -> None:
     gp = _gp_best_seen_below_z_max(0.9)
     epsilon = 0.02 * gp.y_range

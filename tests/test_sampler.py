@@ -727,6 +727,8 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"promising_smoothing": -0.01}, "promising_smoothing"),
         ({"promising_smoothing": float("nan")}, "promising_smoothing"),
         ({"promising_smoothing": "0.01"}, "promising_smoothing"),
+        ({"promising_offset": float("inf")}, "promising_offset"),
+        ({"promising_offset": "3"}, "promising_offset"),
         ({"z_max_model": "ei"}, "z_max_model"),
         ({"redundant_noise_floor": -0.1}, "redundant_noise_floor"),
         ({"redundant_noise_floor": float("inf")}, "redundant_noise_floor"),
