@@ -206,9 +206,10 @@ class CMFBOSampler(FidelityGPSampler):
             the best mean enters the z_min step's penalty as a softplus of this width (a
             fraction of the GP's y scale) instead of max(shortfall, 0), whose kink made the
             multi-start L-BFGS-B take several times the evaluations
-            (``progressive_acquisition(promising_smoothing=)``); default 0.05 since the
-            fourteenth session of issue 6; 0: the kink itself, the thirteenth session's
-            sampler.
+            (``progressive_acquisition(promising_smoothing=)``). Default 0: the kink itself.
+            0.05 halves the sampler's time at 100 trials (7 + z) but reached the target on
+            fewer seeds of every noisy function screened (25 of 40 against 32 of 40;
+            docs/race.md, "Fourteenth and fifteenth sessions of issue 6").
         promising_offset: the softplus's bend moved to a shortfall of this many widths
             (``progressive_acquisition(promising_offset=)``): the penalty where UCB(x, z_max)
             reaches the best mean is tau log(1 + e^-offset) instead of tau log 2.
@@ -267,7 +268,7 @@ class CMFBOSampler(FidelityGPSampler):
         flat_lengthscale: float | None = 10.0,
         spread_flat: bool = False,
         promising_start: str | None = "observed",
-        promising_smoothing: float = 0.05,
+        promising_smoothing: float = 0.0,
         promising_offset: float = 0.0,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
