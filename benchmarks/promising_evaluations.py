@@ -1,0 +1,87 @@
+"""How often Algorithm 1's z_min step evaluates its acquisition (issue 6, item 6).
+
+With ``promising_start`` the z_min step maximises eq. 8 minus 10 x the shortfall of
+UCB(x, z_max) below the best z_max mean (``core.progressive._Promising``). Its kink made the
+batched L-BFGS-B search along its line again and again; ``promising_smoothing`` replaces the
+kink by a softplus. This script pre-fills the study of ``benchmarks/sampler_overhead.py``
+(``--rows`` trials of the curriculum function in ``--dim`` parameters plus z, a tenth at z = 1),
+times ``--asks`` trials per variant of ``benchmarks/cmfbo_variants.py`` and seed, and counts the
+calls of ``_Promising`` (each call evaluates the 10 L-BFGS-B starts at once).
+
+Usage::
+
+    OMP_NUM_THREADS=1 python benchmarks/promising_evaluations.py --variants base,ps05,sp3
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+import optuna
+from sampler_overhead import Case, time_cases
+
+from optuna_cmfbo.core import progressive
+
+
+@contextmanager
+def counting_promising(counter: list[int]) -> Iterator[None]:
+    """Count the calls of _Promising (value, or value and gradient) while inside."""
+    cls: Any = progressive._Promising
+    value_and_grad, call = cls.value_and_grad, cls.__call__
+
+    def counted_value_and_grad(self: Any, X: np.ndarray) -> Any:
+        counter[0] += 1
+        return value_and_grad(self, X)
+
+    def counted_call(self: Any, X: np.ndarray) -> Any:
+        counter[0] += 1
+        return call(self, X)
+
+    cls.value_and_grad, cls.__call__ = counted_value_and_grad, counted_call
+    try:
+        yield
+    finally:
+        cls.value_and_grad, cls.__call__ = value_and_grad, call
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--variants", default="base,ps05")
+    parser.add_argument("--rows", type=int, default=100)
+    parser.add_argument("--dim", type=int, default=7)
+    parser.add_argument("--asks", type=int, default=10)
+    parser.add_argument("--seeds", type=int, default=2)
+    args = parser.parse_args()
+    if args.rows < 1 or args.dim < 1 or args.asks < 1 or args.seeds < 1:
+        parser.error("--rows, --dim, --asks and --seeds must be >= 1")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    print(f"{args.rows} trials, {args.dim} + z, {args.asks} asks per variant and seed; cpu clock")
+    print("| variant | seed | z_min step evaluations | median s / trial | max s / trial |")
+    print("|---|---|---|---|---|")
+    for variant in args.variants.split(","):
+        name = "cmfbo" if variant == "base" else f"cmfbo~{variant}"
+        for seed in range(args.seeds):
+            counter = [0]
+            with counting_promising(counter):
+                timing = time_cases(
+                    [Case(name, args.rows, args.dim)],
+                    asks=args.asks,
+                    seed=seed,
+                    z_max_share=0.1,
+                    clock="cpu",
+                )[0]
+            times = [timing.first, *timing.rest]
+            print(
+                f"| {variant} | {seed} | {counter[0]} | {statistics.median(times):.3f} | "
+                f"{max(times):.3f} |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
