@@ -118,18 +118,20 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "hnoise": {"fidelity_noise": False},  # one noise variance for every fidelity
     "prom": {"promising_start": "incumbent"},
     "prom2": {"promising_start": "observed"},  # the default since the tenth session
-    # the defaults of the thirteenth session: the kinked shortfall of promising_start, the
-    # default again since the fifteenth session after a softplus of width 0.05 (`ps05`) was
-    # the default for the fourteenth (docs/race.md, "Fourteenth and fifteenth sessions")
+    # the defaults of the thirteenth session: the kinked shortfall of promising_start; the
+    # fourteenth's: a softplus of width 0.05 (`d14` = `ps05`); since the fifteenth a softplus
+    # of width 0.02 bent at 2.2 widths (`sp2` = `base`; docs/race.md, "Fourteenth and
+    # fifteenth sessions")
     "d13": {"promising_smoothing": 0.0},
+    "d14": {"promising_smoothing": 0.05, "promising_offset": 0.0},
     "ps0": {"promising_smoothing": 0.0},
-    "ps01": {"promising_smoothing": 0.01},
-    "ps05": {"promising_smoothing": 0.05},
+    "ps01": {"promising_smoothing": 0.01, "promising_offset": 0.0},
+    "ps05": {"promising_smoothing": 0.05, "promising_offset": 0.0},
     "sp3": {"promising_offset": 3.0, "promising_smoothing": 0.05},
     "sp3b": {"promising_offset": 3.0, "promising_smoothing": 0.02},
     "sp2": {"promising_offset": 2.2, "promising_smoothing": 0.02},
-    "ps10": {"promising_smoothing": 0.1},
-    "ps20": {"promising_smoothing": 0.2},
+    "ps10": {"promising_smoothing": 0.1, "promising_offset": 0.0},
+    "ps20": {"promising_smoothing": 0.2, "promising_offset": 0.0},
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }
