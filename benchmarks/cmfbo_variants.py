@@ -118,10 +118,10 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "hnoise": {"fidelity_noise": False},  # one noise variance for every fidelity
     "prom": {"promising_start": "incumbent"},
     "prom2": {"promising_start": "observed"},  # the default since the tenth session
-    # the defaults of the thirteenth session: the kinked shortfall of promising_start; the
-    # fourteenth's: a softplus of width 0.05 (`d14` = `ps05`); since the fifteenth a softplus
-    # of width 0.02 bent at 2.2 widths (`sp2` = `base`; docs/race.md, "Fourteenth and
-    # fifteenth sessions")
+    # the defaults of the thirteenth session: the kinked shortfall of promising_start (the
+    # default again since the fifteenth); the fourteenth's: a softplus of width 0.05 (`d14` =
+    # `ps05`); `sp2`: width 0.02 bent at 2.2 widths, the fast option (docs/race.md,
+    # "Fourteenth and fifteenth sessions")
     "d13": {"promising_smoothing": 0.0},
     "d14": {"promising_smoothing": 0.05, "promising_offset": 0.0},
     "ps0": {"promising_smoothing": 0.0},

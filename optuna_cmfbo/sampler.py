@@ -206,13 +206,14 @@ class CMFBOSampler(FidelityGPSampler):
             the best mean enters the z_min step's penalty as a softplus of this width (a
             fraction of the GP's y scale) instead of max(shortfall, 0), whose kink made the
             multi-start L-BFGS-B take several times the evaluations
-            (``progressive_acquisition(promising_smoothing=)``). Default 0.02 with
-            ``promising_offset=2.2`` since the fifteenth session of issue 6: half the kink's
-            acquisition calls, a trial at 100 / 7 + z in 0.105-0.108 s instead of
-            0.157-0.178 s, and on paired screens ahead of the kink on 6 of 9 rows (33 of 40
-            noisy runs reached the target against 32). 0: the kink itself (the thirteenth
-            session's sampler); 0.05 with offset 0 (the fourteenth's) lost noisy seeds (25 of
-            40; docs/race.md, "Fourteenth and fifteenth sessions of issue 6").
+            (``progressive_acquisition(promising_smoothing=)``). Default 0: the kink itself.
+            ``promising_smoothing=0.02, promising_offset=2.2`` takes half the kink's
+            acquisition calls (a trial at 100 / 7 + z in 0.105-0.108 s instead of
+            0.157-0.178 s, GPSampler's 0.109-0.120 s) and was level with the kink on paired
+            screens (ahead on 6 of 9 rows, 33 of 40 noisy runs against 32), but it made a
+            far z_max query after the optimum with ``min_gain`` (one seed of six) and spends
+            a little more at z_max after convergence; 0.05 with offset 0 lost noisy seeds (25
+            of 40; docs/race.md, "Fourteenth and fifteenth sessions of issue 6").
         promising_offset: the softplus's bend moved to a shortfall of this many widths
             (``progressive_acquisition(promising_offset=)``): the penalty where UCB(x, z_max)
             reaches the best mean is 10 tau log(1 + e^-offset) instead of 10 tau log 2, and
@@ -273,8 +274,8 @@ class CMFBOSampler(FidelityGPSampler):
         flat_lengthscale: float | None = 10.0,
         spread_flat: bool = False,
         promising_start: str | None = "observed",
-        promising_smoothing: float = 0.02,
-        promising_offset: float = 2.2,
+        promising_smoothing: float = 0.0,
+        promising_offset: float = 0.0,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")

@@ -752,12 +752,11 @@ def test_the_default_has_the_component_unless_an_option_excludes_it() -> None:
     assert CMFBOSampler(fidelity_component=False)._gp_options["fidelity_component"] is False
 
 
-def test_the_default_smooths_the_promising_shortfall_bent_at_2_2_widths(
+def test_the_default_keeps_the_kinked_promising_shortfall(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    # since the fifteenth session of issue 6 the z_min step's shortfall penalty is a softplus
-    # of width 0.02 (y scales) bent at 2.2 widths; promising_smoothing=0 is the kink and
-    # reaches Algorithm 1 as given, with the offset
+    # the z_min step's shortfall penalty is the kink max(0, m* - UCB) by default (fifteenth
+    # session of issue 6); a softplus width and its bend reach Algorithm 1 as given
     import optuna_cmfbo.sampler as sampler_module
 
     seen: list[tuple[float, float]] = []
@@ -769,9 +768,9 @@ def test_the_default_smooths_the_promising_shortfall_bent_at_2_2_widths(
 
     monkeypatch.setattr(sampler_module, "progressive_acquisition", recording)
     cases: tuple[tuple[dict[str, Any], tuple[float, float]], ...] = (
-        ({}, (0.02, 2.2)),
-        ({"promising_smoothing": 0.0}, (0.0, 2.2)),
-        ({"promising_smoothing": 0.05, "promising_offset": 0.0}, (0.05, 0.0)),
+        ({}, (0.0, 0.0)),
+        ({"promising_smoothing": 0.02, "promising_offset": 2.2}, (0.02, 2.2)),
+        ({"promising_smoothing": 0.05}, (0.05, 0.0)),
     )
     for options, expected in cases:
         seen.clear()
