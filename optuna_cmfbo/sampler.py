@@ -67,6 +67,18 @@ def _cost_model(study: optuna.Study, fidelity_param: str) -> CostModel:
 _COLD_REFIT_EVERY = 3
 
 
+def _finite(name: str, value: object, minimum: float | None = None) -> float:
+    """value as a float; ValueError naming the argument unless it is a finite int or float and,
+    with ``minimum``, at least that."""
+    ok = isinstance(value, (int, float)) and math.isfinite(value)
+    if ok and minimum is not None:
+        ok = float(value) >= minimum  # type: ignore[arg-type]
+    if not ok:
+        bound = "" if minimum is None else f" >= {minimum:g}"
+        raise ValueError(f"{name} must be a finite number{bound}, got {name}={value!r}")
+    return float(value)  # type: ignore[arg-type]
+
+
 class CMFBOSampler(FidelityGPSampler):
     """Curriculum-based multi-fidelity BO (paper Algorithms 1 and 2) for Optuna studies.
 
@@ -328,22 +340,8 @@ class CMFBOSampler(FidelityGPSampler):
                 f"promising_start={promising_start!r}"
             )
         self._promising_start = promising_start
-        if not (
-            isinstance(promising_smoothing, (int, float))
-            and math.isfinite(promising_smoothing)
-            and promising_smoothing >= 0
-        ):
-            raise ValueError(
-                "promising_smoothing must be a finite number >= 0, got "
-                f"promising_smoothing={promising_smoothing!r}"
-            )
-        self._promising_smoothing = float(promising_smoothing)
-        if not (isinstance(promising_offset, (int, float)) and math.isfinite(promising_offset)):
-            raise ValueError(
-                "promising_offset must be a finite number, got "
-                f"promising_offset={promising_offset!r}"
-            )
-        self._promising_offset = float(promising_offset)
+        self._promising_smoothing = _finite("promising_smoothing", promising_smoothing, 0.0)
+        self._promising_offset = _finite("promising_offset", promising_offset)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -374,16 +372,7 @@ class CMFBOSampler(FidelityGPSampler):
         self._skip_levels = skip_levels
         self._refocus = bool(refocus)
         self._flat_lengthscale = checked_flat_lengthscale(flat_lengthscale)
-        if not (
-            isinstance(redundant_noise_floor, (int, float))
-            and math.isfinite(redundant_noise_floor)
-            and redundant_noise_floor >= 0
-        ):
-            raise ValueError(
-                "redundant_noise_floor must be a finite number >= 0, got "
-                f"redundant_noise_floor={redundant_noise_floor!r}"
-            )
-        self._redundant_noise_floor = float(redundant_noise_floor)
+        self._redundant_noise_floor = _finite("redundant_noise_floor", redundant_noise_floor, 0.0)
         if not (
             isinstance(beta_scale, (int, float)) and math.isfinite(beta_scale) and beta_scale > 0
         ):

@@ -123,3 +123,17 @@ def test_fidelity_kernel_at_one_query_fidelity_equals_the_elementwise_formula() 
     np.testing.assert_array_equal(
         fidelity_kernel(z1, mixed, 0.41), np.exp(-0.5 * ((z1[:, None] - mixed) / 0.41) ** 2)
     )
+
+
+def test_sqdist_of_scaled_rows_is_scaled_sqdist() -> None:
+    # the unchecked, in-place distance of the likelihood and the posterior: the values of
+    # scaled_sqdist, clipped at 0 (a row against itself)
+    from optuna_cmfbo.core.kernel import sqdist_of_scaled
+
+    rng = np.random.default_rng(3)
+    A, B, ls = rng.random((7, 3)), rng.random((4, 3)), np.array([0.3, 1.0, 2.5])
+    As, Bs = A / ls, B / ls
+    out = sqdist_of_scaled(As, (As**2).sum(1), Bs, (Bs**2).sum(1))
+    np.testing.assert_allclose(out, scaled_sqdist(A, B, ls), rtol=1e-12, atol=1e-15)
+    self_d = sqdist_of_scaled(As, (As**2).sum(1), A / ls, (As**2).sum(1))
+    assert np.all(self_d >= 0) and np.allclose(np.diag(self_d), 0.0, atol=1e-12)

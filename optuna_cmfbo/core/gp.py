@@ -41,6 +41,7 @@ from optuna_cmfbo.core.kernel import (
     kumaraswamy_warp,
     lengthscale_factor,
     scaled_sqdist,
+    sqdist_of_scaled,
 )
 from optuna_cmfbo.core.likelihood import (
     Layout,
@@ -1009,11 +1010,7 @@ class FidelityGP:
         """|(x_i - xq_j)/l|^2, shape (n, m)."""
         post = self._require_posterior()
         Xq_s = Xq / self._hp.lengthscales_x
-        cross = post.X_scaled @ Xq_s.T
-        cross *= 2.0
-        sq = post.sq_norms[:, None] + (Xq_s**2).sum(1)[None, :]
-        sq -= cross
-        return np.maximum(sq, 0.0, out=sq)
+        return sqdist_of_scaled(post.X_scaled, post.sq_norms, Xq_s, (Xq_s**2).sum(1))
 
     def _cross_component_x(self, Xq: np.ndarray) -> np.ndarray | None:
         """s1^2 k_SE(X_train, Xq; l1), the component's x part (n, m); None without it.
@@ -1027,11 +1024,7 @@ class FidelityGP:
             return None
         assert hp.component_lengthscales is not None
         Bs = Xq / np.asarray(hp.component_lengthscales, dtype=float).reshape(-1)
-        cross = post.X_scaled1 @ Bs.T
-        cross *= 2.0
-        sq = post.sq_norms1[:, None] + (Bs**2).sum(1)[None, :]
-        sq -= cross
-        np.maximum(sq, 0.0, out=sq)
+        sq = sqdist_of_scaled(post.X_scaled1, post.sq_norms1, Bs, (Bs**2).sum(1))
         sq *= -0.5
         np.exp(sq, out=sq)
         sq *= hp.component_variance
@@ -1371,20 +1364,23 @@ def _solve_lower(L: np.ndarray, B: np.ndarray) -> np.ndarray:
     """L^-1 B for a lower-triangular L: ``solve_triangular(L, B, lower=True)``, the same LAPACK
     call (so the same values) without its input checks, which were a tenth of an acquisition
     evaluation on a few points (the posterior's L is finite; NaN queries are refused before)."""
-    if not L.flags.c_contiguous:
-        return np.asarray(solve_triangular(L, B, lower=True))
-    x, info = _TRTRS(L.T, B, overwrite_b=False, lower=False, trans=True, unitdiag=False)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"triangular solve failed (info {info})")
-    return np.asarray(x)
+    return _lower_trtrs(L, B, transposed=False)
 
 
 def _solve_lower_transposed(L: np.ndarray, B: np.ndarray) -> np.ndarray:
     """L^-T B for a lower-triangular L: ``solve_triangular(L.T, B, lower=False)`` without its
     input checks (see ``_solve_lower``)."""
+    return _lower_trtrs(L, B, transposed=True)
+
+
+def _lower_trtrs(L: np.ndarray, B: np.ndarray, transposed: bool) -> np.ndarray:
+    """L^-T B if transposed else L^-1 B, by LAPACK trtrs on L's C-ordered memory (L.T in
+    Fortran order); scipy's checked solve where L is not C-contiguous."""
     if not L.flags.c_contiguous:
-        return np.asarray(solve_triangular(L.T, B, lower=False))
-    x, info = _TRTRS(L.T, B, overwrite_b=False, lower=False, trans=False, unitdiag=False)
+        if transposed:
+            return np.asarray(solve_triangular(L.T, B, lower=False))
+        return np.asarray(solve_triangular(L, B, lower=True))
+    x, info = _TRTRS(L.T, B, overwrite_b=False, lower=False, trans=not transposed, unitdiag=False)
     if info != 0:
         raise np.linalg.LinAlgError(f"triangular solve failed (info {info})")
     return np.asarray(x)

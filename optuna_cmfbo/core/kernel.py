@@ -44,6 +44,20 @@ def scaled_sqdist(A: np.ndarray, B: np.ndarray, lengthscales: np.ndarray) -> np.
     return np.maximum(sq, 0.0)
 
 
+def sqdist_of_scaled(
+    As: np.ndarray, sq_a: np.ndarray, Bs: np.ndarray, sq_b: np.ndarray
+) -> np.ndarray:
+    """``scaled_sqdist`` from rows already divided by the length scales, As (n, k) and Bs
+    (m, k), and their squared norms sq_a (n,) and sq_b (m,): no input checks, the arrays
+    written in place (the hot paths of the likelihood and the posterior). (n, m), clipped at 0.
+    """
+    cross = As @ Bs.T
+    cross *= 2.0
+    out = sq_a[:, None] + sq_b[None, :]
+    out -= cross
+    return np.maximum(out, 0.0, out=out)
+
+
 def se_kernel(
     A: np.ndarray, B: np.ndarray, lengthscales: np.ndarray, variance: float = 1.0
 ) -> np.ndarray:

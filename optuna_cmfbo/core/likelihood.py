@@ -32,7 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import get_lapack_funcs
 
-from optuna_cmfbo.core.kernel import fidelity_x_kernel, kumaraswamy_log_gradients
+from optuna_cmfbo.core.kernel import (
+    fidelity_x_kernel,
+    kumaraswamy_log_gradients,
+    sqdist_of_scaled,
+)
 
 # Priors with ``priors=True``: those of core.gp (Optuna GPSampler's), on the parameter values.
 _LENGTHSCALE_PRIOR_RATE = 0.1
@@ -188,11 +192,7 @@ def _sqdist(X: np.ndarray, lengthscales: np.ndarray) -> np.ndarray:
     Xs = X / lengthscales
     sq = (Xs**2).sum(1)
     # NOTE: a second array, not Xs @ Xs.T, which numpy computes by another BLAS routine (syrk)
-    cross = Xs @ (X / lengthscales).T
-    cross *= 2.0
-    out = sq[:, None] + sq[None, :]
-    out -= cross
-    return np.maximum(out, 0.0, out=out)
+    return sqdist_of_scaled(Xs, sq, X / lengthscales, sq)
 
 
 @dataclass(frozen=True)

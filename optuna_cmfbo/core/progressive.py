@@ -220,8 +220,6 @@ class _Promising:
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         value, top, _, _ = self._parts(X, with_grad=False)
-        if self.tau == 0.0:
-            return value - self.weight * np.maximum(self.best - top, 0.0)
         return value - self.weight * self._shortfall(top)[0]
 
     def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
