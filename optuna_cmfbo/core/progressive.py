@@ -529,9 +529,9 @@ def progressive_acquisition(
 
     NOTE (promising_smoothing): the shortfall's kink, with its weight 10, made the multi-start
     L-BFGS-B of the z_min step (10 starts optimised as one 10 d vector) search along its line
-    again and again: 1514 acquisition evaluations in 8 trials on 100 rows of `curriculum`
-    (7 + z), up to 509 in one trial, where the softplus of width 0.01 took 595
-    (benchmarks/sampler_overhead.py, issue 6 item 6).
+    again and again: 1524 and 1498 acquisition calls in 10 trials on 100 rows of `curriculum`
+    (7 + z, seeds 0 and 1), where the softplus of width 0.01 took 789 and 1204 and of width
+    0.05 469 and 771 (benchmarks/promising_evaluations.py, issue 6 item 6).
 
     NOTE (flat_lengthscale): on `partial` the low fidelities do not show x_2, x_3, whose
     length scales the fit set at the bound 20; the acquisition is then nearly flat in them and
