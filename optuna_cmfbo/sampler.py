@@ -231,6 +231,11 @@ class CMFBOSampler(FidelityGPSampler):
             reaches the best mean is 10 tau log(1 + e^-offset) instead of 10 tau log 2, and
             at 2.2 the penalty's slope there is 1, so the step's optimum stays near the
             kink's edge instead of moving inside the promising region.
+        promising_method: ``"penalty"`` (default): the z_min step maximises the penalised
+            acquisition by multi-start L-BFGS-B; ``"constraint"``: from each start by SLSQP
+            on max a(x) s.t. UCB(x, z_max) >= best, the problem the kinked penalty stands
+            for, without its zigzag (``progressive_acquisition(promising_method=)``; needs
+            ``promising_smoothing=0``). Opt-in while measured.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -288,6 +293,7 @@ class CMFBOSampler(FidelityGPSampler):
         promising_start: str | None = "observed",
         promising_smoothing: float = 0.0,
         promising_offset: float = 0.0,
+        promising_method: str = "penalty",
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -342,6 +348,17 @@ class CMFBOSampler(FidelityGPSampler):
         self._promising_start = promising_start
         self._promising_smoothing = _finite("promising_smoothing", promising_smoothing, 0.0)
         self._promising_offset = _finite("promising_offset", promising_offset)
+        if promising_method not in ("penalty", "constraint"):
+            raise ValueError(
+                "promising_method must be 'penalty' or 'constraint', got "
+                f"promising_method={promising_method!r}"
+            )
+        if promising_method == "constraint" and self._promising_smoothing != 0:
+            raise ValueError(
+                "promising_method='constraint' takes no smoothing, got "
+                f"promising_smoothing={promising_smoothing!r}"
+            )
+        self._promising_method = promising_method
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -550,6 +567,7 @@ class CMFBOSampler(FidelityGPSampler):
             promising_start=self._promising_start,
             promising_smoothing=self._promising_smoothing,
             promising_offset=self._promising_offset,
+            promising_method=self._promising_method,
         )
         sigma_path = [
             float(gp.predict(x[None, :], z)[1][0])

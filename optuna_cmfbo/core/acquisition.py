@@ -17,9 +17,11 @@ Notations:
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
+from greenlet import greenlet
 from scipy.optimize import minimize
 from scipy.special import erfcx, log_ndtr
 
@@ -207,6 +209,58 @@ def maximize(
     return candidates[best].copy(), float(values[best])
 
 
+Ask = Callable[[np.ndarray], Any]
+"""x (d,) -> the answer of a batched evaluation for x (``batched_calls``)."""
+
+
+def batched_calls(
+    tasks: Sequence[Callable[[Ask], None]], evaluate: Callable[[np.ndarray], Sequence[Any]]
+) -> None:
+    """Run each task in its own greenlet, their evaluations batched.
+
+    A task calls ask(x) for every point it needs; ask suspends it until every task still
+    running has asked (or ended), then ``evaluate`` answers all the points in one call on their
+    rows X (m, d), returning m answers in order, and each task resumes with its own. Sequential
+    solvers from several starts (scipy's SLSQP, one start each) thus cost one vectorised
+    evaluation per step of the slowest instead of one per start and step.
+    """
+
+    def ask(x: np.ndarray) -> Any:
+        parent = greenlet.getcurrent().parent
+        assert parent is not None
+        return parent.switch(np.array(x, dtype=float))
+
+    running = [greenlet(lambda task=task: task(ask)) for task in tasks]
+    pending: list[tuple[greenlet, np.ndarray]] = []
+    for let in running:
+        x = let.switch()
+        if not let.dead:
+            pending.append((let, x))
+    while pending:
+        answers = evaluate(np.stack([x for _, x in pending]))
+        resumed: list[tuple[greenlet, np.ndarray]] = []
+        for (let, _), answer in zip(pending, answers, strict=True):
+            x = let.switch(answer)
+            if not let.dead:
+                resumed.append((let, x))
+        pending = resumed
+
+
+class Maximizer(Protocol):
+    """A multi-start local maximiser called as ``maximize`` is: (acquisition, starts (k, d),
+    max_iters=, fixed=) -> (x (d,), value)."""
+
+    def __call__(
+        self,
+        acquisition: Any,
+        starts: np.ndarray,
+        /,
+        *,
+        max_iters: int,
+        fixed: np.ndarray | None,
+    ) -> tuple[np.ndarray, float]: ...
+
+
 def optimize_acquisition(
     acquisition: Acquisition,
     *,
@@ -217,12 +271,13 @@ def optimize_acquisition(
     extra_candidates: np.ndarray | None = None,
     max_iters: int = 100,
     fixed: np.ndarray | None = None,
+    maximizer: Maximizer | None = None,
 ) -> tuple[np.ndarray, float]:
     """argmax of the acquisition on [0,1]^dim: random pre-screen, then multi-start L-BFGS-B.
 
     The n_starts best of n_candidates uniform points (plus extra_candidates (p, dim), e.g. the
-    observed x) start maximize(); coordinates in the mask ``fixed`` (dim,) keep their random
-    (or observed) value. Returns x (dim,) and its value.
+    observed x) start maximize() (or ``maximizer``, called as maximize is); coordinates in the
+    mask ``fixed`` (dim,) keep their random (or observed) value. Returns x (dim,) and its value.
     """
     if n_starts < 1:
         raise ValueError(f"n_starts must be >= 1, got n_starts={n_starts!r}")
@@ -238,7 +293,8 @@ def optimize_acquisition(
         values = acquisition(candidates)
     n_best = min(n_starts, candidates.shape[0])
     top = np.argpartition(-values, n_best - 1)[:n_best]
-    return maximize(acquisition, candidates[top], max_iters=max_iters, fixed=fixed)
+    local = maximize if maximizer is None else maximizer
+    return local(acquisition, candidates[top], max_iters=max_iters, fixed=fixed)
 
 
 def flat_dimensions(gp: FidelityGP, lengthscale: float | None) -> np.ndarray | None:

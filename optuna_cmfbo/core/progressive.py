@@ -24,13 +24,18 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from scipy.optimize import Bounds, minimize
 
 from optuna_cmfbo.core.acquisition import (
     UCB,
     Acquisition,
+    Ask,
     LogEI,
+    Maximizer,
+    batched_calls,
     flat_dimensions,
     maximize,
     optimize_acquisition,
@@ -48,6 +53,7 @@ Projection = Callable[[np.ndarray], np.ndarray]
 # alpha = l_z is clipped strictly inside its bounds by the fit, so with l_z at an upper bound
 # of 0.5 two steps gave z = 0.99999, an evaluation that costs a full one but is not at z_max
 # (it never counts as the answer).
+_SLSQP_ITERATIONS = 20  # per start, ``promising_method="constraint"``
 _SPREAD_CANDIDATES = 512  # uniform draws of ``spread_flat``'s flat coordinates
 _Z_TOLERANCE = 1e-4
 
@@ -227,6 +233,84 @@ class _Promising:
         assert grad is not None and top_grad is not None
         shortfall, slope = self._shortfall(top)
         return value - self.weight * shortfall, grad + self.weight * slope[:, None] * top_grad
+
+
+def _maximize_promising(
+    chooser: _Promising,
+    starts: np.ndarray,
+    *,
+    max_iters: int,
+    fixed: np.ndarray | None,
+) -> tuple[np.ndarray, float]:
+    """The z_min step as the problem its exact penalty stands for (``promising_method=
+    "constraint"``): from each start, SLSQP on max a(x) subject to UCB(x, z_max) >= best in
+    [0,1]^d (coordinates in ``fixed`` kept at the start's value), at most
+    ``_SLSQP_ITERATIONS`` iterations; returns the optimum or start of the largest penalised
+    value a(x) - w relu(best - UCB(x, z_max)), and that value.
+
+    Where the constraint's multiplier is below w the two problems share their local optima,
+    but L-BFGS-B meets the penalty's kink at the optimum and zigzags along it (about 1,500
+    calls in 10 trials at 100 rows, 7 + z: ``benchmarks/promising_evaluations.py``); SLSQP
+    steps onto the constraint from its linearisation. The starts run side by side
+    (``batched_calls``): one GP evaluation a step for all of them.
+    """
+    starts = np.atleast_2d(np.asarray(starts, dtype=float))
+    k, d = starts.shape
+    x0 = np.clip(starts, 0.0, 1.0)
+    mask = np.zeros(d, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    unit = chooser.value_scale
+    optima = x0.copy()
+    iterations = min(int(max_iters), _SLSQP_ITERATIONS)
+
+    def evaluate(X: np.ndarray) -> list[tuple[float, float, np.ndarray, np.ndarray]]:
+        value, top, grad, top_grad = chooser._parts(X, with_grad=True)
+        assert grad is not None and top_grad is not None
+        return [(float(value[i]), float(top[i]), grad[i], top_grad[i]) for i in range(X.shape[0])]
+
+    def task(i: int) -> Callable[[Ask], None]:
+        lower = np.where(mask, x0[i], 0.0)
+        upper = np.where(mask, x0[i], 1.0)
+
+        def run(ask: Ask) -> None:
+            last: dict[str, Any] = {}
+
+            def parts(x: np.ndarray) -> tuple[float, float, np.ndarray, np.ndarray]:
+                if "x" not in last or not np.array_equal(last["x"], x):
+                    last["x"], last["answer"] = np.array(x, dtype=float), ask(x)
+                answer: tuple[float, float, np.ndarray, np.ndarray] = last["answer"]
+                return answer
+
+            origin = parts(x0[i])[0]
+
+            def negative(x: np.ndarray) -> tuple[float, np.ndarray]:
+                value, _, grad, _ = parts(x)
+                return -(value - origin) / unit, -grad / unit
+
+            def margin(x: np.ndarray) -> float:
+                return (parts(x)[1] - chooser.best) / unit
+
+            def margin_grad(x: np.ndarray) -> np.ndarray:
+                return parts(x)[3][None, :] / unit
+
+            result = minimize(
+                negative,
+                x0[i],
+                jac=True,
+                method="SLSQP",
+                bounds=Bounds(lower, upper),
+                constraints=[{"type": "ineq", "fun": margin, "jac": margin_grad}],
+                options={"maxiter": iterations},
+            )
+            optima[i] = np.clip(result.x, lower, upper)
+
+        return run
+
+    with chooser.gp.blas_limit():
+        batched_calls([task(i) for i in range(k)], evaluate)
+        candidates = np.vstack([optima, x0])
+        values = chooser(candidates)
+    best = int(np.argmax(values))
+    return candidates[best].copy(), float(values[best])
 
 
 def _spread_flat(
@@ -411,6 +495,7 @@ def progressive_acquisition(
     promising_start: str | None = None,
     promising_smoothing: float = 0.0,
     promising_offset: float = 0.0,
+    promising_method: str = "penalty",
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -521,6 +606,10 @@ def progressive_acquisition(
         promising_smoothing: with ``promising_start``, the shortfall max(best - UCB, 0) is
             replaced by its softplus tau log(1 + exp((best - UCB) / tau)), tau this fraction
             of the GP's y scale (``value_scale``); 0: the shortfall itself.
+        promising_method: with ``promising_start`` and no smoothing, how the z_min step is
+            solved: ``"penalty"`` (multi-start L-BFGS-B on the penalised acquisition) or
+            ``"constraint"`` (SLSQP from each start on max a(x) s.t. UCB(x, z_max) >= best,
+            the problem the exact penalty stands for; ``_maximize_promising``).
         promising_offset: the softplus of ``promising_smoothing`` taken of
             (best - UCB) / tau - offset: a positive offset moves its bend to a shortfall of
             offset x tau, so that the penalty where UCB reaches the best (tau log(1 + e^-offset))
@@ -625,6 +714,16 @@ def progressive_acquisition(
         raise ValueError(
             f"promising_offset must be a finite number, got promising_offset={promising_offset!r}"
         )
+    if promising_method not in ("penalty", "constraint"):
+        raise ValueError(
+            "promising_method must be 'penalty' or 'constraint', got "
+            f"promising_method={promising_method!r}"
+        )
+    if promising_method == "constraint" and promising_smoothing != 0:
+        raise ValueError(
+            "promising_method='constraint' solves the kinked penalty's problem; it takes no "
+            f"smoothing, got promising_smoothing={promising_smoothing!r}"
+        )
     if skip_levels not in (None, "z_max", "any", "promising"):
         raise ValueError(
             "skip_levels must be None, 'z_max', 'any' or 'promising', got "
@@ -646,6 +745,7 @@ def progressive_acquisition(
         """Multi-start argmax of a(x; z) (eq. 8), projected; with sigma(x, z)."""
         acquisition = UCB(gp, z, beta_at(z), z_max)
         chooser: Acquisition = acquisition
+        maximizer: Maximizer | None = None
         if use_ei and z >= z_max:
             chooser = LogEI(gp, z_max, ei_best())
         elif promising is not None and z < z_max and np.isfinite(best := _incumbent(gp, z_max)):
@@ -659,6 +759,8 @@ def progressive_acquisition(
                 promising_smoothing,
                 promising_offset,
             )
+            if promising_method == "constraint":
+                maximizer = _maximize_promising
         x, value = optimize_acquisition(
             chooser,
             dim=gp.dim_x,
@@ -668,6 +770,7 @@ def progressive_acquisition(
             extra_candidates=gp.X_train,
             max_iters=max_iters,
             fixed=fixed,
+            maximizer=maximizer,
         )
         x, value = _projected(x, value, acquisition, project)
         if chooser is not acquisition:
