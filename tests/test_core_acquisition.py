@@ -7,6 +7,8 @@ import pytest
 
 from optuna_cmfbo.core.acquisition import (
     UCB,
+    Ask,
+    batched_calls,
     flat_dimensions,
     maximize,
     optimize_acquisition,
@@ -246,3 +248,47 @@ def test_maximize_finds_the_same_point_whatever_the_unit_of_the_objective() -> N
         found.append(maximize(acquisition, starts)[0])
     assert found[1] == pytest.approx(found[0], abs=1e-6)
     assert found[2] == pytest.approx(found[0], abs=1e-6)
+
+
+def test_batched_calls_answers_every_running_task_in_one_evaluation() -> None:
+    # three tasks ask 1, 3 and 5 times: five evaluations of 3, 2, 2, 1 and 1 rows, and each
+    # task gets the answer to its own point
+    batches: list[int] = []
+    received: dict[int, list[float]] = {0: [], 1: [], 2: []}
+
+    def evaluate(X: np.ndarray) -> list[float]:
+        batches.append(X.shape[0])
+        return list(10.0 * X[:, 0] + X[:, 1])
+
+    def task(i: int, asks: int):  # type: ignore[no-untyped-def]
+        def run(ask: Ask) -> None:
+            for j in range(asks):
+                received[i].append(ask(np.array([i, j], dtype=float)))
+
+        return run
+
+    batched_calls([task(0, 1), task(1, 3), task(2, 5)], evaluate)
+    assert batches == [3, 2, 2, 1, 1]
+    assert received == {0: [0.0], 1: [10.0, 11.0, 12.0], 2: [20.0, 21.0, 22.0, 23.0, 24.0]}
+
+
+def test_batched_calls_passes_a_task_error_to_the_caller() -> None:
+    def failing(ask: Ask) -> None:
+        ask(np.zeros(1))
+        raise RuntimeError("task failed")
+
+    def fine(ask: Ask) -> None:
+        for _ in range(3):
+            ask(np.ones(1))
+
+    with pytest.raises(RuntimeError, match="task failed"):
+        batched_calls([fine, failing], lambda X: list(X[:, 0]))
+    # a task that never asks ends at once and costs no evaluation
+    calls: list[int] = []
+
+    def counted(X: np.ndarray) -> list[float]:
+        calls.append(X.shape[0])
+        return list(X[:, 0])
+
+    batched_calls([lambda ask: None], counted)
+    assert calls == []

@@ -15,6 +15,7 @@ from optuna_cmfbo.core.acquisition import Acquisition, maximize
 from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters
 from optuna_cmfbo.core.progressive import (
     ProgressiveResult,
+    _maximize_promising,
     _Promising,
     _spread_flat,
     epsilon_in_objective_units,
@@ -872,3 +873,61 @@ def test_promising_smoothing_is_checked_and_zero_keeps_the_kinked_penalty() -> N
     zero = _run(gp, epsilon, beta=1.0, promising_start="observed", promising_smoothing=0.0)
     np.testing.assert_array_equal(kinked.x, zero.x)
     assert kinked.z == zero.z
+
+
+def _gp_2d() -> FidelityGP:
+    """A 2-D GP with data at z = 0 (a broad bump) and a few points at z = 1."""
+    rng = np.random.default_rng(11)
+    X = rng.random((30, 2))
+    z = np.concatenate([np.zeros(24), np.ones(6)])
+    y = np.exp(-4 * np.sum((X - 0.6) ** 2, axis=1)) + 0.1 * z * X[:, 0]
+    gp = FidelityGP(2)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.3, 0.3]), 0.5, 1.0, 1e-4))
+    gp.fit(X, z, y, optimize=False)
+    return gp
+
+
+def test_the_constrained_z_min_step_reaches_the_kinked_penalty_s_optimum_or_beyond() -> None:
+    # promising_method="constraint": SLSQP from each start on max a(x) s.t. UCB(x, 1) >= best
+    # finds a penalised value at least L-BFGS-B's on the kinked penalty from the same starts,
+    # at a point that meets the constraint; here the constraint binds (a's own maximum
+    # violates it), so the optimum lies on UCB(x, 1) = best
+    from optuna_cmfbo.core.acquisition import UCB
+
+    gp = _gp_2d()
+    acquisition, top = UCB(gp, 0.0, 4.0, 1.0), UCB(gp, 1.0, 1.0, 1.0)
+    grid = np.stack(np.meshgrid(np.linspace(0, 1, 41), np.linspace(0, 1, 41)), -1).reshape(-1, 2)
+    free = grid[int(np.argmax(acquisition(grid)))]
+    best = float(top(free[None, :])[0]) + 0.05 * gp.y_scale
+    chooser = _Promising(acquisition, top, best, 10.0)
+    assert (top(grid) >= best).any()  # feasible somewhere
+    starts = np.random.default_rng(3).random((6, 2))
+    x_kink, v_kink = maximize(chooser, starts)
+    x_con, v_con = _maximize_promising(chooser, starts, max_iters=100, fixed=None)
+    assert v_con >= v_kink - 1e-9 * gp.y_scale
+    assert v_con == pytest.approx(float(chooser(x_con[None, :])[0]))
+    t_con = float(top(x_con[None, :])[0])
+    assert t_con >= best - 1e-6 * gp.y_scale
+    assert t_con == pytest.approx(best, abs=1e-4 * gp.y_scale)  # on the constraint
+    # a fixed coordinate keeps every start's value
+    fixed = np.array([False, True])
+    x_fixed, _ = _maximize_promising(chooser, starts, max_iters=100, fixed=fixed)
+    assert np.any(np.isclose(x_fixed[1], starts[:, 1], rtol=0, atol=1e-12))
+
+
+def test_promising_method_is_checked_and_the_constraint_gives_algorithm_1_s_rule() -> None:
+    gp = _gp_best_seen_below_z_max(0.9)
+    epsilon = 0.02 * gp.y_range
+    with pytest.raises(ValueError, match="promising_method"):
+        _run(gp, epsilon, beta=1.0, promising_start="observed", promising_method="slsqp")
+    with pytest.raises(ValueError, match="promising_smoothing"):
+        _run(
+            gp,
+            epsilon,
+            beta=1.0,
+            promising_start="observed",
+            promising_method="constraint",
+            promising_smoothing=0.05,
+        )
+    result = _run(gp, epsilon, beta=1.0, promising_start="observed", promising_method="constraint")
+    _assert_rule_holds(gp, result, epsilon)

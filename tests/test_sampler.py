@@ -729,6 +729,8 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"promising_smoothing": "0.01"}, "promising_smoothing"),
         ({"promising_offset": float("inf")}, "promising_offset"),
         ({"promising_offset": "3"}, "promising_offset"),
+        ({"promising_method": "slsqp"}, "promising_method"),
+        ({"promising_method": "constraint", "promising_smoothing": 0.02}, "promising_smoothing"),
         ({"z_max_model": "ei"}, "z_max_model"),
         ({"redundant_noise_floor": -0.1}, "redundant_noise_floor"),
         ({"redundant_noise_floor": float("inf")}, "redundant_noise_floor"),
@@ -759,18 +761,21 @@ def test_the_default_keeps_the_kinked_promising_shortfall(
     # session of issue 6); a softplus width and its bend reach Algorithm 1 as given
     import optuna_cmfbo.sampler as sampler_module
 
-    seen: list[tuple[float, float]] = []
+    seen: list[tuple[float, float, str]] = []
     original = sampler_module.progressive_acquisition
 
     def recording(*args: Any, **kwargs: Any) -> Any:
-        seen.append((kwargs["promising_smoothing"], kwargs["promising_offset"]))
+        seen.append(
+            (kwargs["promising_smoothing"], kwargs["promising_offset"], kwargs["promising_method"])
+        )
         return original(*args, **kwargs)
 
     monkeypatch.setattr(sampler_module, "progressive_acquisition", recording)
-    cases: tuple[tuple[dict[str, Any], tuple[float, float]], ...] = (
-        ({}, (0.0, 0.0)),
-        ({"promising_smoothing": 0.02, "promising_offset": 2.2}, (0.02, 2.2)),
-        ({"promising_smoothing": 0.05}, (0.05, 0.0)),
+    cases: tuple[tuple[dict[str, Any], tuple[float, float, str]], ...] = (
+        ({}, (0.0, 0.0, "penalty")),
+        ({"promising_smoothing": 0.02, "promising_offset": 2.2}, (0.02, 2.2, "penalty")),
+        ({"promising_smoothing": 0.05}, (0.05, 0.0, "penalty")),
+        ({"promising_method": "constraint"}, (0.0, 0.0, "constraint")),
     )
     for options, expected in cases:
         seen.clear()
