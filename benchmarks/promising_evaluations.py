@@ -6,11 +6,13 @@ batched L-BFGS-B search along its line again and again; ``promising_smoothing`` 
 kink by a softplus. This script pre-fills the study of ``benchmarks/sampler_overhead.py``
 (``--rows`` trials of the curriculum function in ``--dim`` parameters plus z, a tenth at z = 1),
 times ``--asks`` trials per variant of ``benchmarks/cmfbo_variants.py`` and seed, and counts the
-calls of ``_Promising`` (each call evaluates the 10 L-BFGS-B starts at once).
+GP evaluations of ``_Promising`` (each evaluates the 10 L-BFGS-B starts at once, or with
+``promising_method="constraint"`` the SLSQP starts still running, batched).
 
 Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/promising_evaluations.py --variants base,ps05,sp3
+    OMP_NUM_THREADS=1 python benchmarks/promising_evaluations.py --variants d13,con
 """
 
 from __future__ import annotations
@@ -30,23 +32,20 @@ from optuna_cmfbo.core import progressive
 
 @contextmanager
 def counting_promising(counter: list[int]) -> Iterator[None]:
-    """Count the calls of _Promising (value, or value and gradient) while inside."""
+    """Count the GP evaluations of _Promising (its ``_parts``: value, value and gradient, and
+    the batched SLSQP steps of ``promising_method="constraint"``) while inside."""
     cls: Any = progressive._Promising
-    value_and_grad, call = cls.value_and_grad, cls.__call__
+    parts = cls._parts
 
-    def counted_value_and_grad(self: Any, X: np.ndarray) -> Any:
+    def counted_parts(self: Any, X: np.ndarray, with_grad: bool) -> Any:
         counter[0] += 1
-        return value_and_grad(self, X)
+        return parts(self, X, with_grad)
 
-    def counted_call(self: Any, X: np.ndarray) -> Any:
-        counter[0] += 1
-        return call(self, X)
-
-    cls.value_and_grad, cls.__call__ = counted_value_and_grad, counted_call
+    cls._parts = counted_parts
     try:
         yield
     finally:
-        cls.value_and_grad, cls.__call__ = value_and_grad, call
+        cls._parts = parts
 
 
 def main() -> None:
