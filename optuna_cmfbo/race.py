@@ -71,6 +71,8 @@ __all__ = [
     "numerics",
     "plot_race",
     "read_trials_csv",
+    "regret_target",
+    "result_of_study",
     "run_one",
     "run_race",
     "summarize",
@@ -176,8 +178,7 @@ class RaceConfig:
         """``targets``, or 10%, 5% and 1% of the function's range at z_max (decreasing)."""
         if self.targets:
             return tuple(sorted(self.targets, reverse=True))
-        scale = _value_range(self.function)
-        return tuple(float(f"{f * scale:.4g}") for f in DEFAULT_TARGET_FRACTIONS)
+        return tuple(regret_target(self.function, f) for f in DEFAULT_TARGET_FRACTIONS)
 
     @property
     def noise_std(self) -> float:
@@ -190,6 +191,12 @@ class RaceConfig:
         if self.costs:
             return tuple(sorted(self.costs))
         return (self.budget / 4, self.budget / 2, self.budget)
+
+
+def regret_target(function: str, fraction: float) -> float:
+    """``fraction`` of the function's range at z_max, to 4 significant digits: the race's
+    regret target (``RaceConfig.regret_targets``)."""
+    return float(f"{fraction * _value_range(function):.4g}")
 
 
 def _value_range(function: str) -> float:
@@ -482,9 +489,7 @@ def run_one(
     earlier trials included).
     """
     import optuna
-    from optuna.trial import TrialState
 
-    from optuna_cmfbo.attributes import COST
     from optuna_cmfbo.callbacks import CostBudget
     from optuna_cmfbo.test_functions import get_function
 
@@ -525,6 +530,30 @@ def run_one(
     finally:
         optuna.logging.set_verbosity(verbosity)
     wall = time.perf_counter() - start
+    result = result_of_study(study, function, sampler, seed, wall, timed.seconds)
+    _logger.debug("%s seed %d: %d trials in %.1f s", sampler, seed, result.n_trials, wall)
+    return result
+
+
+def result_of_study(
+    study: optuna.Study,
+    function: str,
+    sampler: str,
+    seed: int,
+    wall_seconds: float = math.nan,
+    seconds: dict[int, float] | None = None,
+) -> RunResult:
+    """The RunResult of a race study's finished trials (``run_one``'s, or one read back from
+    its storage): cost in multiples of cost(z_max), noise-free values from ``function``;
+    ``seconds`` the sampler's time per trial number, else the trials' ``SAMPLER_SECONDS``."""
+    from optuna.trial import TrialState
+
+    from optuna_cmfbo.attributes import COST
+    from optuna_cmfbo.test_functions import get_function
+
+    fn = get_function(function)
+    unit = float(fn.cost(_Z_MAX)[0])
+    known = {} if seconds is None else seconds
     finished = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
     trials = sorted(study.get_trials(deepcopy=False, states=finished), key=lambda t: t.number)
     z = np.array([float(t.params.get(_Z_NAME, math.nan)) for t in trials])
@@ -537,22 +566,18 @@ def run_one(
     )
     cost = np.array([float(t.user_attrs.get(COST, 0.0)) / unit for t in trials])
     true_value = np.array([_noise_free_value(fn, t.params) for t in trials], dtype=float)
-    seconds = np.array(
-        [
-            timed.seconds.get(t.number, float(t.user_attrs.get(SAMPLER_SECONDS, math.nan)))
-            for t in trials
-        ]
+    per_trial = np.array(
+        [known.get(t.number, float(t.user_attrs.get(SAMPLER_SECONDS, math.nan))) for t in trials]
     )
-    _logger.debug("%s seed %d: %d trials in %.1f s", sampler, seed, len(trials), wall)
     return RunResult(
         sampler=sampler,
         seed=seed,
         z=z,
         value=value,
         cost=cost,
-        wall_seconds=wall,
+        wall_seconds=wall_seconds,
         true_value=np.where(np.isfinite(value), true_value, np.nan),
-        seconds=seconds,
+        seconds=per_trial,
     )
 
 

@@ -316,6 +316,32 @@ def test_a_resumed_run_fails_the_trial_a_killed_run_left_running(tmp_path: Path)
     assert np.isnan(run.value[0]) and np.isfinite(run.value[1:]).all()
 
 
+def test_result_of_study_reads_back_what_run_one_returned(tmp_path: Path) -> None:
+    # a finished race study read back from its storage gives the run's trials, noise-free
+    # values and costs again (benchmarks/pooled_seeds.py pools seeds this way)
+    import optuna
+
+    storage = f"sqlite:///{tmp_path / 'race.db'}"
+    run = race.run_one("curriculum", "tpe", 3, 4.0, noise=0.1, storage=storage)
+    name = race.study_name("curriculum", "tpe", 3, 0.1)
+    back = race.result_of_study(optuna.load_study(study_name=name, storage=storage),
+                                "curriculum", "tpe", 3)  # fmt: skip
+    for field in ("z", "value", "cost", "true_value"):
+        np.testing.assert_array_equal(getattr(back, field), getattr(run, field))
+    assert back.true_value is not None and not np.array_equal(back.true_value, back.value)
+    threshold = get_function("curriculum").optimal_value - race.regret_target("curriculum", 0.5)
+    assert back.cost_to_reach(threshold) == run.cost_to_reach(threshold)
+    assert back.seconds is not None and np.all(np.isfinite(back.seconds))
+
+
+def test_regret_target_is_the_race_s_own() -> None:
+    config = RaceConfig(function="branin")
+    assert config.regret_targets == tuple(
+        race.regret_target("branin", f) for f in race.DEFAULT_TARGET_FRACTIONS
+    )
+    assert race.regret_target("curriculum", 0.05) == 0.05  # range 1 at z_max
+
+
 def test_read_trials_csv_gives_back_the_race(tiny_race: Path) -> None:
     runs = race.read_trials_csv(tiny_race / "race_misleading_trials.csv")
     config = RaceConfig(function="misleading", samplers=TINY_SAMPLERS, seeds=(0, 1), budget=4.0,

@@ -1,0 +1,80 @@
+"""Cost to 5 % regret pooled over the seeds of several storages (issue 6, item 4).
+
+The screens of ``benchmarks/cmfbo_variants.py`` and the races of ``cmfbo race`` keep one study
+per (function, sampler, seed, noise), named by ``race.study_name``; ten seeds a storage. This
+reads every finished study of ``--function`` and ``--noise`` in the given storages, groups them
+by sampler name (``cmfbo~d13``, ``cmfbo~con``, ``gp``, ...), and prints per sampler the seeds,
+the median [quartiles] of the cost (in full evaluations) until the regret of the best observed
+z_max point is at most ``--fraction`` of the function's range at z_max, and how many seeds
+reached it, as the race's tables compute them (``race.Quartiles``; "never" where the median
+run did not). Nothing is run: the studies are read back.
+
+Usage::
+
+    python benchmarks/pooled_seeds.py --function curriculum --noise 0.05 \\
+        sqlite:///d13_s10.db sqlite:///d13_s20.db sqlite:///gp_s10.db sqlite:///gp_s20.db
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+from collections import defaultdict
+
+import optuna
+
+from optuna_cmfbo import race
+from optuna_cmfbo.test_functions import get_function
+
+
+def _figure(value: float) -> str:
+    return f"{value:.1f}" if math.isfinite(value) else "never"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("storages", nargs="+", help="Optuna storage URLs")
+    parser.add_argument("--function", required=True)
+    parser.add_argument("--noise", type=float, default=0.0)
+    parser.add_argument("--fraction", type=float, default=0.05)
+    args = parser.parse_args()
+    if not 0 < args.fraction < 1:
+        parser.error(f"--fraction must be in (0, 1), got {args.fraction}")
+    fn = get_function(args.function)
+    threshold = float(fn.optimal_value) - race.regret_target(args.function, args.fraction)
+    suffix = f"-noise{args.noise:g}" if args.noise > 0 else ""
+    pattern = re.compile(rf"race-{re.escape(args.function)}-(.+)-seed(\d+){re.escape(suffix)}$")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    costs: dict[str, dict[int, float]] = defaultdict(dict)
+    for url in args.storages:
+        for summary in optuna.get_all_study_summaries(url):
+            match = pattern.match(summary.study_name)
+            if match is None:
+                continue
+            sampler, seed = match.group(1), int(match.group(2))
+            study = optuna.load_study(study_name=summary.study_name, storage=url)
+            run = race.result_of_study(study, args.function, sampler, seed)
+            if seed in costs[sampler]:
+                raise SystemExit(f"{sampler} seed {seed} is in two storages")
+            costs[sampler][seed] = run.cost_to_reach(threshold)
+    if not costs:
+        raise SystemExit(f"no study of {args.function}{suffix} in {args.storages}")
+    print(
+        f"{args.function}, noise {args.noise:g}: cost to regret <= {args.fraction:g} x range "
+        "(full evaluations)"
+    )
+    print("| sampler | seeds | median [25 %, 75 %] (reached) |")
+    print("|---|---|---|")
+    for sampler, by_seed in sorted(costs.items()):
+        seeds = sorted(by_seed)
+        q = race.Quartiles.of([by_seed[s] for s in seeds])
+        span = f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else seeds
+        print(
+            f"| {sampler} | {span} ({len(seeds)}) | {_figure(q.median)} [{_figure(q.q25)}, "
+            f"{_figure(q.q75)}] ({q.n_finite}/{q.n_runs}) |"
+        )
+
+
+if __name__ == "__main__":
+    main()
