@@ -32,20 +32,20 @@ from optuna_cmfbo.core import progressive
 
 @contextmanager
 def counting_promising(counter: list[int]) -> Iterator[None]:
-    """Count the GP evaluations of _Promising (its ``_parts``: value, value and gradient, and
+    """Count the GP evaluations of _Promising (its ``parts``: value, value and gradient, and
     the batched SLSQP steps of ``promising_method="constraint"``) while inside."""
     cls: Any = progressive._Promising
-    parts = cls._parts
+    parts = cls.parts
 
     def counted_parts(self: Any, X: np.ndarray, with_grad: bool) -> Any:
         counter[0] += 1
         return parts(self, X, with_grad)
 
-    cls._parts = counted_parts
+    cls.parts = counted_parts
     try:
         yield
     finally:
-        cls._parts = parts
+        cls.parts = parts
 
 
 def main() -> None:

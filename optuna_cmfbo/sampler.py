@@ -235,7 +235,10 @@ class CMFBOSampler(FidelityGPSampler):
             acquisition by multi-start L-BFGS-B; ``"constraint"``: from each start by SLSQP
             on max a(x) s.t. UCB(x, z_max) >= best, the problem the kinked penalty stands
             for, without its zigzag (``progressive_acquisition(promising_method=)``; needs
-            ``promising_smoothing=0``). Opt-in while measured.
+            ``promising_smoothing=0``). A third of the kink's GP evaluations (a trial at
+            100 / 7 + z 0.088-0.137 s against 0.149-0.162 s), but 64 of 90 noisy runs
+            reached the target against the kink's 70 (docs/race.md, "Sixteenth session of
+            issue 6"), so it is an option.
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior

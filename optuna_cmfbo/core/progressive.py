@@ -200,7 +200,7 @@ class _Promising:
     def value_scale(self) -> float:
         return self.acquisition.value_scale
 
-    def _parts(
+    def parts(
         self, X: np.ndarray, with_grad: bool
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """The acquisition and UCB(x, z_max) at X, and their gradients with with_grad."""
@@ -225,11 +225,11 @@ class _Promising:
         return self.tau * np.logaddexp(0.0, scaled), 0.5 * (1.0 + np.tanh(0.5 * scaled))
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
-        value, top, _, _ = self._parts(X, with_grad=False)
+        value, top, _, _ = self.parts(X, with_grad=False)
         return value - self.weight * self._shortfall(top)[0]
 
     def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        value, top, grad, top_grad = self._parts(X, with_grad=True)
+        value, top, grad, top_grad = self.parts(X, with_grad=True)
         assert grad is not None and top_grad is not None
         shortfall, slope = self._shortfall(top)
         return value - self.weight * shortfall, grad + self.weight * slope[:, None] * top_grad
@@ -263,7 +263,7 @@ def _maximize_promising(
     iterations = min(int(max_iters), _SLSQP_ITERATIONS)
 
     def evaluate(X: np.ndarray) -> list[tuple[float, float, np.ndarray, np.ndarray]]:
-        value, top, grad, top_grad = chooser._parts(X, with_grad=True)
+        value, top, grad, top_grad = chooser.parts(X, with_grad=True)
         assert grad is not None and top_grad is not None
         return [(float(value[i]), float(top[i]), grad[i], top_grad[i]) for i in range(X.shape[0])]
 
@@ -274,23 +274,23 @@ def _maximize_promising(
         def run(ask: Ask) -> None:
             last: dict[str, Any] = {}
 
-            def parts(x: np.ndarray) -> tuple[float, float, np.ndarray, np.ndarray]:
+            def answer_at(x: np.ndarray) -> tuple[float, float, np.ndarray, np.ndarray]:
                 if "x" not in last or not np.array_equal(last["x"], x):
                     last["x"], last["answer"] = np.array(x, dtype=float), ask(x)
                 answer: tuple[float, float, np.ndarray, np.ndarray] = last["answer"]
                 return answer
 
-            origin = parts(x0[i])[0]
+            origin = answer_at(x0[i])[0]
 
             def negative(x: np.ndarray) -> tuple[float, np.ndarray]:
-                value, _, grad, _ = parts(x)
+                value, _, grad, _ = answer_at(x)
                 return -(value - origin) / unit, -grad / unit
 
             def margin(x: np.ndarray) -> float:
-                return (parts(x)[1] - chooser.best) / unit
+                return (answer_at(x)[1] - chooser.best) / unit
 
             def margin_grad(x: np.ndarray) -> np.ndarray:
-                return parts(x)[3][None, :] / unit
+                return answer_at(x)[3][None, :] / unit
 
             result = minimize(
                 negative,
