@@ -7,7 +7,9 @@ by sampler name (``cmfbo~d13``, ``cmfbo~con``, ``gp``, ...), and prints per samp
 the median [quartiles] of the cost (in full evaluations) until the regret of the best observed
 z_max point is at most ``--fraction`` of the function's range at z_max, and how many seeds
 reached it, as the race's tables compute them (``race.Quartiles``; "never" where the median
-run did not). Nothing is run: the studies are read back.
+run did not), and each seed's cost. A study that has not reached the target and has not spent
+``--budget`` yet (a run still going, or stopped) is left out and named. Nothing is run: the
+studies are read back.
 
 Usage::
 
@@ -38,6 +40,7 @@ def main() -> None:
     parser.add_argument("--function", required=True)
     parser.add_argument("--noise", type=float, default=0.0)
     parser.add_argument("--fraction", type=float, default=0.05)
+    parser.add_argument("--budget", type=float, default=40.0)
     args = parser.parse_args()
     if not 0 < args.fraction < 1:
         parser.error(f"--fraction must be in (0, 1), got {args.fraction}")
@@ -57,22 +60,27 @@ def main() -> None:
             run = race.result_of_study(study, args.function, sampler, seed)
             if seed in costs[sampler]:
                 raise SystemExit(f"{sampler} seed {seed} is in two storages")
-            costs[sampler][seed] = run.cost_to_reach(threshold)
+            cost = run.cost_to_reach(threshold)
+            if not math.isfinite(cost) and float(run.cost.sum()) < args.budget - 1e-9:
+                print(f"left out: {summary.study_name} (unfinished, {run.n_trials} trials)")
+                continue
+            costs[sampler][seed] = cost
     if not costs:
         raise SystemExit(f"no study of {args.function}{suffix} in {args.storages}")
     print(
         f"{args.function}, noise {args.noise:g}: cost to regret <= {args.fraction:g} x range "
         "(full evaluations)"
     )
-    print("| sampler | seeds | median [25 %, 75 %] (reached) |")
-    print("|---|---|---|")
+    print("| sampler | seeds | median [25 %, 75 %] (reached) | per seed |")
+    print("|---|---|---|---|")
     for sampler, by_seed in sorted(costs.items()):
         seeds = sorted(by_seed)
         q = race.Quartiles.of([by_seed[s] for s in seeds])
         span = f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else seeds
         print(
             f"| {sampler} | {span} ({len(seeds)}) | {_figure(q.median)} [{_figure(q.q25)}, "
-            f"{_figure(q.q75)}] ({q.n_finite}/{q.n_runs}) |"
+            f"{_figure(q.q75)}] ({q.n_finite}/{q.n_runs}) | "
+            f"{', '.join(_figure(by_seed[s]) for s in seeds)} |"
         )
 
 
