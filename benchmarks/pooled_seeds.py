@@ -7,9 +7,10 @@ by sampler name (``cmfbo~d13``, ``cmfbo~con``, ``gp``, ...), and prints per samp
 the median [quartiles] of the cost (in full evaluations) until the regret of the best observed
 z_max point is at most ``--fraction`` of the function's range at z_max, and how many seeds
 reached it, as the race's tables compute them (``race.Quartiles``; "never" where the median
-run did not), and each seed's cost. A study that has not reached the target and has not spent
-``--budget`` yet (a run still going, or stopped) is left out and named. Nothing is run: the
-studies are read back.
+run did not), each seed's cost, and the median number of z_max evaluations and cost below z_max
+until the target (the whole run where a seed never reached it). A study that has not reached
+the target and has not spent ``--budget`` yet (a run still going, or stopped) is left out and
+named. Nothing is run: the studies are read back.
 
 Usage::
 
@@ -24,6 +25,7 @@ import math
 import re
 from collections import defaultdict
 
+import numpy as np
 import optuna
 
 from optuna_cmfbo import race
@@ -50,6 +52,7 @@ def main() -> None:
     pattern = re.compile(rf"race-{re.escape(args.function)}-(.+)-seed(\d+){re.escape(suffix)}$")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     costs: dict[str, dict[int, float]] = defaultdict(dict)
+    spend: dict[str, dict[int, tuple[int, float]]] = defaultdict(dict)
     for url in args.storages:
         for summary in optuna.get_all_study_summaries(url):
             match = pattern.match(summary.study_name)
@@ -65,14 +68,22 @@ def main() -> None:
                 print(f"left out: {summary.study_name} (unfinished, {run.n_trials} trials)")
                 continue
             costs[sampler][seed] = cost
+            # where the cost went until the target (the whole run where it was never reached)
+            hits = np.nonzero(run.best >= threshold)[0]
+            upto = int(hits[0]) + 1 if hits.size else run.n_trials
+            top = run.at_z_max[:upto]
+            spend[sampler][seed] = (int(top.sum()), float(run.cost[:upto][~top].sum()))
     if not costs:
         raise SystemExit(f"no study of {args.function}{suffix} in {args.storages}")
     print(
         f"{args.function}, noise {args.noise:g}: cost to regret <= {args.fraction:g} x range "
         "(full evaluations)"
     )
-    print("| sampler | seeds | median [25 %, 75 %] (reached) | per seed |")
-    print("|---|---|---|---|")
+    print(
+        "| sampler | seeds | median [25 %, 75 %] (reached) | per seed | z_max evaluations "
+        "until the target, median | cost below z_max until the target, median |"
+    )
+    print("|---|---|---|---|---|---|")
     for sampler, by_seed in sorted(costs.items()):
         seeds = sorted(by_seed)
         q = race.Quartiles.of([by_seed[s] for s in seeds])
@@ -80,7 +91,9 @@ def main() -> None:
         print(
             f"| {sampler} | {span} ({len(seeds)}) | {_figure(q.median)} [{_figure(q.q25)}, "
             f"{_figure(q.q75)}] ({q.n_finite}/{q.n_runs}) | "
-            f"{', '.join(_figure(by_seed[s]) for s in seeds)} |"
+            f"{', '.join(_figure(by_seed[s]) for s in seeds)} | "
+            f"{np.median([spend[sampler][s][0] for s in seeds]):g} | "
+            f"{np.median([spend[sampler][s][1] for s in seeds]):.1f} |"
         )
 
 
