@@ -131,6 +131,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "sp3b": {"promising_offset": 3.0, "promising_smoothing": 0.02},
     "sp2": {"promising_offset": 2.2, "promising_smoothing": 0.02},
     "con": {"promising_method": "constraint"},
+    "zstep": {"z_max_step_model": True},
     "ps10": {"promising_smoothing": 0.1, "promising_offset": 0.0},
     "ps20": {"promising_smoothing": 0.2, "promising_offset": 0.0},
     "r05": {"local_radius": 0.05},

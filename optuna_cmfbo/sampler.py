@@ -12,6 +12,7 @@ argument: docs/sampler.md.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any
@@ -239,6 +240,11 @@ class CMFBOSampler(FidelityGPSampler):
             100 / 7 + z 0.088-0.137 s against 0.149-0.162 s), but 64 of 90 noisy runs
             reached the target against the kink's 70 (docs/race.md, "Sixteenth session of
             issue 6"), so it is an option.
+        z_max_step_model: when Algorithm 1 ends at z_max (not a redundant, confirmed or
+            ``z_max_model`` query), take the x of that query from log EI on a GP of the z_max
+            trials alone (``z_max_model``'s model, at least 2 of them) instead of the
+            multi-fidelity GP: the z_max search of GPSampler, the fidelity choice of CMFBO.
+            Opt-in, being measured (docs/race.md, "Sixteenth session of issue 6").
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -297,6 +303,7 @@ class CMFBOSampler(FidelityGPSampler):
         promising_smoothing: float = 0.0,
         promising_offset: float = 0.0,
         promising_method: str = "penalty",
+        z_max_step_model: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -362,6 +369,11 @@ class CMFBOSampler(FidelityGPSampler):
                 f"promising_smoothing={promising_smoothing!r}"
             )
         self._promising_method = promising_method
+        if not isinstance(z_max_step_model, bool):
+            raise ValueError(
+                f"z_max_step_model must be True or False, got z_max_step_model={z_max_step_model!r}"
+            )
+        self._z_max_step_model = z_max_step_model
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -474,11 +486,17 @@ class CMFBOSampler(FidelityGPSampler):
         return self._min_gain
 
     def _z_max_fallback(
-        self, gp: FidelityGP, space: SearchSpace, obs: Observations, rng: np.random.Generator
+        self,
+        gp: FidelityGP,
+        space: SearchSpace,
+        obs: Observations,
+        rng: np.random.Generator,
+        acquisition: str | None = None,
     ) -> Callable[[], np.ndarray | None]:
         """``z_max_model``'s callable: GP-UCB's query (``"logei"``: log EI's over the best
         posterior mean) from a GP on the z_max observations alone (``GPUCBSampler``'s model),
-        None with fewer than 2 of them."""
+        None with fewer than 2 of them. ``acquisition`` overrides ``z_max_model``'s choice."""
+        kind = self._z_max_model if acquisition is None else acquisition
 
         def propose() -> np.ndarray | None:
             if obs.z is None:
@@ -490,7 +508,7 @@ class CMFBOSampler(FidelityGPSampler):
             single = FidelityGP(gp.dim_x, has_fidelity=False, seed=self._seed)
             X_top = _gp_X(space, obs.X)[top]
             single.fit(X_top, None, obs.y[top])
-            if self._z_max_model == "logei":
+            if kind == "logei":
                 best = float(np.max(single.predict(X_top, None)[0]))
                 x, _ = optimize_acquisition(
                     LogEI(single, None, best),
@@ -572,6 +590,19 @@ class CMFBOSampler(FidelityGPSampler):
             promising_offset=self._promising_offset,
             promising_method=self._promising_method,
         )
+        from_top_model = False
+        if (
+            self._z_max_step_model
+            and result.z >= 1.0 - FULL_FIDELITY_TOLERANCE
+            and not (result.redundant or result.confirmed or result.from_z_max_fallback)
+        ):
+            x_top = self._z_max_fallback(gp, space, obs, rng, "logei")()
+            if x_top is not None:
+                sigma = float(gp.predict(x_top[None, :], result.z)[1][0])
+                result = dataclasses.replace(
+                    result, x=x_top, sigma=sigma, x_path=[*result.x_path[:-1], x_top]
+                )
+                from_top_model = True
         sigma_path = [
             float(gp.predict(x[None, :], z)[1][0])
             for x, z in zip(result.x_path, result.z_path, strict=True)
@@ -590,6 +621,8 @@ class CMFBOSampler(FidelityGPSampler):
             trace["confirmed"] = True
         if result.from_z_max_fallback:
             trace["z_max_model"] = True
+        if from_top_model:
+            trace["z_max_step_model"] = True
         return Proposal(
             x=result.x,
             z=float(result.z),

@@ -730,6 +730,7 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"promising_offset": float("inf")}, "promising_offset"),
         ({"promising_offset": "3"}, "promising_offset"),
         ({"promising_method": "slsqp"}, "promising_method"),
+        ({"z_max_step_model": "yes"}, "z_max_step_model"),
         ({"promising_method": "constraint", "promising_smoothing": 0.02}, "promising_smoothing"),
         ({"z_max_model": "ei"}, "z_max_model"),
         ({"redundant_noise_floor": -0.1}, "redundant_noise_floor"),
@@ -1068,6 +1069,40 @@ def test_z_max_model_queries_the_x_of_a_gp_on_the_z_max_trials_alone(
         assert len(before) >= 2
     plain = _misleading_study()
     assert not any(t.user_attrs.get(attrs.TRACE, {}).get("z_max_model") for t in plain.trials)
+
+
+def test_z_max_step_model_takes_the_z_max_query_s_x_from_the_z_max_trials_gp(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # z_max_step_model: where Algorithm 1 ends at z_max (not redundant), the x is log EI's on a
+    # GP of the z_max trials alone: the x the z_max model proposes, evaluated at z_max
+    import optuna_cmfbo.sampler as sampler_module
+
+    proposed: list[np.ndarray] = []
+    original = sampler_module.CMFBOSampler._z_max_fallback
+
+    def recording(self: Any, *args: Any) -> Any:
+        propose = original(self, *args)
+
+        def wrapped() -> Any:
+            x = propose()
+            if x is not None:
+                proposed.append(np.array(x))
+            return x
+
+        return wrapped
+
+    monkeypatch.setattr(sampler_module.CMFBOSampler, "_z_max_fallback", recording)
+    study = _misleading_study(z_max_step_model=True)
+    chosen = [t for t in study.trials if t.user_attrs.get(attrs.TRACE, {}).get("z_max_step_model")]
+    assert chosen, "no z_max query took the z_max model's x in 30 trials"
+    for trial in chosen:
+        assert trial.params["z"] == 1.0 and not trial.user_attrs[attrs.TRACE]["redundant"]
+        x = np.array([trial.params["x_0"], trial.params["x_1"]])
+        assert any(np.allclose(x, p, atol=1e-9) for p in proposed)
+    proposed.clear()
+    plain = _misleading_study()
+    assert not any(t.user_attrs.get(attrs.TRACE, {}).get("z_max_step_model") for t in plain.trials)
 
 
 def test_confirm_sends_an_observed_x_to_z_max() -> None:
