@@ -244,7 +244,10 @@ class CMFBOSampler(FidelityGPSampler):
             ``z_max_model`` query), take the x of that query from log EI on a GP of the z_max
             trials alone (``z_max_model``'s model, at least 2 of them) instead of the
             multi-fidelity GP: the z_max search of GPSampler, the fidelity choice of CMFBO.
-            Opt-in, being measured (docs/race.md, "Sixteenth session of issue 6").
+            Opt-in: on seeds 10-19 no gain on noisy ``misleading`` (20.8, 9/10 against
+            20.8, 10/10), losses on ``curriculum`` (22.8 against 18.4) and noisy
+            ``biased-noisy`` (3/10 against 8/10) (docs/race.md, "Sixteenth session of
+            issue 6").
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
