@@ -8,7 +8,8 @@ the median [quartiles] of the cost (in full evaluations) until the regret of the
 z_max point is at most ``--fraction`` of the function's range at z_max, and how many seeds
 reached it, as the race's tables compute them (``race.Quartiles``; "never" where the median
 run did not), each seed's cost, and the median number of z_max evaluations and cost below z_max
-until the target (the whole run where a seed never reached it). A study that has not reached
+until the target (the whole run where a seed never reached it), and why CMFBO asked those z_max
+queries (its trace: Algorithm 1, the redundancy fallback, ``confirm``). A study that has not reached
 the target and has not spent ``--budget`` yet (a run still going, or stopped) is left out and
 named. Nothing is run: the studies are read back.
 
@@ -23,17 +24,41 @@ from __future__ import annotations
 import argparse
 import math
 import re
-from collections import defaultdict
+from collections import Counter, defaultdict
 
 import numpy as np
 import optuna
+from optuna.trial import TrialState
 
-from optuna_cmfbo import race
+from optuna_cmfbo import fidelity, race
+from optuna_cmfbo.attributes import TRACE
 from optuna_cmfbo.test_functions import get_function
 
 
 def _figure(value: float) -> str:
     return f"{value:.1f}" if math.isfinite(value) else "never"
+
+
+def _z_max_reasons(study: optuna.Study, upto: int) -> Counter[str]:
+    """Why each of the first ``upto`` finished trials at z_max was asked there, from CMFBO's
+    trace (``attributes.TRACE``): Algorithm 1's climb, the redundancy fallback, ``confirm``;
+    "no trace" for other samplers and start-up trials."""
+    finished = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+    trials = sorted(study.get_trials(deepcopy=False, states=finished), key=lambda t: t.number)
+    counts: Counter[str] = Counter()
+    for trial in trials[:upto]:
+        if not fidelity.is_z_max(float(trial.params.get("z", 0.0))):
+            continue
+        trace = trial.user_attrs.get(TRACE) or {}
+        if not trace:
+            counts["no trace"] += 1
+        elif trace.get("confirmed"):
+            counts["confirm"] += 1
+        elif trace.get("redundant"):
+            counts["redundancy fallback"] += 1
+        else:
+            counts["Algorithm 1"] += 1
+    return counts
 
 
 def main() -> None:
@@ -53,6 +78,7 @@ def main() -> None:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     costs: dict[str, dict[int, float]] = defaultdict(dict)
     spend: dict[str, dict[int, tuple[int, float]]] = defaultdict(dict)
+    reasons: dict[str, Counter[str]] = defaultdict(Counter)
     for url in args.storages:
         for summary in optuna.get_all_study_summaries(url):
             match = pattern.match(summary.study_name)
@@ -73,6 +99,7 @@ def main() -> None:
             upto = int(hits[0]) + 1 if hits.size else run.n_trials
             top = run.at_z_max[:upto]
             spend[sampler][seed] = (int(top.sum()), float(run.cost[:upto][~top].sum()))
+            reasons[sampler].update(_z_max_reasons(study, upto))
     if not costs:
         raise SystemExit(f"no study of {args.function}{suffix} in {args.storages}")
     print(
@@ -95,6 +122,12 @@ def main() -> None:
             f"{np.median([spend[sampler][s][0] for s in seeds]):g} | "
             f"{np.median([spend[sampler][s][1] for s in seeds]):.1f} |"
         )
+
+    print()
+    print("z_max queries until the target, by reason (all seeds):")
+    for sampler in sorted(costs):
+        shares = ", ".join(f"{k} {v}" for k, v in sorted(reasons[sampler].items()))
+        print(f"- {sampler}: {shares}")
 
 
 if __name__ == "__main__":
