@@ -9,10 +9,17 @@ times ``--asks`` trials per variant of ``benchmarks/cmfbo_variants.py`` and seed
 GP evaluations of ``_Promising`` (each evaluates the 10 L-BFGS-B starts at once, or with
 ``promising_method="constraint"`` the SLSQP starts still running, batched).
 
+With ``--compare`` (for variants with ``promising_method="constraint"``) it instead solves every
+z_min step of those trials twice from the same starts, by the variant's SLSQP and by the
+kinked penalty's L-BFGS-B (``core.acquisition.maximize``), keeps the SLSQP answer (the trials
+are the variant's), and prints at how many steps SLSQP's penalised value was at least
+L-BFGS-B's, and the largest amount by which it fell short (in the GP's y scales).
+
 Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/promising_evaluations.py --variants base,ps05,sp3
     OMP_NUM_THREADS=1 python benchmarks/promising_evaluations.py --variants d13,con
+    OMP_NUM_THREADS=1 python benchmarks/promising_evaluations.py --variants con --compare
 """
 
 from __future__ import annotations
@@ -27,7 +34,7 @@ import numpy as np
 import optuna
 from sampler_overhead import Case, time_cases
 
-from optuna_cmfbo.core import progressive
+from optuna_cmfbo.core import acquisition, progressive
 
 
 @contextmanager
@@ -48,6 +55,50 @@ def counting_promising(counter: list[int]) -> Iterator[None]:
         cls.parts = parts
 
 
+@contextmanager
+def comparing_solvers(steps: list[tuple[float, float, float]]) -> Iterator[None]:
+    """While inside, each constrained z_min step is solved by L-BFGS-B on the penalty too, from
+    the same starts; steps gets (SLSQP's value, L-BFGS-B's value, the y scale) per step."""
+    original = progressive._maximize_promising
+
+    def both(chooser: Any, starts: np.ndarray, *, max_iters: int, fixed: Any) -> Any:
+        x, value = original(chooser, starts, max_iters=max_iters, fixed=fixed)
+        _, penalty_value = acquisition.maximize(chooser, starts, max_iters=max_iters, fixed=fixed)
+        steps.append((value, penalty_value, float(chooser.value_scale)))
+        return x, value
+
+    progressive._maximize_promising = both  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        progressive._maximize_promising = original  # type: ignore[assignment]
+
+
+def _compare(variants: list[str], rows: int, dim: int, asks: int, seeds: int) -> None:
+    print(
+        "| variant | seed | z_min steps | SLSQP's value >= L-BFGS-B's | "
+        "largest shortfall (y scales) |"
+    )
+    print("|---|---|---|---|---|")
+    for variant in variants:
+        for seed in range(seeds):
+            steps: list[tuple[float, float, float]] = []
+            with comparing_solvers(steps):
+                time_cases(
+                    [Case(f"cmfbo~{variant}", rows, dim)],
+                    asks=asks,
+                    seed=seed,
+                    z_max_share=0.1,
+                    clock="cpu",
+                )
+            gaps = [(kink - con) / scale for con, kink, scale in steps]
+            at_least = sum(g <= 0.0 for g in gaps)
+            print(
+                f"| {variant} | {seed} | {len(steps)} | {at_least} | {max([0.0, *gaps]):.2e} |",
+                flush=True,
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--variants", default="base,ps05")
@@ -55,11 +106,15 @@ def main() -> None:
     parser.add_argument("--dim", type=int, default=7)
     parser.add_argument("--asks", type=int, default=10)
     parser.add_argument("--seeds", type=int, default=2)
+    parser.add_argument("--compare", action="store_true")
     args = parser.parse_args()
     if args.rows < 1 or args.dim < 1 or args.asks < 1 or args.seeds < 1:
         parser.error("--rows, --dim, --asks and --seeds must be >= 1")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     print(f"{args.rows} trials, {args.dim} + z, {args.asks} asks per variant and seed; cpu clock")
+    if args.compare:
+        _compare(args.variants.split(","), args.rows, args.dim, args.asks, args.seeds)
+        return
     print("| variant | seed | z_min step evaluations | median s / trial | max s / trial |")
     print("|---|---|---|---|---|")
     for variant in args.variants.split(","):

@@ -161,9 +161,7 @@ def _factor_and_solve(K: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float, 
     overwritten; None if K is not positive definite.
 
     LAPACK's potrf, potrs and potri on K's own memory (K.T is K in Fortran order): the inverse
-    from the factor (2 n^3 / 3 flops) instead of n solves of L L^T (2 n^3), a third of a
-    likelihood evaluation at n = 400 (``cho_solve((L, True), np.eye(n))`` took 7.1 ms, potri
-    2.5 ms, in a microbenchmark of the fourteenth session of issue 6 that is not in the repo).
+    from the factor (2 n^3 / 3 flops) instead of n solves of L L^T (2 n^3).
     """
     c, info = _POTRF(K.T, lower=True, overwrite_a=True, clean=True)
     if info != 0:
