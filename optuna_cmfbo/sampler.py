@@ -36,7 +36,7 @@ from optuna_cmfbo.core.acquisition import LogEI, flat_dimensions, optimize_acqui
 from optuna_cmfbo.core.boca import CostModel
 from optuna_cmfbo.core.gp import FidelityGP, check_component_options
 from optuna_cmfbo.core.progressive import epsilon_in_objective_units, progressive_acquisition
-from optuna_cmfbo.fidelity import FULL_FIDELITY_TOLERANCE, normalized_fidelity
+from optuna_cmfbo.fidelity import FULL_FIDELITY_TOLERANCE, is_z_max, normalized_fidelity
 from optuna_cmfbo.search_space import SearchSpace
 
 __all__ = ["CMFBOSampler"]
@@ -596,7 +596,7 @@ class CMFBOSampler(FidelityGPSampler):
         from_top_model = False
         if (
             self._z_max_step_model
-            and result.z >= 1.0 - FULL_FIDELITY_TOLERANCE
+            and is_z_max(result.z)
             and not (result.redundant or result.confirmed or result.from_z_max_fallback)
         ):
             x_top = self._z_max_fallback(gp, space, obs, rng, "logei")()

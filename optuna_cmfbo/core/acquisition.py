@@ -162,23 +162,10 @@ def maximize(
     bounds defaults to [0,1]^d. fixed: a mask (d,) of coordinates each start keeps at its own
     value (see ``flat_dimensions``). Returns the best local optimum x (d,) and its value.
     """
-    starts = np.atleast_2d(np.asarray(starts, dtype=float))
-    k, d = starts.shape
-    if k < 1:
-        raise ValueError(f"starts must have at least one row, got starts.shape={starts.shape}")
     if max_iters < 1:
         raise ValueError(f"max_iters must be >= 1, got max_iters={max_iters!r}")
-    box = np.tile([0.0, 1.0], (d, 1)) if bounds is None else np.asarray(bounds, dtype=float)
-    if box.shape != (d, 2) or not np.all(box[:, 0] <= box[:, 1]):
-        raise ValueError(f"bounds must have shape ({d}, 2) with low <= high, got bounds={bounds!r}")
-    x0 = np.clip(starts, box[:, 0], box[:, 1])
-    per_start = np.repeat(box[None, :, :], k, axis=0)  # (k, d, 2)
-    if fixed is not None:
-        mask = np.asarray(fixed, dtype=bool).reshape(-1)
-        if mask.shape != (d,):
-            raise ValueError(f"fixed must have shape ({d},), got fixed={fixed!r}")
-        per_start[:, mask, 0] = x0[:, mask]
-        per_start[:, mask, 1] = x0[:, mask]
+    x0, per_start = start_boxes(starts, bounds, fixed)
+    k, d = x0.shape
 
     # NOTE: in objective units, the optimiser's tolerances (an absolute one on the projected
     # gradient, one relative to max(|f|, 1)) stopped the starts at different points for y and
@@ -203,8 +190,40 @@ def maximize(
             options={"maxiter": max_iters},
         )
         optima = np.clip(result.x.reshape(k, d), per_start[:, :, 0], per_start[:, :, 1])
-        candidates = np.vstack([optima, x0])
-        values = acquisition(candidates)
+        return best_of(acquisition, optima, x0)
+
+
+def start_boxes(
+    starts: np.ndarray, bounds: np.ndarray | None, fixed: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The starts (k, d) clipped to bounds (d, 2; [0,1]^d by default) and each start's box
+    (k, d, 2), in which the coordinates of the mask ``fixed`` (d,) are pinned at the start's
+    value: the set-up of every multi-start local maximiser (``maximize``)."""
+    starts = np.atleast_2d(np.asarray(starts, dtype=float))
+    k, d = starts.shape
+    if k < 1:
+        raise ValueError(f"starts must have at least one row, got starts.shape={starts.shape}")
+    box = np.tile([0.0, 1.0], (d, 1)) if bounds is None else np.asarray(bounds, dtype=float)
+    if box.shape != (d, 2) or not np.all(box[:, 0] <= box[:, 1]):
+        raise ValueError(f"bounds must have shape ({d}, 2) with low <= high, got bounds={bounds!r}")
+    x0 = np.clip(starts, box[:, 0], box[:, 1])
+    per_start = np.repeat(box[None, :, :], k, axis=0)  # (k, d, 2)
+    if fixed is not None:
+        mask = np.asarray(fixed, dtype=bool).reshape(-1)
+        if mask.shape != (d,):
+            raise ValueError(f"fixed must have shape ({d},), got fixed={fixed!r}")
+        per_start[:, mask, 0] = x0[:, mask]
+        per_start[:, mask, 1] = x0[:, mask]
+    return x0, per_start
+
+
+def best_of(
+    acquisition: Acquisition, optima: np.ndarray, starts: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """The row of optima (k, d) or starts (k, d) with the largest acquisition value, and that
+    value (a local search that ends worse than its start keeps the start)."""
+    candidates = np.vstack([optima, starts])
+    values = acquisition(candidates)
     best = int(np.argmax(values))
     return candidates[best].copy(), float(values[best])
 

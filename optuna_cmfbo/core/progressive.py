@@ -36,9 +36,11 @@ from optuna_cmfbo.core.acquisition import (
     LogEI,
     Maximizer,
     batched_calls,
+    best_of,
     flat_dimensions,
     maximize,
     optimize_acquisition,
+    start_boxes,
     ucb_beta,
 )
 from optuna_cmfbo.core.gp import FidelityGP
@@ -254,10 +256,7 @@ def _maximize_promising(
     steps onto the constraint from its linearisation. The starts run side by side
     (``batched_calls``): one GP evaluation a step for all of them.
     """
-    starts = np.atleast_2d(np.asarray(starts, dtype=float))
-    k, d = starts.shape
-    x0 = np.clip(starts, 0.0, 1.0)
-    mask = np.zeros(d, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    x0, boxes = start_boxes(starts, None, fixed)
     unit = chooser.value_scale
     optima = x0.copy()
     iterations = min(int(max_iters), _SLSQP_ITERATIONS)
@@ -268,8 +267,7 @@ def _maximize_promising(
         return [(float(value[i]), float(top[i]), grad[i], top_grad[i]) for i in range(X.shape[0])]
 
     def task(i: int) -> Callable[[Ask], None]:
-        lower = np.where(mask, x0[i], 0.0)
-        upper = np.where(mask, x0[i], 1.0)
+        lower, upper = boxes[i, :, 0], boxes[i, :, 1]
 
         def run(ask: Ask) -> None:
             last: dict[str, Any] = {}
@@ -306,11 +304,8 @@ def _maximize_promising(
         return run
 
     with chooser.gp.blas_limit():
-        batched_calls([task(i) for i in range(k)], evaluate)
-        candidates = np.vstack([optima, x0])
-        values = chooser(candidates)
-    best = int(np.argmax(values))
-    return candidates[best].copy(), float(values[best])
+        batched_calls([task(i) for i in range(x0.shape[0])], evaluate)
+        return best_of(chooser, optima, x0)
 
 
 def _spread_flat(
