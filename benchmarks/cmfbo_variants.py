@@ -83,6 +83,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "priors": {"priors": True},
     "ei": {"z_max_acquisition": "logei"},
     "jump": {"jump_cost": 0.5},
+    "j3": {"jump_cost": 0.3},
     "j7": {"jump_cost": 0.7},
     "j9": {"jump_cost": 0.9},
     "e01": {"epsilon": 0.01},
@@ -134,6 +135,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "zstep": {"z_max_step_model": True},
     "ps10": {"promising_smoothing": 0.1, "promising_offset": 0.0},
     "ps20": {"promising_smoothing": 0.2, "promising_offset": 0.0},
+    "lz1": {"max_lengthscale_z": 1.0},
+    "lz2": {"max_lengthscale_z": 2.0},
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }

@@ -618,6 +618,8 @@ class CMFBOSampler(FidelityGPSampler):
         }
         if result.skipped_from is not None:
             trace["skipped_from"] = float(result.skipped_from)
+        if result.jumped_from is not None:
+            trace["jumped_from"] = float(result.jumped_from)
         if result.refocused_from is not None:
             trace["refocused_from"] = float(result.refocused_from)
         if result.confirmed:

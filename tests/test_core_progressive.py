@@ -405,7 +405,9 @@ def test_a_stop_that_costs_nearly_a_full_evaluation_jumps_to_z_max() -> None:
     ratio = lambda z: z  # noqa: E731  (cost(z) / cost(z_max))
     jumped = _run(gp, epsilon, cost_ratio=ratio, jump_cost=0.4)
     assert jumped.z == 1.0 and jumped.z_path == pytest.approx([0.0, 0.25, 0.5, 1.0])
-    assert _run(gp, epsilon, cost_ratio=ratio, jump_cost=0.6).z == 0.5
+    assert jumped.jumped_from == pytest.approx(0.5)
+    stop = _run(gp, epsilon, cost_ratio=ratio, jump_cost=0.6)
+    assert stop.z == 0.5 and stop.jumped_from is None
     assert _run(gp, epsilon, jump_cost=0.4).z == 0.5  # no cost model: no jump
 
 

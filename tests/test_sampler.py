@@ -1105,6 +1105,24 @@ def test_z_max_step_model_takes_the_z_max_query_s_x_from_the_z_max_trials_gp(
     assert not any(t.user_attrs.get(attrs.TRACE, {}).get("z_max_step_model") for t in plain.trials)
 
 
+def test_jump_cost_sends_a_dear_intermediate_stop_to_z_max() -> None:
+    from optuna_cmfbo.test_functions import get_function
+
+    study = optuna.create_study(direction="maximize", sampler=_sampler(jump_cost=0.3))
+    study.optimize(get_function("curriculum").make_objective(), n_trials=30)
+    jumped = [t for t in study.trials if "jumped_from" in t.user_attrs.get(attrs.TRACE, {})]
+    assert jumped, "no intermediate stop jumped to z_max in 30 trials"
+    for trial in jumped:
+        stop = trial.user_attrs[attrs.TRACE]["jumped_from"]
+        path = trial.user_attrs[attrs.Z_PATH]
+        assert trial.params["z"] == 1.0 and 0.0 < stop < 1.0
+        assert path[-1] == 1.0 and path[-2] == pytest.approx(stop)
+    plain = optuna.create_study(direction="maximize", sampler=_sampler())
+    plain.optimize(get_function("curriculum").make_objective(), n_trials=30)
+    assert not any("jumped_from" in t.user_attrs.get(attrs.TRACE, {}) for t in plain.trials)
+    assert any(0.3 < t.params["z"] < 1.0 for t in plain.trials)  # the default stops between
+
+
 def test_confirm_sends_an_observed_x_to_z_max() -> None:
     study = _misleading_study(confirm=True)
     chosen = [t for t in study.trials if t.user_attrs.get(attrs.TRACE, {}).get("confirmed")]

@@ -72,7 +72,9 @@ class ProgressiveResult:
     stopped when ``skip_levels`` sent the query to a higher one (None: not skipped);
     refocused_from: the same when ``refocus`` replaced an unpromising intermediate stop;
     confirmed: the query is ``confirm``'s z_max evaluation of the best observed x;
-    from_z_max_fallback: x is ``z_max_fallback``'s query (the redundant query's replacement).
+    jumped_from: the fidelity at which Algorithm 1 stopped when ``jump_cost`` sent the query
+    to z_max (None: no jump); from_z_max_fallback: x is ``z_max_fallback``'s query (the
+    redundant query's replacement).
     """
 
     x: np.ndarray
@@ -83,6 +85,7 @@ class ProgressiveResult:
     x_path: list[np.ndarray] = field(default_factory=list)
     redundant: bool = False
     skipped_from: float | None = None
+    jumped_from: float | None = None
     refocused_from: float | None = None
     confirmed: bool = False
     from_z_max_fallback: bool = False
@@ -854,12 +857,14 @@ def progressive_acquisition(
                 acquisition, x, value, sigma = climb_to(z, x)
                 z_path.append(z)
                 x_path.append(x)
+        jumped_from = None
         if (
             cost_ratio is not None
             and jump_cost is not None
             and z < z_max
             and float(cost_ratio(z)) >= jump_cost
         ):
+            jumped_from = z
             z = float(z_max)
             acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
@@ -929,6 +934,7 @@ def progressive_acquisition(
         x_path=x_path,
         redundant=redundant,
         skipped_from=skipped_from,
+        jumped_from=jumped_from,
         refocused_from=refocused_from,
         from_z_max_fallback=x_other is not None,
     )
