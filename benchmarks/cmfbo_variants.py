@@ -135,6 +135,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "zstep": {"z_max_step_model": True},
     "ps10": {"promising_smoothing": 0.1, "promising_offset": 0.0},
     "ps20": {"promising_smoothing": 0.2, "promising_offset": 0.0},
+    "snap": {"snap_to_z_max": True},
     "lz1": {"max_lengthscale_z": 1.0},
     "lz2": {"max_lengthscale_z": 2.0},
     "r05": {"local_radius": 0.05},

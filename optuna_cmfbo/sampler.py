@@ -248,6 +248,10 @@ class CMFBOSampler(FidelityGPSampler):
             20.8, 10/10), losses on ``curriculum`` (22.8 against 18.4) and noisy
             ``biased-noisy`` (3/10 against 8/10) (docs/race.md, "Sixteenth session of
             issue 6").
+        snap_to_z_max: a raised step of Algorithm 1 that lands less than half a step below
+            z_max goes to z_max (``progressive_acquisition(snap_to_z_max=)``): a stop that
+            close to z_max costs nearly a full evaluation and cannot be the answer. Opt-in
+            while measured (docs/race.md, "Seventeenth session of issue 6").
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
@@ -307,6 +311,7 @@ class CMFBOSampler(FidelityGPSampler):
         promising_offset: float = 0.0,
         promising_method: str = "penalty",
         z_max_step_model: bool = False,
+        snap_to_z_max: bool = False,
     ) -> None:
         if not (isinstance(epsilon, (int, float)) and math.isfinite(epsilon) and epsilon > 0):
             raise ValueError(f"epsilon must be a finite number > 0, got epsilon={epsilon!r}")
@@ -377,6 +382,11 @@ class CMFBOSampler(FidelityGPSampler):
                 f"z_max_step_model must be True or False, got z_max_step_model={z_max_step_model!r}"
             )
         self._z_max_step_model = z_max_step_model
+        if not isinstance(snap_to_z_max, bool):
+            raise ValueError(
+                f"snap_to_z_max must be True or False, got snap_to_z_max={snap_to_z_max!r}"
+            )
+        self._snap_to_z_max = snap_to_z_max
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -592,6 +602,7 @@ class CMFBOSampler(FidelityGPSampler):
             promising_smoothing=self._promising_smoothing,
             promising_offset=self._promising_offset,
             promising_method=self._promising_method,
+            snap_to_z_max=self._snap_to_z_max,
         )
         from_top_model = False
         if (

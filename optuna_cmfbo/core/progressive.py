@@ -105,8 +105,13 @@ def epsilon_in_objective_units(epsilon: float, y_range: float) -> float:
     return float(epsilon * y_range)
 
 
-def _raised(z: float, step: float, z_max: float, warp: FidelityGP | None = None) -> float:
+def _raised(
+    z: float, step: float, z_max: float, warp: FidelityGP | None = None, snap: float = 0.0
+) -> float:
     """min(z + step, z_max) (Algorithm 1, step 1); within _Z_TOLERANCE of z_max is z_max.
+
+    With ``snap`` > 0 (no warp), a level less than ``snap`` steps below z_max is z_max too
+    (``progressive_acquisition(snap_to_z_max=True)``: half a step).
 
     With ``warp`` (a GP whose fidelity kernel is on a warped w(z), z in [0, 1]) the step is
     taken in w: z <- w^-1(min(w(z) + step, 1)), so that a step of l_z is one length scale of
@@ -121,6 +126,8 @@ def _raised(z: float, step: float, z_max: float, warp: FidelityGP | None = None)
         z = z_max if w >= 1.0 - 0.5 * step else max(z, float(warp.unwarp_fidelity(w)[0]))
     else:
         z = z + step
+        if z_max - z < snap * step:
+            z = z_max
     z = min(z, z_max)
     return float(z_max) if z_max - z <= _Z_TOLERANCE else z
 
@@ -389,13 +396,14 @@ def _climb_at(
     step: float,
     epsilon: EpsilonAt,
     warp: FidelityGP | None = None,
+    snap: float = 0.0,
 ) -> tuple[float, float, list[float], list[np.ndarray]]:
     """Algorithm 1's climb at a fixed x: z from z_min up while sigma(x, z) < epsilon(z)."""
     z = float(z_min)
     sigma = float(gp.predict(x[None, :], z)[1][0])
     z_path, x_path = [z], [x]
     while z < z_max and sigma < epsilon(z):
-        z = _raised(z, step, z_max, warp)
+        z = _raised(z, step, z_max, warp, snap)
         sigma = float(gp.predict(x[None, :], z)[1][0])
         z_path.append(z)
         x_path.append(x)
@@ -494,6 +502,7 @@ def progressive_acquisition(
     promising_smoothing: float = 0.0,
     promising_offset: float = 0.0,
     promising_method: str = "penalty",
+    snap_to_z_max: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -549,6 +558,10 @@ def progressive_acquisition(
             z_max over the incumbent (the best posterior mean at an observed z_max point; the
             best at any observed x before one exists) instead of the UCB. The reported
             acquisition value is the UCB at that x either way.
+        snap_to_z_max: a raised step that lands less than half a step (alpha, or l_z) below
+            z_max goes to z_max (Algorithm 1's climbs, without a warped z): by the fidelity
+            kernel's own length scale such a level is nearly z_max, costs nearly a full
+            evaluation, and cannot be the answer.
         cost_ratio, jump_cost: z -> lambda(z) / lambda(z_max) (a cost model), and a fraction:
             when Algorithm 1 stops at a z < z_max whose cost is at least ``jump_cost`` of a
             full evaluation, the query goes to z_max instead (a z_max step from that x): an
@@ -828,8 +841,9 @@ def progressive_acquisition(
             x, value = _projected(x, value, acquisition, project)
             return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
 
+        snap = 0.5 if snap_to_z_max else 0.0
         while z < z_max and sigma < eps_at(z):
-            z = _raised(z, step, z_max, warp)
+            z = _raised(z, step, z_max, warp, snap)
             acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
             x_path.append(x)
@@ -837,7 +851,7 @@ def progressive_acquisition(
         if refocus and z_min < z < z_max and not _ucb_reaches_best_mean(gp, x, z_max, beta_t):
             refocused_from = z
             _, x, _, _ = global_argmax(z_max)
-            z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
+            z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp, snap)
             acquisition = UCB(gp, z, beta_at(z), z_max)
             value = float(acquisition(x[None, :])[0])
         skipped_from = None
@@ -913,7 +927,7 @@ def progressive_acquisition(
                 value = float(UCB(gp, z, beta_at(z), z_max)(x[None, :])[0])
             elif sigma < known:
                 # Climb again, from z_min, at that x; query the first z it does not know.
-                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp)
+                z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp, snap)
                 value = float(UCB(gp, z, beta_at(z), z_max)(x[None, :])[0])
     if spread_flat and x_other is None:
         spread = _spread_flat(gp, x, z, fixed, rng)
