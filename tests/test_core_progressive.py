@@ -933,3 +933,17 @@ def test_promising_method_is_checked_and_the_constraint_gives_algorithm_1_s_rule
         )
     result = _run(gp, epsilon, beta=1.0, promising_start="observed", promising_method="constraint")
     _assert_rule_holds(gp, result, epsilon)
+
+
+def test_snap_to_z_max_sends_a_step_that_lands_near_z_max_to_z_max() -> None:
+    from optuna_cmfbo.core.progressive import _raised
+
+    assert _raised(0.3, 0.5, 1.0) == pytest.approx(0.8)
+    assert _raised(0.3, 0.5, 1.0, snap=0.5) == 1.0  # 0.2 below z_max: less than half a step
+    assert _raised(0.2, 0.5, 1.0, snap=0.5) == pytest.approx(0.7)  # 0.3: kept
+    gp = _gp_with_data_at([0.0, 0.45])  # known at 0 and 0.45; the next step lands at 0.9
+    epsilon = 0.1 * gp.y_range
+    stop = _run(gp, epsilon, alpha=0.45)
+    assert stop.z == pytest.approx(0.9) and stop.z_path == pytest.approx([0.0, 0.45, 0.9])
+    snapped = _run(gp, epsilon, alpha=0.45, snap_to_z_max=True)
+    assert snapped.z == 1.0 and snapped.z_path == pytest.approx([0.0, 0.45, 1.0])

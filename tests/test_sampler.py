@@ -731,6 +731,7 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"promising_offset": "3"}, "promising_offset"),
         ({"promising_method": "slsqp"}, "promising_method"),
         ({"z_max_step_model": "yes"}, "z_max_step_model"),
+        ({"snap_to_z_max": 1}, "snap_to_z_max"),
         ({"promising_method": "constraint", "promising_smoothing": 0.02}, "promising_smoothing"),
         ({"z_max_model": "ei"}, "z_max_model"),
         ({"redundant_noise_floor": -0.1}, "redundant_noise_floor"),
