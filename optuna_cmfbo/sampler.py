@@ -170,7 +170,9 @@ class CMFBOSampler(FidelityGPSampler):
         jump_cost: a fraction of a full evaluation's cost: when Algorithm 1 stops at a z < z_max
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
-            (``progressive_acquisition(jump_cost=)``); None: off.
+            (``progressive_acquisition(jump_cost=)``); None: off. At 0.7 over 30 seeds:
+            ``curriculum`` 15.2 against the default's 17.4, ``partial`` 21 of 30 seeds
+            against 24 (docs/race.md, "Seventeenth session of issue 6"), so opt-in.
         numpy_fit: fit the GP's hyperparameters with ``core.likelihood`` (numpy, scipy's
             L-BFGS-B, analytic gradient) instead of GPy: the same product kernel and likelihood,
             a cheaper fit (``FidelityGP(numpy_fit=True)``): a trial at 100 / 7 + z in 0.05 s
@@ -250,8 +252,9 @@ class CMFBOSampler(FidelityGPSampler):
             issue 6").
         snap_to_z_max: a raised step of Algorithm 1 that lands less than half a step below
             z_max goes to z_max (``progressive_acquisition(snap_to_z_max=)``): a stop that
-            close to z_max costs nearly a full evaluation and cannot be the answer. Opt-in
-            while measured (docs/race.md, "Seventeenth session of issue 6").
+            close to z_max costs nearly a full evaluation and cannot be the answer. Opt-in:
+            ``partial`` 5 of 10 seeds against 9 (docs/race.md, "Seventeenth session of
+            issue 6").
         skip_levels: ``None`` (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1
             stops at an intermediate level z_min < z < z_max, query instead the level (z_max,
             or any level of its grid above z) whose observation removes the most posterior
