@@ -173,6 +173,9 @@ class CMFBOSampler(FidelityGPSampler):
             (``progressive_acquisition(jump_cost=)``); None: off. At 0.7 over 30 seeds:
             ``curriculum`` 15.2 against the default's 17.4, ``partial`` 21 of 30 seeds
             against 24 (docs/race.md, "Seventeenth session of issue 6"), so opt-in.
+        jump_keeps_x: with ``jump_cost``, the jump evaluates the stop's own x at z_max instead
+            of a z_max step from it (``progressive_acquisition(jump_keeps_x=)``). Opt-in while
+            measured.
         numpy_fit: fit the GP's hyperparameters with ``core.likelihood`` (numpy, scipy's
             L-BFGS-B, analytic gradient) instead of GPy: the same product kernel and likelihood,
             a cheaper fit (``FidelityGP(numpy_fit=True)``): a trial at 100 / 7 + z in 0.05 s
@@ -299,6 +302,7 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_noise: bool = True,
         z_max_acquisition: str = "logei",
         jump_cost: float | None = None,
+        jump_keeps_x: bool = False,
         skip_levels: str | None = None,
         fidelity_warp: bool = False,
         refocus: bool = False,
@@ -412,6 +416,11 @@ class CMFBOSampler(FidelityGPSampler):
         ):
             raise ValueError(f"jump_cost must be None or in (0, 1], got jump_cost={jump_cost!r}")
         self._jump_cost = None if jump_cost is None else float(jump_cost)
+        if not isinstance(jump_keeps_x, bool):
+            raise ValueError(
+                f"jump_keeps_x must be True or False, got jump_keeps_x={jump_keeps_x!r}"
+            )
+        self._jump_keeps_x = jump_keeps_x
         if skip_levels not in (None, "z_max", "any", "promising"):
             raise ValueError(
                 "skip_levels must be None, 'z_max', 'any' or 'promising', got "
@@ -597,6 +606,7 @@ class CMFBOSampler(FidelityGPSampler):
             z_max_acquisition=self._z_max_acquisition,
             cost_ratio=cost_ratio,
             jump_cost=self._jump_cost,
+            jump_keeps_x=self._jump_keeps_x,
             skip_levels=self._skip_levels,
             refocus=self._refocus,
             flat_lengthscale=self._flat_lengthscale,

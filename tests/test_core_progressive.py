@@ -409,6 +409,10 @@ def test_a_stop_that_costs_nearly_a_full_evaluation_jumps_to_z_max() -> None:
     stop = _run(gp, epsilon, cost_ratio=ratio, jump_cost=0.6)
     assert stop.z == 0.5 and stop.jumped_from is None
     assert _run(gp, epsilon, jump_cost=0.4).z == 0.5  # no cost model: no jump
+    kept = _run(gp, epsilon, cost_ratio=ratio, jump_cost=0.4, jump_keeps_x=True)
+    assert kept.z == 1.0 and kept.jumped_from == pytest.approx(0.5)
+    np.testing.assert_array_equal(kept.x, stop.x)  # the stop's own x, at z_max
+    assert kept.sigma == pytest.approx(float(gp.predict(stop.x[None], 1.0)[1][0]))
 
 
 def test_posterior_covariance_matches_the_direct_formula() -> None:

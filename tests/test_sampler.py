@@ -732,6 +732,7 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"promising_method": "slsqp"}, "promising_method"),
         ({"z_max_step_model": "yes"}, "z_max_step_model"),
         ({"snap_to_z_max": 1}, "snap_to_z_max"),
+        ({"jump_keeps_x": "no"}, "jump_keeps_x"),
         ({"promising_method": "constraint", "promising_smoothing": 0.02}, "promising_smoothing"),
         ({"z_max_model": "ei"}, "z_max_model"),
         ({"redundant_noise_floor": -0.1}, "redundant_noise_floor"),

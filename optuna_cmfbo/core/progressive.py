@@ -490,6 +490,7 @@ def progressive_acquisition(
     z_max_acquisition: str = "ucb",
     cost_ratio: Callable[[float], float] | None = None,
     jump_cost: float | None = None,
+    jump_keeps_x: bool = False,
     skip_levels: str | None = None,
     refocus: bool = False,
     flat_lengthscale: float | None = None,
@@ -566,7 +567,8 @@ def progressive_acquisition(
             when Algorithm 1 stops at a z < z_max whose cost is at least ``jump_cost`` of a
             full evaluation, the query goes to z_max instead (a z_max step from that x): an
             evaluation that costs nearly a full one but is not at z_max can never be the
-            answer. None (either): no such rule.
+            answer. None (either): no such rule. ``jump_keeps_x``: the jump evaluates the
+            stop's own x at z_max instead of taking a z_max step (log EI or UCB) from it.
         skip_levels: None (Algorithm 1), ``"z_max"`` or ``"any"``: when Algorithm 1 stops at
             an intermediate level z_min < z < z_max at x, compare, per unit of cost
             (``cost_ratio``), the posterior variance at (x, z_max) that one observation would
@@ -880,7 +882,12 @@ def progressive_acquisition(
         ):
             jumped_from = z
             z = float(z_max)
-            acquisition, x, value, sigma = climb_to(z, x)
+            if jump_keeps_x:  # the stop's own x, evaluated at z_max
+                acquisition = UCB(gp, z, beta_at(z), z_max)
+                value = float(acquisition(x[None, :])[0])
+                sigma = float(gp.predict(x[None, :], z)[1][0])
+            else:
+                acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
             x_path.append(x)
         threshold = -np.inf
