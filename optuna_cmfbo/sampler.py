@@ -174,8 +174,9 @@ class CMFBOSampler(FidelityGPSampler):
             ``curriculum`` 15.2 against the default's 17.4, ``partial`` 21 of 30 seeds
             against 24 (docs/race.md, "Seventeenth session of issue 6"), so opt-in.
         jump_keeps_x: with ``jump_cost``, the jump evaluates the stop's own x at z_max instead
-            of a z_max step from it (``progressive_acquisition(jump_keeps_x=)``). Opt-in while
-            measured.
+            of a z_max step from it (``progressive_acquisition(jump_keeps_x=)``). Opt-in:
+            ``partial`` 11 of 20 seeds against the default's 15 (docs/race.md, "Seventeenth
+            session of issue 6").
         numpy_fit: fit the GP's hyperparameters with ``core.likelihood`` (numpy, scipy's
             L-BFGS-B, analytic gradient) instead of GPy: the same product kernel and likelihood,
             a cheaper fit (``FidelityGP(numpy_fit=True)``): a trial at 100 / 7 + z in 0.05 s
