@@ -85,6 +85,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "jump": {"jump_cost": 0.5},
     "j3": {"jump_cost": 0.3},
     "j7": {"jump_cost": 0.7},
+    "j8": {"jump_cost": 0.8},
     "j7x": {"jump_cost": 0.7, "jump_keeps_x": True},
     "j9": {"jump_cost": 0.9},
     "e01": {"epsilon": 0.01},
