@@ -80,6 +80,13 @@ def _finite(name: str, value: object, minimum: float | None = None) -> float:
     return float(value)  # type: ignore[arg-type]
 
 
+def _boolean(name: str, value: object) -> bool:
+    """value itself; ValueError naming the argument unless it is True or False."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{name} must be True or False, got {name}={value!r}")
+    return value
+
+
 class CMFBOSampler(FidelityGPSampler):
     """Curriculum-based multi-fidelity BO (paper Algorithms 1 and 2) for Optuna studies.
 
@@ -385,16 +392,8 @@ class CMFBOSampler(FidelityGPSampler):
                 f"promising_smoothing={promising_smoothing!r}"
             )
         self._promising_method = promising_method
-        if not isinstance(z_max_step_model, bool):
-            raise ValueError(
-                f"z_max_step_model must be True or False, got z_max_step_model={z_max_step_model!r}"
-            )
-        self._z_max_step_model = z_max_step_model
-        if not isinstance(snap_to_z_max, bool):
-            raise ValueError(
-                f"snap_to_z_max must be True or False, got snap_to_z_max={snap_to_z_max!r}"
-            )
-        self._snap_to_z_max = snap_to_z_max
+        self._z_max_step_model = _boolean("z_max_step_model", z_max_step_model)
+        self._snap_to_z_max = _boolean("snap_to_z_max", snap_to_z_max)
         self._gp_options["cold_refit_every"] = _COLD_REFIT_EVERY
         self._gp_options["priors"] = bool(priors)
         self._gp_options["fidelity_lengthscales"] = bool(fidelity_lengthscales)
@@ -417,11 +416,7 @@ class CMFBOSampler(FidelityGPSampler):
         ):
             raise ValueError(f"jump_cost must be None or in (0, 1], got jump_cost={jump_cost!r}")
         self._jump_cost = None if jump_cost is None else float(jump_cost)
-        if not isinstance(jump_keeps_x, bool):
-            raise ValueError(
-                f"jump_keeps_x must be True or False, got jump_keeps_x={jump_keeps_x!r}"
-            )
-        self._jump_keeps_x = jump_keeps_x
+        self._jump_keeps_x = _boolean("jump_keeps_x", jump_keeps_x)
         if skip_levels not in (None, "z_max", "any", "promising"):
             raise ValueError(
                 "skip_levels must be None, 'z_max', 'any' or 'promising', got "

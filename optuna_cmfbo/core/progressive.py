@@ -843,6 +843,12 @@ def progressive_acquisition(
             x, value = _projected(x, value, acquisition, project)
             return acquisition, x, value, float(gp.predict(x[None, :], z)[1][0])
 
+        def scored(z: float, x: np.ndarray) -> tuple[UCB, float, float]:
+            """The UCB at fidelity z, its value at a given x, and sigma(x, z)."""
+            acquisition = UCB(gp, z, beta_at(z), z_max)
+            value = float(acquisition(x[None, :])[0])
+            return acquisition, value, float(gp.predict(x[None, :], z)[1][0])
+
         snap = 0.5 if snap_to_z_max else 0.0
         while z < z_max and sigma < eps_at(z):
             z = _raised(z, step, z_max, warp, snap)
@@ -883,9 +889,7 @@ def progressive_acquisition(
             jumped_from = z
             z = float(z_max)
             if jump_keeps_x:  # the stop's own x, evaluated at z_max
-                acquisition = UCB(gp, z, beta_at(z), z_max)
-                value = float(acquisition(x[None, :])[0])
-                sigma = float(gp.predict(x[None, :], z)[1][0])
+                acquisition, value, sigma = scored(z, x)
             else:
                 acquisition, x, value, sigma = climb_to(z, x)
             z_path.append(z)
@@ -904,9 +908,7 @@ def progressive_acquisition(
                     x_other = None
         if redundant and x_other is not None:
             x = x_other
-            acquisition = UCB(gp, z, beta_at(z), z_max)
-            value = float(acquisition(x[None, :])[0])
-            sigma = float(gp.predict(x[None, :], z)[1][0])
+            acquisition, value, sigma = scored(z, x)
             x_path[-1] = x
         elif redundant:
             acquisition, x, value, sigma = global_argmax(z)
