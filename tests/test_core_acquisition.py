@@ -6,12 +6,14 @@ import numpy as np
 import pytest
 
 from optuna_cmfbo.core.acquisition import (
+    PRESCREEN_ROWS,
     UCB,
     Ask,
     batched_calls,
     flat_dimensions,
     maximize,
     optimize_acquisition,
+    prescreen,
     ucb,
     ucb_beta,
 )
@@ -118,6 +120,32 @@ def test_optimize_acquisition_prescreens_then_refines() -> None:
     x, value = optimize_acquisition(_TwoPeaks(), dim=1, rng=rng, n_starts=5, n_candidates=200)
     assert x[0] == pytest.approx(0.8, abs=1e-4)
     assert value == pytest.approx(2.0, rel=1e-6)
+
+
+class _RowCounting:
+    """A UCB that records the number of rows of each call."""
+
+    def __init__(self, acquisition: UCB) -> None:
+        self.acquisition = acquisition
+        self.rows: list[int] = []
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        self.rows.append(X.shape[0])
+        return self.acquisition(X)
+
+    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.acquisition.value_and_grad(X)
+
+
+def test_prescreen_scores_every_row_in_blocks_with_the_values_of_one_call() -> None:
+    acq = _RowCounting(UCB(_gp(), 0.0, 2.0, 1.0))
+    X = np.random.default_rng(5).random((2 * PRESCREEN_ROWS + 7, 2))
+    values = prescreen(acq, X)
+    assert acq.rows == [PRESCREEN_ROWS, PRESCREEN_ROWS, 7]
+    np.testing.assert_allclose(values, acq.acquisition(X), rtol=1e-12, atol=1e-12)
+    small = X[:5]
+    np.testing.assert_array_equal(prescreen(acq, small), acq.acquisition(small))
+    assert acq.rows[3] == 5  # one call when the rows fit in one block
 
 
 def test_optimize_acquisition_on_gp_mean_finds_peak() -> None:

@@ -606,3 +606,35 @@ def test_a_query_with_nan_is_refused() -> None:
     gp = _fixed_gp(X, z, X[:, 0] + z)
     with pytest.raises(ValueError, match="finite"):
         gp.predict(np.array([[0.5, np.nan]]), 1.0)
+
+
+def test_queries_at_one_fidelity_give_the_values_of_a_fidelity_array_to_the_last_bit() -> None:
+    # a float fidelity takes the per-posterior columns and the prior's numbers; an array of the
+    # same fidelity the general path: the same values, and a refit starts a new cache
+    rng = np.random.default_rng(6)
+    X, z = rng.random((12, 2)), rng.random(12)
+    y = np.sin(3 * X[:, 0]) + 0.8 * z
+    gp = FidelityGP(2, seed=0, fidelity_component=True, z_trend=True)
+    gp.set_hyperparameters(HP_COMPONENT)
+    gp.fit(X, z, y, optimize=False)
+    assert gp.z_trend_slope != 0.0
+    Xq = rng.random((6, 2))
+    for _ in range(2):  # the second time from the cached columns
+        fast = gp.means_and_std(Xq, (0.3, 1.0), 1.0, with_grad=True)
+        general = gp.means_and_std(
+            Xq, (np.full(6, 0.3), np.full(6, 1.0)), np.full(6, 1.0), with_grad=True
+        )
+        for a, b in zip(fast, general, strict=True):
+            for u, v in zip(
+                a if isinstance(a, list) else [a], b if isinstance(b, list) else [b], strict=True
+            ):
+                np.testing.assert_array_equal(u, v)
+    assert set(gp._require_posterior().columns) == {0.3, 1.0}
+    gp.fit(X[:10], z[:10], y[:10], optimize=False)
+    assert gp._require_posterior().columns == {}
+    mean, std = gp.predict(Xq, 0.3)
+    fresh = FidelityGP(2, seed=0, fidelity_component=True, z_trend=True)
+    fresh.set_hyperparameters(HP_COMPONENT)
+    fresh.fit(X[:10], z[:10], y[:10], optimize=False)
+    np.testing.assert_array_equal(mean, fresh.predict(Xq, np.full(6, 0.3))[0])
+    np.testing.assert_array_equal(std, fresh.predict(Xq, np.full(6, 0.3))[1])

@@ -280,6 +280,26 @@ class Maximizer(Protocol):
     ) -> tuple[np.ndarray, float]: ...
 
 
+# Rows of one evaluation in ``prescreen``: the (n, rows) arrays of a GP with n training rows
+# then fit a core's cache (256 KB at n = 128), where 2,000 rows at once make each elementwise
+# pass go through memory.
+PRESCREEN_ROWS = 256
+
+
+def prescreen(acquisition: Acquisition, candidates: np.ndarray) -> np.ndarray:
+    """The acquisition's values (m,) at candidates (m, d), ``PRESCREEN_ROWS`` rows at a time.
+
+    The same values as one call on every row (each row's value is its own), in about half the
+    time at 100 training rows and 2,000 candidates (``benchmarks/prescreen_speed.py``).
+    """
+    m = candidates.shape[0]
+    if m <= PRESCREEN_ROWS:
+        return np.asarray(acquisition(candidates))
+    return np.concatenate(
+        [acquisition(candidates[i : i + PRESCREEN_ROWS]) for i in range(0, m, PRESCREEN_ROWS)]
+    )
+
+
 def optimize_acquisition(
     acquisition: Acquisition,
     *,
@@ -309,7 +329,7 @@ def optimize_acquisition(
     if candidates.shape[0] == 0:
         candidates = rng.random((1, dim))
     with _blas_limit(acquisition):
-        values = acquisition(candidates)
+        values = prescreen(acquisition, candidates)
     n_best = min(n_starts, candidates.shape[0])
     top = np.argpartition(-values, n_best - 1)[:n_best]
     local = maximize if maximizer is None else maximizer

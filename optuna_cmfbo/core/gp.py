@@ -25,7 +25,7 @@ import logging
 import math
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import GPy
@@ -231,6 +231,10 @@ class _Posterior:
     X_scaled1: np.ndarray | None = None  # (n, d) X / component_lengthscales (with a component)
     sq_norms1: np.ndarray | None = None  # (n,) squared row norms of X_scaled1
     phi: np.ndarray | None = None  # (n,) the component's weights z^p of the training rows
+    # query fidelity (one float for every query) -> its fidelity-kernel column (n, 1) and, with
+    # a component, its weight column phi(z_train) phi(z) (n, 1): an acquisition's local search
+    # asks for the same one or two fidelities at every step (``FidelityGP._cross_fidelity``)
+    columns: dict[float, tuple[np.ndarray, np.ndarray | None]] = field(default_factory=dict)
 
 
 class FidelityGP:
@@ -970,6 +974,21 @@ class FidelityGP:
             return np.full(m, self._y_mean)
         return self._y_mean + self._trend_slope * np.broadcast_to(z, (m,))
 
+    def _prior_at(self, z: float | None) -> np.ndarray | float:
+        """``_prior_variance`` of queries all at fidelity z (a float): one number, the value
+        of each entry there (an array of the variance where there is no fidelity)."""
+        hp = self._hp
+        if z is None or not self._has_fidelity or not hp.has_component:
+            return hp.variance
+        phi = component_phi(z, hp.component_power)  # (1,): the array operations of the rows
+        return float((hp.variance + hp.component_variance * phi**2)[0])
+
+    def _trend_at(self, z: float | None) -> float:
+        """``_mean_at`` of queries all at fidelity z (a float): one number."""
+        if z is None or not self._has_fidelity or self._trend_slope == 0.0:
+            return self._y_mean
+        return self._y_mean + self._trend_slope * z
+
     def prior_mean(self, z: float) -> float:
         """The prior mean at fidelity z (objective units): y_mean, plus the trend's slope z."""
         return float(self._mean_at(np.array([float(z)]), 1)[0])
@@ -1038,8 +1057,7 @@ class FidelityGP:
         assert post.w is not None
         lz = self._hp.lengthscale_z
         if one is not None and not np.isinf(lz):
-            w_one = self.warp_fidelity(one)[0]
-            return np.exp(-0.5 * ((post.w - w_one) / lz) ** 2)[:, None]
+            return self._columns_at(one)[0]
         wq = self.warp_fidelity(zq)
         if wq.size > 1 and not np.isinf(lz) and np.all(wq == wq[0]):
             return np.exp(-0.5 * ((post.w - wq[0]) / lz) ** 2)[:, None]
@@ -1051,11 +1069,34 @@ class FidelityGP:
         post = self._require_posterior()
         assert post.phi is not None
         if one is not None:
-            return (post.phi * component_phi(one, self._hp.component_power)[0])[:, None]
+            column = self._columns_at(one)[1]
+            assert column is not None
+            return column
         phi_q = component_phi(zq, self._hp.component_power)
         if phi_q.size > 1 and np.all(phi_q == phi_q[0]):
             return (post.phi * phi_q[0])[:, None]
         return np.outer(post.phi, phi_q)
+
+    def _columns_at(self, one: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """The fidelity-kernel column exp(-0.5 ((w_i - w(one)) / l_z)^2) (n, 1) and, with a
+        component, phi(z_i) phi(one) (n, 1), of queries all at fidelity ``one``; computed once
+        per posterior (callers must not write into them)."""
+        post = self._require_posterior()
+        cached = post.columns.get(one)
+        if cached is not None:
+            return cached
+        assert post.w is not None
+        hp = self._hp
+        w_one = self.warp_fidelity(one)[0]
+        fidelity = np.exp(-0.5 * ((post.w - w_one) / hp.lengthscale_z) ** 2)[:, None]
+        weight = None
+        if post.phi is not None:
+            weight = (post.phi * component_phi(one, hp.component_power)[0])[:, None]
+        fidelity.flags.writeable = False
+        if weight is not None:
+            weight.flags.writeable = False
+        post.columns[one] = (fidelity, weight)
+        return fidelity, weight
 
     def _cross_kx(self, Xq: np.ndarray) -> np.ndarray:
         """exp(-0.5 |(x_i - xq_j)/l|^2), shape (n, m)."""
@@ -1160,14 +1201,17 @@ class FidelityGP:
             parts.append((k_std, f_std, c_std) if same else cross(zm, one))
         k_std_all = k_std if c_std is None else k_std + c_std
         v = _solve_lower(post.L, k_std_all)  # (n, m)
-        prior_var = self._prior_variance(zs, m)
+        # one fidelity for every query: its prior variance, a number (the same values)
+        prior_var = self._prior_variance(zs, m) if one_std is None else self._prior_at(one_std)
         var_s = np.maximum(prior_var - np.einsum("ij,ij->j", v, v), _MIN_VARIANCE)
         std_s = np.sqrt(var_s)
         std = self._y_scale * std_s
         means = []
-        for zm, (k, _, c) in zip(zms, parts, strict=True):
+        for z_in, zm, (k, _, c) in zip(z_means, zms, parts, strict=True):
             k_all = k_std_all if k is k_std and c is c_std else k if c is None else k + c
-            means.append(self._mean_at(zm, m) + self._y_scale * (k_all.T @ post.alpha))
+            one = z_in if isinstance(z_in, float) else None
+            prior_mean = self._mean_at(zm, m) if one is None else self._trend_at(one)
+            means.append(prior_mean + self._y_scale * (k_all.T @ post.alpha))
         if not with_grad:
             return means, std, None, None
         inv_l2 = 1.0 / hp.lengthscales_x**2
