@@ -638,3 +638,35 @@ def test_queries_at_one_fidelity_give_the_values_of_a_fidelity_array_to_the_last
     fresh.fit(X[:10], z[:10], y[:10], optimize=False)
     np.testing.assert_array_equal(mean, fresh.predict(Xq, np.full(6, 0.3))[0])
     np.testing.assert_array_equal(std, fresh.predict(Xq, np.full(6, 0.3))[1])
+
+
+def test_keep_on_heap_asks_once_per_larger_size_and_at_most_32_mib(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import optuna_cmfbo.core.gp as gp_module
+
+    asked: list[int] = []
+    real_empty = np.empty
+
+    def empty(n: int) -> np.ndarray:
+        asked.append(int(n) * 8)
+        return real_empty(n)
+
+    monkeypatch.setattr(gp_module, "_heap_bytes", 0)
+    monkeypatch.setattr(gp_module.np, "empty", empty)
+    gp_module.keep_on_heap(1 << 20)
+    gp_module.keep_on_heap(1 << 19)  # smaller: nothing to do
+    gp_module.keep_on_heap(1 << 40)  # capped at glibc's largest dynamic threshold
+    gp_module.keep_on_heap(1 << 30)
+    assert asked == [1 << 20, 32 << 20]
+
+
+def test_fit_lets_its_n_by_n_temporaries_onto_the_heap(monkeypatch: pytest.MonkeyPatch) -> None:
+    import optuna_cmfbo.core.gp as gp_module
+
+    sizes: list[int] = []
+    monkeypatch.setattr(gp_module, "keep_on_heap", sizes.append)
+    X, z, y = _smooth_data(300, 0)
+    gp = FidelityGP(X.shape[1], seed=0)
+    gp.fit(X, z, y, optimize=False)
+    assert sizes == [gp_module.HEAP_ARRAYS * 300 * 300 * 8]

@@ -25,7 +25,7 @@ from greenlet import greenlet
 from scipy.optimize import minimize
 from scipy.special import erfcx, log_ndtr
 
-from optuna_cmfbo.core.gp import FidelityGP
+from optuna_cmfbo.core.gp import PRESCREEN_ROWS, FidelityGP
 
 
 class Acquisition(Protocol):
@@ -280,10 +280,9 @@ class Maximizer(Protocol):
     ) -> tuple[np.ndarray, float]: ...
 
 
-# Rows of one evaluation in ``prescreen``: the (n, rows) arrays of a GP with n training rows
-# then fit a core's cache (256 KB at n = 128), where 2,000 rows at once make each elementwise
-# pass go through memory.
-PRESCREEN_ROWS = 256
+# ``PRESCREEN_ROWS`` (core.gp): the rows of one evaluation in ``prescreen``; the (n, rows)
+# arrays of a GP with n training rows then fit a core's cache (256 KB at n = 128), where 2,000
+# rows at once make each elementwise pass go through memory.
 
 
 def prescreen(acquisition: Acquisition, candidates: np.ndarray) -> np.ndarray:

@@ -78,6 +78,34 @@ _COMPONENT_POWER_BOUNDS = (0.25, 4.0)
 
 _blas_controller: Any = None  # threadpoolctl.ThreadpoolController, created on first use
 
+# ``keep_on_heap``: the largest block size already let onto the heap; the n x n (or n x rows)
+# arrays that ``fit`` asks room for (about as many as one likelihood evaluation holds at
+# once); the rows of one block of the acquisition's pre-screen (``core.acquisition``).
+_heap_bytes = 0
+HEAP_ARRAYS = 8
+PRESCREEN_ROWS = 256
+
+
+def keep_on_heap(nbytes: int) -> None:
+    """Let the C allocator serve blocks of up to ``nbytes`` (at most 32 MiB) from its heap.
+
+    NOTE: glibc's malloc maps each block above its threshold (128 KiB at start) with mmap and
+    unmaps it when freed, and gives the top of its heap back to the system once more than twice
+    that is free there, so the n x n NumPy temporaries of a likelihood evaluation (about ten of
+    them) page-fault anew at every evaluation once n > 128: at 400 rows, 7 + z, one evaluation
+    took 15 ms instead of 9 (``benchmarks/likelihood_speed.py``). Freeing a mapped block raises
+    both thresholds to its size and twice that (glibc's dynamic threshold, up to 32 MiB); this
+    allocates and frees one such block, once per larger size. Its pages are never touched; with
+    another allocator it is one allocation and nothing else.
+    """
+    global _heap_bytes
+    nbytes = min(int(nbytes), 32 * 1024 * 1024)
+    if nbytes <= _heap_bytes:
+        return
+    block = np.empty(nbytes // 8)
+    del block
+    _heap_bytes = nbytes
+
 
 def limit_blas_threads(n_threads: int | None) -> contextlib.AbstractContextManager[Any]:
     """Context limiting BLAS (OpenBLAS/MKL) to n_threads while it is open; None: no limit.
@@ -500,6 +528,7 @@ class FidelityGP:
         self._y_scale = scale if np.isfinite(scale) and scale > 0 else 1.0
         self._y_range = float(np.max(y) - np.min(y))
         y_s = residual / self._y_scale
+        keep_on_heap(HEAP_ARRAYS * n * max(n, PRESCREEN_ROWS) * 8)
         with self.blas_limit():
             if optimize and n >= 2:
                 self._optimize_hyperparameters(X, z, y_s)

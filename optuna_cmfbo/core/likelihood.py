@@ -173,7 +173,11 @@ def _factor_and_solve(K: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float, 
     if info != 0:
         return None
     inv = np.asarray(inv)  # its lower triangle; the upper one is L's zeros
-    return alpha, log_det_half, inv + np.tril(inv, -1).T
+    # inv + tril(inv, -1)^T without tril's copy: x + 0 off the diagonal (exactly x), and the
+    # diagonal put back
+    full = inv + inv.T
+    np.fill_diagonal(full, inv.diagonal())
+    return alpha, log_det_half, full
 
 
 def _cho_solve(L: np.ndarray, B: np.ndarray) -> np.ndarray:
