@@ -19,6 +19,11 @@ Usage::
     python benchmarks/sampler_overhead.py --cases gp:200:12 --asks 3
     python benchmarks/sampler_overhead.py --cases cmfbo~noise:200:12,gp:200:12   # an option set
     OMP_NUM_THREADS=1 python benchmarks/sampler_overhead.py --clock cpu   # on a loaded machine
+    OMP_NUM_THREADS=1 python benchmarks/sampler_overhead.py --clock cpu --split --cases cmfbo:100:7
+
+``--split`` adds, for the CMFBO cases, the mean of the timed trials (the first included) and
+how much of it went to the GP fit (``FidelityGP.fit``) and to the acquisition
+(``progressive_acquisition``, Algorithm 1 with its pre-screen and local searches).
 """
 
 from __future__ import annotations
@@ -106,16 +111,61 @@ def warm_up(sampler: str) -> None:
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 
 
+class Parts:
+    """CPU-clock seconds spent in the GP fit and in the acquisition while it is on, per case."""
+
+    def __init__(self, clock: str) -> None:
+        self.now = CLOCKS[clock]
+        self.current: str | None = None
+        self.seconds: dict[str, dict[str, float]] = {}
+        self.originals: list[tuple[object, str, object]] = []
+
+    def wrap(self, owner: object, name: str, part: str) -> None:
+        original = getattr(owner, name)
+
+        def timed(*args: object, **kwargs: object) -> object:
+            start = self.now()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                if self.current is not None:
+                    spent = self.seconds.setdefault(self.current, {})
+                    spent[part] = spent.get(part, 0.0) + self.now() - start
+
+        self.originals.append((owner, name, original))
+        setattr(owner, name, timed)
+
+    def __enter__(self) -> Parts:
+        import optuna_cmfbo.sampler as sampler_module
+        from optuna_cmfbo.core.gp import FidelityGP
+
+        self.wrap(FidelityGP, "fit", "fit")
+        self.wrap(sampler_module, "progressive_acquisition", "acquisition")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for owner, name, original in reversed(self.originals):
+            setattr(owner, name, original)
+
+
 def time_cases(
-    cases: list[Case], asks: int, seed: int, z_max_share: float = 0.0, clock: str = "wall"
+    cases: list[Case],
+    asks: int,
+    seed: int,
+    z_max_share: float = 0.0,
+    clock: str = "wall",
+    parts: Parts | None = None,
 ) -> list[Timing]:
     """``asks`` timed trials of each case, interleaved (one of each case per round), so that a
-    change in the machine's load falls on every case alike."""
+    change in the machine's load falls on every case alike. ``parts``: where the time of the
+    timed trials goes, keyed by the case's label."""
     now = CLOCKS[clock]
     studies = [prefilled_study(case, seed, z_max_share) for case in cases]
     overheads: list[list[float]] = [[] for _ in cases]
     for _ in range(asks):
-        for (study, fn), spent in zip(studies, overheads, strict=True):
+        for case, (study, fn), spent in zip(cases, studies, overheads, strict=True):
+            if parts is not None:
+                parts.current = label(case)
             start = now()
             trial = study.ask()
             z = trial.suggest_float("z", 0.0, 1.0)
@@ -126,10 +176,16 @@ def time_cases(
             told = now()
             study.tell(trial, value)
             spent.append((asked - start) + (now() - told))
+            if parts is not None:
+                parts.current = None
     return [
         Timing(case=case, first=spent[0], rest=spent[1:])
         for case, spent in zip(cases, overheads, strict=True)
     ]
+
+
+def label(case: Case) -> str:
+    return f"{case.sampler}:{case.n_trials}:{case.dim}"
 
 
 def parse_cases(text: str) -> list[Case]:
@@ -169,6 +225,11 @@ def main() -> None:
         help="wall: elapsed seconds; cpu: this process's CPU seconds, which other processes on "
         "a shared machine inflate far less (run with one BLAS thread: OMP_NUM_THREADS=1)",
     )
+    parser.add_argument(
+        "--split",
+        action="store_true",
+        help="also print, for the CMFBO cases, the mean trial and its GP fit and acquisition",
+    )
     args = parser.parse_args()
     if args.asks < 2:
         raise SystemExit(f"--asks must be >= 2, got {args.asks}")
@@ -180,7 +241,14 @@ def main() -> None:
     for name in dict.fromkeys(case.sampler for case in args.cases):
         warm_up(name)
     load_before = os.getloadavg()
-    timings = time_cases(args.cases, args.asks, args.seed, args.z_max_share, args.clock)
+    parts = Parts(args.clock) if args.split else None
+    if parts is None:
+        timings = time_cases(args.cases, args.asks, args.seed, args.z_max_share, args.clock)
+    else:
+        with parts:
+            timings = time_cases(
+                args.cases, args.asks, args.seed, args.z_max_share, args.clock, parts
+            )
     load_after = os.getloadavg()
 
     print(
@@ -203,6 +271,22 @@ def main() -> None:
             f"| {t.case.sampler} | {t.case.n_trials} | {t.case.dim} + z | {t.first:.3f} "
             f"| {statistics.median(t.rest):.3f} | {max(t.rest):.3f} |"
         )
+    if parts is not None:
+        print()
+        print(
+            "| sampler | finished trials | dims | mean trial (s) | GP fit (s) | acquisition (s) |"
+        )
+        print("|---|---|---|---|---|---|")
+        for t in timings:
+            if not t.case.sampler.startswith("cmfbo"):
+                continue
+            spent = parts.seconds.get(label(t.case), {})
+            n = 1 + len(t.rest)
+            mean = (t.first + sum(t.rest)) / n
+            print(
+                f"| {t.case.sampler} | {t.case.n_trials} | {t.case.dim} + z | {mean:.3f} "
+                f"| {spent.get('fit', 0.0) / n:.3f} | {spent.get('acquisition', 0.0) / n:.3f} |"
+            )
 
 
 if __name__ == "__main__":

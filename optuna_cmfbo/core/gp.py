@@ -92,11 +92,11 @@ def keep_on_heap(nbytes: int) -> None:
     NOTE: glibc's malloc maps each block above its threshold (128 KiB at start) with mmap and
     unmaps it when freed, and gives the top of its heap back to the system once more than twice
     that is free there, so the n x n NumPy temporaries of a likelihood evaluation (about ten of
-    them) page-fault anew at every evaluation once n > 128: at 400 rows, 7 + z, one evaluation
-    took 15 ms instead of 9 (``benchmarks/likelihood_speed.py``). Freeing a mapped block raises
-    both thresholds to its size and twice that (glibc's dynamic threshold, up to 32 MiB); this
-    allocates and frees one such block, once per larger size. Its pages are never touched; with
-    another allocator it is one allocation and nothing else.
+    them) page-fault anew at every evaluation once n > 128: at 200 and 400 rows, 7 + z, one
+    evaluation took about twice as long (``benchmarks/likelihood_speed.py``). Freeing a mapped
+    block raises both thresholds to its size and twice that (glibc's dynamic threshold, up to 32
+    MiB); this allocates and frees one such block, once per larger size. Its pages are never
+    touched; with another allocator it is one allocation and nothing else.
     """
     global _heap_bytes
     nbytes = min(int(nbytes), 32 * 1024 * 1024)
