@@ -280,11 +280,6 @@ class Maximizer(Protocol):
     ) -> tuple[np.ndarray, float]: ...
 
 
-# ``PRESCREEN_ROWS`` (core.gp): the rows of one evaluation in ``prescreen``; the (n, rows)
-# arrays of a GP with n training rows then fit a core's cache (256 KB at n = 128), where 2,000
-# rows at once make each elementwise pass go through memory.
-
-
 def prescreen(acquisition: Acquisition, candidates: np.ndarray) -> np.ndarray:
     """The acquisition's values (m,) at candidates (m, d), ``PRESCREEN_ROWS`` rows at a time.
 

@@ -78,11 +78,15 @@ _COMPONENT_POWER_BOUNDS = (0.25, 4.0)
 
 _blas_controller: Any = None  # threadpoolctl.ThreadpoolController, created on first use
 
-# ``keep_on_heap``: the largest block size already let onto the heap; the n x n (or n x rows)
-# arrays that ``fit`` asks room for (about as many as one likelihood evaluation holds at
-# once); the rows of one block of the acquisition's pre-screen (``core.acquisition``).
+# ``keep_on_heap``: the largest block size already let onto the heap, and the n x n (or
+# n x PRESCREEN_ROWS) arrays that ``fit`` asks room for (about as many as one likelihood
+# evaluation holds at once).
 _heap_bytes = 0
 HEAP_ARRAYS = 8
+# The rows of one evaluation of the acquisition's pre-screen (``core.acquisition.prescreen``):
+# the (n, rows) arrays of a GP with n training rows then fit a core's cache (256 KB at
+# n = 128), where 2,000 rows at once make each elementwise pass go through memory. Defined
+# here because ``fit`` makes room on the heap for arrays of that many columns too.
 PRESCREEN_ROWS = 256
 
 
@@ -1003,9 +1007,9 @@ class FidelityGP:
             return np.full(m, self._y_mean)
         return self._y_mean + self._trend_slope * np.broadcast_to(z, (m,))
 
-    def _prior_at(self, z: float | None) -> np.ndarray | float:
+    def _prior_at(self, z: float | None) -> float:
         """``_prior_variance`` of queries all at fidelity z (a float): one number, the value
-        of each entry there (an array of the variance where there is no fidelity)."""
+        of each entry there."""
         hp = self._hp
         if z is None or not self._has_fidelity or not hp.has_component:
             return hp.variance
