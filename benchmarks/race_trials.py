@@ -52,6 +52,7 @@ def main() -> None:
             f"{t.number:4d} z={z:.2f} cost={total:6.1f} y={value:.3f} f(x,1)={f1:.3f} "
             f"|x-x*|={np.linalg.norm(x - optimum):.2f} x={np.round(x, 2)} "
             f"l_z={trace.get('lengthscale_z', float('nan')):.2f} "
+            f"noise std z_min/z_max={np.round(trace.get('noise_std', []), 4)} "
             f"epsilon={trace.get('epsilon', float('nan')):.3f} "
             f"sigma={np.round(trace.get('sigma_path', []), 3)} redundant={trace.get('redundant')}"
         )

@@ -634,6 +634,9 @@ class CMFBOSampler(FidelityGPSampler):
             "epsilon": float(epsilon),
             "sigma_path": sigma_path,
             "lengthscale_z": float(gp.hyperparameters.lengthscale_z),
+            # the fitted observation-noise std (objective units) at z_min and z_max: with
+            # fidelity_noise, what the model reads as noise at the easiest task
+            "noise_std": [float(gp.noise_std(0.0)), float(gp.noise_std(1.0))],
             "redundant": bool(result.redundant),
         }
         if result.skipped_from is not None:

@@ -131,6 +131,8 @@ def test_the_trace_records_what_algorithm_1_compared() -> None:
         assert len(sigmas) == len(path)
         assert sigmas[-1] == pytest.approx(trial.user_attrs[attrs.SIGMA])
         assert trace["lengthscale_z"] > 0 and trace["epsilon"] > 0
+        noise_z_min, noise_z_max = trace["noise_std"]
+        assert noise_z_min >= noise_z_max > 0  # the fitted noise never grows with z
         if not trace["redundant"] and "skipped_from" not in trace:
             # Algorithm 1: every level below the last was known (sigma < epsilon), the last
             # was not, or is z_max.
