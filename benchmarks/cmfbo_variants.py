@@ -87,6 +87,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "j7": {"jump_cost": 0.7},
     "j8": {"jump_cost": 0.8},
     "j7x": {"jump_cost": 0.7, "jump_keeps_x": True},
+    "fc01": {"faint_component": 0.01},  # a component under 1 % of the variance: not counted
+    "fc05": {"faint_component": 0.05},
     "j9": {"jump_cost": 0.9},
     "e01": {"epsilon": 0.01},
     "e04": {"epsilon": 0.04},

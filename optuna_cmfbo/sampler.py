@@ -219,6 +219,13 @@ class CMFBOSampler(FidelityGPSampler):
             multi-start search instead of running to a bound of the box
             (``progressive_acquisition(flat_lengthscale=)``); default 10 (since the sixth
             session of issue 6); None: all are optimised, as before.
+        faint_component: with ``flat_lengthscale``, a z-weighted component
+            (``fidelity_component``) whose variance is below this share of the prior variance
+            at z_max does not keep a coordinate from counting as flat: on `partial` the
+            component's variance sat near its lower bound while its length scales in x_2, x_3
+            wandered below 10, so those coordinates were optimised, to the box's corners, at
+            every climb (docs/race.md, "Eighteenth session of issue 6"). 0 (default): the
+            component always counts.
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the
             space-filling value farthest from the trials that inform its fidelity instead of
             a start's value (``progressive_acquisition(spread_flat=)``). Opt-in while measured.
@@ -320,6 +327,7 @@ class CMFBOSampler(FidelityGPSampler):
         redundant_noise_floor: float = 0.5,
         fidelity_component: bool | None = None,
         flat_lengthscale: float | None = 10.0,
+        faint_component: float = 0.0,
         spread_flat: bool = False,
         promising_start: str | None = "observed",
         promising_smoothing: float = 0.0,
@@ -425,6 +433,16 @@ class CMFBOSampler(FidelityGPSampler):
         self._skip_levels = skip_levels
         self._refocus = bool(refocus)
         self._flat_lengthscale = checked_flat_lengthscale(flat_lengthscale)
+        if not (
+            isinstance(faint_component, (int, float))
+            and not isinstance(faint_component, bool)
+            and 0.0 <= faint_component < 1.0
+        ):
+            raise ValueError(
+                "faint_component must be a number in [0, 1), got "
+                f"faint_component={faint_component!r}"
+            )
+        self._faint_component = float(faint_component)
         self._redundant_noise_floor = _finite("redundant_noise_floor", redundant_noise_floor, 0.0)
         if not (
             isinstance(beta_scale, (int, float)) and math.isfinite(beta_scale) and beta_scale > 0
@@ -606,6 +624,7 @@ class CMFBOSampler(FidelityGPSampler):
             skip_levels=self._skip_levels,
             refocus=self._refocus,
             flat_lengthscale=self._flat_lengthscale,
+            faint_component=self._faint_component,
             spread_flat=self._spread_flat,
             promising_start=self._promising_start,
             promising_smoothing=self._promising_smoothing,

@@ -330,18 +330,32 @@ def optimize_acquisition(
     return local(acquisition, candidates[top], max_iters=max_iters, fixed=fixed)
 
 
-def flat_dimensions(gp: FidelityGP, lengthscale: float | None) -> np.ndarray | None:
+def flat_dimensions(
+    gp: FidelityGP, lengthscale: float | None, faint_component: float = 0.0
+) -> np.ndarray | None:
     """Mask (d,) of the x coordinates whose fitted length scales are all >= ``lengthscale``.
 
-    The x length scale and, with ``fidelity_component``, the component's. In such a coordinate
-    the acquisition is nearly flat and a quasi-Newton step runs to a bound of the box; kept at
-    a random value instead, queries spread along it, so that data can show whether it matters
-    after all (at high fidelity, say). None where no coordinate is flat or ``lengthscale`` is
-    None.
+    The x length scale and, with ``fidelity_component``, the component's, unless the
+    component's variance is below ``faint_component`` of the prior variance at z_max
+    (s1^2 < faint_component (s^2 + s1^2)): such a component changes nearly nothing, and its
+    length scales are not fitted to anything (``CMFBOSampler(faint_component=)``). In such a
+    coordinate the acquisition is nearly flat and a quasi-Newton step runs to a bound of the
+    box; kept at a random value instead, queries spread along it, so that data can show whether
+    it matters after all (at high fidelity, say). None where no coordinate is flat or
+    ``lengthscale`` is None.
     """
     if lengthscale is None:
         return None
     if not lengthscale > 0:
         raise ValueError(f"lengthscale must be > 0 or None, got lengthscale={lengthscale!r}")
-    mask = gp.hyperparameters.shortest_lengthscales_x >= lengthscale
+    if not 0.0 <= faint_component < 1.0:
+        raise ValueError(
+            f"faint_component must be in [0, 1), got faint_component={faint_component!r}"
+        )
+    hp = gp.hyperparameters
+    lengthscales = hp.shortest_lengthscales_x
+    faint = hp.component_variance < faint_component * (hp.variance + hp.component_variance)
+    if hp.has_component and faint:
+        lengthscales = np.asarray(hp.lengthscales_x, dtype=float)
+    mask = lengthscales >= lengthscale
     return mask if mask.any() else None

@@ -494,6 +494,7 @@ def progressive_acquisition(
     skip_levels: str | None = None,
     refocus: bool = False,
     flat_lengthscale: float | None = None,
+    faint_component: float = 0.0,
     known_surface: bool = False,
     explore_correlation: bool = False,
     confirm: bool = False,
@@ -606,6 +607,9 @@ def progressive_acquisition(
             has none: a redundant z_max query goes there instead of the global argmax of a(x;
             z_max) whenever this GP is not sure of that x at z_max either (sigma >= the
             redundancy threshold). None: no such model.
+        faint_component: with ``flat_lengthscale``, a z-weighted component whose variance is
+            below this share of the prior variance at z_max does not count in the flat
+            test (``core.acquisition.flat_dimensions``); 0: it always counts.
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the value
             farthest from the rows that inform its fidelity (fitted fidelity correlation >=
             0.5), among uniform draws, instead of a start's value (``_spread_flat``). Not for
@@ -742,7 +746,7 @@ def progressive_acquisition(
             "skip_levels must be None, 'z_max', 'any' or 'promising', got "
             f"skip_levels={skip_levels!r}"
         )
-    fixed = flat_dimensions(gp, flat_lengthscale)
+    fixed = flat_dimensions(gp, flat_lengthscale, faint_component)
     if local_optimizer is None:
         local = _default_local_optimizer(max_iters, radius, fixed)
     else:
