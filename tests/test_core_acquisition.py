@@ -230,6 +230,28 @@ def test_flat_dimensions_are_those_with_long_length_scales() -> None:
     assert flat_dimensions(comp, 10.0) is None
 
 
+def test_a_faint_component_does_not_keep_a_coordinate_from_being_flat() -> None:
+    # a component with 0.2 % of the prior variance at z_max (partial's fits): its short length
+    # scale in x_1 counts only while faint_component is 0 or below that share
+    comp = FidelityGP(2, fidelity_component=True)
+    comp.set_hyperparameters(
+        GPHyperparameters(
+            np.array([0.3, 20.0]),
+            0.5,
+            1.0,
+            1e-4,
+            component_lengthscales=np.array([20.0, 4.0]),
+            component_variance=0.002,
+        )
+    )
+    assert flat_dimensions(comp, 10.0) is None
+    assert flat_dimensions(comp, 10.0, faint_component=0.001) is None
+    np.testing.assert_array_equal(flat_dimensions(comp, 10.0, faint_component=0.01), [False, True])
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="faint_component"):
+            flat_dimensions(comp, 10.0, faint_component=bad)
+
+
 def test_a_flat_coordinate_keeps_a_random_value_instead_of_a_bound() -> None:
     gp = _gp_flat_in_x1()
     acquisition = UCB(gp, 1.0, 4.0, 1.0)

@@ -735,6 +735,9 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"z_max_step_model": "yes"}, "z_max_step_model"),
         ({"snap_to_z_max": 1}, "snap_to_z_max"),
         ({"jump_keeps_x": "no"}, "jump_keeps_x"),
+        ({"faint_component": -0.1}, "faint_component"),
+        ({"faint_component": 1.0}, "faint_component"),
+        ({"faint_component": True}, "faint_component"),
         ({"promising_method": "constraint", "promising_smoothing": 0.02}, "promising_smoothing"),
         ({"z_max_model": "ei"}, "z_max_model"),
         ({"redundant_noise_floor": -0.1}, "redundant_noise_floor"),
@@ -783,6 +786,27 @@ def test_the_default_keeps_the_kinked_promising_shortfall(
         ({"promising_method": "constraint"}, (0.0, 0.0, "constraint")),
     )
     for options, expected in cases:
+        seen.clear()
+        optuna.create_study(direction="maximize", sampler=_sampler(**options)).optimize(
+            curriculum, n_trials=5
+        )
+        assert seen and all(value == expected for value in seen)
+
+
+def test_faint_component_reaches_algorithm_1_and_is_off_by_default(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+
+    seen: list[float] = []
+    original = sampler_module.progressive_acquisition
+
+    def recording(*args: Any, **kwargs: Any) -> Any:
+        seen.append(kwargs["faint_component"])
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", recording)
+    for options, expected in (({}, 0.0), ({"faint_component": 0.01}, 0.01)):
         seen.clear()
         optuna.create_study(direction="maximize", sampler=_sampler(**options)).optimize(
             curriculum, n_trials=5
