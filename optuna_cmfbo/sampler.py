@@ -221,11 +221,12 @@ class CMFBOSampler(FidelityGPSampler):
             session of issue 6); None: all are optimised, as before.
         faint_component: with ``flat_lengthscale``, a z-weighted component
             (``fidelity_component``) whose variance is below this share of the prior variance
-            at z_max does not keep a coordinate from counting as flat: on `partial` the
-            component's variance sat near its lower bound while its length scales in x_2, x_3
-            wandered below 10, so those coordinates were optimised, to the box's corners, at
-            every climb (docs/race.md, "Eighteenth session of issue 6"). 0 (default): the
-            component always counts.
+            at z_max does not keep a coordinate from counting as flat (a component that
+            carries nearly nothing has length scales fitted to nothing; on `partial` such
+            length scales kept x_2, x_3 from the flat rule, and the climbs sent them to the
+            box's corners). Opt-in: level with the default on four functions, seeds 10-19
+            (docs/race.md, "Eighteenth session of issue 6"). 0 (default): the component always
+            counts.
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the
             space-filling value farthest from the trials that inform its fidelity instead of
             a start's value (``progressive_acquisition(spread_flat=)``). Opt-in while measured.
