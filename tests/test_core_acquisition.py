@@ -216,34 +216,30 @@ def test_flat_dimensions_are_those_with_long_length_scales() -> None:
     with pytest.raises(ValueError, match="lengthscale"):
         flat_dimensions(gp, 0.0)
     # a short length scale of the z-weighted component makes the coordinate count
-    comp = FidelityGP(2, fidelity_component=True)
-    comp.set_hyperparameters(
+    assert flat_dimensions(_gp_with_component(np.array([20.0, 0.2]), 0.5), 10.0) is None
+
+
+def _gp_with_component(lengthscales: np.ndarray, variance: float) -> FidelityGP:
+    """A GP flat in x_1 (length scale 20) with a z-weighted component of these length
+    scales and variance."""
+    gp = FidelityGP(2, fidelity_component=True)
+    gp.set_hyperparameters(
         GPHyperparameters(
             np.array([0.3, 20.0]),
             0.5,
             1.0,
             1e-4,
-            component_lengthscales=np.array([20.0, 0.2]),
-            component_variance=0.5,
+            component_lengthscales=lengthscales,
+            component_variance=variance,
         )
     )
-    assert flat_dimensions(comp, 10.0) is None
+    return gp
 
 
 def test_a_faint_component_does_not_keep_a_coordinate_from_being_flat() -> None:
-    # a component with 0.2 % of the prior variance at z_max (partial's fits): its short length
-    # scale in x_1 counts only while faint_component is 0 or below that share
-    comp = FidelityGP(2, fidelity_component=True)
-    comp.set_hyperparameters(
-        GPHyperparameters(
-            np.array([0.3, 20.0]),
-            0.5,
-            1.0,
-            1e-4,
-            component_lengthscales=np.array([20.0, 4.0]),
-            component_variance=0.002,
-        )
-    )
+    # a component with 0.2 % of the prior variance at z_max: its short length scale in x_1
+    # counts only while faint_component is 0 or below that share
+    comp = _gp_with_component(np.array([20.0, 4.0]), 0.002)
     assert flat_dimensions(comp, 10.0) is None
     assert flat_dimensions(comp, 10.0, faint_component=0.001) is None
     np.testing.assert_array_equal(flat_dimensions(comp, 10.0, faint_component=0.01), [False, True])
