@@ -225,8 +225,8 @@ class CMFBOSampler(FidelityGPSampler):
             carries nearly nothing has length scales fitted to nothing; on `partial` such
             length scales kept x_2, x_3 from the flat rule, and the climbs sent them to the
             box's corners). Opt-in: alone level with the default on four functions, seeds
-            10-19; with ``spread_flat=True`` ahead on `partial` (29 of 30 seeds), measured on
-            the noise-free functions only (docs/race.md, "Eighteenth session of issue 6").
+            10-19; with ``spread_flat=True`` ahead on `partial` (29 of 30 seeds) but 4 seeds
+            behind on noisy `biased-noisy` (docs/race.md, "Eighteenth session of issue 6").
             0 (default): the component always counts.
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the
             space-filling value farthest from the trials that inform its fidelity instead of
