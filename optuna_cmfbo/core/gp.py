@@ -1007,20 +1007,11 @@ class FidelityGP:
             return np.full(m, self._y_mean)
         return self._y_mean + self._trend_slope * np.broadcast_to(z, (m,))
 
-    def _prior_at(self, z: float | None) -> float:
+    def _prior_at(self, z: float) -> float:
         """``_prior_variance`` of queries all at fidelity z (a float): one number, the value
         of each entry there."""
-        hp = self._hp
-        if z is None or not self._has_fidelity or not hp.has_component:
-            return hp.variance
-        phi = component_phi(z, hp.component_power)  # (1,): the array operations of the rows
-        return float((hp.variance + hp.component_variance * phi**2)[0])
-
-    def _trend_at(self, z: float | None) -> float:
-        """``_mean_at`` of queries all at fidelity z (a float): one number."""
-        if z is None or not self._has_fidelity or self._trend_slope == 0.0:
-            return self._y_mean
-        return self._y_mean + self._trend_slope * z
+        at = np.array([float(z)]) if self._has_fidelity else None
+        return float(self._prior_variance(at, 1)[0])
 
     def prior_mean(self, z: float) -> float:
         """The prior mean at fidelity z (objective units): y_mean, plus the trend's slope z."""
@@ -1243,7 +1234,7 @@ class FidelityGP:
         for z_in, zm, (k, _, c) in zip(z_means, zms, parts, strict=True):
             k_all = k_std_all if k is k_std and c is c_std else k if c is None else k + c
             one = z_in if isinstance(z_in, float) else None
-            prior_mean = self._mean_at(zm, m) if one is None else self._trend_at(one)
+            prior_mean = self._mean_at(zm, m) if one is None else self.prior_mean(one)
             means.append(prior_mean + self._y_scale * (k_all.T @ post.alpha))
         if not with_grad:
             return means, std, None, None
