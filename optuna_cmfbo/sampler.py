@@ -659,7 +659,12 @@ class CMFBOSampler(FidelityGPSampler):
             # fidelity_noise, what the model reads as noise at the easiest task
             "noise_std": [float(gp.noise_std(0.0)), float(gp.noise_std(1.0))],
             "redundant": bool(result.redundant),
+            # the shortest fitted length scale of each x coordinate (inputs in [0, 1]) and the
+            # coordinates that flat_lengthscale counted as flat: which ones the model ignores
+            "lengthscales_x": [float(v) for v in gp.hyperparameters.shortest_lengthscales_x],
         }
+        flat = flat_dimensions(gp, self._flat_lengthscale, self._faint_component)
+        trace["flat"] = [] if flat is None else [int(i) for i in np.flatnonzero(flat)]
         if result.skipped_from is not None:
             trace["skipped_from"] = float(result.skipped_from)
         if result.jumped_from is not None:

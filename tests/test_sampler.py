@@ -133,11 +133,27 @@ def test_the_trace_records_what_algorithm_1_compared() -> None:
         assert trace["lengthscale_z"] > 0 and trace["epsilon"] > 0
         noise_z_min, noise_z_max = trace["noise_std"]
         assert noise_z_min >= noise_z_max > 0  # the fitted noise never grows with z
+        lengthscales = trace["lengthscales_x"]
+        assert len(lengthscales) == len(trial.params) - 1 and min(lengthscales) > 0
+        # the default rule (flat_lengthscale 10, no faint component): flat where l_x >= 10
+        assert trace["flat"] == [i for i, ls in enumerate(lengthscales) if ls >= 10.0]
         if not trace["redundant"] and "skipped_from" not in trace:
             # Algorithm 1: every level below the last was known (sigma < epsilon), the last
             # was not, or is z_max.
             assert all(s < trace["epsilon"] for s in sigmas[:-1])
             assert sigmas[-1] >= trace["epsilon"] or path[-1] == 1.0
+
+
+def test_the_trace_names_the_coordinates_counted_as_flat() -> None:
+    # every fitted length scale is >= 0.01, so flat_lengthscale=0.01 counts every coordinate
+    # as flat, and None counts none
+    for flat_lengthscale, expected in ((0.01, [0, 1]), (None, [])):
+        sampler = _sampler(flat_lengthscale=flat_lengthscale)
+        study = optuna.create_study(direction="maximize", sampler=sampler)
+        study.optimize(curriculum, n_trials=5)
+        trace = study.trials[-1].user_attrs[attrs.TRACE]
+        assert trace["flat"] == expected
+        assert min(trace["lengthscales_x"]) >= 0.01
 
 
 def test_alpha_none_steps_by_the_fitted_length_scale() -> None:
