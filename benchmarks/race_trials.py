@@ -2,10 +2,10 @@
 
 For a study of ``cmfbo race`` or ``benchmarks/cmfbo_variants.py`` (nothing is run), prints per
 trial: number, z, cumulative cost, the observed value, the noise-free value at z_max f(x, 1),
-the distance of x to the optimum at z_max, x, and from the ``cmfbo_trace`` attribute l_z,
-epsilon, the sigma along Algorithm 1's z path and whether the redundancy fallback fired; then
-the cost spent at z = 0, at 0 < z < 1 and at z_max, and the best noise-free f(x, 1) of the
-z_max trials.
+the distance of x to the optimum at z_max, x, and from the ``cmfbo_trace`` attribute l_z, the
+noise std at z_min and z_max, the shortest x length scales, the flat coordinates, epsilon, the
+sigma along Algorithm 1's z path and whether the redundancy fallback fired; then the cost spent
+at z = 0, at 0 < z < 1 and at z_max, and the best noise-free f(x, 1) of the z_max trials.
 The trial dumps quoted in docs/race.md ("Ten-seed races of issue 6") come from it.
 
 Usage::
@@ -53,6 +53,7 @@ def main() -> None:
             f"|x-x*|={np.linalg.norm(x - optimum):.2f} x={np.round(x, 2)} "
             f"l_z={trace.get('lengthscale_z', float('nan')):.2f} "
             f"noise std z_min/z_max={np.round(trace.get('noise_std', []), 4)} "
+            f"l_x={np.round(trace.get('lengthscales_x', []), 2)} flat={trace.get('flat')} "
             f"epsilon={trace.get('epsilon', float('nan')):.3f} "
             f"sigma={np.round(trace.get('sigma_path', []), 3)} redundant={trace.get('redundant')}"
         )
