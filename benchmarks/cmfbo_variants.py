@@ -115,6 +115,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "rn5": {"redundant_noise_floor": 0.5},
     "rn8": {"redundant_noise_floor": 0.8},
     "ks": {"known_surface": True},
+    "noks": {"known_surface": False},  # the default's known_surface off
     "xc": {"explore_correlation": True},
     "conf": {"confirm": True},
     "top": {"z_max_model": True},
