@@ -29,10 +29,16 @@ from optuna_cmfbo.test_functions import get_function
 # The twelfth session's sampler: no z-weighted component, UCB at z_max (the defaults since the
 # thirteenth session are the component and log EI), the kinked shortfall of promising_start (a
 # softplus since the fourteenth); every earlier default's variant sets it too.
+# The eighteenth session's sampler: the component always counts in the flat rule, and flat
+# coordinates keep a start's value (faint_component=0.01 and spread_flat since the nineteenth);
+# every earlier default's variant sets it too.
+_D18: dict[str, Any] = {"faint_component": 0.0, "spread_flat": False}
+
 _D12: dict[str, Any] = {
     "fidelity_component": False,
     "z_max_acquisition": "ucb",
     "promising_smoothing": 0.0,
+    **_D18,
 }
 
 # Variant name -> CMFBOSampler options; "+" joins variants ("ls+noise").
@@ -128,8 +134,12 @@ OPTIONS: dict[str, dict[str, Any]] = {
     # default again since the fifteenth); the fourteenth's: a softplus of width 0.05 (`d14` =
     # `ps05`); `sp2`: width 0.02 bent at 2.2 widths, the fast option (docs/race.md,
     # "Fourteenth and fifteenth sessions")
-    "d13": {"promising_smoothing": 0.0},
-    "d14": {"promising_smoothing": 0.05, "promising_offset": 0.0},
+    "d13": {"promising_smoothing": 0.0, **_D18},
+    "d14": {"promising_smoothing": 0.05, "promising_offset": 0.0, **_D18},
+    # the defaults of the fifteenth to eighteenth sessions: d13's (the kink)
+    "d18": {"promising_smoothing": 0.0, **_D18},
+    # the defaults since the nineteenth session: fc01+spread
+    "d19": {"faint_component": 0.01, "spread_flat": True},
     "ps0": {"promising_smoothing": 0.0},
     "ps01": {"promising_smoothing": 0.01, "promising_offset": 0.0},
     "ps05": {"promising_smoothing": 0.05, "promising_offset": 0.0},

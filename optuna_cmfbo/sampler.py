@@ -224,13 +224,15 @@ class CMFBOSampler(FidelityGPSampler):
             at z_max does not keep a coordinate from counting as flat (a component that
             carries nearly nothing has length scales fitted to nothing; on `partial` such
             length scales kept x_2, x_3 from the flat rule, and the climbs sent them to the
-            box's corners). Opt-in: alone level with the default on four functions, seeds
-            10-19; with ``spread_flat=True`` ahead on `partial` (29 of 30 seeds) but 4 seeds
-            behind on noisy `biased-noisy` (docs/race.md, "Eighteenth session of issue 6").
-            0 (default): the component always counts.
+            box's corners). Default 0.01 (since the nineteenth session of issue 6, with
+            ``spread_flat=True``: `partial` reached the target on 30 of 30 seeds against 18,
+            and no function lost seeds; docs/race.md, "Nineteenth session of issue 6"); 0: the
+            component always counts, the eighteenth session's sampler.
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the
             space-filling value farthest from the trials that inform its fidelity instead of
-            a start's value (``progressive_acquisition(spread_flat=)``). Opt-in while measured.
+            a start's value (``progressive_acquisition(spread_flat=)``). Default True (since
+            the nineteenth session of issue 6, with ``faint_component=0.01``); False: a
+            start's value, the eighteenth session's sampler.
         promising_start: ``"observed"`` (default since the tenth session of issue 6): once a
             trial reached z_max, Algorithm 1 starts (its z_min step) where UCB(x, z_max)
             reaches the best posterior mean at z_max of any observed x; ``"incumbent"``: of the
@@ -329,8 +331,8 @@ class CMFBOSampler(FidelityGPSampler):
         redundant_noise_floor: float = 0.5,
         fidelity_component: bool | None = None,
         flat_lengthscale: float | None = 10.0,
-        faint_component: float = 0.0,
-        spread_flat: bool = False,
+        faint_component: float = 0.01,
+        spread_flat: bool = True,
         promising_start: str | None = "observed",
         promising_smoothing: float = 0.0,
         promising_offset: float = 0.0,

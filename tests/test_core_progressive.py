@@ -602,11 +602,11 @@ def test_spread_flat_counts_only_the_rows_that_inform_the_query_fidelity() -> No
     gp = _gp_flat_x1(X, z, l_z=0.1)
     fixed = np.array([False, True])
     x = np.array([0.3, 0.5])
-    at_top = _spread_flat(gp, x, 1.0, fixed, np.random.default_rng(0))
-    at_bottom = _spread_flat(gp, x, 0.0, fixed, np.random.default_rng(0))
+    at_top = _spread_flat(gp, x, 1.0, fixed)
+    at_bottom = _spread_flat(gp, x, 0.0, fixed)
     assert at_top[0] == 0.3 and at_top[1] > 0.9
     assert at_bottom[0] == 0.3 and at_bottom[1] < 0.1
-    assert _spread_flat(gp, x, 1.0, None, np.random.default_rng(0)) is x
+    assert _spread_flat(gp, x, 1.0, None) is x
 
 
 def test_promising_start_leaves_a_z_min_top_that_z_max_has_shown_poor() -> None:

@@ -809,20 +809,26 @@ def test_the_default_keeps_the_kinked_promising_shortfall(
         assert seen and all(value == expected for value in seen)
 
 
-def test_faint_component_reaches_algorithm_1_and_is_off_by_default(
+def test_faint_component_and_spread_flat_reach_algorithm_1_with_their_defaults(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     import optuna_cmfbo.sampler as sampler_module
 
-    seen: list[float] = []
+    # on by default since the nineteenth session of issue 6; 0 and False give the eighteenth's
+    seen: list[tuple[float, bool]] = []
     original = sampler_module.progressive_acquisition
 
     def recording(*args: Any, **kwargs: Any) -> Any:
-        seen.append(kwargs["faint_component"])
+        seen.append((kwargs["faint_component"], kwargs["spread_flat"]))
         return original(*args, **kwargs)
 
     monkeypatch.setattr(sampler_module, "progressive_acquisition", recording)
-    for options, expected in (({}, 0.0), ({"faint_component": 0.01}, 0.01)):
+    cases: tuple[tuple[dict[str, Any], tuple[float, bool]], ...] = (
+        ({}, (0.01, True)),
+        ({"faint_component": 0.0, "spread_flat": False}, (0.0, False)),
+        ({"faint_component": 0.05}, (0.05, True)),
+    )
+    for options, expected in cases:
         seen.clear()
         optuna.create_study(direction="maximize", sampler=_sampler(**options)).optimize(
             curriculum, n_trials=5

@@ -22,12 +22,14 @@ Notations: d is the dimension of x; x vectors have shape (d,).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from scipy.optimize import Bounds, minimize
+from scipy.stats import qmc
 
 from optuna_cmfbo.core.acquisition import (
     UCB,
@@ -56,7 +58,7 @@ Projection = Callable[[np.ndarray], np.ndarray]
 # of 0.5 two steps gave z = 0.99999, an evaluation that costs a full one but is not at z_max
 # (it never counts as the answer).
 _SLSQP_ITERATIONS = 20  # per start, ``promising_method="constraint"``
-_SPREAD_CANDIDATES = 512  # uniform draws of ``spread_flat``'s flat coordinates
+_SPREAD_CANDIDATES = 512  # ``spread_flat``'s candidate values of the flat coordinates (2^9)
 _Z_TOLERANCE = 1e-4
 
 
@@ -318,20 +320,29 @@ def _maximize_promising(
         return best_of(chooser, optima, x0)
 
 
-def _spread_flat(
-    gp: FidelityGP,
-    x: np.ndarray,
-    z: float,
-    fixed: np.ndarray | None,
-    rng: np.random.Generator,
-    n_candidates: int = _SPREAD_CANDIDATES,
-) -> np.ndarray:
+@functools.lru_cache(maxsize=16)
+def _spread_candidates(dim: int, n_candidates: int = _SPREAD_CANDIDATES) -> np.ndarray:
+    """A fixed space-filling set (n_candidates, dim) in [0, 1]^dim: a scrambled Sobol sequence
+    of a fixed seed, the same in every process (read-only)."""
+    points = qmc.Sobol(dim, scramble=True, seed=0).random(n_candidates)
+    points.setflags(write=False)
+    return points
+
+
+def _spread_flat(gp: FidelityGP, x: np.ndarray, z: float, fixed: np.ndarray | None) -> np.ndarray:
     """x with its flat coordinates (``fixed``) moved to the value farthest from the rows that
-    inform fidelity z (fitted fidelity correlation >= 0.5 with z), among ``n_candidates``
-    uniform draws; x itself where nothing is flat or no row informs z.
+    inform fidelity z (fitted fidelity correlation >= 0.5 with z), among a fixed space-filling
+    set of candidates (``_spread_candidates``); x itself where nothing is flat or no row
+    informs z.
 
     The model is indifferent to those coordinates, so any value is as good to it; a
     space-filling one lets the data show whether they matter at z after all.
+
+    NOTE: the candidates are fixed, not drawn from the trial's generator: two workers that
+    propose from the same data then pick the same value, so the duplicate check sees one
+    point and the second worker proposes again with the first's point pending (spread away
+    from it). With draws of their own they had picked values a few thousandths apart (the
+    same farthest gap), which the check does not count as one point.
     """
     if fixed is None or not np.any(fixed):
         return x
@@ -344,7 +355,7 @@ def _spread_flat(
     informing = X_train[rho >= 0.5][:, fixed]
     if informing.shape[0] == 0:
         return x
-    candidates = rng.random((n_candidates, int(np.sum(fixed))))
+    candidates = _spread_candidates(int(np.sum(fixed)))
     gaps = np.min(np.sum((candidates[:, None, :] - informing[None, :, :]) ** 2, axis=2), axis=1)
     spread = x.copy()
     spread[fixed] = candidates[int(np.argmax(gaps))]
@@ -612,8 +623,8 @@ def progressive_acquisition(
             test (``core.acquisition.flat_dimensions``); 0: it always counts.
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the value
             farthest from the rows that inform its fidelity (fitted fidelity correlation >=
-            0.5), among uniform draws, instead of a start's value (``_spread_flat``). Not for
-            ``confirm``'s or ``z_max_fallback``'s queries.
+            0.5), among a fixed scrambled Sobol set of 512 values, instead of a start's
+            value (``_spread_flat``). Not for ``confirm``'s or ``z_max_fallback``'s queries.
         promising_start: ``"incumbent"``: once some x was observed at z_max, the z_min step
             maximises eq. 8 penalised by 10 x the amount by which UCB(x, z_max) falls short of
             the incumbent's posterior mean at z_max (``_Promising``): Algorithm 1 starts where
@@ -943,7 +954,7 @@ def progressive_acquisition(
                 z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp, snap)
                 value = float(UCB(gp, z, beta_at(z), z_max)(x[None, :])[0])
     if spread_flat and x_other is None:
-        spread = _spread_flat(gp, x, z, fixed, rng)
+        spread = _spread_flat(gp, x, z, fixed)
         if spread is not x:
             if project is not None:
                 spread = np.asarray(project(spread), dtype=float).reshape(gp.dim_x)
