@@ -225,7 +225,7 @@ class CMFBOSampler(FidelityGPSampler):
             carries nearly nothing has length scales fitted to nothing; on `partial` such
             length scales kept x_2, x_3 from the flat rule, and the climbs sent them to the
             box's corners). Default 0.01 (since the nineteenth session of issue 6, with
-            ``spread_flat=True``: `partial` reached the target on 30 of 30 seeds against 18,
+            ``spread_flat=True``: `partial` reached the target on 29 of 30 seeds against 18,
             and no function lost seeds; docs/race.md, "Nineteenth session of issue 6"); 0: the
             component always counts, the eighteenth session's sampler.
         spread_flat: with ``flat_lengthscale``, the query's flat coordinates take the
