@@ -122,6 +122,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "rn8": {"redundant_noise_floor": 0.8},
     "ks": {"known_surface": True},
     "noks": {"known_surface": False},  # the default's known_surface off
+    "ksp5": {"known_surface_prior": 0.5},  # a known surface must be below half its prior std
     "xc": {"explore_correlation": True},
     "conf": {"confirm": True},
     "top": {"z_max_model": True},

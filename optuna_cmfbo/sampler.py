@@ -143,6 +143,13 @@ class CMFBOSampler(FidelityGPSampler):
             unchanged on the race functions and, once the optimum is known, stops the full
             evaluations at points whose answer the model knows (docs/sampler.md, "When the
             sampler has converged").
+        known_surface_prior: with ``known_surface``, the z_max surface counts as known only
+            where its widest posterior std is also below this share of the prior std at z_max
+            (``progressive_acquisition(known_surface_prior=)``): with noise, a fit whose signal
+            variance sits at its lower bound had a prior std at z_max below the noise floor of
+            epsilon, so the surface counted as known before any data (docs/race.md,
+            "Nineteenth session of issue 6"). Opt-in while measured; None (default): no such
+            test.
         explore_correlation: weight the exploration term of eq. 8 at a level z < z_max by the
             fitted correlation of z with z_max (``progressive_acquisition(
             explore_correlation=)``): a cheap level explores only as much of the z_max
@@ -314,6 +321,7 @@ class CMFBOSampler(FidelityGPSampler):
         priors: bool = False,
         cheap_fallback: bool = False,
         known_surface: bool = True,
+        known_surface_prior: float | None = None,
         explore_correlation: bool = True,
         confirm: bool = False,
         z_max_model: bool | str = False,
@@ -374,6 +382,18 @@ class CMFBOSampler(FidelityGPSampler):
         self._min_gain = None if min_gain is None else float(min_gain)
         self._cheap_fallback = bool(cheap_fallback)
         self._known_surface = bool(known_surface)
+        if known_surface_prior is not None and not (
+            isinstance(known_surface_prior, (int, float))
+            and not isinstance(known_surface_prior, bool)
+            and 0.0 < known_surface_prior <= 1.0
+        ):
+            raise ValueError(
+                "known_surface_prior must be None or a number in (0, 1], got "
+                f"known_surface_prior={known_surface_prior!r}"
+            )
+        self._known_surface_prior = (
+            None if known_surface_prior is None else float(known_surface_prior)
+        )
         self._explore_correlation = bool(explore_correlation)
         self._confirm = bool(confirm)
         if z_max_model not in (False, True, "ucb", "logei"):
@@ -615,6 +635,7 @@ class CMFBOSampler(FidelityGPSampler):
             min_gain=self.scaled_min_gain(gp),
             cheap_fallback=self._cheap_fallback,
             known_surface=self._known_surface,
+            known_surface_prior=self._known_surface_prior,
             explore_correlation=self._explore_correlation,
             confirm=self._confirm,
             z_max_fallback=(

@@ -1013,6 +1013,11 @@ class FidelityGP:
         at = np.array([float(z)]) if self._has_fidelity else None
         return float(self._prior_variance(at, 1)[0])
 
+    def prior_std(self, z: float) -> float:
+        """The prior std of f at fidelity z (objective units), sqrt(k(p, p)) * y_scale: how
+        much the fitted kernel lets f(x, z) vary before any data."""
+        return float(np.sqrt(self._prior_at(z)) * self._y_scale)
+
     def prior_mean(self, z: float) -> float:
         """The prior mean at fidelity z (objective units): y_mean, plus the trend's slope z."""
         return float(self._mean_at(np.array([float(z)]), 1)[0])

@@ -507,6 +507,7 @@ def progressive_acquisition(
     flat_lengthscale: float | None = None,
     faint_component: float = 0.0,
     known_surface: bool = False,
+    known_surface_prior: float | None = None,
     explore_correlation: bool = False,
     confirm: bool = False,
     z_max_fallback: Callable[[], np.ndarray | None] | None = None,
@@ -563,6 +564,10 @@ def progressive_acquisition(
             cheapest fidelity below z_max the model does not know there (as ``cheap_fallback``;
             z_min if it knows them all) instead of the climb, which ends at z_max. When some x
             of z_max is still uncertain, or no x has been observed at z_max, the climb is kept.
+        known_surface_prior: with ``known_surface``, the surface counts as known only where
+            that widest sigma is also below this share of the prior std at z_max
+            (``FidelityGP.prior_std``): the data, not a small fitted amplitude, must have
+            explained it. None: no such test.
         epsilon_floor: z -> a lower bound of the threshold at fidelity z (objective units),
             e.g. the fitted noise std at z of a GP whose noise depends on z: sigma(x_t, z_t)
             is compared with max(epsilon, epsilon_floor(z_t)). None: epsilon at every z.
@@ -696,6 +701,11 @@ def progressive_acquisition(
         )
     if not epsilon >= 0:  # 0 (nothing observed spans a range yet): z stays at z_min
         raise ValueError(f"epsilon must be >= 0, got epsilon={epsilon!r}")
+    if known_surface_prior is not None and not 0.0 < known_surface_prior <= 1.0:
+        raise ValueError(
+            "known_surface_prior must be None or in (0, 1], got "
+            f"known_surface_prior={known_surface_prior!r}"
+        )
     if not z_min <= z_max:
         raise ValueError(f"need z_min <= z_max, got z_min={z_min!r}, z_max={z_max!r}")
     step = gp.hyperparameters.lengthscale_z if alpha is None else alpha
@@ -938,6 +948,10 @@ def progressive_acquisition(
                 surface_known = (
                     known_surface
                     and widest < eps_at(z_max)
+                    and (
+                        known_surface_prior is None
+                        or widest < known_surface_prior * gp.prior_std(z_max)
+                    )
                     and bool(np.isfinite(_incumbent(gp, z_max)))
                 )
             if converged or (sigma < known and (cheap_fallback or surface_known)):
