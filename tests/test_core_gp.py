@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -670,3 +672,15 @@ def test_fit_lets_its_n_by_n_temporaries_onto_the_heap(monkeypatch: pytest.Monke
     gp = FidelityGP(X.shape[1], seed=0)
     gp.fit(X, z, y, optimize=False)
     assert sizes == [gp_module.HEAP_ARRAYS * 300 * 300 * 8]
+
+
+def test_prior_std_is_the_kernel_amplitude_in_objective_units() -> None:
+    rng = np.random.default_rng(0)
+    X, z = rng.random((12, 2)), rng.random(12)
+    gp = FidelityGP(2)
+    gp.fit(X, z, 5.0 * np.sin(3.0 * X[:, 0]) + z, optimize=False)
+    variance = gp.hyperparameters.variance
+    assert gp.prior_std(1.0) == pytest.approx(math.sqrt(variance) * gp.y_scale)
+    # far from every row the posterior std returns to the prior's
+    far = gp.predict(np.array([[40.0, -40.0]]), 1.0)[1][0]
+    assert far == pytest.approx(gp.prior_std(1.0), rel=1e-3)

@@ -332,6 +332,24 @@ def test_known_surface_sends_a_known_z_max_to_the_cheapest_unknown_fidelity() ->
     assert result.sigma >= epsilon
 
 
+def test_known_surface_prior_asks_the_data_to_have_explained_the_surface() -> None:
+    # the surface of the test above counts as known: its widest sigma at z_max is below
+    # epsilon and below the prior std there, so share 1 changes nothing; a share that the
+    # widest sigma does not reach keeps the climb, which ends at z_max
+    gp = _gp_with_a_gap_at_half()
+    epsilon = 0.1 * gp.y_range
+    options: dict[str, Any] = {"alpha": 1.0, "redundant_fallback": True, "known_surface": True}
+    widest = float(np.max(gp.predict(np.linspace(0.0, 1.0, 201)[:, None], 1.0)[1]))
+    assert 0.0 < widest < gp.prior_std(1.0)
+    assert _run(gp, epsilon, known_surface_prior=1.0, **options).z < 1.0
+    share = 0.5 * widest / gp.prior_std(1.0)
+    kept = _run(gp, epsilon, known_surface_prior=share, **options)
+    assert kept.redundant and kept.z == 1.0
+    for bad in (0.0, -0.5, 1.5):
+        with pytest.raises(ValueError, match="known_surface_prior"):
+            _run(gp, epsilon, known_surface_prior=bad, **options)
+
+
 def test_known_surface_keeps_the_climb_while_some_x_of_z_max_is_uncertain() -> None:
     # z_max has no data above x = 0.7 (where f is low, so the UCB argmax near x = 0.25 is still
     # known): the most uncertain x of z_max is not known, and the climb goes there as before.

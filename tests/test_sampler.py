@@ -754,6 +754,9 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"faint_component": -0.1}, "faint_component"),
         ({"faint_component": 1.0}, "faint_component"),
         ({"faint_component": True}, "faint_component"),
+        ({"known_surface_prior": 0.0}, "known_surface_prior"),
+        ({"known_surface_prior": 1.5}, "known_surface_prior"),
+        ({"known_surface_prior": True}, "known_surface_prior"),
         ({"promising_method": "constraint", "promising_smoothing": 0.02}, "promising_smoothing"),
         ({"z_max_model": "ei"}, "z_max_model"),
         ({"redundant_noise_floor": -0.1}, "redundant_noise_floor"),
@@ -829,6 +832,27 @@ def test_faint_component_and_spread_flat_reach_algorithm_1_with_their_defaults(
         ({"faint_component": 0.05}, (0.05, True)),
     )
     for options, expected in cases:
+        seen.clear()
+        optuna.create_study(direction="maximize", sampler=_sampler(**options)).optimize(
+            curriculum, n_trials=5
+        )
+        assert seen and all(value == expected for value in seen)
+
+
+def test_known_surface_prior_reaches_algorithm_1_and_is_off_by_default(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+
+    seen: list[float | None] = []
+    original = sampler_module.progressive_acquisition
+
+    def recording(*args: Any, **kwargs: Any) -> Any:
+        seen.append(kwargs["known_surface_prior"])
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", recording)
+    for options, expected in (({}, None), ({"known_surface_prior": 0.5}, 0.5)):
         seen.clear()
         optuna.create_study(direction="maximize", sampler=_sampler(**options)).optimize(
             curriculum, n_trials=5
