@@ -781,23 +781,34 @@ def test_the_default_has_the_component_unless_an_option_excludes_it() -> None:
     assert CMFBOSampler(fidelity_component=False)._gp_options["fidelity_component"] is False
 
 
+def _reaching_algorithm_1(
+    monkeypatch: pytest.MonkeyPatch, names: tuple[str, ...], options: dict[str, Any]
+) -> list[tuple[Any, ...]]:
+    """The values of ``progressive_acquisition``'s keyword arguments ``names`` at each GP
+    trial of a five-trial study with a sampler of these options."""
+    import optuna_cmfbo.sampler as sampler_module
+
+    seen: list[tuple[Any, ...]] = []
+    original = sampler_module.progressive_acquisition
+
+    def recording(*args: Any, **kwargs: Any) -> Any:
+        seen.append(tuple(kwargs[name] for name in names))
+        return original(*args, **kwargs)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(sampler_module, "progressive_acquisition", recording)
+        optuna.create_study(direction="maximize", sampler=_sampler(**options)).optimize(
+            curriculum, n_trials=5
+        )
+    return seen
+
+
 def test_the_default_keeps_the_kinked_promising_shortfall(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     # the z_min step's shortfall penalty is the kink max(0, m* - UCB) by default (fifteenth
     # session of issue 6); a softplus width and its bend reach Algorithm 1 as given
-    import optuna_cmfbo.sampler as sampler_module
-
-    seen: list[tuple[float, float, str]] = []
-    original = sampler_module.progressive_acquisition
-
-    def recording(*args: Any, **kwargs: Any) -> Any:
-        seen.append(
-            (kwargs["promising_smoothing"], kwargs["promising_offset"], kwargs["promising_method"])
-        )
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(sampler_module, "progressive_acquisition", recording)
+    names = ("promising_smoothing", "promising_offset", "promising_method")
     cases: tuple[tuple[dict[str, Any], tuple[float, float, str]], ...] = (
         ({}, (0.0, 0.0, "penalty")),
         ({"promising_smoothing": 0.02, "promising_offset": 2.2}, (0.02, 2.2, "penalty")),
@@ -805,59 +816,30 @@ def test_the_default_keeps_the_kinked_promising_shortfall(
         ({"promising_method": "constraint"}, (0.0, 0.0, "constraint")),
     )
     for options, expected in cases:
-        seen.clear()
-        optuna.create_study(direction="maximize", sampler=_sampler(**options)).optimize(
-            curriculum, n_trials=5
-        )
+        seen = _reaching_algorithm_1(monkeypatch, names, options)
         assert seen and all(value == expected for value in seen)
 
 
 def test_faint_component_and_spread_flat_reach_algorithm_1_with_their_defaults(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import optuna_cmfbo.sampler as sampler_module
-
     # on by default since the nineteenth session of issue 6; 0 and False give the eighteenth's
-    seen: list[tuple[float, bool]] = []
-    original = sampler_module.progressive_acquisition
-
-    def recording(*args: Any, **kwargs: Any) -> Any:
-        seen.append((kwargs["faint_component"], kwargs["spread_flat"]))
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(sampler_module, "progressive_acquisition", recording)
     cases: tuple[tuple[dict[str, Any], tuple[float, bool]], ...] = (
         ({}, (0.01, True)),
         ({"faint_component": 0.0, "spread_flat": False}, (0.0, False)),
         ({"faint_component": 0.05}, (0.05, True)),
     )
     for options, expected in cases:
-        seen.clear()
-        optuna.create_study(direction="maximize", sampler=_sampler(**options)).optimize(
-            curriculum, n_trials=5
-        )
+        seen = _reaching_algorithm_1(monkeypatch, ("faint_component", "spread_flat"), options)
         assert seen and all(value == expected for value in seen)
 
 
 def test_known_surface_prior_reaches_algorithm_1_and_is_off_by_default(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import optuna_cmfbo.sampler as sampler_module
-
-    seen: list[float | None] = []
-    original = sampler_module.progressive_acquisition
-
-    def recording(*args: Any, **kwargs: Any) -> Any:
-        seen.append(kwargs["known_surface_prior"])
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(sampler_module, "progressive_acquisition", recording)
     for options, expected in (({}, None), ({"known_surface_prior": 0.5}, 0.5)):
-        seen.clear()
-        optuna.create_study(direction="maximize", sampler=_sampler(**options)).optimize(
-            curriculum, n_trials=5
-        )
-        assert seen and all(value == expected for value in seen)
+        seen = _reaching_algorithm_1(monkeypatch, ("known_surface_prior",), options)
+        assert seen and all(value == (expected,) for value in seen)
 
 
 def test_empty_fidelity_range_is_a_clear_error() -> None:
