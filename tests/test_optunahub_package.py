@@ -29,9 +29,9 @@ def test_the_package_loads_with_load_local_module_and_exports_the_samplers() -> 
 def test_the_example_runs_and_finds_the_peak_at_full_difficulty() -> None:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     namespace = runpy.run_path(str(PACKAGE / "example.py"))
-    # NOTE: one seed's run depends on the machine's last bits of linear algebra: seed 0 found
-    # 0.28 (the eighteenth session's defaults) and 0.46 (the nineteenth's) on an AVX-512
-    # machine, above 0.8 on the eighteenth session's machine; so the median of three seeds
+    # NOTE: one seed's run depends on the machine's last bits of linear algebra: seed 0 fell
+    # below 0.8 on an AVX-512 machine at the eighteenth and the nineteenth session's defaults
+    # and passed on the eighteenth session's machine; so the median of three seeds
     values = []
     for seed in (0, 1, 2):
         study = namespace["main"](seed=seed)
