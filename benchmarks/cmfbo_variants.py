@@ -137,8 +137,6 @@ OPTIONS: dict[str, dict[str, Any]] = {
     # "Fourteenth and fifteenth sessions")
     "d13": {"promising_smoothing": 0.0, **_D18},
     "d14": {"promising_smoothing": 0.05, "promising_offset": 0.0, **_D18},
-    # the defaults of the fifteenth to eighteenth sessions: d13's (the kink)
-    "d18": {"promising_smoothing": 0.0, **_D18},
     # the defaults since the nineteenth session: fc01+spread
     "d19": {"faint_component": 0.01, "spread_flat": True},
     "ps0": {"promising_smoothing": 0.0},
@@ -157,6 +155,10 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
 }
+
+
+# the defaults of the fifteenth to eighteenth sessions: d13's (the kink)
+OPTIONS["d18"] = OPTIONS["d13"]
 
 
 def options_of(variant: str) -> dict[str, Any]:
