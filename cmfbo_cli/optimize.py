@@ -314,10 +314,14 @@ def run_optimize(args: argparse.Namespace) -> int:
     progress.start(f"starting: opening {args.storage}")
     try:
         return _optimize(args, preset, store, budget, name, settings, progress, start)
-    except StorageUnavailableError as exc:
+    except Exception as exc:
+        outage = storage_outage_of(exc, StorageUnavailableError)
+        if outage is None:
+            raise
         progress.close()
         print(
-            f"cmfbo optimize: {exc}; finished trials are stored, rerun the same command to resume",
+            f"cmfbo optimize: {outage}; finished trials are stored, rerun the same command to "
+            "resume",
             file=sys.stderr,
         )
         return 3
@@ -444,6 +448,24 @@ def _optimize(
         refresh.refresh(study)
     _print_report(study, render_options=_render_options(args, name))
     return 0
+
+
+def storage_outage_of(exc: BaseException, kind: type[BaseException]) -> BaseException | None:
+    """``exc`` or the first exception of ``kind`` in its chain of causes and contexts; None if
+    there is none.
+
+    NOTE: when the storage gives up inside Optuna's own clean-up of a trial (``_run_trial``
+    reading the trial back), Optuna raises an ``UnboundLocalError`` of its own with the outage
+    as its context (seen once in CI): the outage is still what ended the run.
+    """
+    seen: set[int] = set()
+    current: BaseException | None = exc
+    while current is not None and id(current) not in seen:
+        if isinstance(current, kind):
+            return current
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return None
 
 
 def optimize_past_stale_fails(

@@ -443,3 +443,17 @@ def test_a_worker_goes_on_when_another_failed_its_trial_as_stale() -> None:
 
     with pytest.raises(ValueError):
         commands.optimize_past_stale_fails(study, broken, [], grace_period=120, say=said.append)
+
+
+def test_a_storage_outage_is_found_behind_optuna_s_own_error() -> None:
+    from optuna_cmfbo.storage import StorageUnavailableError
+
+    outage = StorageUnavailableError("the database of the study could not be reached")
+    try:
+        try:
+            raise outage
+        finally:
+            raise UnboundLocalError("cannot access local variable 'updated_state'")
+    except UnboundLocalError as masked:
+        assert commands.storage_outage_of(masked, StorageUnavailableError) is outage
+    assert commands.storage_outage_of(ValueError("other"), StorageUnavailableError) is None
