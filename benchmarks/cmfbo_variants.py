@@ -154,6 +154,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "lz2": {"max_lengthscale_z": 2.0},
     "r05": {"local_radius": 0.05},
     "r10": {"local_radius": 0.1},
+    # the product term's amplitude exp(-b (1 - z)), b fitted (twentieth session)
+    "amp": {"fidelity_amplitude": True},
 }
 
 

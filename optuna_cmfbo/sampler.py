@@ -221,6 +221,12 @@ class CMFBOSampler(FidelityGPSampler):
             on, unless one of those two is asked for (on by default since the thirteenth
             session of issue 6, with ``z_max_acquisition="logei"``); ``False``: the twelfth
             session's sampler with ``z_max_acquisition="ucb"``.
+        fidelity_amplitude: the GP's product term carries an amplitude that depends on z,
+            exp(-b (1 - z)) with b fitted in [0, 3] (``FidelityGP(fidelity_amplitude=True)``):
+            low fidelities whose returns are compressed (easy tasks that most settings solve)
+            are modelled as the same function at a smaller scale, so that their small
+            differences predict large ones at z_max. Default False (opt-in; docs/race.md,
+            "Twentieth session of issue 6").
         flat_lengthscale: x coordinates whose fitted length scales are all at least this
             (scaled units; the fit's upper bound is 20) keep a random value in the acquisition's
             multi-start search instead of running to a bound of the box
@@ -338,6 +344,7 @@ class CMFBOSampler(FidelityGPSampler):
         z_trend: bool = True,
         redundant_noise_floor: float = 0.5,
         fidelity_component: bool | None = None,
+        fidelity_amplitude: bool = False,
         flat_lengthscale: float | None = 10.0,
         faint_component: float = 0.01,
         spread_flat: bool = True,
@@ -437,6 +444,7 @@ class CMFBOSampler(FidelityGPSampler):
             fidelity_component = not (fidelity_lengthscales or fidelity_warp)
         check_component_options(fidelity_component, fidelity_lengthscales, fidelity_warp)
         self._gp_options["fidelity_component"] = bool(fidelity_component)
+        self._gp_options["fidelity_amplitude"] = bool(fidelity_amplitude)
         if z_max_acquisition not in ("ucb", "logei"):
             raise ValueError(
                 "z_max_acquisition must be 'ucb' or 'logei', got "

@@ -9,6 +9,7 @@ from scipy.optimize import approx_fprime
 from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters
 from optuna_cmfbo.core.likelihood import (
     Layout,
+    amplitude_weight,
     component_phi,
     component_weight,
     negative_log_likelihood,
@@ -330,3 +331,142 @@ def test_factor_and_solve_gives_the_solve_log_determinant_and_inverse_or_none() 
     not_pd = K.copy()
     not_pd[7, 7] = -1.0
     assert _factor_and_solve(not_pd, y) is None
+
+
+@pytest.mark.parametrize(
+    "layout",
+    [
+        Layout(3, False, False, amplitude=True),
+        Layout(3, False, True, priors=True, component=True, amplitude=True),
+    ],
+)
+def test_gradient_with_the_amplitude_matches_finite_differences(layout: Layout) -> None:
+    rng = np.random.default_rng(8)
+    X, z, y = rng.random((25, 3)), rng.random(25), rng.standard_normal(25)
+    z[:3] = (0.0, 1.0, 0.5)
+    theta = rng.normal(0.0, 0.3, layout.size)
+    theta[layout.amplitude_index] = 1.3
+    _assert_gradient_matches_finite_differences(theta, X, z, y, layout)
+    assert layout.unpack_amplitude(theta) == 1.3
+    assert Layout(3, False, False).unpack_amplitude(theta) == 0.0
+
+
+def test_amplitude_weight_is_one_at_z_max_and_shrinks_towards_z_min() -> None:
+    z = np.array([-0.5, 0.0, 0.5, 1.0, 1.5])
+    np.testing.assert_allclose(amplitude_weight(z, 2.0), np.exp(-2.0 * np.array([1, 1, 0.5, 0, 0])))
+    np.testing.assert_array_equal(amplitude_weight(z, 0.0), np.ones(5))
+
+
+AMPLITUDE_HP = GPHyperparameters(
+    np.array([0.5, 0.4]),
+    0.7,
+    1.2,
+    0.01,
+    component_lengthscales=np.array([0.3, 3.0]),
+    component_variance=0.6,
+    component_power=2.0,
+    amplitude_slope=1.5,
+)
+
+
+def _brute_force_amplitude_kernel(
+    X1: np.ndarray, z1: np.ndarray, X2: np.ndarray, z2: np.ndarray
+) -> np.ndarray:
+    """AMPLITUDE_HP's kernel, pair by pair: the component's, with g(z) g(z') on the product."""
+    hp = AMPLITUDE_HP
+    K = _brute_force_kernel(X1, z1, X2, z2, hp)
+    for i in range(len(X1)):
+        for j in range(len(X2)):
+            assert hp.component_lengthscales is not None
+            d1 = np.sum(((X1[i] - X2[j]) / hp.component_lengthscales) ** 2)
+            part = hp.component_variance * np.exp(-0.5 * d1) * (z1[i] * z2[j]) ** 2.0
+            g = np.exp(-1.5 * (1.0 - z1[i])) * np.exp(-1.5 * (1.0 - z2[j]))
+            K[i, j] = (K[i, j] - part) * g + part
+    return K
+
+
+def test_the_amplitude_gp_is_the_gp_of_its_kernel() -> None:
+    rng = np.random.default_rng(9)
+    X, z, y = rng.random((14, 2)), rng.random(14), rng.standard_normal(14)
+    gp = FidelityGP(2, fidelity_component=True, fidelity_amplitude=True)
+    gp.set_hyperparameters(AMPLITUDE_HP)
+    gp.fit(X, z, y, optimize=False)
+    y_s = (y - y.mean()) / y.std()
+    K = _brute_force_amplitude_kernel(X, z, X, z) + 0.01 * np.eye(14)
+    sign, logdet = np.linalg.slogdet(K)
+    expected = -0.5 * y_s @ np.linalg.solve(K, y_s) - 0.5 * logdet - 7.0 * np.log(2 * np.pi)
+    assert sign > 0
+    assert gp.log_marginal_likelihood() == pytest.approx(expected, rel=1e-9)
+    layout = Layout(2, False, False, component=True, amplitude=True)
+    theta = layout.pack(
+        AMPLITUDE_HP.lengthscales_x,
+        0.7,
+        1.2,
+        0.01,
+        0.0,
+        0.0,
+        component=(np.array([0.3, 3.0]), 0.6, 2.0),
+        amplitude=1.5,
+    )
+    power_prior = 0.5 * np.log(2.0) ** 2 / 0.75
+    value = negative_log_likelihood(theta, X, z, y_s, layout)[0]
+    assert -value == pytest.approx(expected - power_prior)
+    Xq, zq = rng.random((5, 2)), rng.random(5)
+    for queries in (zq, np.full(5, 0.3)):  # several fidelities, and one for every query
+        Kq = _brute_force_amplitude_kernel(X, z, Xq, queries)
+        mean_s = Kq.T @ np.linalg.solve(K, y_s)
+        prior = 1.2 * np.exp(-3.0 * (1.0 - queries)) + 0.6 * queries**4
+        var_s = prior - np.einsum("ij,ij->j", Kq, np.linalg.solve(K, Kq))
+        for z_arg in (queries, float(queries[0])) if np.all(queries == queries[0]) else (queries,):
+            mean, std = gp.predict(Xq, z_arg)
+            np.testing.assert_allclose(mean, y.mean() + y.std() * mean_s, rtol=1e-8)
+            np.testing.assert_allclose(std, y.std() * np.sqrt(var_s), rtol=1e-7)
+    assert gp.prior_std(0.0) == pytest.approx(y.std() * np.sqrt(1.2 * np.exp(-3.0)))
+    cov = gp.posterior_covariance(Xq, zq, 1.0)
+    K1 = _brute_force_amplitude_kernel(X, z, Xq, np.ones(5))
+    Kq = _brute_force_amplitude_kernel(X, z, Xq, zq)
+    prior_cross = np.diag(_brute_force_amplitude_kernel(Xq, zq, Xq, np.ones(5)))
+    expected_cov = prior_cross - np.einsum("ij,ij->j", Kq, np.linalg.solve(K, K1))
+    np.testing.assert_allclose(cov, y.std() ** 2 * expected_cov, rtol=1e-7, atol=1e-12)
+    corr = gp.correlation(Xq, zq, Xq[:2], np.ones(2))
+    Kc = _brute_force_amplitude_kernel(Xq, zq, Xq[:2], np.ones(2))
+    prior = 1.2 * np.exp(-3.0 * (1.0 - zq)) + 0.6 * zq**4
+    np.testing.assert_allclose(corr, Kc / np.sqrt(np.outer(prior, [1.8, 1.8])), rtol=1e-9)
+
+
+def test_the_amplitude_gp_gradients_match_finite_differences() -> None:
+    rng = np.random.default_rng(10)
+    X, z, y = rng.random((14, 2)), rng.random(14), rng.standard_normal(14)
+    gp = FidelityGP(2, fidelity_component=True, fidelity_amplitude=True)
+    gp.set_hyperparameters(AMPLITUDE_HP)
+    gp.fit(X, z, y, optimize=False)
+    Xq = rng.random((4, 2))
+    mean, std, dmean, dstd = gp.mean_and_std(Xq, 0.2, 1.0, with_grad=True)
+    assert dmean is not None and dstd is not None
+    h = 1e-6
+    for j in range(2):
+        step = np.zeros(2)
+        step[j] = h
+        up = gp.mean_and_std(Xq + step, 0.2, 1.0)
+        down = gp.mean_and_std(Xq - step, 0.2, 1.0)
+        np.testing.assert_allclose(dmean[:, j], (up[0] - down[0]) / (2 * h), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(dstd[:, j], (up[1] - down[1]) / (2 * h), rtol=1e-5, atol=1e-7)
+
+
+def test_a_fit_with_the_amplitude_finds_low_fidelities_compressed() -> None:
+    # f(x, z) = g(z) h(x): the same bump at every z, its scale exp(-2 (1 - z))
+    rng = np.random.default_rng(11)
+    z = np.concatenate([rng.uniform(0.0, 0.3, 40), np.ones(10)])
+    X = rng.random((50, 2))
+    h = np.exp(-np.sum((X - 0.6) ** 2, axis=1) / (2 * 0.2**2))
+    y = np.exp(-2.0 * (1.0 - z)) * h
+    gp = FidelityGP(2, fidelity_amplitude=True, seed=0)
+    gp.fit(X, z, y)
+    assert 1.0 < gp.hyperparameters.amplitude_slope <= 3.0
+    plain = FidelityGP(2, numpy_fit=True, seed=0)
+    plain.fit(X, z, y)
+    assert gp.log_marginal_likelihood() > plain.log_marginal_likelihood()
+    # a small difference at z = 0 predicts a large one at z_max
+    Xq = np.array([[0.6, 0.6], [0.3, 0.3]])
+    mean, _ = gp.predict(Xq, 1.0)
+    assert mean[0] - mean[1] > 0.5

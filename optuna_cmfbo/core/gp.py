@@ -45,6 +45,7 @@ from optuna_cmfbo.core.kernel import (
 )
 from optuna_cmfbo.core.likelihood import (
     Layout,
+    amplitude_weight,
     component_phi,
     fidelity_pairs,
     negative_log_likelihood,
@@ -75,6 +76,9 @@ _WARP_BOUNDS = (0.2, 5.0)
 _COMPONENT_VARIANCE_START = 0.05
 _COMPONENT_VARIANCE_MIN = 1e-3
 _COMPONENT_POWER_BOUNDS = (0.25, 4.0)
+# The slope b of the amplitude g(z) = exp(-b (1 - z)) of the product term
+# (``fidelity_amplitude``): g(z_min) between 1 and exp(-3) = 0.05.
+_AMPLITUDE_BOUNDS = (0.0, 3.0)
 
 _blas_controller: Any = None  # threadpoolctl.ThreadpoolController, created on first use
 
@@ -207,6 +211,9 @@ class GPHyperparameters:
         s1^2 k_SE(x, x'; l1) z^p z'^p added to the product kernel (``fidelity_component=True``):
         l1 (d,) its own ARD length scales, s1^2 its variance at z_max, p the power of its weight;
         None, 0, 1: no component.
+    amplitude_slope: b of the product term's amplitude g(z) = exp(-b (1 - z)) at fidelity z
+        (``FidelityGP(fidelity_amplitude=True)``): its variance there is s^2 g(z)^2; 0: the
+        same amplitude at every fidelity.
     """
 
     lengthscales_x: np.ndarray
@@ -220,6 +227,7 @@ class GPHyperparameters:
     component_lengthscales: np.ndarray | None = None
     component_variance: float = 0.0
     component_power: float = 1.0
+    amplitude_slope: float = 0.0
 
     @property
     def has_component(self) -> bool:
@@ -263,6 +271,7 @@ class _Posterior:
     X_scaled1: np.ndarray | None = None  # (n, d) X / component_lengthscales (with a component)
     sq_norms1: np.ndarray | None = None  # (n,) squared row norms of X_scaled1
     phi: np.ndarray | None = None  # (n,) the component's weights z^p of the training rows
+    g: np.ndarray | None = None  # (n,) the amplitudes g(z) of the training rows (slope b != 0)
     # query fidelity (one float for every query) -> its fidelity-kernel column (n, 1) and, with
     # a component, its weight column phi(z_train) phi(z) (n, 1): an acquisition's local search
     # asks for the same one or two fidelities at every step (``FidelityGP._cross_fidelity``)
@@ -320,6 +329,11 @@ class FidelityGP:
             variance s1^2 and the power p fitted (``core.likelihood``): a parameter that matters
             only near z_max gets a short l1 while the low-z data set l_x long. Not with
             ``fidelity_lengthscales`` or ``fidelity_warp``.
+        fidelity_amplitude: the product term's amplitude depends on z, s^2 g(z) g(z') k_x k_z
+            with g(z) = exp(-b (1 - z)), b fitted in [0, 3] (``core.likelihood``): low
+            fidelities whose values are compressed (an easy task most settings solve) are the
+            same function at a smaller scale, so that their small differences predict large
+            ones at z_max, instead of a short l_z that decorrelates them.
 
     NOTE (z_trend): with the constant mean, a point that no observation explains at z_max
     is predicted at the mean of all data, most of them cheap low-z evaluations whose returns
@@ -365,6 +379,7 @@ class FidelityGP:
         numpy_fit: bool = False,
         z_trend: bool = False,
         fidelity_component: bool = False,
+        fidelity_amplitude: bool = False,
     ) -> None:
         if dim_x < 1:
             raise ValueError(f"dim_x must be >= 1, got dim_x={dim_x!r}")
@@ -408,6 +423,7 @@ class FidelityGP:
         self._numpy_fit = bool(numpy_fit) and self._has_fidelity
         self._z_trend = bool(z_trend) and self._has_fidelity
         self._fidelity_component = bool(fidelity_component) and self._has_fidelity
+        self._fidelity_amplitude = bool(fidelity_amplitude) and self._has_fidelity
         self._trend_slope = 0.0
         self._layout = Layout(
             self._dim_x,
@@ -417,6 +433,7 @@ class FidelityGP:
             self._lengthscale_z_prior,
             self._fidelity_warp,
             self._fidelity_component,
+            self._fidelity_amplitude,
         )
         self._rng = np.random.default_rng(seed)
         self._warm_start = bool(warm_start)
@@ -549,6 +566,7 @@ class FidelityGP:
             or self._fidelity_warp
             or self._numpy_fit
             or self._fidelity_component
+            or self._fidelity_amplitude
         ):
             self._optimize_numpy(X, z, y_s)
             return
@@ -597,6 +615,8 @@ class FidelityGP:
                 (log(_COMPONENT_VARIANCE_MIN), log(self._var_bounds[1])),
                 (log(_COMPONENT_POWER_BOUNDS[0]), log(_COMPONENT_POWER_BOUNDS[1])),
             ]
+        if lay.amplitude:
+            bounds.append(_AMPLITUDE_BOUNDS)
         lo = np.array([b[0] for b in bounds])
         hi = np.array([b[1] for b in bounds])
         span = hi - lo
@@ -614,10 +634,13 @@ class FidelityGP:
                 start.warp_a,
                 start.warp_b,
                 self._component_of(start),
+                start.amplitude_slope,
             )
             theta0 = np.clip(theta0, lo + 1e-4 * span, hi - 1e-4 * span)
             if lay.slope:  # 0 (the product kernel) stays exactly 0: not a bound
                 theta0[self._dim_x + 3] = start.lengthscale_slope
+            if lay.amplitude:  # the same for b = 0 (one amplitude)
+                theta0[lay.amplitude_index] = start.amplitude_slope
             factr = _WARM_FACTR if warm_run else _COLD_FACTR
             options = {
                 "maxiter": self._warm_max_iters if warm_run else self._max_iters,
@@ -656,7 +679,18 @@ class FidelityGP:
             wa, wb = lay.unpack_warp(res.x)
             l1, s1, p = lay.unpack_component(res.x)
             hp = GPHyperparameters(
-                l0, lz, s2, eta, a, c if lay.noise_slope else 0.0, wa, wb, l1, s1, p
+                l0,
+                lz,
+                s2,
+                eta,
+                a,
+                c if lay.noise_slope else 0.0,
+                wa,
+                wb,
+                l1,
+                s1,
+                p,
+                lay.unpack_amplitude(res.x),
             )
             if best is None or log_lik > best[0]:
                 best = (log_lik, hp)
@@ -792,6 +826,7 @@ class FidelityGP:
             component_lengthscales=np.full(self._dim_x, 0.5) if self._fidelity_component else None,
             component_variance=_COMPONENT_VARIANCE_START if self._fidelity_component else 0.0,
             component_power=1.0,
+            amplitude_slope=0.0,
         )
 
     def _component_of(self, hp: GPHyperparameters) -> tuple[np.ndarray, float, float] | None:
@@ -823,6 +858,7 @@ class FidelityGP:
             else None,
             component_variance=float(log_uniform(0.01, 1.0)) if self._fidelity_component else 0.0,
             component_power=float(log_uniform(0.5, 2.0)) if self._fidelity_component else 1.0,
+            amplitude_slope=float(self._rng.uniform(0.0, 2.0)) if self._fidelity_amplitude else 0.0,
         )
 
     def _validated(self, hp: GPHyperparameters) -> GPHyperparameters:
@@ -872,6 +908,11 @@ class FidelityGP:
                     f"component_power must be > 0, got component_power={hp.component_power!r}"
                 )
             l1, s1, power = l1.copy(), float(hp.component_variance), float(hp.component_power)
+        amplitude = float(hp.amplitude_slope) if self._has_fidelity else 0.0
+        if not (np.isfinite(amplitude) and amplitude >= 0):
+            raise ValueError(
+                f"amplitude_slope must be >= 0, got amplitude_slope={hp.amplitude_slope!r}"
+            )
         return GPHyperparameters(
             ls_x.copy(),
             ls_z,
@@ -883,6 +924,7 @@ class FidelityGP:
             l1,
             s1,
             power,
+            amplitude,
         )
 
     def _check_data(
@@ -929,9 +971,13 @@ class FidelityGP:
             K = hp.variance * fidelity_x_kernel(D, r, r, self._dim_x)[0]
         else:
             K = hp.variance * np.exp(-0.5 * D)
+        g = None
         if z is not None:
             wz = self.warp_fidelity(z)
             K *= fidelity_kernel(wz, wz, hp.lengthscale_z)
+            if hp.amplitude_slope != 0.0:
+                g = amplitude_weight(z, hp.amplitude_slope)
+                K *= np.outer(g, g)
         K1 = self._component(X, z, X, z)
         if K1 is not None:
             K += K1
@@ -960,6 +1006,7 @@ class FidelityGP:
             X_scaled1,
             sq_norms1,
             phi,
+            g,
         )
 
     def _component(
@@ -994,12 +1041,21 @@ class FidelityGP:
             return None
         return hp.component_variance * np.exp(-0.5 * scaled_sqdist(X1, X2, l1))
 
+    def _amplitude(self, z: np.ndarray | float) -> np.ndarray:
+        """g(z) (m,), the product term's amplitude at z (ones unless ``fidelity_amplitude``)."""
+        return amplitude_weight(z, self._hp.amplitude_slope)
+
     def _prior_variance(self, z: np.ndarray | None, m: int) -> np.ndarray:
         """Prior variance k(p, p) (standardised units) at m points of fidelities z, (m,)."""
         hp = self._hp
-        if z is None or not hp.has_component:
+        if z is None:
             return np.full(m, hp.variance)
-        return hp.variance + hp.component_variance * component_phi(z, hp.component_power) ** 2
+        main = np.full(m, hp.variance)
+        if hp.amplitude_slope != 0.0:
+            main = main * self._amplitude(np.broadcast_to(z, (m,))) ** 2
+        if not hp.has_component:
+            return main
+        return main + hp.component_variance * component_phi(z, hp.component_power) ** 2
 
     def _mean_at(self, z: np.ndarray | None, m: int) -> np.ndarray:
         """Prior mean (objective units) at m points of fidelities z: y_mean + slope z."""
@@ -1089,8 +1145,14 @@ class FidelityGP:
             return self._columns_at(one)[0]
         wq = self.warp_fidelity(zq)
         if wq.size > 1 and not np.isinf(lz) and np.all(wq == wq[0]):
-            return np.exp(-0.5 * ((post.w - wq[0]) / lz) ** 2)[:, None]
-        return fidelity_kernel(post.w, wq, lz)
+            column = np.exp(-0.5 * ((post.w - wq[0]) / lz) ** 2)
+            if post.g is not None:
+                column = column * post.g * self._amplitude(zq[0])[0]
+            return column[:, None]
+        k = fidelity_kernel(post.w, wq, lz)
+        if post.g is not None:
+            k = k * np.outer(post.g, self._amplitude(zq))
+        return k
 
     def _cross_phi(self, zq: np.ndarray, one: float | None = None) -> np.ndarray:
         """np.outer(phi(z_train), phi(zq)) (n, m) of the component, or the column (n, 1) that
@@ -1118,6 +1180,8 @@ class FidelityGP:
         hp = self._hp
         w_one = self.warp_fidelity(one)[0]
         fidelity = np.exp(-0.5 * ((post.w - w_one) / hp.lengthscale_z) ** 2)[:, None]
+        if post.g is not None:  # the amplitudes g(z_i) g(one)
+            fidelity *= (post.g * self._amplitude(one)[0])[:, None]
         weight = None
         if post.phi is not None:
             weight = (post.phi * component_phi(one, hp.component_power)[0])[:, None]
@@ -1141,6 +1205,8 @@ class FidelityGP:
         if post.z is None or zq is None:
             return hp.variance * np.exp(-0.5 * D), None
         kz = fidelity_kernel(self.warp_fidelity(post.z), self.warp_fidelity(zq), hp.lengthscale_z)
+        if post.g is not None:
+            kz = kz * np.outer(post.g, self._amplitude(zq))
         if post.r is None:
             return hp.variance * np.exp(-0.5 * D) * kz, None
         rq = lengthscale_factor(zq, hp.lengthscale_slope)
@@ -1319,6 +1385,8 @@ class FidelityGP:
         if post.z is not None and za is not None and zb is not None:
             dw = self.warp_fidelity(za) - self.warp_fidelity(zb)
             prior = prior * np.exp(-0.5 * (dw / hp.lengthscale_z) ** 2)
+            if hp.amplitude_slope != 0.0:
+                prior = prior * self._amplitude(za) * self._amplitude(zb)
             if post.r is not None:
                 ra = lengthscale_factor(za, hp.lengthscale_slope)
                 rb = lengthscale_factor(zb, hp.lengthscale_slope)
@@ -1354,6 +1422,8 @@ class FidelityGP:
             k = hp.variance * kernel_correlation(
                 X1, wa, X2, wb, hp.lengthscales_x, hp.lengthscale_z
             )
+            if hp.amplitude_slope != 0.0:
+                k = k * np.outer(self._amplitude(za), self._amplitude(zb))
             norm = np.sqrt(
                 np.outer(self._prior_variance(za, za.size), self._prior_variance(zb, zb.size))
             )
@@ -1408,6 +1478,8 @@ def _pinned(bounds: list[tuple[float, float]], layout: Layout) -> list[tuple[flo
         i += 1
     if layout.warp:  # log a_w = log b_w = 0: no warping
         pinned[i] = pinned[i + 1] = (0.0, 0.0)
+    if layout.amplitude:  # b = 0: one amplitude
+        pinned[layout.amplitude_index] = (0.0, 0.0)
     return pinned
 
 

@@ -12,13 +12,16 @@ With a = 0 and c = 0 it is the product SE kernel of paper eq. 7 (core.kernel.pro
 With ``component`` the kernel has one more term, s1^2 exp(-0.5 D1) z^p z'^p, D1 the squared
 distance of x under its own length scales l1: a part of f that only fidelities near z_max show
 (``FidelityGP(fidelity_component=True)``; not with a != 0 or the warping of z).
+With ``amplitude`` the first term carries g(z) g(z'), g(z) = exp(-b u), b >= 0 fitted: low
+fidelities that compress the values (an easy task that most settings solve) as a smaller
+amplitude of the same function, not as decorrelation (``FidelityGP(fidelity_amplitude=True)``).
 GPy has no such kernel, so the fit is done here with scipy's L-BFGS-B on
 
     theta = (log l0 (d), log l_z, log s^2, log eta, [a], [c], [log a_w, log b_w],
-             [log l1 (d), log s1^2, log p])
+             [log l1 (d), log s1^2, log p], [b])
 
-([a] with fidelity_lengthscales, [c] with fidelity_noise; a and c linear, so that 0 is inside
-their bounds and has a gradient), returning the negative log
+([a] with fidelity_lengthscales, [c] with fidelity_noise, [b] with fidelity_amplitude; a, c
+and b linear, so that 0 is inside their bounds and has a gradient), returning the negative log
 marginal likelihood (minus the log priors with ``priors``) and its analytic gradient:
 d nll / d theta = -0.5 sum_ij (alpha alpha^T - K^-1)_ij dK_ij / d theta.
 
@@ -56,7 +59,8 @@ _BAD_VALUE = 1e25
 @dataclass(frozen=True)
 class Layout:
     """Which entries theta has: d log length scales, log l_z, log s^2, log eta, [a], [c],
-    [log a_w, log b_w] (the Kumaraswamy warping of z, ``warp``)."""
+    [log a_w, log b_w] (the Kumaraswamy warping of z, ``warp``), [log l1 (d), log s1^2, log p]
+    (``component``), [b] (the amplitude's slope, ``amplitude``)."""
 
     dim: int
     slope: bool
@@ -65,10 +69,20 @@ class Layout:
     lengthscale_z_prior: bool = True
     warp: bool = False
     component: bool = False
+    amplitude: bool = False
 
     @property
     def size(self) -> int:
+        return self.amplitude_index + int(self.amplitude)
+
+    @property
+    def amplitude_index(self) -> int:
+        """Index of b in theta (where it would be without ``amplitude``)."""
         return self.component_index + (self.dim + 2) * int(self.component)
+
+    def unpack_amplitude(self, theta: np.ndarray) -> float:
+        """b of the amplitude g(z) = exp(-b (1 - z)); 0 without ``amplitude``."""
+        return float(theta[self.amplitude_index]) if self.amplitude else 0.0
 
     @property
     def warp_index(self) -> int:
@@ -118,8 +132,10 @@ class Layout:
         warp_a: float = 1.0,
         warp_b: float = 1.0,
         component: tuple[np.ndarray, float, float] | None = None,
+        amplitude: float = 0.0,
     ) -> np.ndarray:
-        """theta from the parameter values; ``component`` is (l1 (d,), s1^2, p)."""
+        """theta from the parameter values; ``component`` is (l1 (d,), s1^2, p), ``amplitude``
+        the slope b."""
         parts = [np.log(np.asarray(l0, dtype=float)), np.log([lz, s2, eta])]
         if self.slope:
             parts.append(np.array([a]))
@@ -132,7 +148,18 @@ class Layout:
                 raise ValueError("a layout with a component needs component=(l1, s1^2, p)")
             l1, s1, p = component
             parts += [np.log(np.asarray(l1, dtype=float)), np.log([s1, p])]
+        if self.amplitude:
+            parts.append(np.array([amplitude]))
         return np.concatenate(parts)
+
+
+def amplitude_weight(z: np.ndarray | float, slope: float) -> np.ndarray:
+    """g(z) = exp(-slope (1 - z)) (n,), z clipped to [0, 1]: the amplitude of the product
+    term at fidelity z relative to z_max (g(z_max) = 1; ones where slope = 0)."""
+    z = np.clip(np.asarray(z, dtype=float).reshape(-1), 0.0, 1.0)
+    if slope == 0.0:
+        return np.ones_like(z)
+    return np.exp(-slope * (1.0 - z))
 
 
 def component_phi(z: np.ndarray | float, p: float) -> np.ndarray:
@@ -254,6 +281,9 @@ def negative_log_likelihood(
     np.exp(kz, out=kz)
     Ks = s2 * kx
     Ks *= kz
+    if layout.amplitude:
+        g = np.exp(-layout.unpack_amplitude(theta) * u)
+        Ks *= np.outer(g, g)
     noise = eta + c * u**2
     l1, s1, p = layout.unpack_component(theta)
     if l1 is not None:
@@ -319,6 +349,9 @@ def negative_log_likelihood(
         log_p = float(theta[i + d + 1])
         nll += 0.5 * log_p**2 / _COMPONENT_LOG_POWER_PRIOR_VARIANCE
         grad_ll[i + d + 1] -= log_p / _COMPONENT_LOG_POWER_PRIOR_VARIANCE
+    if layout.amplitude:
+        # dKs/db = -Ks (u + u'): 0.5 sum(W Ks (-(u + u'))) = -sum_i u_i (W Ks 1)_i (symmetric)
+        grad_ll[layout.amplitude_index] = -float(WK.sum(1) @ u)
     if layout.priors:
         ls_index = list(range(d)) + ([d] if layout.lengthscale_z_prior else [])
         if l1 is not None:
