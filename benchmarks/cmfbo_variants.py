@@ -156,6 +156,10 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "r10": {"local_radius": 0.1},
     # the product term's amplitude exp(-b (1 - z)), b fitted (twentieth session)
     "amp": {"fidelity_amplitude": True},
+    # a climb that reaches z_max keeps its last lower level's x (twentieth session)
+    "keepx": {"climb_keeps_x": True},
+    # a climb's z_max step stays where the last lower level's mean is within its threshold
+    "anchor": {"anchor_z_max_step": True},
 }
 
 

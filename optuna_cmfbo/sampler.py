@@ -191,6 +191,14 @@ class CMFBOSampler(FidelityGPSampler):
             of a z_max step from it (``progressive_acquisition(jump_keeps_x=)``). Opt-in:
             ``partial`` 11 of 20 seeds against the default's 15 (docs/race.md, "Seventeenth
             session of issue 6").
+        climb_keeps_x: a climb of Algorithm 1 that reaches z_max evaluates its last lower
+            level's x there instead of a z_max step from it
+            (``progressive_acquisition(climb_keeps_x=)``). Opt-in (docs/race.md, "Twentieth
+            session of issue 6").
+        anchor_z_max_step: a climb's z_max step may not lower the posterior mean at its last
+            lower level by more than that level's threshold
+            (``progressive_acquisition(anchor_z_max_step=)``). Opt-in (docs/race.md,
+            "Twentieth session of issue 6").
         numpy_fit: fit the GP's hyperparameters with ``core.likelihood`` (numpy, scipy's
             L-BFGS-B, analytic gradient) instead of GPy: the same product kernel and likelihood,
             a cheaper fit (``FidelityGP(numpy_fit=True)``): a trial at 100 / 7 + z in 0.05 s
@@ -336,6 +344,8 @@ class CMFBOSampler(FidelityGPSampler):
         z_max_acquisition: str = "logei",
         jump_cost: float | None = None,
         jump_keeps_x: bool = False,
+        climb_keeps_x: bool = False,
+        anchor_z_max_step: bool = False,
         skip_levels: str | None = None,
         fidelity_warp: bool = False,
         refocus: bool = False,
@@ -457,6 +467,8 @@ class CMFBOSampler(FidelityGPSampler):
             raise ValueError(f"jump_cost must be None or in (0, 1], got jump_cost={jump_cost!r}")
         self._jump_cost = None if jump_cost is None else float(jump_cost)
         self._jump_keeps_x = _boolean("jump_keeps_x", jump_keeps_x)
+        self._climb_keeps_x = _boolean("climb_keeps_x", climb_keeps_x)
+        self._anchor_z_max_step = _boolean("anchor_z_max_step", anchor_z_max_step)
         if skip_levels not in (None, "z_max", "any", "promising"):
             raise ValueError(
                 "skip_levels must be None, 'z_max', 'any' or 'promising', got "
@@ -654,6 +666,8 @@ class CMFBOSampler(FidelityGPSampler):
             cost_ratio=cost_ratio,
             jump_cost=self._jump_cost,
             jump_keeps_x=self._jump_keeps_x,
+            climb_keeps_x=self._climb_keeps_x,
+            anchor_z_max_step=self._anchor_z_max_step,
             skip_levels=self._skip_levels,
             refocus=self._refocus,
             flat_lengthscale=self._flat_lengthscale,

@@ -433,6 +433,58 @@ def test_a_stop_that_costs_nearly_a_full_evaluation_jumps_to_z_max() -> None:
     assert kept.sigma == pytest.approx(float(gp.predict(stop.x[None], 1.0)[1][0]))
 
 
+def test_a_climb_that_reaches_z_max_keeps_its_last_lower_x_with_climb_keeps_x() -> None:
+    gp = _gp_with_data_at([0.0, 0.25, 0.5, 0.75, 1.0])
+    epsilon = 1e9  # everything known: climb to z_max, where a z_max step would move x
+    moved = _run(gp, epsilon, local_radius=np.inf)
+    kept = _run(gp, epsilon, local_radius=np.inf, climb_keeps_x=True)
+    assert moved.z == kept.z == 1.0 and kept.z_path == moved.z_path
+    below = kept.x_path[-2]  # the x of the last level below z_max
+    np.testing.assert_array_equal(kept.x, below)
+    np.testing.assert_array_equal(kept.x_path[-1], below)
+    assert not np.array_equal(moved.x, moved.x_path[-2])  # the z_max step moved it
+    assert kept.sigma == pytest.approx(float(gp.predict(below[None], 1.0)[1][0]))
+    stop = _gp_with_data_at([0.0, 0.25])  # a climb that stops below z_max: unchanged
+    one = _run(stop, 0.1 * stop.y_range)
+    other = _run(stop, 0.1 * stop.y_range, climb_keeps_x=True)
+    assert one.z == other.z == 0.5
+    np.testing.assert_array_equal(one.x, other.x)
+
+
+def test_the_anchored_acquisition_is_penalised_below_the_floor_with_its_gradient() -> None:
+    from optuna_cmfbo.core.acquisition import UCB
+    from optuna_cmfbo.core.progressive import _Anchored
+
+    gp = _gp_with_data_at([0.0, 0.25, 0.5])
+    base = UCB(gp, 1.0, 2.0, 1.0)
+    X = np.linspace(0.02, 0.98, 9)[:, None]
+    mean = gp.predict(X, 0.5)[0]
+    floor = float(np.mean(mean)) + 1e-3  # between the means: no point on the kink
+    anchored = _Anchored(base, gp, 0.5, floor, 7.0)
+    expected = base(X) - 7.0 * np.maximum(floor - mean, 0.0)
+    np.testing.assert_allclose(anchored(X), expected)
+    assert np.any(anchored(X) < base(X)) and np.any(anchored(X) == base(X))
+    value, grad = anchored.value_and_grad(X)
+    np.testing.assert_allclose(value, expected)
+    h = 1e-6
+    numeric = (anchored(X + h) - anchored(X - h)) / (2 * h)
+    np.testing.assert_allclose(grad[:, 0], numeric, rtol=1e-4, atol=1e-4)
+
+
+def test_an_anchored_z_max_step_keeps_the_lower_levels_mean_within_its_threshold() -> None:
+    gp = _gp_with_data_at([0.0, 0.25, 0.5, 0.75])
+    epsilon = 0.1 * gp.y_range
+    free = _run(gp, 1e9, local_radius=np.inf)
+    assert free.z == 1.0
+    for eps in (1e9, epsilon):
+        result = _run(gp, eps, local_radius=np.inf, anchor_z_max_step=True)
+        if result.z < 1.0:
+            continue
+        below, start = result.z_path[-2], result.x_path[-2]
+        floor = float(gp.predict(start[None], below)[0][0]) - min(eps, 1e9)
+        assert float(gp.predict(result.x[None], below)[0][0]) >= floor - 1e-6
+
+
 def test_posterior_covariance_matches_the_direct_formula() -> None:
     from optuna_cmfbo.core.kernel import product_kernel
 

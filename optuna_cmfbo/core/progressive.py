@@ -249,6 +249,39 @@ class _Promising:
         return value - self.weight * shortfall, grad + self.weight * slope[:, None] * top_grad
 
 
+class _Anchored:
+    """a(x) - w relu(floor - mu(x, z_below)): a z_max step's acquisition, penalised where the
+    posterior mean at the climb's last level below z_max falls under ``floor``
+    (``anchor_z_max_step``): the step stays in the region that the lower fidelity found good.
+    """
+
+    def __init__(
+        self, acquisition: Acquisition, gp: FidelityGP, z_below: float, floor: float, weight: float
+    ) -> None:
+        self.acquisition = acquisition
+        self.gp = gp
+        self.z_below = float(z_below)
+        self.floor = float(floor)
+        self.weight = float(weight)
+
+    @property
+    def value_scale(self) -> float:
+        return float(self.gp.y_scale)
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        mean = self.gp.mean_and_std(X, self.z_below, self.z_below)[0]
+        return self.acquisition(X) - self.weight * np.maximum(self.floor - mean, 0.0)
+
+    def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        value, grad = self.acquisition.value_and_grad(X)
+        mean, _, dmean, _ = self.gp.mean_and_std(X, self.z_below, self.z_below, with_grad=True)
+        assert dmean is not None
+        short = self.floor - mean
+        below = short > 0
+        penalty = np.where(below, short, 0.0)
+        return value - self.weight * penalty, grad + self.weight * below[:, None] * dmean
+
+
 def _maximize_promising(
     chooser: _Promising,
     starts: np.ndarray,
@@ -517,6 +550,8 @@ def progressive_acquisition(
     promising_offset: float = 0.0,
     promising_method: str = "penalty",
     snap_to_z_max: bool = False,
+    climb_keeps_x: bool = False,
+    anchor_z_max_step: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -580,6 +615,15 @@ def progressive_acquisition(
             z_max goes to z_max (Algorithm 1's climbs, without a warped z): by the fidelity
             kernel's own length scale such a level is nearly z_max, costs nearly a full
             evaluation, and cannot be the answer.
+        climb_keeps_x: a climb of Algorithm 1 that reaches z_max evaluates the x of its last
+            level below z_max there instead of taking a z_max step (log EI or UCB) from it:
+            the x that the lower fidelities chose, not the one the z_max uncertainty draws
+            away (the jump's ``jump_keeps_x`` for the climb itself).
+        anchor_z_max_step: a climb's step at z_max (log EI or UCB from the last lower level's
+            x) may not lower the posterior mean at that lower level by more than its threshold
+            (max(epsilon, epsilon_floor) there): an exact penalty of weight 10 / threshold
+            (``_Anchored``), so that the z_max uncertainty does not draw x out of the region
+            the lower fidelities found good.
         cost_ratio, jump_cost: z -> lambda(z) / lambda(z_max) (a cost model), and a fraction:
             when Algorithm 1 stops at a z < z_max whose cost is at least ``jump_cost`` of a
             full evaluation, the query goes to z_max instead (a z_max step from that x): an
@@ -857,11 +901,21 @@ def progressive_acquisition(
         acquisition, x, value, sigma = global_argmax(z, promising=promising_start)
         z_path, x_path = [z], [x]
 
-        def climb_to(z: float, start: np.ndarray) -> tuple[UCB, np.ndarray, float, float]:
-            """The argmax at fidelity z started at ``start`` (log EI at z_max when asked)."""
+        def climb_to(
+            z: float, start: np.ndarray, below: float | None = None
+        ) -> tuple[UCB, np.ndarray, float, float]:
+            """The argmax at fidelity z started at ``start`` (log EI at z_max when asked);
+            ``below``: the climb's last level under z_max, to which ``anchor_z_max_step``
+            anchors a z_max step."""
             acquisition = UCB(gp, z, beta_at(z), z_max)
-            if use_ei and z >= z_max:
-                x, _ = local(LogEI(gp, z_max, ei_best()), start.copy())
+            anchored = anchor_z_max_step and below is not None and z >= z_max
+            if (use_ei or anchored) and z >= z_max:
+                chooser: Acquisition = LogEI(gp, z_max, ei_best()) if use_ei else acquisition
+                if anchored and below is not None:
+                    threshold = max(eps_at(below), 1e-12)
+                    floor = float(gp.predict(start[None, :], below)[0][0]) - threshold
+                    chooser = _Anchored(chooser, gp, below, floor, 10.0 / threshold)
+                x, _ = local(chooser, start.copy())
                 value = float(acquisition(x[None, :])[0])
             else:
                 x, value = local(acquisition, start.copy())
@@ -876,8 +930,12 @@ def progressive_acquisition(
 
         snap = 0.5 if snap_to_z_max else 0.0
         while z < z_max and sigma < eps_at(z):
+            below = z
             z = _raised(z, step, z_max, warp, snap)
-            acquisition, x, value, sigma = climb_to(z, x)
+            if climb_keeps_x and z >= z_max:
+                acquisition, value, sigma = scored(z, x)
+            else:
+                acquisition, x, value, sigma = climb_to(z, x, below)
             z_path.append(z)
             x_path.append(x)
         refocused_from = None
