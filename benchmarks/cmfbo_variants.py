@@ -110,6 +110,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "refocus": {"refocus": True},
     "beta4": {"beta_scale": 0.25},
     "beta10": {"beta_scale": 0.1},
+    "beta2": {"beta_scale": 0.5},
     "npfit": {"numpy_fit": True},
     "trend": {"z_trend": True},  # "gls" was its GLS form (commit c1abe57), dropped
     "rn3": {"redundant_noise_floor": 0.3},

@@ -25,6 +25,7 @@ import argparse
 import math
 import re
 from collections import Counter, defaultdict
+from dataclasses import dataclass, field
 
 import numpy as np
 import optuna
@@ -61,6 +62,57 @@ def _z_max_reasons(study: optuna.Study, upto: int) -> Counter[str]:
     return counts
 
 
+@dataclass
+class Seeds:
+    """What ``read_seeds`` found, by sampler name and seed: the cost to the target (inf where it
+    was never reached), (z_max evaluations, cost below z_max) until it, and why CMFBO asked its
+    z_max queries until it (``_z_max_reasons``)."""
+
+    costs: dict[str, dict[int, float]] = field(default_factory=lambda: defaultdict(dict))
+    spend: dict[str, dict[int, tuple[int, float]]] = field(
+        default_factory=lambda: defaultdict(dict)
+    )
+    reasons: dict[str, Counter[str]] = field(default_factory=lambda: defaultdict(Counter))
+
+
+def read_seeds(
+    storages: list[str], function: str, noise: float, fraction: float, budget: float
+) -> Seeds:
+    """Every finished study of ``function`` at ``noise`` in ``storages``, grouped by sampler.
+
+    A study that neither reached the target nor spent ``budget`` is left out (and named on
+    stdout); a (sampler, seed) in two storages is an error (SystemExit).
+    """
+    fn = get_function(function)
+    threshold = float(fn.optimal_value) - race.regret_target(function, fraction)
+    suffix = f"-noise{noise:g}" if noise > 0 else ""
+    pattern = re.compile(rf"race-{re.escape(function)}-(.+)-seed(\d+){re.escape(suffix)}$")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    seeds = Seeds()
+    for url in storages:
+        for summary in optuna.get_all_study_summaries(url):
+            match = pattern.match(summary.study_name)
+            if match is None:
+                continue
+            sampler, seed = match.group(1), int(match.group(2))
+            study = optuna.load_study(study_name=summary.study_name, storage=url)
+            run = race.result_of_study(study, function, sampler, seed)
+            if seed in seeds.costs[sampler]:
+                raise SystemExit(f"{sampler} seed {seed} is in two storages")
+            cost = run.cost_to_reach(threshold)
+            if not math.isfinite(cost) and float(run.cost.sum()) < budget - 1e-9:
+                print(f"left out: {summary.study_name} (unfinished, {run.n_trials} trials)")
+                continue
+            seeds.costs[sampler][seed] = cost
+            # where the cost went until the target (the whole run where it was never reached)
+            hits = np.nonzero(run.best >= threshold)[0]
+            upto = int(hits[0]) + 1 if hits.size else run.n_trials
+            top = run.at_z_max[:upto]
+            seeds.spend[sampler][seed] = (int(top.sum()), float(run.cost[:upto][~top].sum()))
+            seeds.reasons[sampler].update(_z_max_reasons(study, upto))
+    return seeds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("storages", nargs="+", help="Optuna storage URLs")
@@ -71,35 +123,9 @@ def main() -> None:
     args = parser.parse_args()
     if not 0 < args.fraction < 1:
         parser.error(f"--fraction must be in (0, 1), got {args.fraction}")
-    fn = get_function(args.function)
-    threshold = float(fn.optimal_value) - race.regret_target(args.function, args.fraction)
     suffix = f"-noise{args.noise:g}" if args.noise > 0 else ""
-    pattern = re.compile(rf"race-{re.escape(args.function)}-(.+)-seed(\d+){re.escape(suffix)}$")
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    costs: dict[str, dict[int, float]] = defaultdict(dict)
-    spend: dict[str, dict[int, tuple[int, float]]] = defaultdict(dict)
-    reasons: dict[str, Counter[str]] = defaultdict(Counter)
-    for url in args.storages:
-        for summary in optuna.get_all_study_summaries(url):
-            match = pattern.match(summary.study_name)
-            if match is None:
-                continue
-            sampler, seed = match.group(1), int(match.group(2))
-            study = optuna.load_study(study_name=summary.study_name, storage=url)
-            run = race.result_of_study(study, args.function, sampler, seed)
-            if seed in costs[sampler]:
-                raise SystemExit(f"{sampler} seed {seed} is in two storages")
-            cost = run.cost_to_reach(threshold)
-            if not math.isfinite(cost) and float(run.cost.sum()) < args.budget - 1e-9:
-                print(f"left out: {summary.study_name} (unfinished, {run.n_trials} trials)")
-                continue
-            costs[sampler][seed] = cost
-            # where the cost went until the target (the whole run where it was never reached)
-            hits = np.nonzero(run.best >= threshold)[0]
-            upto = int(hits[0]) + 1 if hits.size else run.n_trials
-            top = run.at_z_max[:upto]
-            spend[sampler][seed] = (int(top.sum()), float(run.cost[:upto][~top].sum()))
-            reasons[sampler].update(_z_max_reasons(study, upto))
+    found = read_seeds(args.storages, args.function, args.noise, args.fraction, args.budget)
+    costs, spend, reasons = found.costs, found.spend, found.reasons
     if not costs:
         raise SystemExit(f"no study of {args.function}{suffix} in {args.storages}")
     print(
