@@ -161,6 +161,9 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "keepx": {"climb_keeps_x": True},
     # a climb's z_max step stays where the last lower level's mean is within its threshold
     "anchor": {"anchor_z_max_step": True},
+    # the first model-based proposals at random x at z_max until 2 / 3 are observed there
+    "zs2": {"z_max_startup": 2},
+    "zs3": {"z_max_startup": 3},
 }
 
 

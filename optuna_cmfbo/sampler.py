@@ -199,6 +199,10 @@ class CMFBOSampler(FidelityGPSampler):
             lower level by more than that level's threshold
             (``progressive_acquisition(anchor_z_max_step=)``). Opt-in (docs/race.md,
             "Twentieth session of issue 6").
+        z_max_startup: after the start-up trials at z_min, the first proposals go to random x at
+            z_max until this many trials were observed there (GPSampler's random start-up, at
+            the fidelity that counts); 0: none. Opt-in (docs/race.md, "Twentieth session of
+            issue 6").
         numpy_fit: fit the GP's hyperparameters with ``core.likelihood`` (numpy, scipy's
             L-BFGS-B, analytic gradient) instead of GPy: the same product kernel and likelihood,
             a cheaper fit (``FidelityGP(numpy_fit=True)``): a trial at 100 / 7 + z in 0.05 s
@@ -346,6 +350,7 @@ class CMFBOSampler(FidelityGPSampler):
         jump_keeps_x: bool = False,
         climb_keeps_x: bool = False,
         anchor_z_max_step: bool = False,
+        z_max_startup: int = 0,
         skip_levels: str | None = None,
         fidelity_warp: bool = False,
         refocus: bool = False,
@@ -469,6 +474,13 @@ class CMFBOSampler(FidelityGPSampler):
         self._jump_keeps_x = _boolean("jump_keeps_x", jump_keeps_x)
         self._climb_keeps_x = _boolean("climb_keeps_x", climb_keeps_x)
         self._anchor_z_max_step = _boolean("anchor_z_max_step", anchor_z_max_step)
+        if not (isinstance(z_max_startup, int) and not isinstance(z_max_startup, bool)) or (
+            z_max_startup < 0
+        ):
+            raise ValueError(
+                f"z_max_startup must be an int >= 0, got z_max_startup={z_max_startup!r}"
+            )
+        self._z_max_startup = int(z_max_startup)
         if skip_levels not in (None, "z_max", "any", "promising"):
             raise ValueError(
                 "skip_levels must be None, 'z_max', 'any' or 'promising', got "
@@ -627,6 +639,20 @@ class CMFBOSampler(FidelityGPSampler):
         project = projection(space)
         if not space.has_fidelity:
             return ucb_at_z_max(gp, t, self._n_starts, self._n_candidates, rng, project)
+        if self._z_max_startup and obs.z is not None:
+            n_top = int(np.count_nonzero(obs.z >= 1.0 - FULL_FIDELITY_TOLERANCE))
+            if n_top < self._z_max_startup:  # a random x at z_max, as GPSampler's start-up
+                x = np.asarray(project(rng.random(gp.dim_x)), dtype=float)
+                sigma = float(gp.predict(x[None, :], 1.0)[1][0])
+                value = float(gp.predict(x[None, :], 1.0)[0][0])
+                return Proposal(
+                    x=x,
+                    z=1.0,
+                    z_path=[1.0],
+                    sigma=sigma,
+                    acquisition=value,
+                    trace={"z_max_startup": True, "sigma_path": [sigma], "redundant": False},
+                )
         epsilon = self.scaled_epsilon(gp)
         cost_ratio = None
         if self._jump_cost is not None or self._skip_levels is not None:

@@ -1188,3 +1188,23 @@ def test_confirm_sends_an_observed_x_to_z_max() -> None:
         x = (trial.params["x_0"], trial.params["x_1"])
         seen = [(t.params["x_0"], t.params["x_1"]) for t in study.trials[: trial.number]]
         assert x in seen  # an observed x, evaluated again at z_max
+
+
+def test_z_max_startup_queries_random_x_at_z_max_until_enough_are_observed() -> None:
+    from optuna_cmfbo.test_functions import get_function
+
+    study = optuna.create_study(direction="maximize", sampler=_sampler(z_max_startup=2))
+    study.optimize(get_function("curriculum").make_objective(), n_trials=9)
+    traced = [t for t in study.trials if attrs.TRACE in t.user_attrs]
+    first, second = traced[0], traced[1]  # the first two model-based proposals
+    for trial in (first, second):
+        assert trial.user_attrs[attrs.TRACE]["z_max_startup"] is True
+        assert trial.params["z"] == 1.0
+    assert first.params["x_0"] != second.params["x_0"]
+    assert not any(t.user_attrs[attrs.TRACE].get("z_max_startup") for t in traced[2:])
+    startup = [t for t in study.trials if attrs.TRACE not in t.user_attrs]
+    assert len(startup) == 3 and all(t.params["z"] == 0.0 for t in startup)  # _sampler's
+    with pytest.raises(ValueError, match="z_max_startup"):
+        CMFBOSampler(z_max_startup=-1)
+    with pytest.raises(ValueError, match="z_max_startup"):
+        CMFBOSampler(z_max_startup=True)  # type: ignore[arg-type]
