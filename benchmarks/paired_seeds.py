@@ -25,11 +25,10 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import math
 
 import numpy as np
-from pooled_seeds import read_seeds
+from pooled_seeds import checked_arguments, read_seeds, seed_arguments
 from scipy.stats import binomtest
 
 _RESAMPLES = 10_000
@@ -86,17 +85,10 @@ def compare(a: np.ndarray, b: np.ndarray, seed: int = 0) -> dict[str, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("storages", nargs="+", help="Optuna storage URLs")
-    parser.add_argument("--function", required=True)
+    parser = seed_arguments(__doc__.split("\n")[0])
     parser.add_argument("--a", required=True, help="a sampler name, e.g. cmfbo~beta4")
     parser.add_argument("--b", required=True, help="the sampler to compare with, e.g. gp")
-    parser.add_argument("--noise", type=float, default=0.0)
-    parser.add_argument("--fraction", type=float, default=0.05)
-    parser.add_argument("--budget", type=float, default=40.0)
-    args = parser.parse_args()
-    if not 0 < args.fraction < 1:
-        parser.error(f"--fraction must be in (0, 1), got {args.fraction}")
+    args = checked_arguments(parser)
     found = read_seeds(args.storages, args.function, args.noise, args.fraction, args.budget)
     for name in (args.a, args.b):
         if name not in found.costs:

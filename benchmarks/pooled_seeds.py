@@ -113,16 +113,28 @@ def read_seeds(
     return seeds
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def seed_arguments(description: str) -> argparse.ArgumentParser:
+    """A parser with the arguments of ``read_seeds``: storages, --function, --noise,
+    --fraction, --budget (``--fraction`` checked by ``checked_arguments``)."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("storages", nargs="+", help="Optuna storage URLs")
     parser.add_argument("--function", required=True)
     parser.add_argument("--noise", type=float, default=0.0)
     parser.add_argument("--fraction", type=float, default=0.05)
     parser.add_argument("--budget", type=float, default=40.0)
+    return parser
+
+
+def checked_arguments(parser: argparse.ArgumentParser) -> argparse.Namespace:
+    """The parsed arguments; ``--fraction`` outside (0, 1) is a usage error."""
     args = parser.parse_args()
     if not 0 < args.fraction < 1:
         parser.error(f"--fraction must be in (0, 1), got {args.fraction}")
+    return args
+
+
+def main() -> None:
+    args = checked_arguments(seed_arguments(__doc__.split("\n")[0]))
     suffix = f"-noise{args.noise:g}" if args.noise > 0 else ""
     found = read_seeds(args.storages, args.function, args.noise, args.fraction, args.budget)
     costs, spend, reasons = found.costs, found.spend, found.reasons

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -581,8 +582,9 @@ def test_queries_at_one_fidelity_take_the_same_values_as_an_array_of_fidelities(
         component_variance=0.3,
         component_power=1.5,
     )
+    amplitude = dataclasses.replace(comp, amplitude_slope=1.2)  # and the amplitude g(z)
     Xq = rng.random((9, 2))
-    for hp in (HP, comp):
+    for hp in (HP, comp, amplitude):
         gp = _fixed_gp(X, z, y, hp)
         scalar = gp.means_and_std(Xq, (0.3, 1.0), 1.0, with_grad=True)
         array = gp.means_and_std(Xq, (np.full(9, 0.3), np.ones(9)), np.ones(9), with_grad=True)

@@ -226,23 +226,29 @@ def test_the_component_gp_is_the_gp_of_its_kernel() -> None:
     np.testing.assert_allclose(corr, Kc / np.sqrt(np.outer(prior, [1.8, 1.8])), rtol=1e-9)
 
 
+def _assert_posterior_gradients_match(gp: FidelityGP, z_mean: float, seed: int) -> None:
+    """gp.mean_and_std's x gradients (mean at z_mean, std at z_max) against central
+    differences at four random queries."""
+    Xq = np.random.default_rng(seed).random((4, gp.dim_x))
+    _, _, dmean, dstd = gp.mean_and_std(Xq, z_mean, 1.0, with_grad=True)
+    assert dmean is not None and dstd is not None
+    h = 1e-6
+    for j in range(gp.dim_x):
+        step = np.zeros(gp.dim_x)
+        step[j] = h
+        up = gp.mean_and_std(Xq + step, z_mean, 1.0)
+        down = gp.mean_and_std(Xq - step, z_mean, 1.0)
+        np.testing.assert_allclose(dmean[:, j], (up[0] - down[0]) / (2 * h), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(dstd[:, j], (up[1] - down[1]) / (2 * h), rtol=1e-5, atol=1e-7)
+
+
 def test_the_component_gp_gradients_match_finite_differences() -> None:
     rng = np.random.default_rng(6)
     X, z, y = rng.random((14, 2)), rng.random(14), rng.standard_normal(14)
     gp = FidelityGP(2, fidelity_component=True)
     gp.set_hyperparameters(COMPONENT_HP)
     gp.fit(X, z, y, optimize=False)
-    Xq = rng.random((4, 2))
-    mean, std, dmean, dstd = gp.mean_and_std(Xq, 0.6, 1.0, with_grad=True)
-    assert dmean is not None and dstd is not None
-    h = 1e-6
-    for j in range(2):
-        step = np.zeros(2)
-        step[j] = h
-        up = gp.mean_and_std(Xq + step, 0.6, 1.0)
-        down = gp.mean_and_std(Xq - step, 0.6, 1.0)
-        np.testing.assert_allclose(dmean[:, j], (up[0] - down[0]) / (2 * h), rtol=1e-5, atol=1e-7)
-        np.testing.assert_allclose(dstd[:, j], (up[1] - down[1]) / (2 * h), rtol=1e-5, atol=1e-7)
+    _assert_posterior_gradients_match(gp, 0.6, 6)
 
 
 def test_component_phi_is_the_weight_of_component_weight_with_z_clipped() -> None:
@@ -440,17 +446,7 @@ def test_the_amplitude_gp_gradients_match_finite_differences() -> None:
     gp = FidelityGP(2, fidelity_component=True, fidelity_amplitude=True)
     gp.set_hyperparameters(AMPLITUDE_HP)
     gp.fit(X, z, y, optimize=False)
-    Xq = rng.random((4, 2))
-    mean, std, dmean, dstd = gp.mean_and_std(Xq, 0.2, 1.0, with_grad=True)
-    assert dmean is not None and dstd is not None
-    h = 1e-6
-    for j in range(2):
-        step = np.zeros(2)
-        step[j] = h
-        up = gp.mean_and_std(Xq + step, 0.2, 1.0)
-        down = gp.mean_and_std(Xq - step, 0.2, 1.0)
-        np.testing.assert_allclose(dmean[:, j], (up[0] - down[0]) / (2 * h), rtol=1e-5, atol=1e-7)
-        np.testing.assert_allclose(dstd[:, j], (up[1] - down[1]) / (2 * h), rtol=1e-5, atol=1e-7)
+    _assert_posterior_gradients_match(gp, 0.2, 10)
 
 
 def test_a_fit_with_the_amplitude_finds_low_fidelities_compressed() -> None:

@@ -1146,8 +1146,9 @@ class FidelityGP:
         wq = self.warp_fidelity(zq)
         if wq.size > 1 and not np.isinf(lz) and np.all(wq == wq[0]):
             column = np.exp(-0.5 * ((post.w - wq[0]) / lz) ** 2)
-            if post.g is not None:
-                column = column * post.g * self._amplitude(zq[0])[0]
+            if post.g is not None:  # the same operations as ``_columns_at``'s
+                column = column[:, None] * (post.g * self._amplitude(zq[0])[0])[:, None]
+                return column
             return column[:, None]
         k = fidelity_kernel(post.w, wq, lz)
         if post.g is not None:
