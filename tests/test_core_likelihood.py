@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.optimize import approx_fprime
@@ -363,15 +365,8 @@ def test_amplitude_weight_is_one_at_z_max_and_shrinks_towards_z_min() -> None:
     np.testing.assert_array_equal(amplitude_weight(z, 0.0), np.ones(5))
 
 
-AMPLITUDE_HP = GPHyperparameters(
-    np.array([0.5, 0.4]),
-    0.7,
-    1.2,
-    0.01,
-    component_lengthscales=np.array([0.3, 3.0]),
-    component_variance=0.6,
-    component_power=2.0,
-    amplitude_slope=1.5,
+AMPLITUDE_HP = dataclasses.replace(  # the component's, shorter in x_0, with g(z) = exp(-1.5 u)
+    COMPONENT_HP, lengthscales_x=np.array([0.5, 0.4]), amplitude_slope=1.5
 )
 
 
