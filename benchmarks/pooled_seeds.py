@@ -66,13 +66,43 @@ def _z_max_reasons(study: optuna.Study, upto: int) -> Counter[str]:
 class Seeds:
     """What ``read_seeds`` found, by sampler name and seed: the cost to the target (inf where it
     was never reached), (z_max evaluations, cost below z_max) until it, and why CMFBO asked its
-    z_max queries until it (``_z_max_reasons``)."""
+    z_max queries until it (``_z_max_reasons``), and the cost until it by fidelity band and by
+    the noise-free value of the trial's x at z_max (``_cost_bands``), summed over seeds."""
 
     costs: dict[str, dict[int, float]] = field(default_factory=lambda: defaultdict(dict))
     spend: dict[str, dict[int, tuple[int, float]]] = field(
         default_factory=lambda: defaultdict(dict)
     )
     reasons: dict[str, Counter[str]] = field(default_factory=lambda: defaultdict(Counter))
+    bands: dict[str, Counter[tuple[str, str]]] = field(default_factory=lambda: defaultdict(Counter))
+
+
+FIDELITY_BANDS = ("z_min", "between", "z_max")
+VALUE_BANDS = ("< 0.3", "0.3-0.7", ">= 0.7")
+
+
+def _cost_bands(
+    study: optuna.Study, function: str, cost: np.ndarray, upto: int
+) -> Counter[tuple[str, str]]:
+    """The cost of the first ``upto`` finished trials by (fidelity band, band of f(x, z_max)
+    as a share of the range above the minimum at z_max): where the cost went until the
+    target, and whether its x was any good where it counts."""
+    fn = get_function(function)
+    names = [f"x_{i}" for i in range(fn.dim)]
+    low = float(fn.optimal_value) - fn.value_range()
+    finished = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+    trials = sorted(study.get_trials(deepcopy=False, states=finished), key=lambda t: t.number)
+    bands: Counter[tuple[str, str]] = Counter()
+    for trial, spent in zip(trials[:upto], cost[:upto], strict=True):
+        if not all(n in trial.params for n in names):
+            continue  # a trial that failed before its parameters (no cost)
+        z = float(trial.params.get("z", 0.0))
+        band = "z_max" if fidelity.is_z_max(z) else ("z_min" if z <= 0.0 else "between")
+        x = np.array([[float(trial.params[n]) for n in names]])
+        share = (float(fn.value(x, 1.0)[0]) - low) / fn.value_range()
+        value = VALUE_BANDS[0] if share < 0.3 else VALUE_BANDS[1] if share < 0.7 else VALUE_BANDS[2]
+        bands[(band, value)] += float(spent)
+    return bands
 
 
 def read_seeds(
@@ -110,6 +140,7 @@ def read_seeds(
             top = run.at_z_max[:upto]
             seeds.spend[sampler][seed] = (int(top.sum()), float(run.cost[:upto][~top].sum()))
             seeds.reasons[sampler].update(_z_max_reasons(study, upto))
+            seeds.bands[sampler].update(_cost_bands(study, function, run.cost, upto))
     return seeds
 
 
@@ -166,6 +197,20 @@ def main() -> None:
     for sampler in sorted(costs):
         shares = ", ".join(f"{k} {v}" for k, v in sorted(reasons[sampler].items()))
         print(f"- {sampler}: {shares}")
+
+    print()
+    print(
+        "cost until the target (the whole run where never reached), mean per seed, by fidelity "
+        "and by the share of the range that f(x, z_max) of the trial's x reaches:"
+    )
+    print(
+        "| sampler | " + " | ".join(f"{b}, {v}" for b in FIDELITY_BANDS for v in VALUE_BANDS) + " |"
+    )
+    print("|---|" + "---|" * (len(FIDELITY_BANDS) * len(VALUE_BANDS)))
+    for sampler in sorted(costs):
+        n = len(costs[sampler])
+        cells = [found.bands[sampler][(b, v)] / n for b in FIDELITY_BANDS for v in VALUE_BANDS]
+        print(f"| {sampler} | " + " | ".join(f"{c:.2f}" for c in cells) + " |")
 
 
 if __name__ == "__main__":

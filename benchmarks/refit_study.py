@@ -8,21 +8,31 @@ prior std at z_max (``FidelityGP.prior_std``), the widest posterior std at z_max
 and the proposal. The known-surface figures of docs/race.md ("Nineteenth session of issue 6")
 come from it.
 
+With ``--function`` (the race function of the study) it also prints Algorithm 1's path for
+that proposal: each visited (x, z) with the posterior mean and std there and at z_max, and the
+noise-free f(x, z_max).
+
 Usage::
 
     python benchmarks/refit_study.py --study "race-biased-noisy-cmfbo~d13-seed13-noise0.05" \
         --storage sqlite:///d13_biased-noisy_n0.05_s10.db --trials 44 --variant d13
+    python benchmarks/refit_study.py --study "race-curriculum-cmfbo~d19-seed11" \
+        --storage sqlite:///d19_curriculum_n0_s10.db --trials 14 --variant d19 \
+        --function curriculum
 """
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 import numpy as np
 import optuna
 from cmfbo_variants import options_of
 
+import optuna_cmfbo.sampler as sampler_module
 from optuna_cmfbo import CMFBOSampler
+from optuna_cmfbo.test_functions import get_function
 
 
 def main() -> None:
@@ -32,6 +42,7 @@ def main() -> None:
     parser.add_argument("--trials", type=int, required=True, help="how many of its first trials")
     parser.add_argument("--variant", default="base")
     parser.add_argument("--points", type=int, default=20000, help="uniform x for the widest std")
+    parser.add_argument("--function", help="the study's race function: print Algorithm 1's path")
     args = parser.parse_args()
     if args.trials < 1:
         raise SystemExit(f"--trials must be >= 1, got {args.trials}")
@@ -41,9 +52,27 @@ def main() -> None:
     sampler = CMFBOSampler(seed=0, **options_of(args.variant))
     study = optuna.create_study(direction=source.direction, sampler=sampler)
     study.add_trials(trials)
-    trial = study.ask()
-    for name, distribution in trials[0].distributions.items():
-        trial._suggest(name, distribution)
+    # Algorithm 1's result and the search space of the proposal, for --function
+    seen: dict[str, Any] = {}
+    acquisition = sampler_module.progressive_acquisition
+    propose = sampler._propose
+
+    def recorded_acquisition(*a: Any, **k: Any) -> Any:
+        seen["result"] = acquisition(*a, **k)
+        return seen["result"]
+
+    def recorded_propose(*a: Any, **k: Any) -> Any:
+        seen["space"] = a[2]
+        return propose(*a, **k)
+
+    sampler_module.progressive_acquisition = recorded_acquisition  # type: ignore[assignment]
+    sampler._propose = recorded_propose  # type: ignore[method-assign]
+    try:
+        trial = study.ask()
+        for name, distribution in trials[0].distributions.items():
+            trial._suggest(name, distribution)
+    finally:
+        sampler_module.progressive_acquisition = acquisition
     gp = sampler._gp
     if gp is None:
         raise SystemExit("no GP was fitted (too few trials for the sampler's start-up)")
@@ -63,6 +92,25 @@ def main() -> None:
     print(f"({widest / prior:.2f} of the prior's), median {np.median(std):.4f}")
     print(f"posterior mean at z_max, max {mean.max():.3f}")
     print(f"proposal {trial.params}")
+    if args.function is None:
+        return
+    if "result" not in seen:
+        print("no Algorithm 1 path (the proposal did not come from progressive_acquisition)")
+        return
+    fn = get_function(args.function)
+    result, space = seen["result"], seen["space"]
+    names = [f"x_{i}" for i in range(fn.dim)]
+    print("Algorithm 1's path: z, x, mean and std at z, mean and std at z_max, f(x, z_max)")
+    for x, z in zip(result.x_path, result.z_path, strict=True):
+        params = space.decode_x(np.asarray(x, dtype=float))
+        X = np.array([[float(params[n]) for n in names]])
+        mean, std = gp.predict(x[None, :], z)
+        top_mean, top_std = gp.predict(x[None, :], 1.0)
+        print(
+            f"  z={z:.2f} x={np.round(X[0], 2)} mean={mean[0]:.3f} std={std[0]:.3f} "
+            f"mean(z_max)={top_mean[0]:.3f} std(z_max)={top_std[0]:.3f} "
+            f"f(x, z_max)={fn.value(X, 1.0)[0]:.3f}"
+        )
 
 
 if __name__ == "__main__":
