@@ -74,7 +74,9 @@ class Seeds:
         default_factory=lambda: defaultdict(dict)
     )
     reasons: dict[str, Counter[str]] = field(default_factory=lambda: defaultdict(Counter))
-    bands: dict[str, Counter[tuple[str, str]]] = field(default_factory=lambda: defaultdict(Counter))
+    bands: dict[str, defaultdict[tuple[str, str], float]] = field(
+        default_factory=lambda: defaultdict(lambda: defaultdict(float))
+    )
 
 
 FIDELITY_BANDS = ("z_min", "between", "z_max")
@@ -83,7 +85,7 @@ VALUE_BANDS = ("< 0.3", "0.3-0.7", ">= 0.7")
 
 def _cost_bands(
     study: optuna.Study, function: str, cost: np.ndarray, upto: int
-) -> Counter[tuple[str, str]]:
+) -> dict[tuple[str, str], float]:
     """The cost of the first ``upto`` finished trials by (fidelity band, band of f(x, z_max)
     as a share of the range above the minimum at z_max): where the cost went until the
     target, and whether its x was any good where it counts."""
@@ -92,7 +94,7 @@ def _cost_bands(
     low = float(fn.optimal_value) - fn.value_range()
     finished = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
     trials = sorted(study.get_trials(deepcopy=False, states=finished), key=lambda t: t.number)
-    bands: Counter[tuple[str, str]] = Counter()
+    bands: defaultdict[tuple[str, str], float] = defaultdict(float)
     for trial, spent in zip(trials[:upto], cost[:upto], strict=True):
         if not all(n in trial.params for n in names):
             continue  # a trial that failed before its parameters (no cost)
@@ -140,7 +142,8 @@ def read_seeds(
             top = run.at_z_max[:upto]
             seeds.spend[sampler][seed] = (int(top.sum()), float(run.cost[:upto][~top].sum()))
             seeds.reasons[sampler].update(_z_max_reasons(study, upto))
-            seeds.bands[sampler].update(_cost_bands(study, function, run.cost, upto))
+            for key, spent in _cost_bands(study, function, run.cost, upto).items():
+                seeds.bands[sampler][key] += spent
     return seeds
 
 

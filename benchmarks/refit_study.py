@@ -65,7 +65,7 @@ def main() -> None:
         seen["space"] = a[2]
         return propose(*a, **k)
 
-    sampler_module.progressive_acquisition = recorded_acquisition  # type: ignore[assignment]
+    sampler_module.progressive_acquisition = recorded_acquisition
     sampler._propose = recorded_propose  # type: ignore[method-assign]
     try:
         trial = study.ask()

@@ -51,9 +51,13 @@ def run_two_stage(
         direction="maximize",
         sampler=optuna.samplers.GPSampler(seed=seed + 1_000_003, n_startup_trials=k),
     )
-    ranked = sorted(first.trials, key=lambda t: float(t.value or -np.inf), reverse=True)
-    for trial in ranked[:k]:
-        second.enqueue_trial(trial.params)
+    ranked = sorted(
+        first.trials,
+        key=lambda t: float(t.value) if t.value is not None else -np.inf,
+        reverse=True,
+    )
+    for done in ranked[:k]:
+        second.enqueue_trial(done.params)
     while spent + full <= budget * full + 1e-9:
         trial = second.ask()
         value = float(fn.value(x_of(trial), 1.0)[0])
