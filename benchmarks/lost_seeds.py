@@ -18,11 +18,9 @@ Usage::
 from __future__ import annotations
 
 import math
-import re
 
 import numpy as np
-import optuna
-from pooled_seeds import checked_arguments, seed_arguments
+from pooled_seeds import checked_arguments, race_runs, seed_arguments
 
 from optuna_cmfbo import race
 from optuna_cmfbo.test_functions import get_function
@@ -32,31 +30,21 @@ def main() -> None:
     args = checked_arguments(seed_arguments(__doc__.split("\n")[0]))
     fn = get_function(args.function)
     threshold = float(fn.optimal_value) - race.regret_target(args.function, args.fraction)
-    suffix = f"-noise{args.noise:g}" if args.noise > 0 else ""
-    pattern = re.compile(rf"race-{re.escape(args.function)}-(.+)-seed(\d+){re.escape(suffix)}$")
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
     print(f"{args.function}, noise {args.noise:g}: seeds that never reached regret <= "
           f"{args.fraction:g} x range (value {threshold:.3f})")  # fmt: skip
     print(
         "| sampler | seed | z_max evaluations | best noise-free value evaluated | answer's value |"
     )
     print("|---|---|---|---|---|")
-    for url in args.storages:
-        for summary in optuna.get_all_study_summaries(url):
-            match = pattern.match(summary.study_name)
-            if match is None:
-                continue
-            sampler, seed = match.group(1), int(match.group(2))
-            study = optuna.load_study(study_name=summary.study_name, storage=url)
-            run = race.result_of_study(study, args.function, sampler, seed)
-            if math.isfinite(run.cost_to_reach(threshold)):
-                continue
-            if float(run.cost.sum()) < args.budget - 1e-9:
-                continue  # unfinished
-            top = run.at_z_max
-            truth = run.true_value if run.true_value is not None else run.value
-            best = float(np.max(truth[top])) if top.any() else math.nan
-            print(f"| {sampler} | {seed} | {int(top.sum())} | {best:.3f} | {run.best[-1]:.3f} |")
+    for sampler, seed, _, run in race_runs(args.storages, args.function, args.noise):
+        if math.isfinite(run.cost_to_reach(threshold)):
+            continue
+        if float(run.cost.sum()) < args.budget - 1e-9:
+            continue  # unfinished
+        top = run.at_z_max
+        truth = run.true_value if run.true_value is not None else run.value
+        best = float(np.max(truth[top])) if top.any() else math.nan
+        print(f"| {sampler} | {seed} | {int(top.sum())} | {best:.3f} | {run.best[-1]:.3f} |")
 
 
 if __name__ == "__main__":

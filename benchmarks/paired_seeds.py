@@ -28,14 +28,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pooled_seeds import checked_arguments, read_seeds, seed_arguments
+from pooled_seeds import checked_arguments, figure, read_seeds, seed_arguments
 from scipy.stats import binomtest
 
 _RESAMPLES = 10_000
-
-
-def _figure(value: float) -> str:
-    return "never" if not math.isfinite(value) else f"{value:.1f}"
 
 
 def _ratio(a: float, b: float) -> float:
@@ -106,12 +102,12 @@ def main() -> None:
     print("| seed | a | b |")
     print("|---|---|---|")
     for s, x, y in zip(common, a, b, strict=True):
-        print(f"| {s} | {_figure(float(x))} | {_figure(float(y))} |")
+        print(f"| {s} | {figure(float(x))} | {figure(float(y))} |")
     print()
     print(
         f"a ahead on {result['wins']}, behind on {result['losses']}, level on {result['ties']} "
-        f"(sign test p = {result['p']:.3f}); medians {_figure(result['median_a'])} and "
-        f"{_figure(result['median_b'])}, a / b = {result['ratio']:.2f} "
+        f"(sign test p = {result['p']:.3f}); medians {figure(result['median_a'])} and "
+        f"{figure(result['median_b'])}, a / b = {result['ratio']:.2f} "
         f"[90 % bootstrap {result['ratio_low']:.2f}, {result['ratio_high']:.2f}]; seeds reached "
         f"{int(np.isfinite(a).sum())} and {int(np.isfinite(b).sum())} of {len(common)}"
     )

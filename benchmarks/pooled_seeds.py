@@ -25,6 +25,7 @@ import argparse
 import math
 import re
 from collections import Counter, defaultdict
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,7 +37,8 @@ from optuna_cmfbo.attributes import TRACE
 from optuna_cmfbo.test_functions import get_function
 
 
-def _figure(value: float) -> str:
+def figure(value: float) -> str:
+    """A cost with one decimal, or "never" (not within the budget)."""
     return f"{value:.1f}" if math.isfinite(value) else "never"
 
 
@@ -107,6 +109,24 @@ def _cost_bands(
     return bands
 
 
+def race_runs(
+    storages: list[str], function: str, noise: float
+) -> Iterator[tuple[str, int, optuna.Study, race.RunResult]]:
+    """(sampler name, seed, study, its ``race.result_of_study``) of every study of ``function``
+    at ``noise`` in ``storages`` (named by ``race.study_name``), storage by storage."""
+    suffix = f"-noise{noise:g}" if noise > 0 else ""
+    pattern = re.compile(rf"race-{re.escape(function)}-(.+)-seed(\d+){re.escape(suffix)}$")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    for url in storages:
+        for summary in optuna.get_all_study_summaries(url):
+            match = pattern.match(summary.study_name)
+            if match is None:
+                continue
+            sampler, seed = match.group(1), int(match.group(2))
+            study = optuna.load_study(study_name=summary.study_name, storage=url)
+            yield sampler, seed, study, race.result_of_study(study, function, sampler, seed)
+
+
 def read_seeds(
     storages: list[str], function: str, noise: float, fraction: float, budget: float
 ) -> Seeds:
@@ -117,33 +137,23 @@ def read_seeds(
     """
     fn = get_function(function)
     threshold = float(fn.optimal_value) - race.regret_target(function, fraction)
-    suffix = f"-noise{noise:g}" if noise > 0 else ""
-    pattern = re.compile(rf"race-{re.escape(function)}-(.+)-seed(\d+){re.escape(suffix)}$")
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
     seeds = Seeds()
-    for url in storages:
-        for summary in optuna.get_all_study_summaries(url):
-            match = pattern.match(summary.study_name)
-            if match is None:
-                continue
-            sampler, seed = match.group(1), int(match.group(2))
-            study = optuna.load_study(study_name=summary.study_name, storage=url)
-            run = race.result_of_study(study, function, sampler, seed)
-            if seed in seeds.costs[sampler]:
-                raise SystemExit(f"{sampler} seed {seed} is in two storages")
-            cost = run.cost_to_reach(threshold)
-            if not math.isfinite(cost) and float(run.cost.sum()) < budget - 1e-9:
-                print(f"left out: {summary.study_name} (unfinished, {run.n_trials} trials)")
-                continue
-            seeds.costs[sampler][seed] = cost
-            # where the cost went until the target (the whole run where it was never reached)
-            hits = np.nonzero(run.best >= threshold)[0]
-            upto = int(hits[0]) + 1 if hits.size else run.n_trials
-            top = run.at_z_max[:upto]
-            seeds.spend[sampler][seed] = (int(top.sum()), float(run.cost[:upto][~top].sum()))
-            seeds.reasons[sampler].update(_z_max_reasons(study, upto))
-            for key, spent in _cost_bands(study, function, run.cost, upto).items():
-                seeds.bands[sampler][key] += spent
+    for sampler, seed, study, run in race_runs(storages, function, noise):
+        if seed in seeds.costs[sampler]:
+            raise SystemExit(f"{sampler} seed {seed} is in two storages")
+        cost = run.cost_to_reach(threshold)
+        if not math.isfinite(cost) and float(run.cost.sum()) < budget - 1e-9:
+            print(f"left out: {study.study_name} (unfinished, {run.n_trials} trials)")
+            continue
+        seeds.costs[sampler][seed] = cost
+        # where the cost went until the target (the whole run where it was never reached)
+        hits = np.nonzero(run.best >= threshold)[0]
+        upto = int(hits[0]) + 1 if hits.size else run.n_trials
+        top = run.at_z_max[:upto]
+        seeds.spend[sampler][seed] = (int(top.sum()), float(run.cost[:upto][~top].sum()))
+        seeds.reasons[sampler].update(_z_max_reasons(study, upto))
+        for key, spent in _cost_bands(study, function, run.cost, upto).items():
+            seeds.bands[sampler][key] += spent
     return seeds
 
 
@@ -188,9 +198,9 @@ def main() -> None:
         q = race.Quartiles.of([by_seed[s] for s in seeds])
         span = f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else seeds
         print(
-            f"| {sampler} | {span} ({len(seeds)}) | {_figure(q.median)} [{_figure(q.q25)}, "
-            f"{_figure(q.q75)}] ({q.n_finite}/{q.n_runs}) | "
-            f"{', '.join(_figure(by_seed[s]) for s in seeds)} | "
+            f"| {sampler} | {span} ({len(seeds)}) | {figure(q.median)} [{figure(q.q25)}, "
+            f"{figure(q.q75)}] ({q.n_finite}/{q.n_runs}) | "
+            f"{', '.join(figure(by_seed[s]) for s in seeds)} | "
             f"{np.median([spend[sampler][s][0] for s in seeds]):g} | "
             f"{np.median([spend[sampler][s][1] for s in seeds]):.1f} |"
         )

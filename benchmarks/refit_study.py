@@ -66,7 +66,7 @@ def main() -> None:
         return propose(*a, **k)
 
     sampler_module.progressive_acquisition = recorded_acquisition
-    sampler._propose = recorded_propose  # type: ignore[method-assign]
+    sampler._propose = recorded_propose
     try:
         trial = study.ask()
         for name, distribution in trials[0].distributions.items():

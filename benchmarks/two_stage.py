@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 import optuna
+from pooled_seeds import figure
 
 from optuna_cmfbo import race
 from optuna_cmfbo.test_functions import get_function
@@ -102,14 +103,10 @@ def main() -> None:
                 for s in seeds
             ]
             q = race.Quartiles.of(costs)
-            shown = ", ".join("never" if not math.isfinite(c) else f"{c:.1f}" for c in costs)
-
-            def fig(v: float) -> str:
-                return "never" if not math.isfinite(v) else f"{v:.1f}"
-
+            shown = ", ".join(figure(c) for c in costs)
             print(
-                f"| {z1:g} | {n1} | {shown} | {fig(q.median)} [{fig(q.q25)}, {fig(q.q75)}] "
-                f"({q.n_finite}/{q.n_runs}) |",
+                f"| {z1:g} | {n1} | {shown} | {figure(q.median)} [{figure(q.q25)}, "
+                f"{figure(q.q75)}] ({q.n_finite}/{q.n_runs}) |",
                 flush=True,
             )
 

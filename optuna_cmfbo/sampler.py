@@ -643,14 +643,14 @@ class CMFBOSampler(FidelityGPSampler):
             n_top = int(np.count_nonzero(obs.z >= 1.0 - FULL_FIDELITY_TOLERANCE))
             if n_top < self._z_max_startup:  # a random x at z_max, as GPSampler's start-up
                 x = np.asarray(project(rng.random(gp.dim_x)), dtype=float)
-                sigma = float(gp.predict(x[None, :], 1.0)[1][0])
-                value = float(gp.predict(x[None, :], 1.0)[0][0])
+                mean, std = gp.predict(x[None, :], 1.0)
+                sigma = float(std[0])
                 return Proposal(
                     x=x,
                     z=1.0,
                     z_path=[1.0],
                     sigma=sigma,
-                    acquisition=value,
+                    acquisition=float(mean[0]),
                     trace={"z_max_startup": True, "sigma_path": [sigma], "redundant": False},
                 )
         epsilon = self.scaled_epsilon(gp)

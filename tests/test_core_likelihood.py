@@ -373,17 +373,14 @@ AMPLITUDE_HP = dataclasses.replace(  # the component's, shorter in x_0, with g(z
 def _brute_force_amplitude_kernel(
     X1: np.ndarray, z1: np.ndarray, X2: np.ndarray, z2: np.ndarray
 ) -> np.ndarray:
-    """AMPLITUDE_HP's kernel, pair by pair: the component's, with g(z) g(z') on the product."""
-    hp = AMPLITUDE_HP
-    K = _brute_force_kernel(X1, z1, X2, z2, hp)
-    for i in range(len(X1)):
-        for j in range(len(X2)):
-            assert hp.component_lengthscales is not None
-            d1 = np.sum(((X1[i] - X2[j]) / hp.component_lengthscales) ** 2)
-            part = hp.component_variance * np.exp(-0.5 * d1) * (z1[i] * z2[j]) ** 2.0
-            g = np.exp(-1.5 * (1.0 - z1[i])) * np.exp(-1.5 * (1.0 - z2[j]))
-            K[i, j] = (K[i, j] - part) * g + part
-    return K
+    """AMPLITUDE_HP's kernel: the component kernel written out, g(z) g(z') on its product term
+    (the same kernel without the component)."""
+    product = _brute_force_kernel(
+        X1, z1, X2, z2, dataclasses.replace(AMPLITUDE_HP, component_variance=0.0)
+    )
+    component = _brute_force_kernel(X1, z1, X2, z2, AMPLITUDE_HP) - product
+    g = np.outer(np.exp(-1.5 * (1.0 - z1)), np.exp(-1.5 * (1.0 - z2)))
+    return product * g + component
 
 
 def test_the_amplitude_gp_is_the_gp_of_its_kernel() -> None:
@@ -425,7 +422,7 @@ def test_the_amplitude_gp_is_the_gp_of_its_kernel() -> None:
     assert gp.prior_std(0.0) == pytest.approx(y.std() * np.sqrt(1.2 * np.exp(-3.0)))
     cov = gp.posterior_covariance(Xq, zq, 1.0)
     K1 = _brute_force_amplitude_kernel(X, z, Xq, np.ones(5))
-    Kq = _brute_force_amplitude_kernel(X, z, Xq, zq)
+    Kq = _brute_force_amplitude_kernel(X, z, Xq, zq)  # the loop's last Kq was at 0.3
     prior_cross = np.diag(_brute_force_amplitude_kernel(Xq, zq, Xq, np.ones(5)))
     expected_cov = prior_cross - np.einsum("ij,ij->j", Kq, np.linalg.solve(K, K1))
     np.testing.assert_allclose(cov, y.std() ** 2 * expected_cov, rtol=1e-7, atol=1e-12)
