@@ -151,9 +151,15 @@ def test_a_worker_killed_mid_trial_is_failed_and_retried_once_and_the_others_go_
             study = optuna.load_study(study_name=STUDY, storage=postgres_url)
         except KeyError:
             return None
+        finished = study.get_trials(states=(TrialState.COMPLETE,))
+        if not finished:
+            return None
+        names = set(finished[0].params)
         for t in study.get_trials(states=(TrialState.RUNNING,)):
-            # mid-trial: sampled, and at a fidelity whose evaluation sleeps >= 0.7 s
-            if t.user_attrs.get("worker", {}).get("pid") == victim and t.params:
+            # mid-trial: every parameter stored (the objective is training), at a fidelity whose
+            # evaluation sleeps >= 0.7 s. NOTE: with only z stored, a kill between two
+            # suggestions left the retry to sample the missing x (seen once in CI).
+            if t.user_attrs.get("worker", {}).get("pid") == victim and set(t.params) == names:
                 return t if t.params["z"] > 0.3 else None
         return None
 
