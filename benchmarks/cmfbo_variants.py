@@ -164,6 +164,7 @@ OPTIONS: dict[str, dict[str, Any]] = {
     # the first model-based proposals at random x at z_max until 2 / 3 are observed there
     "zs2": {"z_max_startup": 2},
     "zs3": {"z_max_startup": 3},
+    "eiobs": {"ei_threshold": "observed"},
 }
 
 

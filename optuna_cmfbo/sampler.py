@@ -181,6 +181,10 @@ class CMFBOSampler(FidelityGPSampler):
             incumbent, Optuna GPSampler's acquisition, instead of the UCB
             (``progressive_acquisition(z_max_acquisition=)``; docs/race.md, "Thirteenth
             session of issue 6").
+        ei_threshold: the level log EI improves on: ``"mean"``, the best posterior mean at a
+            z_max trial; ``"observed"``, the best value observed at z_max, as Optuna
+            GPSampler's threshold (the same without noise; above the mean with noise).
+            Opt-in while measured (docs/race.md, "Twenty-first session of issue 6").
         jump_cost: a fraction of a full evaluation's cost: when Algorithm 1 stops at a z < z_max
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
@@ -346,6 +350,7 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_lengthscales: bool = False,
         fidelity_noise: bool = True,
         z_max_acquisition: str = "logei",
+        ei_threshold: str = "mean",
         jump_cost: float | None = None,
         jump_keeps_x: bool = False,
         climb_keeps_x: bool = False,
@@ -466,6 +471,11 @@ class CMFBOSampler(FidelityGPSampler):
                 f"z_max_acquisition={z_max_acquisition!r}"
             )
         self._z_max_acquisition = z_max_acquisition
+        if ei_threshold not in ("mean", "observed"):
+            raise ValueError(
+                f"ei_threshold must be 'mean' or 'observed', got ei_threshold={ei_threshold!r}"
+            )
+        self._ei_threshold = ei_threshold
         if jump_cost is not None and not (
             isinstance(jump_cost, (int, float)) and 0 < jump_cost <= 1
         ):
@@ -689,6 +699,7 @@ class CMFBOSampler(FidelityGPSampler):
             ),
             epsilon_floor=gp.noise_std if self._gp_options["fidelity_noise"] else None,
             z_max_acquisition=self._z_max_acquisition,
+            ei_threshold=self._ei_threshold,
             cost_ratio=cost_ratio,
             jump_cost=self._jump_cost,
             jump_keeps_x=self._jump_keeps_x,

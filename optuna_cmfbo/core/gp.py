@@ -515,6 +515,13 @@ class FidelityGP:
         z = self._require_posterior().z
         return None if z is None else z.copy()
 
+    @property
+    def y_train(self) -> np.ndarray:
+        """(n,) targets of the rows the posterior is conditioned on, in objective units (a
+        pending point at its believed mean): the observed values of the last fit()."""
+        post = self._require_posterior()
+        return post.y_s * self._y_scale + self._mean_at(post.z, post.y_s.size)
+
     def blas_limit(self) -> contextlib.AbstractContextManager[Any]:
         """Context applying this GP's blas_threads limit (used around hot loops)."""
         return limit_blas_threads(self._blas_threads)

@@ -469,6 +469,17 @@ def variance_reduction(gp: FidelityGP, x: np.ndarray, z_obs: float, z_target: fl
     return cov * cov / denominator
 
 
+def _best_observed_value(gp: FidelityGP, z_max: float) -> float:
+    """max of the observed y_i over the training rows at z_max; -inf if there is none."""
+    z_train = gp.z_train
+    if z_train is None:
+        return -np.inf
+    at_top = np.abs(z_train - z_max) <= _Z_TOLERANCE
+    if not np.any(at_top):
+        return -np.inf
+    return float(np.max(gp.y_train[at_top]))
+
+
 def _best_observed_mean(gp: FidelityGP, z_max: float) -> float:
     """The best posterior mean at z_max over every observed x (any fidelity)."""
     return float(np.max(gp.predict(gp.X_train, z_max)[0]))
@@ -532,6 +543,7 @@ def progressive_acquisition(
     cheap_fallback: bool = False,
     epsilon_floor: EpsilonAt | None = None,
     z_max_acquisition: str = "ucb",
+    ei_threshold: str = "mean",
     cost_ratio: Callable[[float], float] | None = None,
     jump_cost: float | None = None,
     jump_keeps_x: bool = False,
@@ -611,6 +623,10 @@ def progressive_acquisition(
             z_max over the incumbent (the best posterior mean at an observed z_max point; the
             best at any observed x before one exists) instead of the UCB. The reported
             acquisition value is the UCB at that x either way.
+        ei_threshold: the level log EI improves on: ``"mean"``, the incumbent above;
+            ``"observed"``, the best value observed at z_max (Optuna GPSampler's threshold),
+            the incumbent before one exists. Without noise the two are the same; with noise
+            the observed best lies above the mean, and EI at the incumbent's own x is smaller.
         snap_to_z_max: a raised step that lands less than half a step (alpha, or l_z) below
             z_max goes to z_max (Algorithm 1's climbs, without a warped z): by the fidelity
             kernel's own length scale such a level is nearly z_max, costs nearly a full
@@ -782,6 +798,10 @@ def progressive_acquisition(
             f"z_max_acquisition={z_max_acquisition!r}"
         )
     use_ei = z_max_acquisition == "logei"
+    if ei_threshold not in ("mean", "observed"):
+        raise ValueError(
+            f"ei_threshold must be 'mean' or 'observed', got ei_threshold={ei_threshold!r}"
+        )
     if promising_start not in (None, "incumbent", "observed"):
         raise ValueError(
             "promising_start must be None, 'incumbent' or 'observed', got "
@@ -819,6 +839,8 @@ def progressive_acquisition(
 
     def ei_best() -> float:
         best = _incumbent(gp, z_max)
+        if ei_threshold == "observed" and np.isfinite(best):
+            best = max(best, _best_observed_value(gp, z_max))
         return best if np.isfinite(best) else _best_observed_mean(gp, z_max)
 
     def global_argmax(
