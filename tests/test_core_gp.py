@@ -203,6 +203,22 @@ def test_with_pending_shrinks_std_at_pending_point() -> None:
     np.testing.assert_allclose(gp.predict(x_p, 1.0)[1], std0)  # original unchanged
 
 
+def test_y_train_gives_back_the_observed_values_and_a_pending_point_s_mean() -> None:
+    rng = np.random.default_rng(3)
+    X = rng.random((12, 2))
+    z = np.repeat([0.0, 0.5, 1.0], 4)
+    y = np.sin(3.0 * X[:, 0]) + 2.0 * z + 0.1 * rng.standard_normal(12)
+    for trend in (False, True):  # the prior mean a + b z is added back too
+        gp = FidelityGP(2, seed=0, z_trend=trend)
+        gp.set_hyperparameters(HP)
+        gp.fit(X, z, y, optimize=False)
+        np.testing.assert_allclose(gp.y_train, y, atol=1e-12)
+        x_p = np.array([[0.4, 0.6]])
+        believer = gp.with_pending(x_p, np.array([1.0]))
+        np.testing.assert_allclose(believer.y_train[:12], y, atol=1e-12)
+        assert believer.y_train[12] == pytest.approx(gp.predict(x_p, 1.0)[0][0])
+
+
 def test_set_hyperparameters_recomputes_posterior() -> None:
     X = np.array([[0.1, 0.1], [0.9, 0.9]])
     z = np.array([0.0, 1.0])

@@ -417,6 +417,40 @@ def test_log_ei_chooses_the_z_max_step() -> None:
         _run(gp, epsilon, z_max_acquisition="ei")
 
 
+def test_ei_threshold_observed_improves_on_the_best_value_observed_at_z_max(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import optuna_cmfbo.core.progressive as progressive
+    from optuna_cmfbo.core.acquisition import LogEI
+
+    # noisy z_max values: the GP smooths them, so the best observed lies above the best mean
+    x_grid = np.linspace(0.0, 1.0, 21)
+    X = np.concatenate([x_grid, x_grid])[:, None]
+    z = np.repeat([0.0, 1.0], 21)
+    noise = np.random.default_rng(0).normal(0.0, 0.3, 42)
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.2]), L_Z, 1.0, 0.1))
+    gp.fit(X, z, np.sin(2 * np.pi * X[:, 0]) + noise, optimize=False)
+    at_top = gp.z_train == 1.0
+    best_mean = float(np.max(gp.predict(gp.X_train[at_top], 1.0)[0]))
+    best_seen = float(np.max(gp.y_train[at_top]))
+    assert best_seen > best_mean + 0.1
+    thresholds: list[float] = []
+
+    def spy(gp: FidelityGP, z_max: float, best: float) -> LogEI:
+        thresholds.append(best)
+        return LogEI(gp, z_max, best)
+
+    monkeypatch.setattr(progressive, "LogEI", spy)
+    for threshold, expected in (("mean", best_mean), ("observed", best_seen)):
+        thresholds.clear()
+        result = _run(gp, 1e9, z_max_acquisition="logei", ei_threshold=threshold)
+        assert result.z == 1.0 and thresholds
+        assert thresholds == pytest.approx([expected] * len(thresholds))
+    with pytest.raises(ValueError, match="ei_threshold"):
+        _run(gp, 1e9, z_max_acquisition="logei", ei_threshold="best")
+
+
 def test_a_stop_that_costs_nearly_a_full_evaluation_jumps_to_z_max() -> None:
     gp = _gp_with_data_at([0.0, 0.25])  # Algorithm 1 stops at z = 0.5 (first test)
     epsilon = 0.1 * gp.y_range

@@ -1190,6 +1190,27 @@ def test_confirm_sends_an_observed_x_to_z_max() -> None:
         assert x in seen  # an observed x, evaluated again at z_max
 
 
+def test_ei_threshold_reaches_the_z_max_step_and_is_checked(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+    from optuna_cmfbo.test_functions import get_function
+
+    seen: list[str] = []
+    original = sampler_module.progressive_acquisition
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        seen.append(kwargs["ei_threshold"])
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    study = optuna.create_study(direction="maximize", sampler=_sampler(ei_threshold="observed"))
+    study.optimize(get_function("misleading", noise_std=0.05).make_objective(), n_trials=6)
+    assert seen and set(seen) == {"observed"}
+    with pytest.raises(ValueError, match="ei_threshold"):
+        CMFBOSampler(ei_threshold="max")
+
+
 def test_z_max_startup_queries_random_x_at_z_max_until_enough_are_observed() -> None:
     from optuna_cmfbo.test_functions import get_function
 
