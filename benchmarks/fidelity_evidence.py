@@ -1,0 +1,109 @@
+"""Do the low fidelities help predict z_max? Leave-one-out evidence in stored race studies.
+
+For each study of ``benchmarks/cmfbo_variants.py`` (or ``cmfbo race``) and each checkpoint of
+``--trials``, refits the GP of a ``CMFBOSampler`` of ``--variant``'s options on the study's
+first trials (as ``benchmarks/refit_study.py``) and compares two models on the trials observed
+at z_max, by their leave-one-out log predictive density (closed form from the Cholesky factor:
+mean y_i - [K^-1 y]_i / [K^-1]_ii, variance 1 / [K^-1]_ii, in objective units):
+
+- the multi-fidelity GP, every other row (any fidelity) conditioning the left-out one;
+- a GP of the z_max rows alone (``GPUCBSampler``'s model: priors), what GPSampler would have.
+
+A positive difference (multi-fidelity minus z_max alone, mean per z_max row) says the low
+fidelities make z_max's values more predictable; a negative one that they mislead. Nothing of the
+studies is changed.
+
+Usage::
+
+    python benchmarks/fidelity_evidence.py --variant d19 --trials 15,20,30,40 \\
+        sqlite:///d19_misleading_n0_s10.db sqlite:///d19_curriculum_n0_s10.db
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+
+import numpy as np
+import optuna
+from cmfbo_variants import options_of
+from scipy.linalg import cho_solve
+
+from optuna_cmfbo import CMFBOSampler
+from optuna_cmfbo.core.gp import FidelityGP
+
+_Z_TOLERANCE = 1e-9
+
+
+def loo_log_density(gp: FidelityGP, rows: np.ndarray) -> np.ndarray:
+    """Leave-one-out log predictive density (objective units) of the training rows ``rows``."""
+    post = gp._require_posterior()
+    inverse = cho_solve((post.L, True), np.eye(post.L.shape[0]))
+    diagonal = np.diag(inverse)[rows]
+    residual = post.alpha[rows] / diagonal  # y_i - LOO mean, standardised
+    variance = 1.0 / diagonal
+    log_density = -0.5 * (np.log(2.0 * np.pi * variance) + residual**2 / variance)
+    return log_density - np.log(gp.y_scale)
+
+
+def evidence(study: optuna.Study, variant: str, n_trials: int) -> tuple[float, float, int] | None:
+    """(multi-fidelity, z_max alone, z_max rows): mean LOO log density per z_max row."""
+    trials = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE][:n_trials]
+    sampler = CMFBOSampler(seed=0, **options_of(variant))
+    refit = optuna.create_study(direction=study.direction, sampler=sampler)
+    refit.add_trials(trials)
+    trial = refit.ask()
+    for name, distribution in trials[0].distributions.items():
+        trial._suggest(name, distribution)
+    gp = sampler._gp
+    if gp is None or gp.z_train is None:
+        return None
+    at_top = np.flatnonzero(np.abs(gp.z_train - 1.0) <= _Z_TOLERANCE)
+    if at_top.size < 3:
+        return None
+    multi = float(np.mean(loo_log_density(gp, at_top)))
+    alone = FidelityGP(gp.dim_x, has_fidelity=False, seed=0, priors=True)
+    alone.fit(gp.X_train[at_top], None, gp.y_train[at_top])
+    single = float(np.mean(loo_log_density(alone, np.arange(at_top.size))))
+    return multi, single, int(at_top.size)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("storages", nargs="+")
+    parser.add_argument("--variant", default="d19")
+    parser.add_argument("--trials", default="15,20,30,40", help="checkpoints, comma-separated")
+    args = parser.parse_args()
+    checkpoints = [int(k) for k in args.trials.split(",")]
+    if any(k < 2 for k in checkpoints):
+        raise SystemExit(f"--trials must be >= 2 each, got {args.trials}")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    rows: dict[int, list[float]] = {k: [] for k in checkpoints}
+    print("| study | " + " | ".join(f"{k} trials: MF - alone (n)" for k in checkpoints) + " |")
+    print("|---|" + "---|" * len(checkpoints))
+    for storage in args.storages:
+        for summary in optuna.get_all_study_summaries(storage):
+            study = optuna.load_study(study_name=summary.study_name, storage=storage)
+            cells = []
+            for k in checkpoints:
+                result = evidence(study, args.variant, k)
+                if result is None:
+                    cells.append("-")
+                    continue
+                multi, single, n = result
+                rows[k].append(multi - single)
+                cells.append(f"{multi - single:+.2f} ({n})")
+            print(f"| {summary.study_name} | " + " | ".join(cells) + " |")
+    print()
+    for k in checkpoints:
+        values = rows[k]
+        if values:
+            negative = sum(v < 0 for v in values)
+            print(
+                f"{k} trials: median MF - alone {statistics.median(values):+.2f}, "
+                f"alone better on {negative} of {len(values)} studies"
+            )
+
+
+if __name__ == "__main__":
+    main()
