@@ -213,8 +213,9 @@ def main() -> None:
 
     print()
     print(
-        "cost until the target (the whole run where never reached), mean per seed, by fidelity "
-        "and by the share of the range that f(x, z_max) of the trial's x reaches:"
+        f"{args.function}, noise {args.noise:g}: cost until the target (the whole run where "
+        "never reached), mean per seed, by fidelity and by the share of the range that "
+        "f(x, z_max) of the trial's x reaches:"
     )
     print(
         "| sampler | " + " | ".join(f"{b}, {v}" for b in FIDELITY_BANDS for v in VALUE_BANDS) + " |"
