@@ -164,7 +164,10 @@ OPTIONS: dict[str, dict[str, Any]] = {
     # the first model-based proposals at random x at z_max until 2 / 3 are observed there
     "zs2": {"z_max_startup": 2},
     "zs3": {"z_max_startup": 3},
+    # log EI at z_max over the best observed value there, Optuna GPSampler's threshold
     "eiobs": {"ei_threshold": "observed"},
+    # a step that raises z to z_max also searches the whole box there (twenty-first session)
+    "gz": {"global_z_max_step": True},
 }
 
 

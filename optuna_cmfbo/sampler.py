@@ -185,6 +185,11 @@ class CMFBOSampler(FidelityGPSampler):
             z_max trial; ``"observed"``, the best value observed at z_max, as Optuna
             GPSampler's threshold (the same without noise; above the mean with noise).
             Opt-in while measured (docs/race.md, "Twenty-first session of issue 6").
+        global_z_max_step: a step of Algorithm 1 that raises z to z_max also searches the
+            whole box at z_max and takes that x where its acquisition is higher than the
+            local step's (``progressive_acquisition(global_z_max_step=)``). Opt-in while
+            measured (docs/race.md, "Twenty-first session of issue 6"). Non-booleans raise
+            ``ValueError``.
         jump_cost: a fraction of a full evaluation's cost: when Algorithm 1 stops at a z < z_max
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
@@ -351,6 +356,7 @@ class CMFBOSampler(FidelityGPSampler):
         fidelity_noise: bool = True,
         z_max_acquisition: str = "logei",
         ei_threshold: str = "mean",
+        global_z_max_step: bool = False,
         jump_cost: float | None = None,
         jump_keeps_x: bool = False,
         climb_keeps_x: bool = False,
@@ -476,6 +482,11 @@ class CMFBOSampler(FidelityGPSampler):
                 f"ei_threshold must be 'mean' or 'observed', got ei_threshold={ei_threshold!r}"
             )
         self._ei_threshold = ei_threshold
+        if not isinstance(global_z_max_step, bool):
+            raise ValueError(
+                f"global_z_max_step must be a bool, got global_z_max_step={global_z_max_step!r}"
+            )
+        self._global_z_max_step = global_z_max_step
         if jump_cost is not None and not (
             isinstance(jump_cost, (int, float)) and 0 < jump_cost <= 1
         ):
@@ -700,6 +711,7 @@ class CMFBOSampler(FidelityGPSampler):
             epsilon_floor=gp.noise_std if self._gp_options["fidelity_noise"] else None,
             z_max_acquisition=self._z_max_acquisition,
             ei_threshold=self._ei_threshold,
+            global_z_max_step=self._global_z_max_step,
             cost_ratio=cost_ratio,
             jump_cost=self._jump_cost,
             jump_keeps_x=self._jump_keeps_x,

@@ -544,6 +544,7 @@ def progressive_acquisition(
     epsilon_floor: EpsilonAt | None = None,
     z_max_acquisition: str = "ucb",
     ei_threshold: str = "mean",
+    global_z_max_step: bool = False,
     cost_ratio: Callable[[float], float] | None = None,
     jump_cost: float | None = None,
     jump_keeps_x: bool = False,
@@ -627,6 +628,11 @@ def progressive_acquisition(
             ``"observed"``, the best value observed at z_max (Optuna GPSampler's threshold),
             the incumbent before one exists. Without noise the two are the same; with noise
             the observed best lies above the mean, and EI at the incumbent's own x is smaller.
+        global_z_max_step: a step that raises z to z_max (a climb's last, a jump's) also
+            maximises its acquisition over the whole box (``global_argmax``'s multi-start) and
+            takes that x where it scores higher than the local step's from the previous x: the
+            climb's z_min start, chosen by the low fidelities, no longer bounds where z_max is
+            searched (GPSampler searches the whole box at every trial).
         snap_to_z_max: a raised step that lands less than half a step (alpha, or l_z) below
             z_max goes to z_max (Algorithm 1's climbs, without a warped z): by the fidelity
             kernel's own length scale such a level is nearly z_max, costs nearly a full
@@ -938,6 +944,17 @@ def progressive_acquisition(
                     floor = float(gp.predict(start[None, :], below)[0][0]) - threshold
                     chooser = _Anchored(chooser, gp, below, floor, 10.0 / threshold)
                 x, _ = local(chooser, start.copy())
+                if global_z_max_step:
+                    _, x_global, _, _ = global_argmax(z_max)
+                    scores = chooser(np.stack([x, x_global]))
+                    if scores[1] > scores[0]:
+                        x = x_global
+                value = float(acquisition(x[None, :])[0])
+            elif global_z_max_step and z >= z_max:
+                x, _ = local(acquisition, start.copy())
+                _, x_global, _, _ = global_argmax(z_max)
+                scores = acquisition(np.stack([x, x_global]))
+                x = x_global if scores[1] > scores[0] else x
                 value = float(acquisition(x[None, :])[0])
             else:
                 x, value = local(acquisition, start.copy())
