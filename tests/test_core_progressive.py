@@ -451,6 +451,35 @@ def test_ei_threshold_observed_improves_on_the_best_value_observed_at_z_max(
         _run(gp, 1e9, z_max_acquisition="logei", ei_threshold="best")
 
 
+def test_global_z_max_step_leaves_the_z_min_start_s_neighbourhood_when_it_scores_higher() -> None:
+    from optuna_cmfbo.core.acquisition import LogEI
+
+    # z = 0 peaks at x = 0.2; z_max was seen low there and high at x = 0.8
+    x_low = np.linspace(0.0, 1.0, 21)
+    X = np.concatenate([x_low, [0.2, 0.8]])[:, None]
+    z = np.concatenate([np.zeros(21), [1.0, 1.0]])
+    y = np.concatenate([np.exp(-((x_low - 0.2) ** 2) / 0.02), [0.3, 0.9]])
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.15]), 0.5, 1.0, 1e-6))
+    gp.fit(X, z, y, optimize=False)
+    kwargs: dict[str, Any] = {"z_max_acquisition": "logei", "local_radius": 0.05}
+    local = _run(gp, 1e9, **kwargs)  # everything known: the climb reaches z_max
+    wide = _run(gp, 1e9, global_z_max_step=True, **kwargs)
+    assert local.z == wide.z == 1.0
+    assert abs(local.x[0] - 0.2) <= 0.2  # the local step stays near the z_min argmax
+    assert abs(wide.x[0] - 0.8) < 0.15
+    best = float(np.max(gp.predict(np.array([[0.2], [0.8]]), 1.0)[0]))
+    log_ei = LogEI(gp, 1.0, best)
+    assert log_ei(wide.x[None])[0] > log_ei(local.x[None])[0]
+    # the option never takes an x that scores lower than the local step's
+    gp_all = _gp_with_data_at([0.0, 0.25, 0.5, 0.75, 1.0])
+    same = _run(gp_all, 1e9, z_max_acquisition="logei")
+    again = _run(gp_all, 1e9, z_max_acquisition="logei", global_z_max_step=True)
+    best_all = float(np.max(gp_all.predict(gp_all.X_train[gp_all.z_train == 1.0], 1.0)[0]))
+    score = LogEI(gp_all, 1.0, best_all)
+    assert score(again.x[None])[0] >= score(same.x[None])[0] - 1e-9
+
+
 def test_a_stop_that_costs_nearly_a_full_evaluation_jumps_to_z_max() -> None:
     gp = _gp_with_data_at([0.0, 0.25])  # Algorithm 1 stops at z = 0.5 (first test)
     epsilon = 0.1 * gp.y_range

@@ -1209,6 +1209,8 @@ def test_ei_threshold_reaches_the_z_max_step_and_is_checked(
     assert seen and set(seen) == {"observed"}
     with pytest.raises(ValueError, match="ei_threshold"):
         CMFBOSampler(ei_threshold="max")
+    with pytest.raises(ValueError, match="global_z_max_step"):
+        CMFBOSampler(global_z_max_step=1)  # type: ignore[arg-type]
 
 
 def test_z_max_startup_queries_random_x_at_z_max_until_enough_are_observed() -> None:
