@@ -1190,23 +1190,24 @@ def test_confirm_sends_an_observed_x_to_z_max() -> None:
         assert x in seen  # an observed x, evaluated again at z_max
 
 
-def test_ei_threshold_reaches_the_z_max_step_and_is_checked(
+def test_ei_threshold_and_global_z_max_step_reach_algorithm_1_and_are_checked(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     import optuna_cmfbo.sampler as sampler_module
     from optuna_cmfbo.test_functions import get_function
 
-    seen: list[str] = []
+    seen: list[tuple[str, bool]] = []
     original = sampler_module.progressive_acquisition
 
     def spy(*args: Any, **kwargs: Any) -> Any:
-        seen.append(kwargs["ei_threshold"])
+        seen.append((kwargs["ei_threshold"], kwargs["global_z_max_step"]))
         return original(*args, **kwargs)
 
     monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
-    study = optuna.create_study(direction="maximize", sampler=_sampler(ei_threshold="observed"))
+    sampler = _sampler(ei_threshold="observed", global_z_max_step=True)
+    study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(get_function("misleading", noise_std=0.05).make_objective(), n_trials=6)
-    assert seen and set(seen) == {"observed"}
+    assert seen and set(seen) == {("observed", True)}
     with pytest.raises(ValueError, match="ei_threshold"):
         CMFBOSampler(ei_threshold="max")
     with pytest.raises(ValueError, match="global_z_max_step"):
