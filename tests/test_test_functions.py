@@ -155,3 +155,20 @@ def test_value_range_is_the_span_at_z_max(name: str, expected: float) -> None:
     assert f.value_range() == pytest.approx(expected, rel=2e-4)
     X = _uniform(f, 5000, np.random.default_rng(8))
     assert np.all(f.value(X, 1.0) >= f.optimal_value - f.value_range() - 1e-9)
+
+
+@pytest.mark.parametrize("name", ["misleading", "biased-noisy"])
+def test_decoys_are_local_optima_at_z_max_that_the_low_fidelity_rates_as_high(name: str) -> None:
+    f = get_function(name)
+    (decoy,) = f.decoys
+    top = f.value(decoy[None, :], 1.0)[0]
+    assert top < f.optimal_value - 0.2
+    steps = 0.02 * np.vstack([np.eye(f.dim), -np.eye(f.dim)])
+    assert np.all(f.value(decoy + steps, 1.0) <= top)  # a local maximum at z_max
+    assert f.value(decoy[None, :], 0.0)[0] >= f.value(f.optimizers, 0.0)[0]
+
+
+@pytest.mark.parametrize("name", ["curriculum", "narrowing", "partial", "branin"])
+def test_functions_without_a_decoy_have_none(name: str) -> None:
+    f = get_function(name)
+    assert f.decoys.shape == (0, f.dim)

@@ -44,6 +44,9 @@ class MultiFidelityFunction(ABC):
         default_targets: regrets (optimal_value - best value at z_max) the race reports by default.
         reference: where the formula comes from.
         noise_std: std of the Gaussian noise ``evaluate`` and ``make_objective`` add (default 0).
+        decoys: (k, d) local maximisers of f(., z_max) below the optimum that the low
+            fidelities rate at least as high as the optimum (a property; empty (0, d) where the
+            function has none): where a multi-fidelity sampler may be led astray.
     """
 
     name: ClassVar[str]
@@ -59,6 +62,11 @@ class MultiFidelityFunction(ABC):
             raise ValueError(f"noise_std must be a finite number >= 0, got noise_std={noise_std!r}")
         self.noise_std = float(noise_std)
         self._value_range: float | None = None
+
+    @property
+    def decoys(self) -> np.ndarray:
+        """(k, d) local maximisers at z_max that the low fidelities favour; (0, d) here."""
+        return np.empty((0, self.dim))
 
     @abstractmethod
     def _value(self, X: np.ndarray, z: np.ndarray) -> np.ndarray:

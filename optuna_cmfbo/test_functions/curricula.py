@@ -118,6 +118,11 @@ class BiasedNoisy(MultiFidelityFunction):
         self.optimizers = self._C[None, :].copy()
         self.optimal_value = 1.0
 
+    @property
+    def decoys(self) -> np.ndarray:
+        """The local optimum a at z_max (height 0.7) that the low fidelities favour."""
+        return self._A[None, :].copy()
+
     def _value(self, X: np.ndarray, z: np.ndarray) -> np.ndarray:
         low = 1.0 - z
         shifted = X - low[:, None] * self._SHIFT

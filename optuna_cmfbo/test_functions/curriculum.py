@@ -124,6 +124,11 @@ class Misleading(MultiFidelityFunction):
         self.optimizers = self._B[None, :].copy()
         self.optimal_value = 1.0
 
+    @property
+    def decoys(self) -> np.ndarray:
+        """The local optimum a at z_max (height 0.6) that the low fidelities favour."""
+        return self._A[None, :].copy()
+
     def _value(self, X: np.ndarray, z: np.ndarray) -> np.ndarray:
         low = (1.0 - 0.4 * z) * _gaussian_bump(X, self._A, 0.2)
         high = z**3 * _gaussian_bump(X, self._B, 0.2)

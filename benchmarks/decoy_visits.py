@@ -1,0 +1,76 @@
+"""How often a sampler evaluates a function's decoy at z_max before it reaches the target.
+
+A decoy (``MultiFidelityFunction.decoys``) is a local optimum at z_max that the low fidelities
+rate at least as high as the optimum (``misleading``'s A, ``biased-noisy``'s a). For every
+finished study of ``--function`` at ``--noise`` in the storages (read as
+``benchmarks/pooled_seeds.py`` reads them), counts the z_max trials whose x lies within
+``--radius`` (Euclidean, the function's units) of a decoy, among the z_max trials until the
+target (5 % regret by default; the whole run where it is never reached), and prints per
+sampler the median and the per-seed counts. A multi-fidelity sampler that trusts the low
+fidelities re-measures the decoy; a z_max-only sampler has no reason to.
+
+Usage::
+
+    python benchmarks/decoy_visits.py --function misleading --noise 0.05 \\
+        sqlite:///d19_misleading_n0.05_s10.db sqlite:///gp_misleading_n0.05_s10.db
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections import defaultdict
+
+import numpy as np
+from pooled_seeds import checked_arguments, race_runs, seed_arguments
+
+from optuna_cmfbo import fidelity, race
+from optuna_cmfbo.test_functions import get_function
+
+
+def main() -> None:
+    parser = seed_arguments(__doc__.split("\n")[0])
+    parser.add_argument("--radius", type=float, default=0.15)
+    args = checked_arguments(parser)
+    if not args.radius > 0:
+        parser.error(f"--radius must be > 0, got {args.radius}")
+    fn = get_function(args.function)
+    if fn.decoys.shape[0] == 0:
+        raise SystemExit(f"{args.function} has no decoy (MultiFidelityFunction.decoys is empty)")
+    threshold = float(fn.optimal_value) - race.regret_target(args.function, args.fraction)
+    names = [f"x_{i}" for i in range(fn.dim)]
+    visits: dict[str, dict[int, tuple[int, int]]] = defaultdict(dict)
+    for sampler, seed, study, run in race_runs(args.storages, args.function, args.noise):
+        reached = np.isfinite(run.cost_to_reach(threshold))
+        if not reached and float(run.cost.sum()) < args.budget - 1e-9:
+            continue  # unfinished
+        near = top = 0
+        for trial in study.trials:
+            if not all(n in trial.params for n in names):
+                continue
+            if not fidelity.is_z_max(float(trial.params.get("z", 1.0))):
+                continue
+            x = np.array([float(trial.params[n]) for n in names])
+            if reached and float(fn.value(x[None, :], 1.0)[0]) >= threshold:
+                break  # the trial that reached the target
+            top += 1
+            near += int(np.min(np.linalg.norm(fn.decoys - x, axis=1)) <= args.radius)
+        visits[sampler][seed] = (near, top)
+    print(
+        f"{args.function}, noise {args.noise:g}: z_max trials within {args.radius:g} of a decoy "
+        f"until regret <= {args.fraction:g} x range (the whole run where never reached)"
+    )
+    print("| sampler | seeds | decoy visits, median (mean) | z_max trials, median | per seed |")
+    print("|---|---|---|---|---|")
+    for sampler, by_seed in sorted(visits.items()):
+        seeds = sorted(by_seed)
+        near = [by_seed[s][0] for s in seeds]
+        top = [by_seed[s][1] for s in seeds]
+        print(
+            f"| {sampler} | {len(seeds)} | {statistics.median(near):g} "
+            f"({statistics.mean(near):.1f}) | {statistics.median(top):g} | "
+            f"{', '.join(f'{n}/{t}' for n, t in zip(near, top, strict=True))} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
