@@ -395,13 +395,19 @@ def _spread_flat(gp: FidelityGP, x: np.ndarray, z: float, fixed: np.ndarray | No
     return spread
 
 
-def _incumbent(gp: FidelityGP, z_max: float) -> float:
-    """max of mu(x_i, z_max) over the training x observed at z_max; -inf if there is none."""
+def _rows_at_z_max(gp: FidelityGP, z_max: float) -> np.ndarray | None:
+    """Mask (n,) of the training rows observed at z_max; None if there is none."""
     z_train = gp.z_train
     if z_train is None:
-        return -np.inf
+        return None
     at_top = np.abs(z_train - z_max) <= _Z_TOLERANCE
-    if not np.any(at_top):
+    return at_top if np.any(at_top) else None
+
+
+def _incumbent(gp: FidelityGP, z_max: float) -> float:
+    """max of mu(x_i, z_max) over the training x observed at z_max; -inf if there is none."""
+    at_top = _rows_at_z_max(gp, z_max)
+    if at_top is None:
         return -np.inf
     return float(np.max(gp.predict(gp.X_train[at_top], z_max)[0]))
 
@@ -471,13 +477,8 @@ def variance_reduction(gp: FidelityGP, x: np.ndarray, z_obs: float, z_target: fl
 
 def _best_observed_value(gp: FidelityGP, z_max: float) -> float:
     """max of the observed y_i over the training rows at z_max; -inf if there is none."""
-    z_train = gp.z_train
-    if z_train is None:
-        return -np.inf
-    at_top = np.abs(z_train - z_max) <= _Z_TOLERANCE
-    if not np.any(at_top):
-        return -np.inf
-    return float(np.max(gp.y_train[at_top]))
+    at_top = _rows_at_z_max(gp, z_max)
+    return -np.inf if at_top is None else float(np.max(gp.y_train[at_top]))
 
 
 def _best_observed_mean(gp: FidelityGP, z_max: float) -> float:
