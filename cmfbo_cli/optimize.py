@@ -106,6 +106,13 @@ def register(subparsers: Any) -> None:
         "--no-transfer", action="store_true", help="CMFBO without policy transfer (ablation)"
     )
     opt.add_argument(
+        "--ei-threshold",
+        choices=("mean", "observed"),
+        default="mean",
+        help="CMFBO's z_max step improves on the best posterior mean (default) or on the best "
+        "observed return at z = 1, the choice for noisy returns (docs/sampler.md)",
+    )
+    opt.add_argument(
         "--fidelity-mode",
         choices=FIDELITY_MODES,
         default="curriculum",
@@ -240,10 +247,19 @@ def _sampler(args: argparse.Namespace, seed: int, n_startup: int) -> optuna.samp
     from optuna_cmfbo import BOCASampler, CMFBOSampler, GPUCBSampler
 
     if args.sampler == "cmfbo":
-        return CMFBOSampler(seed=seed, n_startup_trials=n_startup, transfer=not args.no_transfer)
+        return CMFBOSampler(
+            seed=seed,
+            n_startup_trials=n_startup,
+            transfer=not args.no_transfer,
+            ei_threshold=args.ei_threshold,
+        )
     if args.sampler == "gp-ucb":
         return GPUCBSampler(seed=seed, n_startup_trials=n_startup)
     return BOCASampler(seed=seed, n_startup_trials=n_startup)
+
+
+#: Study settings written only when not their default (studies made before them lack them).
+OPTIONAL_SETTINGS: tuple[str, ...] = ("pruner", "ei_threshold")
 
 
 def _study_settings(args: argparse.Namespace) -> dict[str, Any]:
@@ -260,6 +276,8 @@ def _study_settings(args: argparse.Namespace) -> dict[str, Any]:
         settings["function"] = args.function
     if args.pruner != "none":  # studies made before --pruner existed have no such attribute
         settings["pruner"] = args.pruner
+    if args.ei_threshold != "mean":  # nor before --ei-threshold
+        settings["ei_threshold"] = args.ei_threshold
     return settings
 
 
@@ -275,6 +293,11 @@ def run_optimize(args: argparse.Namespace) -> int:
 
     if args.objective == "synthetic" and args.pruner != "none":
         raise ValueError(f"--pruner {args.pruner} needs an RL objective, not synthetic")
+    if args.ei_threshold != "mean" and args.sampler != "cmfbo":
+        raise ValueError(
+            f"argument --ei-threshold: applies to --sampler cmfbo only, got --ei-threshold "
+            f"{args.ei_threshold} with --sampler {args.sampler}"
+        )
     preset: Any
     if args.objective == "synthetic":
         preset = None
@@ -366,8 +389,10 @@ def _optimize(
         )
     study = optuna.load_study(study_name=name, storage=storage) if _exists(storage, name) else None
     if study is not None:
-        saved = {k: study.user_attrs.get(k) for k in settings}
-        if saved != settings:
+        # a setting recorded only when not its default must match when the study has it too
+        keys = [*settings, *(k for k in OPTIONAL_SETTINGS if k in study.user_attrs)]
+        saved = {k: study.user_attrs.get(k) for k in keys}
+        if saved != {k: settings.get(k) for k in keys}:
             progress.close()
             print(
                 f"cmfbo optimize: error: study {name!r} in {args.storage} was created with "

@@ -373,6 +373,32 @@ def test_optimize_prints_the_dashboard_command_and_uploads_trial_files(
     assert not any("while it runs" in line or line.startswith("trial ") for line in again)
 
 
+def test_ei_threshold_reaches_the_sampler_is_kept_with_the_study_and_is_checked(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import optuna_cmfbo.sampler as sampler_module
+
+    seen: list[str] = []
+    original = sampler_module.progressive_acquisition
+
+    def spy(*args: object, **kwargs: object) -> object:
+        seen.append(str(kwargs["ei_threshold"]))
+        return original(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    argv = ["optimize", "synthetic", "--storage", url, "--no-progress", "--budget", "2000"]
+    assert main([*argv, "--ei-threshold", "observed"]) == 0
+    assert seen and set(seen) == {"observed"}  # every model-based proposal
+    study = optuna.load_study(study_name="synthetic-curriculum", storage=url)
+    assert study.user_attrs["ei_threshold"] == "observed"
+    capsys.readouterr()
+    assert main(argv) == 2  # resumed without it: another study's settings
+    assert "ei_threshold" in capsys.readouterr().err
+    assert main([*argv, "--sampler", "boca", "--ei-threshold", "observed"]) == 2
+    assert "--ei-threshold" in capsys.readouterr().err
+
+
 def test_workers_share_one_sqlite_study_budget_and_one_confirmation(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
