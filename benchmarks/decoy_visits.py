@@ -17,11 +17,12 @@ Usage::
 
 from __future__ import annotations
 
+import math
 import statistics
 from collections import defaultdict
 
 import numpy as np
-from pooled_seeds import checked_arguments, race_runs, seed_arguments
+from pooled_seeds import checked_arguments, race_runs, seed_arguments, trial_x, unfinished
 
 from optuna_cmfbo import fidelity, race
 from optuna_cmfbo.test_functions import get_function
@@ -40,16 +41,15 @@ def main() -> None:
     names = [f"x_{i}" for i in range(fn.dim)]
     visits: dict[str, dict[int, tuple[int, int]]] = defaultdict(dict)
     for sampler, seed, study, run in race_runs(args.storages, args.function, args.noise):
-        reached = np.isfinite(run.cost_to_reach(threshold))
-        if not reached and float(run.cost.sum()) < args.budget - 1e-9:
-            continue  # unfinished
+        cost = run.cost_to_reach(threshold)
+        if unfinished(run, cost, args.budget):
+            continue
+        reached = math.isfinite(cost)
         near = top = 0
         for trial in study.trials:
-            if not all(n in trial.params for n in names):
+            x = trial_x(trial, names)
+            if x is None or not fidelity.is_z_max(float(trial.params.get("z", 1.0))):
                 continue
-            if not fidelity.is_z_max(float(trial.params.get("z", 1.0))):
-                continue
-            x = np.array([float(trial.params[n]) for n in names])
             if reached and float(fn.value(x[None, :], 1.0)[0]) >= threshold:
                 break  # the trial that reached the target
             top += 1
@@ -63,12 +63,12 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for sampler, by_seed in sorted(visits.items()):
         seeds = sorted(by_seed)
-        near = [by_seed[s][0] for s in seeds]
-        top = [by_seed[s][1] for s in seeds]
+        at_decoy = [by_seed[s][0] for s in seeds]
+        at_top = [by_seed[s][1] for s in seeds]
         print(
-            f"| {sampler} | {len(seeds)} | {statistics.median(near):g} "
-            f"({statistics.mean(near):.1f}) | {statistics.median(top):g} | "
-            f"{', '.join(f'{n}/{t}' for n, t in zip(near, top, strict=True))} |"
+            f"| {sampler} | {len(seeds)} | {statistics.median(at_decoy):g} "
+            f"({statistics.mean(at_decoy):.1f}) | {statistics.median(at_top):g} | "
+            f"{', '.join(f'{n}/{t}' for n, t in zip(at_decoy, at_top, strict=True))} |"
         )
 
 

@@ -27,6 +27,7 @@ import statistics
 import numpy as np
 import optuna
 from cmfbo_variants import options_of
+from refit_study import ask_like
 from scipy.linalg import cho_solve
 
 from optuna_cmfbo import CMFBOSampler
@@ -52,9 +53,7 @@ def evidence(study: optuna.Study, variant: str, n_trials: int) -> tuple[float, f
     sampler = CMFBOSampler(seed=0, **options_of(variant))
     refit = optuna.create_study(direction=study.direction, sampler=sampler)
     refit.add_trials(trials)
-    trial = refit.ask()
-    for name, distribution in trials[0].distributions.items():
-        trial._suggest(name, distribution)
+    ask_like(refit, trials[0])
     gp = sampler._gp
     if gp is None or gp.z_train is None:
         return None

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pooled_seeds import checked_arguments, race_runs, seed_arguments
+from pooled_seeds import checked_arguments, race_runs, seed_arguments, unfinished
 
 from optuna_cmfbo import race
 from optuna_cmfbo.test_functions import get_function
@@ -37,10 +37,9 @@ def main() -> None:
     )
     print("|---|---|---|---|---|")
     for sampler, seed, _, run in race_runs(args.storages, args.function, args.noise):
-        if math.isfinite(run.cost_to_reach(threshold)):
+        cost = run.cost_to_reach(threshold)
+        if math.isfinite(cost) or unfinished(run, cost, args.budget):
             continue
-        if float(run.cost.sum()) < args.budget - 1e-9:
-            continue  # unfinished
         top = run.at_z_max
         truth = run.true_value if run.true_value is not None else run.value
         best = float(np.max(truth[top])) if top.any() else math.nan

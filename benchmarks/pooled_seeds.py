@@ -85,6 +85,19 @@ FIDELITY_BANDS = ("z_min", "between", "z_max")
 VALUE_BANDS = ("< 0.3", "0.3-0.7", ">= 0.7")
 
 
+def unfinished(run: race.RunResult, cost_to_target: float, budget: float) -> bool:
+    """Whether a run neither reached the target (``cost_to_target`` infinite) nor spent
+    ``budget``: still running, or cut short."""
+    return not math.isfinite(cost_to_target) and float(run.cost.sum()) < budget - 1e-9
+
+
+def trial_x(trial: optuna.trial.FrozenTrial, names: list[str]) -> np.ndarray | None:
+    """(d,) the x of a trial's parameters ``names``; None for one that failed before them."""
+    if not all(n in trial.params for n in names):
+        return None
+    return np.array([float(trial.params[n]) for n in names])
+
+
 def _cost_bands(
     study: optuna.Study, function: str, cost: np.ndarray, upto: int
 ) -> dict[tuple[str, str], float]:
@@ -98,12 +111,12 @@ def _cost_bands(
     trials = sorted(study.get_trials(deepcopy=False, states=finished), key=lambda t: t.number)
     bands: defaultdict[tuple[str, str], float] = defaultdict(float)
     for trial, spent in zip(trials[:upto], cost[:upto], strict=True):
-        if not all(n in trial.params for n in names):
+        x = trial_x(trial, names)
+        if x is None:
             continue  # a trial that failed before its parameters (no cost)
         z = float(trial.params.get("z", 0.0))
         band = "z_max" if fidelity.is_z_max(z) else ("z_min" if z <= 0.0 else "between")
-        x = np.array([[float(trial.params[n]) for n in names]])
-        share = (float(fn.value(x, 1.0)[0]) - low) / fn.value_range()
+        share = (float(fn.value(x[None, :], 1.0)[0]) - low) / fn.value_range()
         value = VALUE_BANDS[0] if share < 0.3 else VALUE_BANDS[1] if share < 0.7 else VALUE_BANDS[2]
         bands[(band, value)] += float(spent)
     return bands
@@ -142,7 +155,7 @@ def read_seeds(
         if seed in seeds.costs[sampler]:
             raise SystemExit(f"{sampler} seed {seed} is in two storages")
         cost = run.cost_to_reach(threshold)
-        if not math.isfinite(cost) and float(run.cost.sum()) < budget - 1e-9:
+        if unfinished(run, cost, budget):
             print(f"left out: {study.study_name} (unfinished, {run.n_trials} trials)")
             continue
         seeds.costs[sampler][seed] = cost

@@ -35,6 +35,15 @@ from optuna_cmfbo import CMFBOSampler
 from optuna_cmfbo.test_functions import get_function
 
 
+def ask_like(study: optuna.Study, template: optuna.trial.FrozenTrial) -> optuna.Trial:
+    """A new trial of ``study`` that asks for ``template``'s parameters, so that the sampler
+    proposes (and fits its GP) as it did in the study the trials came from."""
+    trial = study.ask()
+    for name, distribution in template.distributions.items():
+        trial._suggest(name, distribution)
+    return trial
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--study", required=True)
@@ -68,9 +77,7 @@ def main() -> None:
     sampler_module.progressive_acquisition = recorded_acquisition
     sampler._propose = recorded_propose
     try:
-        trial = study.ask()
-        for name, distribution in trials[0].distributions.items():
-            trial._suggest(name, distribution)
+        trial = ask_like(study, trials[0])
     finally:
         sampler_module.progressive_acquisition = acquisition
     gp = sampler._gp

@@ -108,7 +108,7 @@ def register(subparsers: Any) -> None:
     opt.add_argument(
         "--ei-threshold",
         choices=("mean", "observed"),
-        default="mean",
+        default=OPTIONAL_SETTINGS["ei_threshold"],
         help="CMFBO's z_max step improves on the best posterior mean (default) or on the best "
         "observed return at z = 1, the choice for noisy returns (docs/sampler.md)",
     )
@@ -258,8 +258,9 @@ def _sampler(args: argparse.Namespace, seed: int, n_startup: int) -> optuna.samp
     return BOCASampler(seed=seed, n_startup_trials=n_startup)
 
 
-#: Study settings written only when not their default (studies made before them lack them).
-OPTIONAL_SETTINGS: tuple[str, ...] = ("pruner", "ei_threshold")
+#: Study settings written only when not their default (studies made before them lack them):
+#: name -> default.
+OPTIONAL_SETTINGS: dict[str, str] = {"pruner": "none", "ei_threshold": "mean"}
 
 
 def _study_settings(args: argparse.Namespace) -> dict[str, Any]:
@@ -274,10 +275,9 @@ def _study_settings(args: argparse.Namespace) -> dict[str, Any]:
         settings["skill"] = args.skill
     if args.objective == "synthetic":
         settings["function"] = args.function
-    if args.pruner != "none":  # studies made before --pruner existed have no such attribute
-        settings["pruner"] = args.pruner
-    if args.ei_threshold != "mean":  # nor before --ei-threshold
-        settings["ei_threshold"] = args.ei_threshold
+    for key, default in OPTIONAL_SETTINGS.items():
+        if getattr(args, key) != default:
+            settings[key] = getattr(args, key)
     return settings
 
 

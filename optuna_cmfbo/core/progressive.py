@@ -938,7 +938,7 @@ def progressive_acquisition(
             anchors a z_max step."""
             acquisition = UCB(gp, z, beta_at(z), z_max)
             anchored = anchor_z_max_step and below is not None and z >= z_max
-            if (use_ei or anchored) and z >= z_max:
+            if z >= z_max and (use_ei or anchored or global_z_max_step):
                 chooser: Acquisition = LogEI(gp, z_max, ei_best()) if use_ei else acquisition
                 if anchored and below is not None:
                     threshold = max(eps_at(below), 1e-12)
@@ -950,12 +950,6 @@ def progressive_acquisition(
                     scores = chooser(np.stack([x, x_global]))
                     if scores[1] > scores[0]:
                         x = x_global
-                value = float(acquisition(x[None, :])[0])
-            elif global_z_max_step and z >= z_max:
-                x, _ = local(acquisition, start.copy())
-                _, x_global, _, _ = global_argmax(z_max)
-                scores = acquisition(np.stack([x, x_global]))
-                x = x_global if scores[1] > scores[0] else x
                 value = float(acquisition(x[None, :])[0])
             else:
                 x, value = local(acquisition, start.copy())
