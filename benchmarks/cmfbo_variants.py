@@ -168,6 +168,10 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "eiobs": {"ei_threshold": "observed"},
     # a step that raises z to z_max also searches the whole box there (twenty-first session)
     "gz": {"global_z_max_step": True},
+    # a z_min start known at z_max to within the noise std: the global z_max step instead, or
+    # the climb at its x (twenty-second session)
+    "kst": {"known_start": 1.0},
+    "kstc": {"known_start": 1.0, "known_start_step": "climb"},
 }
 
 

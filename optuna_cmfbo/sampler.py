@@ -190,6 +190,14 @@ class CMFBOSampler(FidelityGPSampler):
             local step's (``progressive_acquisition(global_z_max_step=)``). Opt-in while
             measured (docs/race.md, "Twenty-first session of issue 6"). Non-booleans raise
             ``ValueError``.
+        known_start: a multiple of the fitted noise std at z_max: when the z_min argmax where
+            Algorithm 1's climb would start has a posterior std at z_max below it (its z_max
+            value known to within the noise, as a decoy of the low fidelities is after a few
+            z_max evaluations), the query is ``known_start_step``'s instead
+            (``progressive_acquisition(known_start=)``). None: off. Opt-in while measured
+            (docs/race.md, "Twenty-second session of issue 6").
+        known_start_step: ``"z_max"``, the global argmax at z_max (log EI, as GPSampler's
+            step), or ``"climb"``, Algorithm 1's climb from z_min at that argmax's x.
         jump_cost: a fraction of a full evaluation's cost: when Algorithm 1 stops at a z < z_max
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
@@ -357,6 +365,8 @@ class CMFBOSampler(FidelityGPSampler):
         z_max_acquisition: str = "logei",
         ei_threshold: str = "mean",
         global_z_max_step: bool = False,
+        known_start: float | None = None,
+        known_start_step: str = "z_max",
         jump_cost: float | None = None,
         jump_keeps_x: bool = False,
         climb_keeps_x: bool = False,
@@ -487,6 +497,15 @@ class CMFBOSampler(FidelityGPSampler):
                 f"global_z_max_step must be a bool, got global_z_max_step={global_z_max_step!r}"
             )
         self._global_z_max_step = global_z_max_step
+        self._known_start = (
+            None if known_start is None else _finite("known_start", known_start, 0.0)
+        )
+        if known_start_step not in ("z_max", "climb"):
+            raise ValueError(
+                "known_start_step must be 'z_max' or 'climb', got "
+                f"known_start_step={known_start_step!r}"
+            )
+        self._known_start_step = known_start_step
         if jump_cost is not None and not (
             isinstance(jump_cost, (int, float)) and 0 < jump_cost <= 1
         ):
@@ -591,6 +610,13 @@ class CMFBOSampler(FidelityGPSampler):
             if math.isfinite(noise_std):
                 known = max(known, self._redundant_noise_floor * noise_std)
         return known
+
+    def _known_start_std(self, gp: FidelityGP) -> float | None:
+        """``known_start`` in objective units: that multiple of the noise std at z_max."""
+        if self._known_start is None:
+            return None
+        noise_std = gp.noise_std(1.0)
+        return self._known_start * noise_std if math.isfinite(noise_std) else None
 
     def scaled_min_gain(self, gp: FidelityGP) -> float | None:
         """``min_gain`` in objective units: min_gain * (max(y) - min(y)) (None: off)."""
@@ -712,6 +738,8 @@ class CMFBOSampler(FidelityGPSampler):
             z_max_acquisition=self._z_max_acquisition,
             ei_threshold=self._ei_threshold,
             global_z_max_step=self._global_z_max_step,
+            known_start=self._known_start_std(gp),
+            known_start_step=self._known_start_step,
             cost_ratio=cost_ratio,
             jump_cost=self._jump_cost,
             jump_keeps_x=self._jump_keeps_x,
@@ -767,6 +795,8 @@ class CMFBOSampler(FidelityGPSampler):
             trace["refocused_from"] = float(result.refocused_from)
         if result.confirmed:
             trace["confirmed"] = True
+        if result.known_start:
+            trace["known_start"] = True
         if result.from_z_max_fallback:
             trace["z_max_model"] = True
         if from_top_model:

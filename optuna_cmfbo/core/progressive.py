@@ -76,7 +76,8 @@ class ProgressiveResult:
     confirmed: the query is ``confirm``'s z_max evaluation of the best observed x;
     jumped_from: the fidelity at which Algorithm 1 stopped when ``jump_cost`` sent the query
     to z_max (None: no jump); from_z_max_fallback: x is ``z_max_fallback``'s query (the
-    redundant query's replacement).
+    redundant query's replacement); known_start: the z_min argmax was known at z_max
+    (``known_start``) and the query is ``known_start_step``'s instead of the climb from it.
     """
 
     x: np.ndarray
@@ -91,6 +92,7 @@ class ProgressiveResult:
     refocused_from: float | None = None
     confirmed: bool = False
     from_z_max_fallback: bool = False
+    known_start: bool = False
 
 
 def epsilon_in_objective_units(epsilon: float, y_range: float) -> float:
@@ -566,6 +568,8 @@ def progressive_acquisition(
     snap_to_z_max: bool = False,
     climb_keeps_x: bool = False,
     anchor_z_max_step: bool = False,
+    known_start: float | None = None,
+    known_start_step: str = "z_max",
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -647,6 +651,14 @@ def progressive_acquisition(
             (max(epsilon, epsilon_floor) there): an exact penalty of weight 10 / threshold
             (``_Anchored``), so that the z_max uncertainty does not draw x out of the region
             the lower fidelities found good.
+        known_start: a std in objective units (e.g. the noise std at z_max): when the z_min
+            argmax x_0, where Algorithm 1's climb starts, has sigma(x_0, z_max) below it (the
+            model knows its z_max value to within one observation's noise, as it knows a decoy
+            of the low fidelities after a few z_max evaluations), the climb from x_0 is not
+            taken: with ``known_start_step="z_max"`` the query is the global argmax at z_max
+            (log EI or UCB, as ``z_max_acquisition``), with ``"climb"`` Algorithm 1's climb at
+            that argmax's x from z_min (fixed x; its first fidelity not known). None: no such
+            rule.
         cost_ratio, jump_cost: z -> lambda(z) / lambda(z_max) (a cost model), and a fraction:
             when Algorithm 1 stops at a z < z_max whose cost is at least ``jump_cost`` of a
             full evaluation, the query goes to z_max instead (a z_max step from that x): an
@@ -833,6 +845,15 @@ def progressive_acquisition(
             "promising_method='constraint' solves the kinked penalty's problem; it takes no "
             f"smoothing, got promising_smoothing={promising_smoothing!r}"
         )
+    if known_start is not None and not (np.isfinite(known_start) and known_start >= 0):
+        raise ValueError(
+            f"known_start must be None or a finite number >= 0, got known_start={known_start!r}"
+        )
+    if known_start_step not in ("z_max", "climb"):
+        raise ValueError(
+            "known_start_step must be 'z_max' or 'climb', got "
+            f"known_start_step={known_start_step!r}"
+        )
     if skip_levels not in (None, "z_max", "any", "promising"):
         raise ValueError(
             "skip_levels must be None, 'z_max', 'any' or 'promising', got "
@@ -929,6 +950,21 @@ def progressive_acquisition(
         z = float(z_min)
         acquisition, x, value, sigma = global_argmax(z, promising=promising_start)
         z_path, x_path = [z], [x]
+        snap = 0.5 if snap_to_z_max else 0.0
+        start_known = (
+            known_start is not None
+            and z_min < z_max
+            and float(gp.predict(x[None, :], z_max)[1][0]) < known_start
+        )
+        if start_known and known_start_step == "z_max":
+            z = float(z_max)
+            acquisition, x, value, sigma = global_argmax(z)
+            z_path, x_path = [z], [x]
+        elif start_known:
+            _, x, _, _ = global_argmax(z_max)
+            z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp, snap)
+            acquisition = UCB(gp, z, beta_at(z), z_max)
+            value = float(acquisition(x[None, :])[0])
 
         def climb_to(
             z: float, start: np.ndarray, below: float | None = None
@@ -962,7 +998,6 @@ def progressive_acquisition(
             value = float(acquisition(x[None, :])[0])
             return acquisition, value, float(gp.predict(x[None, :], z)[1][0])
 
-        snap = 0.5 if snap_to_z_max else 0.0
         while z < z_max and sigma < eps_at(z):
             below = z
             z = _raised(z, step, z_max, warp, snap)
@@ -1081,4 +1116,5 @@ def progressive_acquisition(
         jumped_from=jumped_from,
         refocused_from=refocused_from,
         from_z_max_fallback=x_other is not None,
+        known_start=start_known,
     )
