@@ -480,6 +480,60 @@ def test_global_z_max_step_leaves_the_z_min_start_s_neighbourhood_when_it_scores
     assert score(again.x[None])[0] >= score(same.x[None])[0] - 1e-9
 
 
+def _gp_with_a_decoy() -> FidelityGP:
+    """z = 0 peaks at x = 0.2 (the decoy), where z_max was seen low (0.3); z_max is high at 0.8."""
+    x_low = np.linspace(0.0, 1.0, 21)
+    X = np.concatenate([x_low, [0.2, 0.8]])[:, None]
+    z = np.concatenate([np.zeros(21), [1.0, 1.0]])
+    y = np.concatenate([np.exp(-((x_low - 0.2) ** 2) / 0.02), [0.3, 0.9]])
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.15]), 0.5, 1.0, 1e-6))
+    gp.fit(X, z, y, optimize=False)
+    return gp
+
+
+def test_a_z_min_start_known_at_z_max_is_replaced_by_the_global_z_max_step() -> None:
+    gp = _gp_with_a_decoy()
+    kwargs: dict[str, Any] = {"z_max_acquisition": "logei", "local_radius": 0.05}
+    climb = _run(gp, 1e9, **kwargs)  # everything known: the climb from the decoy to z_max
+    assert abs(climb.x_path[0][0] - 0.2) < 0.1 and abs(climb.x[0] - 0.2) <= 0.2
+    assert not climb.known_start
+    start_std = float(gp.predict(climb.x_path[0][None], 1.0)[1][0])
+    # a threshold above the start's z_max std: the query is the global z_max step
+    known = _run(gp, 1e9, known_start=2.0 * start_std, **kwargs)
+    assert known.known_start and known.z == 1.0 and known.z_path == [1.0]
+    assert abs(known.x[0] - 0.8) < 0.15
+    np.testing.assert_array_equal(known.x_path[-1], known.x)
+    # below it: the rule does not fire and the result is Algorithm 1's
+    unknown = _run(gp, 1e9, known_start=0.5 * start_std, **kwargs)
+    assert not unknown.known_start
+    np.testing.assert_array_equal(unknown.x, climb.x)
+    assert unknown.z_path == climb.z_path
+
+
+def test_a_known_start_s_climb_step_climbs_at_the_global_z_max_argmax() -> None:
+    gp = _gp_with_a_decoy()
+    epsilon = 0.05 * gp.y_range
+    kwargs: dict[str, Any] = {"z_max_acquisition": "logei", "local_radius": 0.05}
+    top = _run(gp, 1e9, known_start=1.0, **kwargs)  # the global z_max step's x
+    result = _run(gp, epsilon, known_start=1.0, known_start_step="climb", **kwargs)
+    assert result.known_start and result.z_path[0] == 0.0
+    np.testing.assert_allclose(result.x, top.x, atol=1e-6)
+    for x in result.x_path:  # the climb keeps that x at every level
+        np.testing.assert_array_equal(x, result.x)
+    _assert_rule_holds(gp, result, epsilon)
+
+
+def test_known_start_arguments_are_checked() -> None:
+    gp = _gp_with_a_decoy()
+    with pytest.raises(ValueError, match="known_start"):
+        _run(gp, 1e9, known_start=-1.0)
+    with pytest.raises(ValueError, match="known_start"):
+        _run(gp, 1e9, known_start=float("nan"))
+    with pytest.raises(ValueError, match="known_start_step"):
+        _run(gp, 1e9, known_start=1.0, known_start_step="jump")
+
+
 def test_a_stop_that_costs_nearly_a_full_evaluation_jumps_to_z_max() -> None:
     gp = _gp_with_data_at([0.0, 0.25])  # Algorithm 1 stops at z = 0.5 (first test)
     epsilon = 0.1 * gp.y_range
