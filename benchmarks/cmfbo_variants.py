@@ -172,6 +172,8 @@ OPTIONS: dict[str, dict[str, Any]] = {
     # the climb at its x (twenty-second session)
     "kst": {"known_start": 1.0},
     "kstc": {"known_start": 1.0, "known_start_step": "climb"},
+    # augmented EI at z_max (Huang et al. 2006), the fitted noise std at z_max
+    "aei": {"augmented_ei": True},
 }
 
 

@@ -198,6 +198,11 @@ class CMFBOSampler(FidelityGPSampler):
             (docs/race.md, "Twenty-second session of issue 6").
         known_start_step: ``"z_max"``, the global argmax at z_max (log EI, as GPSampler's
             step), or ``"climb"``, Algorithm 1's climb from z_min at that argmax's x.
+        augmented_ei: the z_max step's log EI becomes augmented EI's, EI times 1 - noise /
+            sqrt(sigma^2 + noise^2) with the fitted noise std at z_max (Huang et al. 2006;
+            ``progressive_acquisition(augmented_ei=)``): no z_max evaluation for the noise's
+            sake where the latent std is already small against it. Opt-in while measured
+            (docs/race.md, "Twenty-second session of issue 6").
         jump_cost: a fraction of a full evaluation's cost: when Algorithm 1 stops at a z < z_max
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
@@ -367,6 +372,7 @@ class CMFBOSampler(FidelityGPSampler):
         global_z_max_step: bool = False,
         known_start: float | None = None,
         known_start_step: str = "z_max",
+        augmented_ei: bool = False,
         jump_cost: float | None = None,
         jump_keeps_x: bool = False,
         climb_keeps_x: bool = False,
@@ -506,6 +512,7 @@ class CMFBOSampler(FidelityGPSampler):
                 f"known_start_step={known_start_step!r}"
             )
         self._known_start_step = known_start_step
+        self._augmented_ei = _boolean("augmented_ei", augmented_ei)
         if jump_cost is not None and not (
             isinstance(jump_cost, (int, float)) and 0 < jump_cost <= 1
         ):
@@ -740,6 +747,7 @@ class CMFBOSampler(FidelityGPSampler):
             global_z_max_step=self._global_z_max_step,
             known_start=self._known_start_std(gp),
             known_start_step=self._known_start_step,
+            augmented_ei=self._augmented_ei,
             cost_ratio=cost_ratio,
             jump_cost=self._jump_cost,
             jump_keeps_x=self._jump_keeps_x,

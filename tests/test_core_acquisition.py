@@ -187,6 +187,35 @@ def test_log_ei_is_stable_and_its_gradient_is_right() -> None:
         )
 
 
+def test_augmented_log_ei_is_ei_times_the_noise_factor_with_the_right_gradient() -> None:
+    from optuna_cmfbo.core.acquisition import LogEI
+
+    rng = np.random.default_rng(0)
+    X, z, y = rng.random((10, 2)), rng.random(10), rng.standard_normal(10)
+    gp = FidelityGP(2)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.3, 0.4]), 0.5, 1.0, 0.01))
+    gp.fit(X, z, y, optimize=False)
+    best, noise = float(y.max()), 0.3
+    plain, augmented = LogEI(gp, 1.0, best), LogEI(gp, 1.0, best, noise_std=noise)
+    Xq = np.concatenate([rng.random((4, 2)), X[:2]])  # two observed points: small sigma
+    std = gp.predict(Xq, 1.0)[1]
+    factor = 1.0 - noise / np.sqrt(std**2 + noise**2)
+    np.testing.assert_allclose(augmented(Xq), plain(Xq) + np.log(factor), rtol=1e-9, atol=1e-9)
+    # the factor costs a point of small sigma more than one of large sigma
+    assert np.all(factor < 1.0) and factor[np.argmin(std)] < factor[np.argmax(std)]
+    np.testing.assert_array_equal(LogEI(gp, 1.0, best, noise_std=0.0)(Xq), plain(Xq))
+    _, grad = augmented.value_and_grad(Xq)
+    h = 1e-6
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = h
+        np.testing.assert_allclose(
+            grad[:, j], (augmented(Xq + e) - augmented(Xq - e)) / (2 * h), rtol=1e-5, atol=1e-6
+        )
+    with pytest.raises(ValueError, match="noise_std"):
+        LogEI(gp, 1.0, best, noise_std=-1.0)
+
+
 def test_maximize_keeps_fixed_coordinates_at_each_start() -> None:
     starts = np.array([[0.1, 0.2], [0.9, 0.7]])
     x, value = maximize(_Quadratic(np.array([0.5, 0.5])), starts, fixed=np.array([False, True]))

@@ -127,18 +127,41 @@ class LogEI:
 
     The acquisition of Optuna's GPSampler (and BoTorch's LogExpectedImprovement) on the latent
     f, with best the incumbent (objective units).
+
+    noise_std > 0 (objective units): augmented EI (Huang et al. 2006, "Global optimization of
+    stochastic black-box systems via sequential kriging meta-models"): EI times
+    1 - noise_std / sqrt(sigma^2 + noise_std^2), which falls to 0 where the latent sigma is
+    small against the noise (one more noisy evaluation there adds little), and is 1 where
+    sigma >> noise_std. The log of the factor is taken as 2 log sigma - log s - log(s +
+    noise_std), s = sqrt(sigma^2 + noise_std^2), which has no cancellation.
     """
 
-    def __init__(self, gp: FidelityGP, z: float | None, best: float) -> None:
+    def __init__(
+        self, gp: FidelityGP, z: float | None, best: float, noise_std: float = 0.0
+    ) -> None:
         if not np.isfinite(best):
             raise ValueError(f"best must be finite, got best={best!r}")
+        if not (np.isfinite(noise_std) and noise_std >= 0):
+            raise ValueError(f"noise_std must be a finite number >= 0, got noise_std={noise_std!r}")
         self.gp = gp
         self.z = z
         self.best = float(best)
+        self.noise_std = float(noise_std)
+
+    def _augmented(self, std: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """log(1 - n / s) and its derivative in sigma, s = sqrt(sigma^2 + n^2), n = noise."""
+        n = self.noise_std
+        s = np.sqrt(std**2 + n**2)
+        value = 2.0 * np.log(std) - np.log(s) - np.log(s + n)
+        slope = 2.0 / std - std / s**2 - (std / s) / (s + n)
+        return value, slope
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         mean, std, _, _ = self.gp.mean_and_std(X, self.z, self.z)
-        return np.log(std) + log_h((mean - self.best) / std)[0]
+        value = np.log(std) + log_h((mean - self.best) / std)[0]
+        if self.noise_std > 0:
+            value = value + self._augmented(std)[0]
+        return value
 
     def value_and_grad(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         mean, std, dmean, dstd = self.gp.mean_and_std(X, self.z, self.z, with_grad=True)
@@ -146,7 +169,11 @@ class LogEI:
         u = (mean - self.best) / std
         value, ratio = log_h(u)
         du = (dmean - u[:, None] * dstd) / std[:, None]
-        return np.log(std) + value, dstd / std[:, None] + ratio[:, None] * du
+        total, grad = np.log(std) + value, dstd / std[:, None] + ratio[:, None] * du
+        if self.noise_std > 0:
+            extra, slope = self._augmented(std)
+            total, grad = total + extra, grad + slope[:, None] * dstd
+        return total, grad
 
 
 def maximize(

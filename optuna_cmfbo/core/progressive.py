@@ -570,6 +570,7 @@ def progressive_acquisition(
     anchor_z_max_step: bool = False,
     known_start: float | None = None,
     known_start_step: str = "z_max",
+    augmented_ei: bool = False,
 ) -> ProgressiveResult:
     """Choose (x_t, z_t) by paper Algorithm 1.
 
@@ -629,6 +630,10 @@ def progressive_acquisition(
             z_max over the incumbent (the best posterior mean at an observed z_max point; the
             best at any observed x before one exists) instead of the UCB. The reported
             acquisition value is the UCB at that x either way.
+        augmented_ei: log EI at z_max becomes augmented EI's (``LogEI(noise_std=)``, with the
+            fitted noise std at z_max): EI times 1 - noise / sqrt(sigma^2 + noise^2), so that
+            a point whose latent std is small against the noise (a decoy evaluated a few times
+            under noise) is not evaluated again for the noise's sake. Without noise, log EI.
         ei_threshold: the level log EI improves on: ``"mean"``, the incumbent above;
             ``"observed"``, the best value observed at z_max (Optuna GPSampler's threshold),
             the incumbent before one exists. Without noise the two are the same; with noise
@@ -865,6 +870,10 @@ def progressive_acquisition(
     else:
         local = local_optimizer
 
+    ei_noise = float(gp.noise_std(z_max)) if augmented_ei else 0.0
+    if not np.isfinite(ei_noise):
+        ei_noise = 0.0
+
     def ei_best() -> float:
         best = _incumbent(gp, z_max)
         if ei_threshold == "observed" and np.isfinite(best):
@@ -879,7 +888,7 @@ def progressive_acquisition(
         chooser: Acquisition = acquisition
         maximizer: Maximizer | None = None
         if use_ei and z >= z_max:
-            chooser = LogEI(gp, z_max, ei_best())
+            chooser = LogEI(gp, z_max, ei_best(), ei_noise)
         elif promising is not None and z < z_max and np.isfinite(best := _incumbent(gp, z_max)):
             if promising == "observed":  # the incumbent's rows are among them: never lower
                 best = _best_observed_mean(gp, z_max)
@@ -975,7 +984,9 @@ def progressive_acquisition(
             acquisition = UCB(gp, z, beta_at(z), z_max)
             anchored = anchor_z_max_step and below is not None and z >= z_max
             if z >= z_max and (use_ei or anchored or global_z_max_step):
-                chooser: Acquisition = LogEI(gp, z_max, ei_best()) if use_ei else acquisition
+                chooser: Acquisition = (
+                    LogEI(gp, z_max, ei_best(), ei_noise) if use_ei else acquisition
+                )
                 if anchored and below is not None:
                     threshold = max(eps_at(below), 1e-12)
                     floor = float(gp.predict(start[None, :], below)[0][0]) - threshold

@@ -1,0 +1,161 @@
+"""What the models believe at z_max about the optimum (and a decoy) they have not found yet.
+
+For each stored race study and each checkpoint of ``--trials``, refits the GP of a
+``CMFBOSampler`` of ``--variant``'s options on the study's first trials (as
+``benchmarks/refit_study.py``) and a GP of the z_max trials alone (``GPUCBSampler``'s model,
+what Optuna's GPSampler has), and prints, at the function's optimum x* (and its first decoy,
+where it has one), each model's posterior mean and std at z_max, in objective units, and the
+share of a fixed Sobol set of x whose log EI at z_max (over the model's incumbent, its best
+posterior mean at a z_max trial) is above x*'s: 0 means the log EI search at z_max would go
+to x* first, 0.5 that half of the box looks better to it. Only checkpoints before the study's
+first z_max trial within ``--radius`` of x* are counted (the optimum not yet found there).
+
+A multi-fidelity GP that has learned from misleading low fidelities is expected to be sure, and
+wrong, at an x* that no z_max trial has seen; the z_max-only GP only knows it has not looked.
+
+Usage::
+
+    python benchmarks/optimum_belief.py --function misleading --noise 0.05 --trials 10,20,30 \\
+        sqlite:///d19_misleading_n0.05_s10.db
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+
+import numpy as np
+import optuna
+from cmfbo_variants import options_of
+from refit_study import ask_like
+from scipy.stats import qmc
+
+from optuna_cmfbo import CMFBOSampler
+from optuna_cmfbo.core.acquisition import LogEI
+from optuna_cmfbo.core.gp import FidelityGP
+from optuna_cmfbo.test_functions import get_function
+
+_Z_TOLERANCE = 1e-9
+_SOBOL_POINTS = 1024
+
+
+def _cube(fn_bounds: np.ndarray, x: np.ndarray) -> np.ndarray:
+    return (x - fn_bounds[:, 0]) / (fn_bounds[:, 1] - fn_bounds[:, 0])
+
+
+def _share_above(gp: FidelityGP, z: float | None, best: float, x: np.ndarray) -> float:
+    """The share of the Sobol set whose log EI at z exceeds x's."""
+    points = qmc.Sobol(gp.dim_x, scramble=True, seed=0).random(_SOBOL_POINTS)
+    log_ei = LogEI(gp, z, best)
+    values = log_ei(points)
+    return float(np.mean(values > log_ei(x[None, :])[0]))
+
+
+def belief(
+    study: optuna.Study, variant: str, n_trials: int, points: np.ndarray
+) -> list[tuple[float, float, float, float, float, float]] | None:
+    """Per point: (MF mean, MF std, MF share above, alone mean, alone std, alone share)."""
+    trials = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE][:n_trials]
+    sampler = CMFBOSampler(seed=0, **options_of(variant))
+    refit = optuna.create_study(direction=study.direction, sampler=sampler)
+    refit.add_trials(trials)
+    ask_like(refit, trials[0])
+    gp = sampler._gp
+    if gp is None or gp.z_train is None:
+        return None
+    at_top = np.flatnonzero(np.abs(gp.z_train - 1.0) <= _Z_TOLERANCE)
+    if at_top.size < 2:
+        return None
+    alone = FidelityGP(gp.dim_x, has_fidelity=False, seed=0, priors=True)
+    alone.fit(gp.X_train[at_top], None, gp.y_train[at_top])
+    best_mf = float(np.max(gp.predict(gp.X_train[at_top], 1.0)[0]))
+    best_alone = float(np.max(alone.predict(gp.X_train[at_top], None)[0]))
+    rows = []
+    for x in points:
+        mean, std = gp.predict(x[None, :], 1.0)
+        mean_a, std_a = alone.predict(x[None, :], None)
+        rows.append(
+            (
+                float(mean[0]),
+                float(std[0]),
+                _share_above(gp, 1.0, best_mf, x),
+                float(mean_a[0]),
+                float(std_a[0]),
+                _share_above(alone, None, best_alone, x),
+            )
+        )
+    return rows
+
+
+def _first_found(study: optuna.Study, x_star: np.ndarray, radius: float, dim: int) -> int:
+    """The number of the first complete z_max trial within ``radius`` of x* (len + 1: none)."""
+    for t in study.trials:
+        if t.state != optuna.trial.TrialState.COMPLETE or t.params.get("z", 0.0) < 1.0:
+            continue
+        x = np.array([t.params[f"x_{i}"] for i in range(dim)])
+        if float(np.linalg.norm(x - x_star)) <= radius:
+            return t.number
+    return len(study.trials) + 1
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("storages", nargs="+")
+    parser.add_argument("--function", required=True)
+    parser.add_argument("--noise", type=float, default=0.0, help="the studies' noise (title)")
+    parser.add_argument("--variant", default="d19")
+    parser.add_argument("--trials", default="10,20,30", help="checkpoints, comma-separated")
+    parser.add_argument("--radius", type=float, default=0.15)
+    args = parser.parse_args()
+    checkpoints = [int(k) for k in args.trials.split(",")]
+    if any(k < 2 for k in checkpoints):
+        raise SystemExit(f"--trials must be >= 2 each, got {args.trials}")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    fn = get_function(args.function)
+    names = ["optimum"] + [f"decoy {i}" for i in range(len(fn.decoys))][:1]
+    raw = [fn.optimizers[0]] + [d for d in fn.decoys][:1]
+    points = np.array([_cube(fn.bounds, np.asarray(x, dtype=float)) for x in raw])
+    truth = [
+        float(np.asarray(fn.value(np.asarray(x, dtype=float)[None, :], 1.0)).reshape(-1)[0])
+        for x in raw
+    ]
+    print(
+        f"{args.function}, noise {args.noise:g}: z_max belief at "
+        + ", ".join(f"the {n} (f = {v:.2f})" for n, v in zip(names, truth, strict=True))
+        + f" before a z_max trial within {args.radius:g} of the optimum"
+    )
+    print(
+        "| study | trials | point | MF mean / std / share above | alone mean / std / share above |"
+    )
+    print("|---|---|---|---|---|")
+    pooled: dict[tuple[int, str], list[tuple[float, ...]]] = {}
+    for storage in args.storages:
+        for summary in optuna.get_all_study_summaries(storage):
+            study = optuna.load_study(study_name=summary.study_name, storage=storage)
+            found = _first_found(study, fn.optimizers[0], args.radius, fn.dim)
+            for k in checkpoints:
+                if k > found:
+                    continue
+                rows = belief(study, args.variant, k, points)
+                if rows is None:
+                    continue
+                for name, row in zip(names, rows, strict=True):
+                    pooled.setdefault((k, name), []).append(row)
+                    print(
+                        f"| {summary.study_name} | {k} | {name} | "
+                        f"{row[0]:.2f} / {row[1]:.3f} / {row[2]:.2f} | "
+                        f"{row[3]:.2f} / {row[4]:.3f} / {row[5]:.2f} |"
+                    )
+    print()
+    print("| trials | point | studies | MF: median mean / std / share above | alone: the same |")
+    print("|---|---|---|---|---|")
+    for (k, name), rows in sorted(pooled.items()):
+        med = [statistics.median(r[i] for r in rows) for i in range(6)]
+        print(
+            f"| {k} | {name} | {len(rows)} | {med[0]:.2f} / {med[1]:.3f} / {med[2]:.2f} | "
+            f"{med[3]:.2f} / {med[4]:.3f} / {med[5]:.2f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
