@@ -149,10 +149,10 @@ def main() -> None:
     print()
     print("| trials | point | studies | MF: median mean / std / share above | alone: the same |")
     print("|---|---|---|---|---|")
-    for (k, name), rows in sorted(pooled.items()):
-        med = [statistics.median(r[i] for r in rows) for i in range(6)]
+    for (k, name), pooled_rows in sorted(pooled.items()):
+        med = [statistics.median(r[i] for r in pooled_rows) for i in range(6)]
         print(
-            f"| {k} | {name} | {len(rows)} | {med[0]:.2f} / {med[1]:.3f} / {med[2]:.2f} | "
+            f"| {k} | {name} | {len(pooled_rows)} | {med[0]:.2f} / {med[1]:.3f} / {med[2]:.2f} | "
             f"{med[3]:.2f} / {med[4]:.3f} / {med[5]:.2f} |"
         )
 

@@ -534,6 +534,31 @@ def test_known_start_arguments_are_checked() -> None:
         _run(gp, 1e9, known_start=1.0, known_start_step="jump")
 
 
+def test_augmented_ei_takes_the_z_max_step_by_augmented_ei_with_the_noise_at_z_max() -> None:
+    from optuna_cmfbo.core.acquisition import LogEI
+
+    # a noisy decoy at x = 0.2: six z_max evaluations there, one at 0.8
+    x_low = np.linspace(0.0, 1.0, 21)
+    X = np.concatenate([x_low, [0.2] * 6, [0.8]])[:, None]
+    z = np.concatenate([np.zeros(21), np.ones(7)])
+    noise = 0.1 * np.random.default_rng(0).standard_normal(6)
+    y = np.concatenate([np.exp(-((x_low - 0.2) ** 2) / 0.02), 0.6 + noise, [0.5]])
+    gp = FidelityGP(1)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.15]), 0.5, 1.0, 0.05))
+    gp.fit(X, z, y, optimize=False)
+    kwargs: dict[str, Any] = {"z_max_acquisition": "logei", "local_radius": np.inf}
+    plain = _run(gp, 1e9, **kwargs)
+    augmented = _run(gp, 1e9, augmented_ei=True, **kwargs)
+    assert plain.z == augmented.z == 1.0
+    assert abs(float(plain.x[0] - augmented.x[0])) > 0.01
+    best = float(np.max(gp.predict(gp.X_train[gp.z_train == 1.0], 1.0)[0]))
+    log_ei = LogEI(gp, 1.0, best)
+    log_aei = LogEI(gp, 1.0, best, noise_std=gp.noise_std(1.0))
+    both = np.stack([plain.x, augmented.x])
+    assert log_ei(both)[0] >= log_ei(both)[1] - 1e-9  # each is its own acquisition's argmax
+    assert log_aei(both)[1] >= log_aei(both)[0] - 1e-9
+
+
 def test_a_stop_that_costs_nearly_a_full_evaluation_jumps_to_z_max() -> None:
     gp = _gp_with_data_at([0.0, 0.25])  # Algorithm 1 stops at z = 0.5 (first test)
     epsilon = 0.1 * gp.y_range

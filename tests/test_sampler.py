@@ -1214,28 +1214,30 @@ def test_ei_threshold_and_global_z_max_step_reach_algorithm_1_and_are_checked(
         CMFBOSampler(global_z_max_step=1)  # type: ignore[arg-type]
 
 
-def test_known_start_reaches_algorithm_1_as_a_multiple_of_the_noise_std_and_is_checked(
+def test_known_start_and_augmented_ei_reach_algorithm_1_and_are_checked(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     import optuna_cmfbo.sampler as sampler_module
     from optuna_cmfbo.test_functions import get_function
 
     seen: list[tuple[float, float, str]] = []
+    seen_aei = [True]
     original = sampler_module.progressive_acquisition
 
     def spy(gp: Any, **kwargs: Any) -> Any:
+        assert kwargs["augmented_ei"] is bool(seen_aei)
         seen.append((kwargs["known_start"], gp.noise_std(1.0), kwargs["known_start_step"]))
         return original(gp, **kwargs)
 
     monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
-    sampler = _sampler(known_start=2.0, known_start_step="climb")
+    sampler = _sampler(known_start=2.0, known_start_step="climb", augmented_ei=True)
     study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(get_function("misleading", noise_std=0.05).make_objective(), n_trials=8)
     assert seen
     for threshold, noise_std, step in seen:
         assert threshold == pytest.approx(2.0 * noise_std) and step == "climb"
     seen.clear()
-    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    seen_aei.clear()
     off = optuna.create_study(direction="maximize", sampler=_sampler())
     off.optimize(get_function("misleading").make_objective(), n_trials=6)
     assert seen and all(threshold is None for threshold, _, _ in seen)
@@ -1243,6 +1245,8 @@ def test_known_start_reaches_algorithm_1_as_a_multiple_of_the_noise_std_and_is_c
         CMFBOSampler(known_start=-0.5)
     with pytest.raises(ValueError, match="known_start_step"):
         CMFBOSampler(known_start=1.0, known_start_step="global")
+    with pytest.raises(ValueError, match="augmented_ei"):
+        CMFBOSampler(augmented_ei=1)  # type: ignore[arg-type]
 
 
 def test_z_max_startup_queries_random_x_at_z_max_until_enough_are_observed() -> None:
