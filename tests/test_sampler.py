@@ -781,22 +781,31 @@ def test_the_default_has_the_component_unless_an_option_excludes_it() -> None:
     assert CMFBOSampler(fidelity_component=False)._gp_options["fidelity_component"] is False
 
 
+def _spy_on_algorithm_1(
+    monkeypatch: pytest.MonkeyPatch, record: Callable[[FidelityGP, dict[str, Any]], Any]
+) -> list[Any]:
+    """Patch the sampler's ``progressive_acquisition`` so that each call first appends
+    ``record(gp, keyword arguments)`` to the returned list, then runs as before."""
+    import optuna_cmfbo.sampler as sampler_module
+
+    seen: list[Any] = []
+    original = sampler_module.progressive_acquisition
+
+    def spy(gp: FidelityGP, **kwargs: Any) -> Any:
+        seen.append(record(gp, kwargs))
+        return original(gp, **kwargs)
+
+    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    return seen
+
+
 def _reaching_algorithm_1(
     monkeypatch: pytest.MonkeyPatch, names: tuple[str, ...], options: dict[str, Any]
 ) -> list[tuple[Any, ...]]:
     """The values of ``progressive_acquisition``'s keyword arguments ``names`` at each GP
     trial of a five-trial study with a sampler of these options."""
-    import optuna_cmfbo.sampler as sampler_module
-
-    seen: list[tuple[Any, ...]] = []
-    original = sampler_module.progressive_acquisition
-
-    def recording(*args: Any, **kwargs: Any) -> Any:
-        seen.append(tuple(kwargs[name] for name in names))
-        return original(*args, **kwargs)
-
     with monkeypatch.context() as patch:
-        patch.setattr(sampler_module, "progressive_acquisition", recording)
+        seen = _spy_on_algorithm_1(patch, lambda _, kwargs: tuple(kwargs[n] for n in names))
         optuna.create_study(direction="maximize", sampler=_sampler(**options)).optimize(
             curriculum, n_trials=5
         )
@@ -975,16 +984,9 @@ def test_fidelity_dependent_gp_and_log_ei_options_run_a_study() -> None:
 def test_warped_fidelity_option_runs_a_study_and_fits_the_warping(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import optuna_cmfbo.sampler as sampler_module
-
-    warps: list[tuple[float, float]] = []
-    original = sampler_module.progressive_acquisition
-
-    def spy(gp: FidelityGP, **kwargs: Any) -> Any:
-        warps.append((gp.hyperparameters.warp_a, gp.hyperparameters.warp_b))
-        return original(gp, **kwargs)
-
-    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    warps = _spy_on_algorithm_1(
+        monkeypatch, lambda gp, _: (gp.hyperparameters.warp_a, gp.hyperparameters.warp_b)
+    )
     study = optuna.create_study(
         direction="maximize", sampler=CMFBOSampler(seed=0, fidelity_warp=True)
     )
@@ -996,17 +998,9 @@ def test_warped_fidelity_option_runs_a_study_and_fits_the_warping(
 
 
 def test_beta_scale_scales_the_ucb_beta(monkeypatch: pytest.MonkeyPatch) -> None:
-    import optuna_cmfbo.sampler as sampler_module
     from optuna_cmfbo.core.acquisition import ucb_beta
 
-    betas: list[tuple[int, float | None]] = []
-    original = sampler_module.progressive_acquisition
-
-    def spy(gp: FidelityGP, **kwargs: Any) -> Any:
-        betas.append((kwargs["t"], kwargs["beta"]))
-        return original(gp, **kwargs)
-
-    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    betas = _spy_on_algorithm_1(monkeypatch, lambda _, kwargs: (kwargs["t"], kwargs["beta"]))
     for scale in (1.0, 0.25):
         betas.clear()
         study = optuna.create_study(
@@ -1022,16 +1016,7 @@ def test_beta_scale_scales_the_ucb_beta(monkeypatch: pytest.MonkeyPatch) -> None
 
 
 def test_skip_levels_gets_the_cost_model_of_the_trials(monkeypatch: pytest.MonkeyPatch) -> None:
-    import optuna_cmfbo.sampler as sampler_module
-
-    seen: list[dict[str, Any]] = []
-    original = sampler_module.progressive_acquisition
-
-    def spy(*args: Any, **kwargs: Any) -> Any:
-        seen.append(kwargs)
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    seen = _spy_on_algorithm_1(monkeypatch, lambda _, kwargs: kwargs)
     study = optuna.create_study(
         direction="maximize", sampler=CMFBOSampler(seed=0, skip_levels="z_max")
     )
@@ -1052,10 +1037,8 @@ def test_skip_levels_gets_the_cost_model_of_the_trials(monkeypatch: pytest.Monke
 def test_z_trend_gives_the_gp_a_prior_mean_that_falls_with_z(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import optuna_cmfbo.sampler as sampler_module
-
-    slopes: dict[bool, list[float]] = {False: [], True: []}
-    original = sampler_module.progressive_acquisition
+    slopes: dict[bool, list[float]] = {}
+    seen = _spy_on_algorithm_1(monkeypatch, lambda gp, _: gp.z_trend_slope)
 
     def objective(trial: optuna.Trial) -> float:
         x = trial.suggest_float("x", 0.0, 1.0)
@@ -1063,15 +1046,11 @@ def test_z_trend_gives_the_gp_a_prior_mean_that_falls_with_z(
         return float(np.exp(-((x - 0.4) ** 2) / 0.02) + 1.0 - z)  # easier tasks score higher
 
     for on in (False, True):
-
-        def spy(gp: FidelityGP, *, _on: bool = on, **kwargs: Any) -> Any:
-            slopes[_on].append(gp.z_trend_slope)
-            return original(gp, **kwargs)
-
-        monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+        seen.clear()
         study = optuna.create_study(direction="maximize", sampler=CMFBOSampler(seed=0, z_trend=on))
         study.enqueue_trial({"x": 0.9, "z": 1.0})  # two fidelities among the startup trials
         study.optimize(objective, n_trials=10)
+        slopes[on] = list(seen)
     assert slopes[False] and all(s == 0.0 for s in slopes[False])
     assert slopes[True] and all(s < -0.5 for s in slopes[True])
 
@@ -1079,14 +1058,10 @@ def test_z_trend_gives_the_gp_a_prior_mean_that_falls_with_z(
 def test_the_sampler_fits_the_z_weighted_component_and_keeps_flat_coordinates(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import optuna_cmfbo.sampler as sampler_module
-
-    seen: list[tuple[float, float | None]] = []
-    original = sampler_module.progressive_acquisition
-
-    def spy(gp: FidelityGP, **kwargs: Any) -> Any:
-        seen.append((gp.hyperparameters.component_variance, kwargs["flat_lengthscale"]))
-        return original(gp, **kwargs)
+    seen = _spy_on_algorithm_1(
+        monkeypatch,
+        lambda gp, kwargs: (gp.hyperparameters.component_variance, kwargs["flat_lengthscale"]),
+    )
 
     def objective(trial: optuna.Trial) -> float:
         x = trial.suggest_float("x", 0.0, 1.0)
@@ -1096,7 +1071,6 @@ def test_the_sampler_fits_the_z_weighted_component_and_keeps_flat_coordinates(
             np.exp(-((x - 0.4) ** 2) / 0.02) * (1.0 - z + z * np.exp(-((w - 0.7) ** 2) / 0.02))
         )
 
-    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
     sampler = CMFBOSampler(seed=0, fidelity_component=True, flat_lengthscale=10.0)
     study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(objective, n_trials=10)
@@ -1193,17 +1167,11 @@ def test_confirm_sends_an_observed_x_to_z_max() -> None:
 def test_ei_threshold_and_global_z_max_step_reach_algorithm_1_and_are_checked(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import optuna_cmfbo.sampler as sampler_module
     from optuna_cmfbo.test_functions import get_function
 
-    seen: list[tuple[str, bool]] = []
-    original = sampler_module.progressive_acquisition
-
-    def spy(*args: Any, **kwargs: Any) -> Any:
-        seen.append((kwargs["ei_threshold"], kwargs["global_z_max_step"]))
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    seen = _spy_on_algorithm_1(
+        monkeypatch, lambda _, kwargs: (kwargs["ei_threshold"], kwargs["global_z_max_step"])
+    )
     sampler = _sampler(ei_threshold="observed", global_z_max_step=True)
     study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(get_function("misleading", noise_std=0.05).make_objective(), n_trials=6)
@@ -1217,30 +1185,27 @@ def test_ei_threshold_and_global_z_max_step_reach_algorithm_1_and_are_checked(
 def test_known_start_and_augmented_ei_reach_algorithm_1_and_are_checked(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import optuna_cmfbo.sampler as sampler_module
     from optuna_cmfbo.test_functions import get_function
 
-    seen: list[tuple[float, float, str]] = []
-    seen_aei = [True]
-    original = sampler_module.progressive_acquisition
-
-    def spy(gp: Any, **kwargs: Any) -> Any:
-        assert kwargs["augmented_ei"] is bool(seen_aei)
-        seen.append((kwargs["known_start"], gp.noise_std(1.0), kwargs["known_start_step"]))
-        return original(gp, **kwargs)
-
-    monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
+    seen = _spy_on_algorithm_1(
+        monkeypatch,
+        lambda gp, kwargs: (
+            kwargs["known_start"],
+            gp.noise_std(1.0),
+            kwargs["known_start_step"],
+            kwargs["augmented_ei"],
+        ),
+    )
     sampler = _sampler(known_start=2.0, known_start_step="climb", augmented_ei=True)
     study = optuna.create_study(direction="maximize", sampler=sampler)
     study.optimize(get_function("misleading", noise_std=0.05).make_objective(), n_trials=8)
     assert seen
-    for threshold, noise_std, step in seen:
-        assert threshold == pytest.approx(2.0 * noise_std) and step == "climb"
+    for threshold, noise_std, step, augmented in seen:
+        assert threshold == pytest.approx(2.0 * noise_std) and step == "climb" and augmented
     seen.clear()
-    seen_aei.clear()
     off = optuna.create_study(direction="maximize", sampler=_sampler())
     off.optimize(get_function("misleading").make_objective(), n_trials=6)
-    assert seen and all(threshold is None for threshold, _, _ in seen)
+    assert seen and all(row[0] is None and row[3] is False for row in seen)
     with pytest.raises(ValueError, match="known_start"):
         CMFBOSampler(known_start=-0.5)
     with pytest.raises(ValueError, match="known_start_step"):
