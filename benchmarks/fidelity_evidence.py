@@ -26,14 +26,10 @@ import statistics
 
 import numpy as np
 import optuna
-from cmfbo_variants import options_of
-from refit_study import ask_like
+from refit_study import both_models
 from scipy.linalg import cho_solve
 
-from optuna_cmfbo import CMFBOSampler
 from optuna_cmfbo.core.gp import FidelityGP
-
-_Z_TOLERANCE = 1e-9
 
 
 def loo_log_density(gp: FidelityGP, rows: np.ndarray) -> np.ndarray:
@@ -49,20 +45,11 @@ def loo_log_density(gp: FidelityGP, rows: np.ndarray) -> np.ndarray:
 
 def evidence(study: optuna.Study, variant: str, n_trials: int) -> tuple[float, float, int] | None:
     """(multi-fidelity, z_max alone, z_max rows): mean LOO log density per z_max row."""
-    trials = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE][:n_trials]
-    sampler = CMFBOSampler(seed=0, **options_of(variant))
-    refit = optuna.create_study(direction=study.direction, sampler=sampler)
-    refit.add_trials(trials)
-    ask_like(refit, trials[0])
-    gp = sampler._gp
-    if gp is None or gp.z_train is None:
+    models = both_models(study, variant, n_trials, 3)
+    if models is None:
         return None
-    at_top = np.flatnonzero(np.abs(gp.z_train - 1.0) <= _Z_TOLERANCE)
-    if at_top.size < 3:
-        return None
+    gp, alone, at_top = models
     multi = float(np.mean(loo_log_density(gp, at_top)))
-    alone = FidelityGP(gp.dim_x, has_fidelity=False, seed=0, priors=True)
-    alone.fit(gp.X_train[at_top], None, gp.y_train[at_top])
     single = float(np.mean(loo_log_density(alone, np.arange(at_top.size))))
     return multi, single, int(at_top.size)
 

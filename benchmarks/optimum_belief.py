@@ -26,16 +26,13 @@ import statistics
 
 import numpy as np
 import optuna
-from cmfbo_variants import options_of
-from refit_study import ask_like
+from refit_study import both_models
 from scipy.stats import qmc
 
-from optuna_cmfbo import CMFBOSampler
 from optuna_cmfbo.core.acquisition import LogEI
 from optuna_cmfbo.core.gp import FidelityGP
 from optuna_cmfbo.test_functions import get_function
 
-_Z_TOLERANCE = 1e-9
 _SOBOL_POINTS = 1024
 
 
@@ -55,19 +52,10 @@ def belief(
     study: optuna.Study, variant: str, n_trials: int, points: np.ndarray
 ) -> list[tuple[float, float, float, float, float, float]] | None:
     """Per point: (MF mean, MF std, MF share above, alone mean, alone std, alone share)."""
-    trials = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE][:n_trials]
-    sampler = CMFBOSampler(seed=0, **options_of(variant))
-    refit = optuna.create_study(direction=study.direction, sampler=sampler)
-    refit.add_trials(trials)
-    ask_like(refit, trials[0])
-    gp = sampler._gp
-    if gp is None or gp.z_train is None:
+    models = both_models(study, variant, n_trials, 2)
+    if models is None:
         return None
-    at_top = np.flatnonzero(np.abs(gp.z_train - 1.0) <= _Z_TOLERANCE)
-    if at_top.size < 2:
-        return None
-    alone = FidelityGP(gp.dim_x, has_fidelity=False, seed=0, priors=True)
-    alone.fit(gp.X_train[at_top], None, gp.y_train[at_top])
+    gp, alone, at_top = models
     best_mf = float(np.max(gp.predict(gp.X_train[at_top], 1.0)[0]))
     best_alone = float(np.max(alone.predict(gp.X_train[at_top], None)[0]))
     rows = []

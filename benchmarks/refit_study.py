@@ -32,6 +32,7 @@ from cmfbo_variants import options_of
 
 import optuna_cmfbo.sampler as sampler_module
 from optuna_cmfbo import CMFBOSampler
+from optuna_cmfbo.core.gp import FidelityGP
 from optuna_cmfbo.test_functions import get_function
 
 
@@ -42,6 +43,43 @@ def ask_like(study: optuna.Study, template: optuna.trial.FrozenTrial) -> optuna.
     for name, distribution in template.distributions.items():
         trial._suggest(name, distribution)
     return trial
+
+
+def fitted_gp(
+    trials: list[optuna.trial.FrozenTrial], direction: optuna.study.StudyDirection, variant: str
+) -> FidelityGP | None:
+    """The GP a ``CMFBOSampler`` of ``variant``'s options fits on ``trials`` when asked for the
+    next trial (None while those trials are still its start-up)."""
+    sampler = CMFBOSampler(seed=0, **options_of(variant))
+    refit = optuna.create_study(direction=direction, sampler=sampler)
+    refit.add_trials(trials)
+    ask_like(refit, trials[0])
+    return sampler._gp
+
+
+def both_models(
+    study: optuna.Study, variant: str, n_trials: int, min_rows: int
+) -> tuple[FidelityGP, FidelityGP, np.ndarray] | None:
+    """(the multi-fidelity GP, the z_max-only GP, the z_max rows) refitted on the study's first
+    ``n_trials`` complete trials; None before the sampler's model or with fewer than
+    ``min_rows`` z_max rows."""
+    trials = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE][:n_trials]
+    gp = fitted_gp(trials, study.direction, variant)
+    if gp is None or gp.z_train is None:
+        return None
+    alone, at_top = z_max_only_gp(gp)
+    return None if at_top.size < min_rows else (gp, alone, at_top)
+
+
+def z_max_only_gp(gp: FidelityGP) -> tuple[FidelityGP, np.ndarray]:
+    """A GP of ``gp``'s z_max rows alone (``GPUCBSampler``'s model: priors, what Optuna's
+    GPSampler has) and the indices of those rows; the GP is unfitted with fewer than 1 row."""
+    assert gp.z_train is not None
+    at_top = np.flatnonzero(np.abs(gp.z_train - 1.0) <= 1e-9)
+    alone = FidelityGP(gp.dim_x, has_fidelity=False, seed=0, priors=True)
+    if at_top.size:
+        alone.fit(gp.X_train[at_top], None, gp.y_train[at_top])
+    return alone, at_top
 
 
 def main() -> None:

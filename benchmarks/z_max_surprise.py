@@ -23,10 +23,7 @@ import statistics
 
 import numpy as np
 import optuna
-from cmfbo_variants import options_of
-from refit_study import ask_like
-
-from optuna_cmfbo import CMFBOSampler
+from refit_study import fitted_gp
 
 _Z_TOLERANCE = 1e-9
 
@@ -40,11 +37,7 @@ def surprises(study: optuna.Study, variant: str, first: int) -> list[tuple[float
             break
         if abs(float(trial.params.get("z", 0.0)) - 1.0) > _Z_TOLERANCE or i < 2:
             continue
-        sampler = CMFBOSampler(seed=0, **options_of(variant))
-        refit = optuna.create_study(direction=study.direction, sampler=sampler)
-        refit.add_trials(complete[:i])
-        ask_like(refit, complete[0])
-        gp = sampler._gp
+        gp = fitted_gp(complete[:i], study.direction, variant)
         if gp is None or gp.z_train is None:
             continue  # still the sampler's start-up: no model predicted this trial
         names = [n for n in trial.params if n != "z"]

@@ -8,6 +8,7 @@ import pytest
 from optuna_cmfbo.core.acquisition import (
     PRESCREEN_ROWS,
     UCB,
+    Acquisition,
     Ask,
     batched_calls,
     flat_dimensions,
@@ -176,11 +177,15 @@ def test_log_ei_is_stable_and_its_gradient_is_right() -> None:
     gp.set_hyperparameters(GPHyperparameters(np.array([0.3, 0.4]), 0.5, 1.0, 0.01))
     gp.fit(X, z, y, optimize=False)
     acq = LogEI(gp, 1.0, float(y.max()) + 1.0)
-    Xq = rng.random((4, 2))
+    _assert_gradient_matches_differences(acq, rng.random((4, 2)))
+
+
+def _assert_gradient_matches_differences(acq: Acquisition, Xq: np.ndarray) -> None:
+    """value_and_grad's gradient against central differences of the value, per coordinate."""
     _, grad = acq.value_and_grad(Xq)
     h = 1e-6
-    for j in range(2):
-        e = np.zeros(2)
+    for j in range(Xq.shape[1]):
+        e = np.zeros(Xq.shape[1])
         e[j] = h
         np.testing.assert_allclose(
             grad[:, j], (acq(Xq + e) - acq(Xq - e)) / (2 * h), rtol=1e-5, atol=1e-6
@@ -204,14 +209,7 @@ def test_augmented_log_ei_is_ei_times_the_noise_factor_with_the_right_gradient()
     # the factor costs a point of small sigma more than one of large sigma
     assert np.all(factor < 1.0) and factor[np.argmin(std)] < factor[np.argmax(std)]
     np.testing.assert_array_equal(LogEI(gp, 1.0, best, noise_std=0.0)(Xq), plain(Xq))
-    _, grad = augmented.value_and_grad(Xq)
-    h = 1e-6
-    for j in range(2):
-        e = np.zeros(2)
-        e[j] = h
-        np.testing.assert_allclose(
-            grad[:, j], (augmented(Xq + e) - augmented(Xq - e)) / (2 * h), rtol=1e-5, atol=1e-6
-        )
+    _assert_gradient_matches_differences(augmented, Xq)
     with pytest.raises(ValueError, match="noise_std"):
         LogEI(gp, 1.0, best, noise_std=-1.0)
 

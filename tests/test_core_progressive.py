@@ -437,9 +437,10 @@ def test_ei_threshold_observed_improves_on_the_best_value_observed_at_z_max(
     assert best_seen > best_mean + 0.1
     thresholds: list[float] = []
 
-    def spy(gp: FidelityGP, z_max: float, best: float) -> LogEI:
+    def spy(gp: FidelityGP, z_max: float, best: float, noise_std: float = 0.0) -> LogEI:
         thresholds.append(best)
-        return LogEI(gp, z_max, best)
+        assert noise_std == 0.0  # augmented_ei is off
+        return LogEI(gp, z_max, best, noise_std)
 
     monkeypatch.setattr(progressive, "LogEI", spy)
     for threshold, expected in (("mean", best_mean), ("observed", best_seen)):
@@ -451,10 +452,8 @@ def test_ei_threshold_observed_improves_on_the_best_value_observed_at_z_max(
         _run(gp, 1e9, z_max_acquisition="logei", ei_threshold="best")
 
 
-def test_global_z_max_step_leaves_the_z_min_start_s_neighbourhood_when_it_scores_higher() -> None:
-    from optuna_cmfbo.core.acquisition import LogEI
-
-    # z = 0 peaks at x = 0.2; z_max was seen low there and high at x = 0.8
+def _gp_with_a_decoy() -> FidelityGP:
+    """z = 0 peaks at x = 0.2 (the decoy), where z_max was seen low (0.3); z_max is high at 0.8."""
     x_low = np.linspace(0.0, 1.0, 21)
     X = np.concatenate([x_low, [0.2, 0.8]])[:, None]
     z = np.concatenate([np.zeros(21), [1.0, 1.0]])
@@ -462,6 +461,13 @@ def test_global_z_max_step_leaves_the_z_min_start_s_neighbourhood_when_it_scores
     gp = FidelityGP(1)
     gp.set_hyperparameters(GPHyperparameters(np.array([0.15]), 0.5, 1.0, 1e-6))
     gp.fit(X, z, y, optimize=False)
+    return gp
+
+
+def test_global_z_max_step_leaves_the_z_min_start_s_neighbourhood_when_it_scores_higher() -> None:
+    from optuna_cmfbo.core.acquisition import LogEI
+
+    gp = _gp_with_a_decoy()
     kwargs: dict[str, Any] = {"z_max_acquisition": "logei", "local_radius": 0.05}
     local = _run(gp, 1e9, **kwargs)  # everything known: the climb reaches z_max
     wide = _run(gp, 1e9, global_z_max_step=True, **kwargs)
@@ -478,18 +484,6 @@ def test_global_z_max_step_leaves_the_z_min_start_s_neighbourhood_when_it_scores
     best_all = float(np.max(gp_all.predict(gp_all.X_train[gp_all.z_train == 1.0], 1.0)[0]))
     score = LogEI(gp_all, 1.0, best_all)
     assert score(again.x[None])[0] >= score(same.x[None])[0] - 1e-9
-
-
-def _gp_with_a_decoy() -> FidelityGP:
-    """z = 0 peaks at x = 0.2 (the decoy), where z_max was seen low (0.3); z_max is high at 0.8."""
-    x_low = np.linspace(0.0, 1.0, 21)
-    X = np.concatenate([x_low, [0.2, 0.8]])[:, None]
-    z = np.concatenate([np.zeros(21), [1.0, 1.0]])
-    y = np.concatenate([np.exp(-((x_low - 0.2) ** 2) / 0.02), [0.3, 0.9]])
-    gp = FidelityGP(1)
-    gp.set_hyperparameters(GPHyperparameters(np.array([0.15]), 0.5, 1.0, 1e-6))
-    gp.fit(X, z, y, optimize=False)
-    return gp
 
 
 def test_a_z_min_start_known_at_z_max_is_replaced_by_the_global_z_max_step() -> None:
