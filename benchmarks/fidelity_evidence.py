@@ -4,7 +4,7 @@ For each study of ``benchmarks/cmfbo_variants.py`` (or ``cmfbo race``) and each 
 ``--trials``, refits the GP of a ``CMFBOSampler`` of ``--variant``'s options on the study's
 first trials (as ``benchmarks/refit_study.py``) and compares two models on the trials observed
 at z_max, by their leave-one-out log predictive density (closed form from the Cholesky factor:
-mean y_i - [K^-1 y]_i / [K^-1]_ii, variance 1 / [K^-1]_ii, in objective units):
+``FidelityGP.leave_one_out``, in objective units):
 
 - the multi-fidelity GP, every other row (any fidelity) conditioning the left-out one;
 - a GP of the z_max rows alone (``GPUCBSampler``'s model: priors), what GPSampler would have.
@@ -27,20 +27,15 @@ import statistics
 import numpy as np
 import optuna
 from refit_study import both_models
-from scipy.linalg import cho_solve
 
 from optuna_cmfbo.core.gp import FidelityGP
 
 
 def loo_log_density(gp: FidelityGP, rows: np.ndarray) -> np.ndarray:
     """Leave-one-out log predictive density (objective units) of the training rows ``rows``."""
-    post = gp._require_posterior()
-    inverse = cho_solve((post.L, True), np.eye(post.L.shape[0]))
-    diagonal = np.diag(inverse)[rows]
-    residual = post.alpha[rows] / diagonal  # y_i - LOO mean, standardised
-    variance = 1.0 / diagonal
-    log_density = -0.5 * (np.log(2.0 * np.pi * variance) + residual**2 / variance)
-    return log_density - np.log(gp.y_scale)
+    mean, variance = gp.leave_one_out(rows)
+    residual = gp.y_train[rows] - mean
+    return -0.5 * (np.log(2.0 * np.pi * variance) + residual**2 / variance)
 
 
 def evidence(study: optuna.Study, variant: str, n_trials: int) -> tuple[float, float, int] | None:

@@ -793,7 +793,7 @@ class CMFBOSampler(FidelityGPSampler):
             # coordinates that flat_lengthscale counted as flat: which ones the model ignores
             "lengthscales_x": [float(v) for v in gp.hyperparameters.shortest_lengthscales_x],
         }
-        flat = flat_dimensions(gp, self._flat_lengthscale, self._faint_component)
+        flat = result.flat
         trace["flat"] = [] if flat is None else [int(i) for i in np.flatnonzero(flat)]
         if result.skipped_from is not None:
             trace["skipped_from"] = float(result.skipped_from)

@@ -702,3 +702,31 @@ def test_prior_std_is_the_kernel_amplitude_in_objective_units() -> None:
     # far from every row the posterior std returns to the prior's
     far = gp.predict(np.array([[40.0, -40.0]]), 1.0)[1][0]
     assert far == pytest.approx(gp.prior_std(1.0), rel=1e-3)
+
+
+@pytest.mark.parametrize("has_fidelity", [False, True])
+def test_leave_one_out_is_the_prediction_of_the_other_rows(has_fidelity: bool) -> None:
+    rng = np.random.default_rng(3)
+    X = rng.random((7, 2))
+    z = rng.random(7) if has_fidelity else None
+    y = np.sin(4.0 * X[:, 0]) + X[:, 1] + (0.0 if z is None else 0.5 * z)
+    gp = FidelityGP(2, has_fidelity=has_fidelity)
+    gp.set_hyperparameters(GPHyperparameters(np.array([0.3, 0.5]), 0.7, 1.3, 0.05))
+    gp.fit(X, z, y, optimize=False)
+    mean, variance = gp.leave_one_out()
+    # the same by conditioning on the other six rows, in standardised units
+    hp = gp.hyperparameters
+    K = hp.variance * gp.correlation(X, z, X, z) + hp.noise * np.eye(7)
+    y_s = (gp.y_train - gp.y_mean) / gp.y_scale
+    for i in range(7):
+        rest = np.arange(7) != i
+        weights = np.linalg.solve(K[np.ix_(rest, rest)], K[rest, i])
+        expected_mean = weights @ y_s[rest] * gp.y_scale + gp.y_mean
+        expected_variance = (K[i, i] - weights @ K[rest, i]) * gp.y_scale**2
+        assert mean[i] == pytest.approx(expected_mean, rel=1e-8, abs=1e-10)
+        assert variance[i] == pytest.approx(expected_variance, rel=1e-8)
+    some, some_variance = gp.leave_one_out(np.array([4, 1]))
+    np.testing.assert_allclose(some, mean[[4, 1]])
+    np.testing.assert_allclose(some_variance, variance[[4, 1]])
+    with pytest.raises(ValueError, match="rows"):
+        gp.leave_one_out(np.array([7]))

@@ -1466,6 +1466,28 @@ class FidelityGP:
         new._n_pending = self._n_pending + p
         return new
 
+    def leave_one_out(self, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Leave-one-out predictive mean and variance of training rows (objective units).
+
+        For each row i (all rows when ``rows`` is None), the prediction of y_i by the GP
+        conditioned on every other row with the same hyperparameters and standardisation:
+        mean y_i - [K^-1 y]_i / [K^-1]_ii, variance 1 / [K^-1]_ii (of the observation, noise
+        included), from the Cholesky factor of the fit in closed form (Rasmussen and Williams
+        2006, eq. 5.12). Pending points count as rows at their believed mean.
+        """
+        post = self._require_posterior()
+        n = post.L.shape[0]
+        index = np.arange(n) if rows is None else np.asarray(rows, dtype=int).reshape(-1)
+        if index.size and (index.min() < 0 or index.max() >= n):
+            raise ValueError(f"rows must index the {n} training rows, got rows={rows!r}")
+        inverse_factor = solve_triangular(post.L, np.eye(n), lower=True)
+        diagonal = np.sum(inverse_factor**2, axis=0)[index]  # [K^-1]_ii
+        mean_s = post.y_s[index] - post.alpha[index] / diagonal
+        mean = mean_s * self._y_scale + self._mean_at(
+            None if post.z is None else post.z[index], index.size
+        )
+        return mean, self._y_scale**2 / diagonal
+
     def log_marginal_likelihood(self) -> float:
         """log p(y_s | X, z, hyperparameters) of the current posterior (standardised units)."""
         post = self._require_posterior()

@@ -77,7 +77,9 @@ class ProgressiveResult:
     jumped_from: the fidelity at which Algorithm 1 stopped when ``jump_cost`` sent the query
     to z_max (None: no jump); from_z_max_fallback: x is ``z_max_fallback``'s query (the
     redundant query's replacement); known_start: the z_min argmax was known at z_max
-    (``known_start``) and the query is ``known_start_step``'s instead of the climb from it.
+    (``known_start``) and the query is ``known_start_step``'s instead of the climb from it;
+    flat: the mask (d,) of the x coordinates that ``flat_lengthscale`` kept out of the search
+    (None: none).
     """
 
     x: np.ndarray
@@ -93,6 +95,7 @@ class ProgressiveResult:
     confirmed: bool = False
     from_z_max_fallback: bool = False
     known_start: bool = False
+    flat: np.ndarray | None = None
 
 
 def epsilon_in_objective_units(epsilon: float, y_range: float) -> float:
@@ -955,6 +958,7 @@ def progressive_acquisition(
                     acquisition=value,
                     x_path=[x],
                     confirmed=True,
+                    flat=fixed,
                 )
         z = float(z_min)
         acquisition, x, value, sigma = global_argmax(z, promising=promising_start)
@@ -1128,4 +1132,5 @@ def progressive_acquisition(
         refocused_from=refocused_from,
         from_z_max_fallback=x_other is not None,
         known_start=start_known,
+        flat=fixed,
     )
