@@ -174,6 +174,9 @@ OPTIONS: dict[str, dict[str, Any]] = {
     "kstc": {"known_start": 1.0, "known_start_step": "climb"},
     # augmented EI at z_max (Huang et al. 2006), the fitted noise std at z_max
     "aei": {"augmented_ei": True},
+    # every k-th trial GPSampler's step: log EI at z_max on the z_max trials alone
+    "ze3": {"z_max_every": 3},
+    "ze5": {"z_max_every": 5},
 }
 
 

@@ -203,6 +203,12 @@ class CMFBOSampler(FidelityGPSampler):
             ``progressive_acquisition(augmented_ei=)``): no z_max evaluation for the noise's
             sake where the latent std is already small against it. Opt-in while measured
             (docs/race.md, "Twenty-second session of issue 6").
+        z_max_every: every this many trials (iteration t divisible by it), the query is
+            Optuna GPSampler's kind of step instead of Algorithm 1's: log EI at z_max over the
+            whole box on a GP of the z_max trials alone (``z_max_model``'s model), evaluated at
+            z_max, once two z_max trials exist: a share of the budget spent at z_max where the
+            z_max data, not the low fidelities, point (docs/race.md, "Twenty-second session of
+            issue 6"). None: off. Other values than an int >= 2 raise ``ValueError``.
         jump_cost: a fraction of a full evaluation's cost: when Algorithm 1 stops at a z < z_max
             that costs at least this much (the cost model of ``BOCASampler``, log-linear in z,
             fitted on the trials' ``cost``), the query goes to z_max instead
@@ -373,6 +379,7 @@ class CMFBOSampler(FidelityGPSampler):
         known_start: float | None = None,
         known_start_step: str = "z_max",
         augmented_ei: bool = False,
+        z_max_every: int | None = None,
         jump_cost: float | None = None,
         jump_keeps_x: bool = False,
         climb_keeps_x: bool = False,
@@ -513,6 +520,13 @@ class CMFBOSampler(FidelityGPSampler):
             )
         self._known_start_step = known_start_step
         self._augmented_ei = _boolean("augmented_ei", augmented_ei)
+        if z_max_every is not None and not (
+            isinstance(z_max_every, int) and not isinstance(z_max_every, bool) and z_max_every >= 2
+        ):
+            raise ValueError(
+                f"z_max_every must be None or an int >= 2, got z_max_every={z_max_every!r}"
+            )
+        self._z_max_every = z_max_every
         if jump_cost is not None and not (
             isinstance(jump_cost, (int, float)) and 0 < jump_cost <= 1
         ):
@@ -706,6 +720,19 @@ class CMFBOSampler(FidelityGPSampler):
                     sigma=sigma,
                     acquisition=float(mean[0]),
                     trace={"z_max_startup": True, "sigma_path": [sigma], "redundant": False},
+                )
+        if self._z_max_every is not None and t % self._z_max_every == 0:
+            x_top = self._z_max_fallback(gp, space, obs, rng, "logei")()
+            if x_top is not None:  # two z_max trials at least
+                mean, std = gp.predict(x_top[None, :], 1.0)
+                sigma = float(std[0])
+                return Proposal(
+                    x=x_top,
+                    z=1.0,
+                    z_path=[1.0],
+                    sigma=sigma,
+                    acquisition=float(mean[0]),
+                    trace={"z_max_every": True, "sigma_path": [sigma], "redundant": False},
                 )
         epsilon = self.scaled_epsilon(gp)
         cost_ratio = None
