@@ -1232,3 +1232,28 @@ def test_z_max_startup_queries_random_x_at_z_max_until_enough_are_observed() -> 
         CMFBOSampler(z_max_startup=-1)
     with pytest.raises(ValueError, match="z_max_startup"):
         CMFBOSampler(z_max_startup=True)  # type: ignore[arg-type]
+
+
+def test_z_max_every_takes_every_k_th_query_at_z_max_from_the_z_max_trials_alone() -> None:
+    from optuna_cmfbo.test_functions import get_function
+
+    k = 3
+    study = optuna.create_study(direction="maximize", sampler=_sampler(z_max_every=k))
+    study.optimize(get_function("misleading", noise_std=0.05).make_objective(), n_trials=24)
+    flagged = [t for t in study.trials if t.user_attrs.get(attrs.TRACE, {}).get("z_max_every")]
+    assert flagged, "no z_max_every query in 24 trials"
+    for trial in flagged:
+        assert trial.params["z"] == 1.0 and (trial.number + 1) % k == 0
+        earlier_top = [t for t in study.trials[: trial.number] if t.params["z"] == 1.0]
+        assert len(earlier_top) >= 2  # the z_max-only GP needs two z_max trials
+    # every model-based k-th query once two z_max trials exist is one
+    first = flagged[0].number
+    due = [
+        t.number
+        for t in study.trials[first:]
+        if (t.number + 1) % k == 0 and t.user_attrs.get(attrs.PHASE) == "cmfbo"
+    ]
+    assert due == [t.number for t in flagged]
+    for bad in (1, 2.5, True):
+        with pytest.raises(ValueError, match="z_max_every"):
+            CMFBOSampler(z_max_every=bad)  # type: ignore[arg-type]
