@@ -40,9 +40,10 @@ def _cube(fn_bounds: np.ndarray, x: np.ndarray) -> np.ndarray:
     return (x - fn_bounds[:, 0]) / (fn_bounds[:, 1] - fn_bounds[:, 0])
 
 
-def _share_above(gp: FidelityGP, z: float | None, best: float, x: np.ndarray) -> float:
-    """The share of the Sobol set whose log EI at z exceeds x's."""
-    points = qmc.Sobol(gp.dim_x, scramble=True, seed=0).random(_SOBOL_POINTS)
+def _share_above(
+    gp: FidelityGP, z: float | None, best: float, x: np.ndarray, points: np.ndarray
+) -> float:
+    """The share of ``points`` (the Sobol set) whose log EI at z exceeds x's."""
     log_ei = LogEI(gp, z, best)
     values = log_ei(points)
     return float(np.mean(values > log_ei(x[None, :])[0]))
@@ -58,6 +59,7 @@ def belief(
     gp, alone, at_top = models
     best_mf = float(np.max(gp.predict(gp.X_train[at_top], 1.0)[0]))
     best_alone = float(np.max(alone.predict(gp.X_train[at_top], None)[0]))
+    sobol = qmc.Sobol(gp.dim_x, scramble=True, seed=0).random(_SOBOL_POINTS)
     rows = []
     for x in points:
         mean, std = gp.predict(x[None, :], 1.0)
@@ -66,10 +68,10 @@ def belief(
             (
                 float(mean[0]),
                 float(std[0]),
-                _share_above(gp, 1.0, best_mf, x),
+                _share_above(gp, 1.0, best_mf, x, sobol),
                 float(mean_a[0]),
                 float(std_a[0]),
-                _share_above(alone, None, best_alone, x),
+                _share_above(alone, None, best_alone, x, sobol),
             )
         )
     return rows

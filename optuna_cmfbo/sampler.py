@@ -87,6 +87,21 @@ def _boolean(name: str, value: object) -> bool:
     return value
 
 
+def _z_max_query(gp: FidelityGP, x: np.ndarray, flag: str) -> Proposal:
+    """A proposal of x at z_max outside Algorithm 1, marked ``flag`` in its trace: sigma and
+    the posterior mean (as its acquisition) at (x, z_max)."""
+    mean, std = gp.predict(x[None, :], 1.0)
+    sigma = float(std[0])
+    return Proposal(
+        x=x,
+        z=1.0,
+        z_path=[1.0],
+        sigma=sigma,
+        acquisition=float(mean[0]),
+        trace={flag: True, "sigma_path": [sigma], "redundant": False},
+    )
+
+
 class CMFBOSampler(FidelityGPSampler):
     """Curriculum-based multi-fidelity BO (paper Algorithms 1 and 2) for Optuna studies.
 
@@ -505,11 +520,7 @@ class CMFBOSampler(FidelityGPSampler):
                 f"ei_threshold must be 'mean' or 'observed', got ei_threshold={ei_threshold!r}"
             )
         self._ei_threshold = ei_threshold
-        if not isinstance(global_z_max_step, bool):
-            raise ValueError(
-                f"global_z_max_step must be a bool, got global_z_max_step={global_z_max_step!r}"
-            )
-        self._global_z_max_step = global_z_max_step
+        self._global_z_max_step = _boolean("global_z_max_step", global_z_max_step)
         self._known_start = (
             None if known_start is None else _finite("known_start", known_start, 0.0)
         )
@@ -711,29 +722,11 @@ class CMFBOSampler(FidelityGPSampler):
             n_top = int(np.count_nonzero(obs.z >= 1.0 - FULL_FIDELITY_TOLERANCE))
             if n_top < self._z_max_startup:  # a random x at z_max, as GPSampler's start-up
                 x = np.asarray(project(rng.random(gp.dim_x)), dtype=float)
-                mean, std = gp.predict(x[None, :], 1.0)
-                sigma = float(std[0])
-                return Proposal(
-                    x=x,
-                    z=1.0,
-                    z_path=[1.0],
-                    sigma=sigma,
-                    acquisition=float(mean[0]),
-                    trace={"z_max_startup": True, "sigma_path": [sigma], "redundant": False},
-                )
+                return _z_max_query(gp, x, "z_max_startup")
         if self._z_max_every is not None and t % self._z_max_every == 0:
             x_top = self._z_max_fallback(gp, space, obs, rng, "logei")()
             if x_top is not None:  # two z_max trials at least
-                mean, std = gp.predict(x_top[None, :], 1.0)
-                sigma = float(std[0])
-                return Proposal(
-                    x=x_top,
-                    z=1.0,
-                    z_path=[1.0],
-                    sigma=sigma,
-                    acquisition=float(mean[0]),
-                    trace={"z_max_every": True, "sigma_path": [sigma], "redundant": False},
-                )
+                return _z_max_query(gp, x_top, "z_max_every")
         epsilon = self.scaled_epsilon(gp)
         cost_ratio = None
         if self._jump_cost is not None or self._skip_levels is not None:

@@ -963,21 +963,6 @@ def progressive_acquisition(
         z = float(z_min)
         acquisition, x, value, sigma = global_argmax(z, promising=promising_start)
         z_path, x_path = [z], [x]
-        snap = 0.5 if snap_to_z_max else 0.0
-        start_known = (
-            known_start is not None
-            and z_min < z_max
-            and float(gp.predict(x[None, :], z_max)[1][0]) < known_start
-        )
-        if start_known and known_start_step == "z_max":
-            z = float(z_max)
-            acquisition, x, value, sigma = global_argmax(z)
-            z_path, x_path = [z], [x]
-        elif start_known:
-            _, x, _, _ = global_argmax(z_max)
-            z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp, snap)
-            acquisition = UCB(gp, z, beta_at(z), z_max)
-            value = float(acquisition(x[None, :])[0])
 
         def climb_to(
             z: float, start: np.ndarray, below: float | None = None
@@ -1013,6 +998,28 @@ def progressive_acquisition(
             value = float(acquisition(x[None, :])[0])
             return acquisition, value, float(gp.predict(x[None, :], z)[1][0])
 
+        snap = 0.5 if snap_to_z_max else 0.0
+
+        def climb_at_z_max_argmax() -> tuple[np.ndarray, float, list[float], list[np.ndarray]]:
+            """Algorithm 1's climb from z_min at the global argmax of a(x; z_max), x fixed:
+            (x, the first z it does not know, the path)."""
+            _, x, _, _ = global_argmax(z_max)
+            z, _, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp, snap)
+            return x, z, z_path, x_path
+
+        start_known = (
+            known_start is not None
+            and z_min < z_max
+            and float(gp.predict(x[None, :], z_max)[1][0]) < known_start
+        )
+        if start_known and known_start_step == "z_max":
+            z = float(z_max)
+            acquisition, x, value, sigma = global_argmax(z)
+            z_path, x_path = [z], [x]
+        elif start_known:
+            x, z, z_path, x_path = climb_at_z_max_argmax()
+            acquisition, value, sigma = scored(z, x)
+
         while z < z_max and sigma < eps_at(z):
             below = z
             z = _raised(z, step, z_max, warp, snap)
@@ -1025,10 +1032,8 @@ def progressive_acquisition(
         refocused_from = None
         if refocus and z_min < z < z_max and not _ucb_reaches_best_mean(gp, x, z_max, beta_t):
             refocused_from = z
-            _, x, _, _ = global_argmax(z_max)
-            z, sigma, z_path, x_path = _climb_at(gp, x, z_min, z_max, step, eps_at, warp, snap)
-            acquisition = UCB(gp, z, beta_at(z), z_max)
-            value = float(acquisition(x[None, :])[0])
+            x, z, z_path, x_path = climb_at_z_max_argmax()
+            acquisition, value, sigma = scored(z, x)
         skipped_from = None
         promising = True
         if skip_levels == "promising" and cost_ratio is not None and z_min < z < z_max:
