@@ -177,6 +177,11 @@ OPTIONS: dict[str, dict[str, Any]] = {
     # every k-th trial GPSampler's step: log EI at z_max on the z_max trials alone
     "ze3": {"z_max_every": 3},
     "ze5": {"z_max_every": 5},
+    # the component's length scales bounded above (twenty-third session): a disagreement of
+    # z_max with the low fidelities stays local in x instead of an offset
+    "cl1": {"component_lengthscale_max": 1.0},
+    "cl05": {"component_lengthscale_max": 0.5},
+    "cl03": {"component_lengthscale_max": 0.3},
 }
 
 

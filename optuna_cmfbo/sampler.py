@@ -34,7 +34,11 @@ from optuna_cmfbo.baselines import FLAT_LENGTHSCALE
 from optuna_cmfbo.callbacks import trial_cost
 from optuna_cmfbo.core.acquisition import LogEI, flat_dimensions, optimize_acquisition, ucb_beta
 from optuna_cmfbo.core.boca import CostModel
-from optuna_cmfbo.core.gp import FidelityGP, check_component_options
+from optuna_cmfbo.core.gp import (
+    FidelityGP,
+    check_component_lengthscale_max,
+    check_component_options,
+)
 from optuna_cmfbo.core.progressive import epsilon_in_objective_units, progressive_acquisition
 from optuna_cmfbo.fidelity import FULL_FIDELITY_TOLERANCE, is_z_max, normalized_fidelity
 from optuna_cmfbo.search_space import SearchSpace
@@ -282,6 +286,10 @@ class CMFBOSampler(FidelityGPSampler):
             are modelled as the same function at a smaller scale, so that their small
             differences predict large ones at z_max. Default False (opt-in; docs/race.md,
             "Twentieth session of issue 6").
+        component_lengthscale_max: an upper bound on the z-weighted component's length scales
+            (``FidelityGP(component_lengthscale_max=)``), so that a disagreement of z_max with
+            the low fidelities stays local in x instead of a z_max offset that the first z_max
+            trials pin down; None (default): the x length scales' bound, 20.
         flat_lengthscale: x coordinates whose fitted length scales are all at least this
             (scaled units; the fit's upper bound is 20) keep a random value in the acquisition's
             multi-start search instead of running to a bound of the box
@@ -409,6 +417,7 @@ class CMFBOSampler(FidelityGPSampler):
         redundant_noise_floor: float = 0.5,
         fidelity_component: bool | None = None,
         fidelity_amplitude: bool = False,
+        component_lengthscale_max: float | None = None,
         flat_lengthscale: float | None = 10.0,
         faint_component: float = 0.01,
         spread_flat: bool = True,
@@ -509,6 +518,8 @@ class CMFBOSampler(FidelityGPSampler):
         check_component_options(fidelity_component, fidelity_lengthscales, fidelity_warp)
         self._gp_options["fidelity_component"] = bool(fidelity_component)
         self._gp_options["fidelity_amplitude"] = bool(fidelity_amplitude)
+        check_component_lengthscale_max(component_lengthscale_max)
+        self._gp_options["component_lengthscale_max"] = component_lengthscale_max
         if z_max_acquisition not in ("ucb", "logei"):
             raise ValueError(
                 "z_max_acquisition must be 'ucb' or 'logei', got "

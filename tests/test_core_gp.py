@@ -730,3 +730,22 @@ def test_leave_one_out_is_the_prediction_of_the_other_rows(has_fidelity: bool) -
     np.testing.assert_allclose(some_variance, variance[[4, 1]])
     with pytest.raises(ValueError, match="rows"):
         gp.leave_one_out(np.array([7]))
+
+
+def test_component_lengthscale_max_bounds_the_components_length_scales() -> None:
+    # z_max lies a constant below the low fidelities: unbounded, the fit explains the offset
+    # with a component that is constant in x (l1 at the bound 20); bounded, it stays under
+    rng = np.random.default_rng(11)
+    X, z = rng.random((30, 2)), rng.choice([0.0, 0.3, 1.0], size=30)
+    y = np.exp(-8 * np.sum((X - 0.4) ** 2, axis=1)) - 0.5 * (z == 1.0)
+    free = FidelityGP(2, seed=0, fidelity_component=True)
+    free.fit(X, z, y)
+    assert free.hyperparameters.component_lengthscales is not None
+    assert np.max(free.hyperparameters.component_lengthscales) > 1.0
+    bounded = FidelityGP(2, seed=0, fidelity_component=True, component_lengthscale_max=0.5)
+    bounded.fit(X, z, y)
+    assert bounded.hyperparameters.component_lengthscales is not None
+    assert np.max(bounded.hyperparameters.component_lengthscales) <= 0.5 + 1e-9
+    for bad in (0.01, 0.05, True, "1"):
+        with pytest.raises(ValueError, match="component_lengthscale_max"):
+            FidelityGP(2, fidelity_component=True, component_lengthscale_max=bad)  # type: ignore[arg-type]

@@ -156,6 +156,21 @@ def test_the_trace_names_the_coordinates_counted_as_flat() -> None:
         assert min(trace["lengthscales_x"]) >= 0.01
 
 
+def test_component_lengthscale_max_reaches_the_gp() -> None:
+    for cap in (None, 0.3):
+        sampler = _sampler(component_lengthscale_max=cap)
+        study = optuna.create_study(direction="maximize", sampler=sampler)
+        study.optimize(curriculum, n_trials=12)
+        assert sampler._gp is not None
+        l1 = sampler._gp.hyperparameters.component_lengthscales
+        assert l1 is not None
+        if cap is None:
+            assert sampler._gp._component_ls_bounds == (0.05, 20.0)
+        else:
+            assert sampler._gp._component_ls_bounds == (0.05, cap)
+            assert np.max(l1) <= cap + 1e-9
+
+
 def test_alpha_none_steps_by_the_fitted_length_scale() -> None:
     sampler = _sampler(epsilon=50.0, known_surface=False)
     study = optuna.create_study(direction="maximize", sampler=sampler)
@@ -765,6 +780,8 @@ def test_bad_epsilon(epsilon: float) -> None:
         ({"flat_lengthscale": float("inf")}, "flat_lengthscale"),
         ({"fidelity_component": True, "fidelity_warp": True}, "fidelity_component"),
         ({"fidelity_component": True, "fidelity_lengthscales": True}, "fidelity_component"),
+        ({"component_lengthscale_max": 0.0}, "component_lengthscale_max"),
+        ({"component_lengthscale_max": "1"}, "component_lengthscale_max"),
     ],
 )
 def test_bad_arguments(kwargs: dict[str, Any], name: str) -> None:

@@ -243,6 +243,18 @@ class GPHyperparameters:
         return ls
 
 
+def check_component_lengthscale_max(value: float | None, lower: float = 0.05) -> None:
+    """Raise ValueError unless ``value`` is None or a number above ``lower`` (the x length
+    scales' lower bound)."""
+    if value is not None and not (
+        isinstance(value, (int, float)) and not isinstance(value, bool) and lower < value
+    ):
+        raise ValueError(
+            "component_lengthscale_max must be None or a number above the lower length-scale "
+            f"bound {lower!r}, got component_lengthscale_max={value!r}"
+        )
+
+
 def check_component_options(
     fidelity_component: bool, fidelity_lengthscales: bool, fidelity_warp: bool
 ) -> None:
@@ -334,6 +346,11 @@ class FidelityGP:
             fidelities whose values are compressed (an easy task most settings solve) are the
             same function at a smaller scale, so that their small differences predict large
             ones at z_max, instead of a short l_z that decorrelates them.
+        component_lengthscale_max: the upper bound of the component's length scales l1 (None:
+            the x length scales' upper bound). Without it the fit may make the component
+            constant in x (l1 at 20), an offset at z_max that any z_max trial pins down; with a
+            bound the disagreement of z_max with the low fidelities measured at some x leaves
+            the component uncertain at an x that z_max has not seen.
 
     NOTE (z_trend): with the constant mean, a point that no observation explains at z_max
     is predicted at the mean of all data, most of them cheap low-z evaluations whose returns
@@ -380,6 +397,7 @@ class FidelityGP:
         z_trend: bool = False,
         fidelity_component: bool = False,
         fidelity_amplitude: bool = False,
+        component_lengthscale_max: float | None = None,
     ) -> None:
         if dim_x < 1:
             raise ValueError(f"dim_x must be >= 1, got dim_x={dim_x!r}")
@@ -412,6 +430,13 @@ class FidelityGP:
                 f"blas_threads must be >= 1 or None, got blas_threads={blas_threads!r}"
             )
         check_component_options(fidelity_component, fidelity_lengthscales, fidelity_warp)
+        check_component_lengthscale_max(component_lengthscale_max, lengthscale_bounds[0])
+        self._component_ls_bounds = (
+            float(lengthscale_bounds[0]),
+            float(lengthscale_bounds[1])
+            if component_lengthscale_max is None
+            else min(float(lengthscale_bounds[1]), float(component_lengthscale_max)),
+        )
         self._blas_threads = blas_threads
         self._priors = bool(priors)
         self._lengthscale_z_prior = bool(lengthscale_z_prior)
@@ -617,7 +642,8 @@ class FidelityGP:
         if lay.warp:
             bounds += [(log(_WARP_BOUNDS[0]), log(_WARP_BOUNDS[1]))] * 2
         if lay.component:
-            bounds += [(log(self._ls_bounds[0]), log(self._ls_bounds[1]))] * self._dim_x
+            c_lo, c_hi = self._component_ls_bounds
+            bounds += [(log(c_lo), log(c_hi))] * self._dim_x
             bounds += [
                 (log(_COMPONENT_VARIANCE_MIN), log(self._var_bounds[1])),
                 (log(_COMPONENT_POWER_BOUNDS[0]), log(_COMPONENT_POWER_BOUNDS[1])),
