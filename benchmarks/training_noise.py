@@ -1,0 +1,160 @@
+"""How noisy is a real task's f? The same settings trained with other seeds, at z = 1.
+
+The synthetic races add observation noise of 2-5 % of f's range at z_max (``cmfbo race
+--noise``); whether a real task's returns are that noisy decides which of the races' noisy rows
+speak for it (and so, for example, ``cmfbo optimize --ei-threshold``). This trains ``--configs``
+random settings (Optuna's ``RandomSampler`` at z = 1 through
+:class:`optuna_cmfbo.FixedFidelitySampler`, the objective as ``cmfbo optimize`` builds it),
+each ``--repeats`` times; trial ``n`` trains with its own seed (``seed * 1_000_000 + 1000 n``,
+the objectives' rule), so the repeats of one setting differ by their training seed alone. It
+reports each setting's mean and spread, the pooled within-setting std (the training noise),
+the spread of the settings' means, and the noise as a share of the range of the means (the
+races' ``--noise`` is a share of the range over the whole box, which the range of a few random
+settings underestimates, so the share here is an upper bound of the races' measure).
+Resumable: rerun with the same ``--storage`` to add the missing trials.
+
+    python benchmarks/training_noise.py morphology --preset study --configs 4 --repeats 3 \\
+        --storage sqlite:////work/runs/noise.db --out benchmarks/results/noise_morphology.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import optuna
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from objectives.tasks.presets import DEEPMIMIC_SKILLS, PRESET_NAMES  # noqa: E402
+from optuna_cmfbo import FixedFidelitySampler  # noqa: E402
+
+_FIDELITY = "z"
+
+
+def _objective(args: argparse.Namespace) -> Callable[[optuna.Trial], float]:
+    if args.objective == "morphology":
+        from objectives.tasks.morphology import make_morphology_objective
+
+        return make_morphology_objective(args.preset, "curriculum", None, args.seed)
+    from objectives.tasks.deepmimic import make_deepmimic_objective
+
+    return make_deepmimic_objective(args.skill, args.preset, "curriculum", None, args.seed)
+
+
+def _key(trial: optuna.trial.FrozenTrial) -> tuple[float, ...]:
+    return tuple(float(v) for k, v in sorted(trial.params.items()) if k != _FIDELITY)
+
+
+def _settings(trials: list[optuna.trial.FrozenTrial]) -> dict[tuple[float, ...], list[float]]:
+    """The complete trials' values grouped by their parameters other than z, in first-seen
+    order."""
+    groups: dict[tuple[float, ...], list[float]] = {}
+    for t in trials:
+        if t.state == optuna.trial.TrialState.COMPLETE and t.value is not None:
+            groups.setdefault(_key(t), []).append(float(t.value))
+    return groups
+
+
+def _params_of(study: optuna.Study, key: tuple[float, ...]) -> dict[str, float]:
+    for t in study.trials:
+        if t.state == optuna.trial.TrialState.COMPLETE and _key(t) == key:
+            return {k: float(v) for k, v in t.params.items() if k != _FIDELITY}
+    raise KeyError(key)
+
+
+def _check(args: argparse.Namespace) -> None:
+    if args.configs < 2:
+        raise SystemExit(f"--configs must be >= 2, got {args.configs}")
+    if args.repeats < 2:
+        raise SystemExit(f"--repeats must be >= 2, got {args.repeats}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("objective", choices=("morphology", "deepmimic"))
+    parser.add_argument("--skill", choices=DEEPMIMIC_SKILLS, default="walk")
+    parser.add_argument("--preset", choices=PRESET_NAMES, default="study")
+    parser.add_argument("--configs", type=int, default=4, help="random settings")
+    parser.add_argument("--repeats", type=int, default=3, help="trainings of each setting")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--storage", default="sqlite:///training_noise.db")
+    parser.add_argument("--out", default=None, help="markdown file for the tables")
+    args = parser.parse_args()
+    _check(args)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    load_start = os.getloadavg()
+    objective = _objective(args)
+    name = f"noise-{args.objective}" + (f"-{args.skill}" if args.objective == "deepmimic" else "")
+    name += f"-{args.preset}-s{args.seed}"
+    study = optuna.create_study(
+        study_name=name,
+        storage=args.storage,
+        direction="maximize",
+        sampler=FixedFidelitySampler(optuna.samplers.RandomSampler(seed=args.seed + 2000)),
+        load_if_exists=True,
+    )
+    while True:
+        groups = _settings(study.trials)
+        short = [key for key, values in groups.items() if len(values) < args.repeats]
+        if short:
+            study.enqueue_trial(_params_of(study, short[0]))
+        elif len(groups) >= args.configs:
+            break
+        study.optimize(objective, n_trials=1)
+        print(f"trial {study.trials[-1].number}: f = {study.trials[-1].value}", flush=True)
+    first = list(_settings(study.trials).items())[: args.configs]
+    groups = {k: v[: args.repeats] for k, v in first}
+    means = np.array([np.mean(v) for v in groups.values()])
+    within = np.array([np.var(v, ddof=1) for v in groups.values()])
+    noise = float(np.sqrt(np.mean(within)))
+    spread = float(np.std(means, ddof=1))
+    value_range = float(np.max(means) - np.min(means))
+    all_values = np.concatenate([np.asarray(v) for v in groups.values()])
+    command = "python benchmarks/training_noise.py " + shlex.join(sys.argv[1:])
+    lines = [
+        f"The same settings trained with other seeds at z = 1, {args.objective}"
+        + (f" {args.skill}" if args.objective == "deepmimic" else "")
+        + f", preset {args.preset}: {len(groups)} random settings x {args.repeats} trainings",
+        "",
+        "| setting | f of each training | mean | std |",
+        "|---|---|---|---|",
+    ]
+    for i, values in enumerate(groups.values()):
+        lines.append(
+            f"| {i} | {', '.join(f'{v:.4f}' for v in values)} | {np.mean(values):.4f} | "
+            f"{np.std(values, ddof=1):.4f} |"
+        )
+    lines += [
+        "",
+        "| training noise (pooled std) | std of the settings' means | range of the means | "
+        "noise / range of the means | noise / std of the means | share of f's variance "
+        "that is noise |",
+        "|---|---|---|---|---|---|",
+        f"| {noise:.4f} | {spread:.4f} | {value_range:.4f} | "
+        f"{noise / value_range if value_range else float('inf'):.2f} | "
+        f"{noise / spread if spread else float('inf'):.2f} | "
+        f"{np.mean(within) / np.var(all_values, ddof=1):.2f} |",
+        "",
+        f"Command: `{command}`; {os.cpu_count()}-core machine, load "
+        + ", ".join(f"{v:.1f}" for v in load_start)
+        + " at the start of this run, "
+        + ", ".join(f"{v:.1f}" for v in os.getloadavg())
+        + f" at its end; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
+    ]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
