@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+from collections.abc import Callable
 
 import numpy as np
 import optuna
@@ -25,12 +26,14 @@ from optuna_cmfbo.test_functions import get_function
 def measure(function: str, flat: float | None, seeds: int, budget: float) -> str:
     original = race.make_sampler
 
-    def make(name: str, seed: int, *, cost: object = None) -> optuna.samplers.BaseSampler:
+    def make(
+        name: str, seed: int, *, cost: Callable[[np.ndarray], np.ndarray] | None = None
+    ) -> optuna.samplers.BaseSampler:
         if name == "gp-ucb":
             return GPUCBSampler(seed=seed, flat_lengthscale=flat)
-        return original(name, seed, cost=cost)  # type: ignore[arg-type]
+        return original(name, seed, cost=cost)
 
-    race.make_sampler = make  # type: ignore[assignment]
+    race.make_sampler = make
     try:
         fn = get_function(function)
         target = 0.05 * race._value_range(function)
@@ -42,7 +45,7 @@ def measure(function: str, flat: float | None, seeds: int, budget: float) -> str
             hit = np.nonzero(fn.optimal_value - best <= target)[0]
             costs.append(float(np.cumsum(run.cost)[hit[0]]) if hit.size else np.inf)
     finally:
-        race.make_sampler = original  # type: ignore[assignment]
+        race.make_sampler = original
     q = np.quantile(regrets, [0.25, 0.5, 0.75])
     reached = int(np.isfinite(costs).sum())
     return (

@@ -50,6 +50,7 @@ def save_optuna_plots(study: optuna.Study, out: Path) -> list[Path]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     from optuna.visualization import matplotlib as optuna_mpl
 
     paths = []
@@ -62,6 +63,7 @@ def save_optuna_plots(study: optuna.Study, out: Path) -> list[Path]:
         ):
             ax = plot()
             fig = ax.figure if hasattr(ax, "figure") else ax.flat[0].figure
+            assert isinstance(fig, Figure)  # the plot's own figure, never a SubFigure
             fig.set_size_inches(6.4, 4.0)
             fig.tight_layout()
             path = out / f"{name}.png"

@@ -43,8 +43,10 @@ def _objective(args: argparse.Namespace) -> tuple[object, object]:
         return preset, make_morphology_objective(preset, "curriculum", None, args.seed)
     from objectives.tasks.deepmimic import make_deepmimic_objective
 
-    preset = deepmimic_preset(args.preset, args.skill)
-    return preset, make_deepmimic_objective(args.skill, preset, "curriculum", None, args.seed)
+    skill_preset = deepmimic_preset(args.preset, args.skill)
+    return skill_preset, make_deepmimic_objective(
+        args.skill, skill_preset, "curriculum", None, args.seed
+    )
 
 
 def main() -> int:

@@ -67,11 +67,11 @@ def comparing_solvers(steps: list[tuple[float, float, float]]) -> Iterator[None]
         steps.append((value, penalty_value, float(chooser.value_scale)))
         return x, value
 
-    progressive._maximize_promising = both  # type: ignore[assignment]
+    progressive._maximize_promising = both
     try:
         yield
     finally:
-        progressive._maximize_promising = original  # type: ignore[assignment]
+        progressive._maximize_promising = original
 
 
 def _compare(variants: list[str], rows: int, dim: int, asks: int, seeds: int) -> None:

@@ -113,7 +113,8 @@ def main() -> None:
         return propose(*a, **k)
 
     sampler_module.progressive_acquisition = recorded_acquisition
-    sampler._propose = recorded_propose
+    # Patched on this one sampler on purpose, to record the proposal's search space.
+    sampler._propose = recorded_propose  # type: ignore[method-assign]
     try:
         trial = ask_like(study, trials[0])
     finally:
