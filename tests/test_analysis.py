@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 import optuna
 import pytest
@@ -160,7 +162,7 @@ def test_full_fidelity_tolerance_must_be_non_negative() -> None:
         full_fidelity_trials(optuna.create_study(), tolerance=-1.0)
 
 
-def _curriculum_study(direction: str) -> optuna.Study:
+def _curriculum_study(direction: Literal["minimize", "maximize"]) -> optuna.Study:
     """f(x, z) = 1 - 4 (x - 0.7)^2 - 0.5 z (z normalised), observed up to z = 0.5 only."""
     sign = 1.0 if direction == "maximize" else -1.0
     study = optuna.create_study(direction=direction)
@@ -178,7 +180,7 @@ def _curriculum_study(direction: str) -> optuna.Study:
 
 @pytest.mark.parametrize("direction", ["maximize", "minimize"])
 def test_predicted_best_trial_is_the_gps_best_x_at_z_max_not_the_top_z_trial(
-    direction: str,
+    direction: Literal["minimize", "maximize"],
 ) -> None:
     study = _curriculum_study(direction)
     trial, predicted = predicted_best_trial(study)

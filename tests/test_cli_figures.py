@@ -6,7 +6,7 @@ from pathlib import Path
 
 import optuna
 import pytest
-from optuna.distributions import FloatDistribution
+from optuna.distributions import BaseDistribution, FloatDistribution
 from optuna.trial import create_trial
 
 from cmfbo_cli.main import main
@@ -16,7 +16,10 @@ pytest.importorskip("optuna_dashboard")
 from optuna_dashboard import get_note  # noqa: E402
 from optuna_dashboard._custom_plot_data import list_graph_object_ids  # noqa: E402
 
-DISTS = {"z": FloatDistribution(0.0, 1.0), "x": FloatDistribution(0.0, 1.0)}
+DISTS: dict[str, BaseDistribution] = {
+    "z": FloatDistribution(0.0, 1.0),
+    "x": FloatDistribution(0.0, 1.0),
+}
 
 
 def _study(url: str) -> optuna.Study:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import optuna
 import pytest
@@ -210,11 +211,14 @@ def test_optimize_fails_trials_left_running_by_a_dead_worker(
 def test_confirmation_reruns_the_gps_best_candidate_at_z_1() -> None:
     """Budget over before any z = 1 trial: the confirmation is the x the GP predicts best at
     z = 1, not the best value at the highest z reached (a lone, poor x there)."""
-    from optuna.distributions import FloatDistribution
+    from optuna.distributions import BaseDistribution, FloatDistribution
     from optuna.trial import create_trial
 
     study = optuna.create_study(direction="maximize")
-    dists = {"z": FloatDistribution(0.0, 1.0), "x": FloatDistribution(0.0, 1.0)}
+    dists: dict[str, BaseDistribution] = {
+        "z": FloatDistribution(0.0, 1.0),
+        "x": FloatDistribution(0.0, 1.0),
+    }
 
     def f(x: float, z: float) -> float:
         return 1.0 - 4.0 * (x - 0.7) ** 2 - 0.5 * z
@@ -243,20 +247,27 @@ def test_confirmation_reruns_the_gps_best_candidate_at_z_1() -> None:
 def test_a_second_process_withdraws_its_confirmation_when_a_lower_one_already_runs() -> None:
     """The race CI once hit: process A enqueued confirmation #n and popped it (RUNNING) while
     process B enqueued #n+1. B must withdraw its own and run nothing, not run a second one."""
-    from optuna.distributions import FloatDistribution
+    from optuna.distributions import BaseDistribution, FloatDistribution
     from optuna.trial import create_trial
 
     study = optuna.create_study(direction="maximize")
-    dists = {"z": FloatDistribution(0.0, 1.0), "x": FloatDistribution(0.0, 1.0)}
+    dists: dict[str, BaseDistribution] = {
+        "z": FloatDistribution(0.0, 1.0),
+        "x": FloatDistribution(0.0, 1.0),
+    }
     for x in (0.1, 0.5, 0.9):
         study.add_trial(create_trial(params={"z": 0.0, "x": x}, distributions=dists, value=x))
     enqueue = study.enqueue_trial
 
-    def enqueue_after_process_a(params: dict[str, float], **kwargs: object) -> None:
+    def enqueue_after_process_a(
+        params: dict[str, Any],
+        user_attrs: dict[str, Any] | None = None,
+        skip_if_exists: bool = False,
+    ) -> None:
         # Process A gets in first: its confirmation is enqueued and popped before B's is written.
         enqueue(params, user_attrs={commands.CONFIRMATION: 2, "cmfbo_confirmation_token": "a"})
         study.ask()  # A's trial: now RUNNING
-        enqueue(params, **kwargs)  # type: ignore[arg-type]
+        enqueue(params, user_attrs=user_attrs, skip_if_exists=skip_if_exists)
 
     study.enqueue_trial = enqueue_after_process_a  # type: ignore[method-assign]
     seen: list[float] = []

@@ -549,6 +549,7 @@ def test_means_and_std_is_one_mean_and_std_per_fidelity(
     assert dmeans is not None and dstd is not None and len(means) == len(dmeans) == 3
     for z_mean, mean, dmean in zip((0.0, 1.0, 0.4), means, dmeans, strict=True):
         m1, s1, dm1, ds1 = gp.mean_and_std(Xq, z_mean, 1.0, with_grad=True)
+        assert dm1 is not None and ds1 is not None
         np.testing.assert_allclose(mean, m1, rtol=1e-12)
         np.testing.assert_allclose(dmean, dm1, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(std, s1, rtol=1e-12)

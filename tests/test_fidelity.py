@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 from optuna.distributions import CategoricalDistribution, FloatDistribution
-from optuna.trial import create_trial
+from optuna.trial import FrozenTrial, create_trial
 
 from optuna_cmfbo.fidelity import (
     FULL_FIDELITY_TOLERANCE,
@@ -37,7 +37,7 @@ def test_z_max_allows_the_tolerance_and_no_more() -> None:
 
 
 def test_at_full_fidelity_reads_the_trials_own_range() -> None:
-    def trial(z: float) -> object:
+    def trial(z: float) -> FrozenTrial:
         return create_trial(params={"z": z}, distributions={"z": Z}, value=0.0)
 
     assert at_full_fidelity(trial(2.0)) and at_full_fidelity(trial(2.0 - 1e-12))

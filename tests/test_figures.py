@@ -315,7 +315,8 @@ def test_the_callback_throttles_by_interval(monkeypatch: pytest.MonkeyPatch) -> 
 @pytest.mark.parametrize("name", ["min_interval_s", "lengthscale_interval_s"])
 def test_bad_intervals_are_rejected(name: str) -> None:
     with pytest.raises(ValueError, match=name):
-        DashboardFigures(**{name: -1.0})
+        kwargs: dict[str, Any] = {name: -1.0}
+        DashboardFigures(**kwargs)
 
 
 def test_write_pngs_draws_every_figure(tmp_path: Path) -> None:

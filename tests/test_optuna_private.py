@@ -10,6 +10,7 @@ from pathlib import Path
 import optuna
 import pytest
 from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
+from optuna.storages.journal import JournalFileBackend
 from optuna.trial import TrialState
 
 from optuna_cmfbo import _optuna_private
@@ -69,7 +70,7 @@ def test_storage_url_and_journal_path(tmp_path: Path) -> None:
     assert _optuna_private.storage_url(_study(url)) == url
     assert _optuna_private.journal_path(_study(url)) is None
     log = str(tmp_path / "log.jsonl")
-    journal = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(log))
+    journal = optuna.storages.JournalStorage(JournalFileBackend(log))
     assert _optuna_private.journal_path(_study(journal)) == log
     assert _optuna_private.storage_url(_study(journal)) is None
     assert _optuna_private.storage_url(_study()) is None

@@ -38,6 +38,7 @@ def test_the_example_runs_and_finds_the_peak_at_full_difficulty() -> None:
         answer = optuna_cmfbo.best_trial(study)
         assert answer.params["z"] == 1.0
         assert sum(t.user_attrs["cost"] for t in study.trials) >= 15.0
+        assert answer.value is not None
         values.append(answer.value)
     assert sorted(values)[1] > 0.8  # the z = 1 peak is 1.0 at x = 0.3, y = 0.5
 

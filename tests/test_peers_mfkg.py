@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from typing import Any, Literal
 
 import numpy as np
 import optuna
@@ -17,10 +18,18 @@ from optuna_cmfbo.test_functions import get_function
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
 # Tiny sizes: the test checks the protocol, not MFKG's quality.
-TINY = {"num_fantasies": 2, "num_restarts": 1, "raw_samples": 8, "maxiter": 5, "fit_maxiter": 20}
+TINY: dict[str, Any] = {
+    "num_fantasies": 2,
+    "num_restarts": 1,
+    "raw_samples": 8,
+    "maxiter": 5,
+    "fit_maxiter": 20,
+}
 
 
-def _study(seed: int, n_trials: int, direction: str = "maximize") -> optuna.Study:
+def _study(
+    seed: int, n_trials: int, direction: Literal["minimize", "maximize"] = "maximize"
+) -> optuna.Study:
     f = get_function("misleading")
     sampler = MFKGSampler(
         seed=seed, fidelity_cost=f.cost, n_startup_trials=3, recommend_every=2, **TINY
@@ -106,9 +115,9 @@ def test_importing_the_package_does_not_import_botorch() -> None:
         ({"n_startup_trials": 1.5}, "n_startup_trials=1.5"),
     ],
 )
-def test_bad_arguments_raise_value_error(kwargs: dict[str, object], match: str) -> None:
+def test_bad_arguments_raise_value_error(kwargs: dict[str, Any], match: str) -> None:
     with pytest.raises(ValueError, match=match):
-        MFKGSampler(**kwargs)  # type: ignore[arg-type]
+        MFKGSampler(**kwargs)
 
 
 def test_a_failed_knowledge_gradient_step_queries_the_recommendation(

@@ -894,13 +894,16 @@ def test_a_pruned_trial_and_the_next_proposal(policy: str) -> None:
     """A PRUNED trial at x = 0.7 whose curve fell to -1: left out of the GP ("exclude"), or
     observed there with its last reported value ("last_value"), which steers the next query
     away from it."""
-    from optuna.distributions import FloatDistribution
+    from optuna.distributions import BaseDistribution, FloatDistribution
     from optuna.trial import TrialState, create_trial
 
-    dists = {"z": FloatDistribution(0.0, 1.0), "x": FloatDistribution(0.0, 1.0)}
+    dists: dict[str, BaseDistribution] = {
+        "z": FloatDistribution(0.0, 1.0),
+        "x": FloatDistribution(0.0, 1.0),
+    }
 
     def next_query(pruned_trials: str | None) -> tuple[list[int], float]:
-        options = {} if pruned_trials is None else {"pruned_trials": pruned_trials}
+        options: dict[str, Any] = {} if pruned_trials is None else {"pruned_trials": pruned_trials}
         # without the noise floor of the redundancy fallback: with it (the default), the
         # fitted noise of these five points makes the z_max query count as known, and the
         # fallback's global argmax (x = 1) replaces the query whose place this test checks
@@ -1248,7 +1251,7 @@ def test_z_max_startup_queries_random_x_at_z_max_until_enough_are_observed() -> 
     with pytest.raises(ValueError, match="z_max_startup"):
         CMFBOSampler(z_max_startup=-1)
     with pytest.raises(ValueError, match="z_max_startup"):
-        CMFBOSampler(z_max_startup=True)  # type: ignore[arg-type]
+        CMFBOSampler(z_max_startup=True)
 
 
 def test_z_max_every_takes_every_k_th_query_at_z_max_from_the_z_max_trials_alone() -> None:

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import optuna
 import pytest
 import sqlalchemy.exc
+from optuna.storages.journal import JournalFileBackend
 
 from optuna_cmfbo import storage as st
 from optuna_cmfbo.storage import sqlite_path, storage_file
@@ -46,7 +48,7 @@ def test_a_missing_driver_says_what_to_install(monkeypatch: pytest.MonkeyPatch) 
         assert "secret" not in str(info.value)
 
 
-def _flaky(times: int) -> tuple[list[int], object]:
+def _flaky(times: int) -> tuple[list[int], Callable[[optuna.storages.RDBStorage], object]]:
     calls = [0]
     original = optuna.storages.RDBStorage.get_all_studies
 
@@ -69,7 +71,7 @@ def test_calls_are_retried_while_the_server_is_unreachable(
     monkeypatch.setattr(
         st.RetryingRDBStorage,
         "get_all_studies",
-        st._retrying(flaky),  # type: ignore[arg-type]
+        st._retrying(flaky),
     )
     assert storage.get_all_studies() == []
     assert calls[0] == 3
@@ -83,7 +85,7 @@ def test_retrying_gives_up_after_the_timeout_and_other_errors_are_not_retried(
     monkeypatch.setattr(
         st.RetryingRDBStorage,
         "get_all_studies",
-        st._retrying(flaky),  # type: ignore[arg-type]
+        st._retrying(flaky),
     )
     with pytest.raises(st.StorageUnavailableError, match="retry_timeout"):
         storage.get_all_studies()
@@ -154,7 +156,7 @@ def test_storage_file_of_sqlite_journal_and_memory(tmp_path: Path) -> None:
     db = tmp_path / "s.db"
     assert storage_file(optuna.create_study(storage=f"sqlite:///{db}")) == db.resolve()
     log = tmp_path / "log.jsonl"
-    backend = optuna.storages.journal.JournalFileBackend(str(log))
+    backend = JournalFileBackend(str(log))
     journal = optuna.create_study(storage=optuna.storages.JournalStorage(backend))
     assert storage_file(journal) == log.resolve()
     assert storage_file(optuna.create_study()) is None
@@ -192,7 +194,7 @@ def test_after_an_outage_no_trial_is_stale_until_the_heartbeats_caught_up(
     monkeypatch.setattr(
         st.RetryingRDBStorage,
         "get_all_studies",
-        st._retrying(flaky),  # type: ignore[arg-type]
+        st._retrying(flaky),
     )
     storage.get_all_studies()  # two failed tries, then the server is back
     assert calls[0] == 3 and storage.outage_ended_at is not None

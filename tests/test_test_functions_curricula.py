@@ -6,7 +6,7 @@ import numpy as np
 import optuna
 import pytest
 
-from optuna_cmfbo.test_functions import FUNCTIONS, get_function
+from optuna_cmfbo.test_functions import FUNCTIONS, MultiFidelityFunction, get_function
 from optuna_cmfbo.test_functions.curricula import BiasedNoisy, Narrowing, PartialInformative
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -15,14 +15,14 @@ NEW = [Narrowing, BiasedNoisy, PartialInformative]
 
 
 @pytest.mark.parametrize("cls", NEW)
-def test_registered_with_their_data(cls: type) -> None:
+def test_registered_with_their_data(cls: type[MultiFidelityFunction]) -> None:
     assert FUNCTIONS[cls.name] is cls
     f = get_function(cls.name)
     assert f.bounds.shape == (f.dim, 2) and f.optimizers.shape == (1, f.dim)
     np.testing.assert_allclose(f.value(f.optimizers, 1.0), [f.optimal_value], atol=1e-12)
     assert f.optimal_value == 1.0
     assert 0.99 < f.value_range() <= 1.0
-    np.testing.assert_allclose(f.cost([0.0, 1.0]), [0.1, 1.0])
+    np.testing.assert_allclose(f.cost(np.array([0.0, 1.0])), [0.1, 1.0])
 
 
 def test_stated_optima() -> None:
