@@ -128,8 +128,8 @@ def main() -> int:
     ]
     for i, values in enumerate(groups.values()):
         lines.append(
-            f"| {i} | {', '.join(f'{v:.4f}' for v in values)} | {np.mean(values):.4f} | "
-            f"{np.std(values, ddof=1):.4f} |"
+            f"| {i} | {', '.join(f'{v:.4g}' for v in values)} | {np.mean(values):.4g} | "
+            f"{np.std(values, ddof=1):.3g} |"
         )
     lines += [
         "",
@@ -137,7 +137,7 @@ def main() -> int:
         "noise / range of the means | noise / std of the means | share of f's variance "
         "that is noise |",
         "|---|---|---|---|---|---|",
-        f"| {noise:.4f} | {spread:.4f} | {value_range:.4f} | "
+        f"| {noise:.3g} | {spread:.3g} | {value_range:.3g} | "
         f"{noise / value_range if value_range else float('inf'):.2f} | "
         f"{noise / spread if spread else float('inf'):.2f} | "
         f"{np.mean(within) / np.var(all_values, ddof=1):.2f} |",

@@ -108,9 +108,11 @@ def register(subparsers: Any) -> None:
     opt.add_argument(
         "--ei-threshold",
         choices=("mean", "observed"),
-        default=OPTIONAL_SETTINGS["ei_threshold"],
-        help="CMFBO's z_max step improves on the best posterior mean (default) or on the best "
-        "observed return at z = 1, the choice for noisy returns (docs/sampler.md)",
+        default=None,
+        help="CMFBO's z_max step improves on the best posterior mean or on the best observed "
+        "return at z = 1, the choice for noisy returns (docs/sampler.md). Default: a resumed "
+        "study's own; for a new study 'observed' on morphology and deepmimic (their returns "
+        "are noisy: docs/commands.md), 'mean' on synthetic",
     )
     opt.add_argument(
         "--fidelity-mode",
@@ -263,6 +265,20 @@ def _sampler(args: argparse.Namespace, seed: int, n_startup: int) -> optuna.samp
 OPTIONAL_SETTINGS: dict[str, str] = {"pruner": "none", "ei_threshold": "mean"}
 
 
+def default_ei_threshold(args: argparse.Namespace, study: Any) -> str:
+    """``--ei-threshold`` when it is not given: an existing study's own (a study made without
+    the setting recorded has ``"mean"``, then every study's default); for a new CMFBO study
+    ``"observed"`` on the RL objectives, whose returns are noisy (``benchmarks/training_noise.py``:
+    the morphology study preset's training noise is 0.16 of the range of four random
+    settings' means; on the races' noisy rows ``"observed"`` reached the target on more
+    seeds of every row, docs/sampler.md), ``"mean"`` on the noise-free synthetic objective."""
+    if study is not None:
+        return str(study.user_attrs.get("ei_threshold", OPTIONAL_SETTINGS["ei_threshold"]))
+    if args.sampler == "cmfbo" and args.objective != "synthetic":
+        return "observed"
+    return OPTIONAL_SETTINGS["ei_threshold"]
+
+
 def _study_settings(args: argparse.Namespace) -> dict[str, Any]:
     settings: dict[str, Any] = {
         "objective": args.objective,
@@ -293,7 +309,7 @@ def run_optimize(args: argparse.Namespace) -> int:
 
     if args.objective == "synthetic" and args.pruner != "none":
         raise ValueError(f"--pruner {args.pruner} needs an RL objective, not synthetic")
-    if args.ei_threshold != "mean" and args.sampler != "cmfbo":
+    if args.ei_threshold not in (None, "mean") and args.sampler != "cmfbo":
         raise ValueError(
             f"argument --ei-threshold: applies to --sampler cmfbo only, got --ei-threshold "
             f"{args.ei_threshold} with --sampler {args.sampler}"
@@ -310,7 +326,6 @@ def run_optimize(args: argparse.Namespace) -> int:
     default_budget = SYNTHETIC_BUDGET if preset is None else preset.n_total
     budget = default_budget if args.budget is None else args.budget
     name = args.study_name or default_study_name(args)
-    settings = _study_settings(args)
     if preset is not None and not args.worker_only:  # worker processes get this choice
         from objectives.tasks.training import rollout_workers
 
@@ -336,7 +351,7 @@ def run_optimize(args: argparse.Namespace) -> int:
     )
     progress.start(f"starting: opening {args.storage}")
     try:
-        return _optimize(args, preset, store, budget, name, settings, progress, start)
+        return _optimize(args, preset, store, budget, name, progress, start)
     except Exception as exc:
         outage = storage_outage_of(exc, StorageUnavailableError)
         if outage is None:
@@ -358,7 +373,6 @@ def _optimize(
     store: Any,
     budget: float,
     name: str,
-    settings: dict[str, Any],
     progress: StudyProgress,
     start: float,
 ) -> int:
@@ -388,6 +402,9 @@ def _optimize(
             "starts work only between workers of one machine"
         )
     study = optuna.load_study(study_name=name, storage=storage) if _exists(storage, name) else None
+    if args.ei_threshold is None:  # worker processes get the resolved value
+        args.ei_threshold = default_ei_threshold(args, study)
+    settings = _study_settings(args)
     if study is not None:
         # a setting recorded only when not its default must match when the study has it too
         keys = [*settings, *(k for k in OPTIONAL_SETTINGS if k in study.user_attrs)]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -404,10 +405,37 @@ def test_ei_threshold_reaches_the_sampler_is_kept_with_the_study_and_is_checked(
     study = optuna.load_study(study_name="synthetic-curriculum", storage=url)
     assert study.user_attrs["ei_threshold"] == "observed"
     capsys.readouterr()
-    assert main(argv) == 2  # resumed without it: another study's settings
+    seen.clear()
+    # resumed without it: the study's own threshold, not the synthetic objective's default
+    assert main([*argv, "--budget", "8000"]) == 0
+    assert seen and set(seen) == {"observed"}
+    assert main([*argv, "--budget", "9000", "--ei-threshold", "mean"]) == 2  # another study's
     assert "ei_threshold" in capsys.readouterr().err
     assert main([*argv, "--sampler", "boca", "--ei-threshold", "observed"]) == 2
     assert "--ei-threshold" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("objective", "sampler", "saved", "expected"),
+    [
+        ("morphology", "cmfbo", None, "observed"),  # a new study of a noisy RL objective
+        ("deepmimic", "cmfbo", None, "observed"),
+        ("synthetic", "cmfbo", None, "mean"),  # noise-free
+        ("morphology", "boca", None, "mean"),  # not CMFBO's option
+        ("morphology", "cmfbo", {}, "mean"),  # a study made when "mean" was every default
+        ("synthetic", "cmfbo", {"ei_threshold": "observed"}, "observed"),  # the study's own
+    ],
+)
+def test_the_default_ei_threshold_is_the_studys_own_or_the_objectives(
+    objective: str, sampler: str, saved: dict[str, str] | None, expected: str
+) -> None:
+    from types import SimpleNamespace
+
+    from cmfbo_cli.optimize import default_ei_threshold
+
+    args = argparse.Namespace(objective=objective, sampler=sampler)
+    study = None if saved is None else SimpleNamespace(user_attrs=saved)
+    assert default_ei_threshold(args, study) == expected
 
 
 def test_workers_share_one_sqlite_study_budget_and_one_confirmation(
