@@ -9,6 +9,9 @@ share of a fixed Sobol set of x whose log EI at z_max (over the model's incumben
 posterior mean at a z_max trial) is above x*'s: 0 means the log EI search at z_max would go
 to x* first, 0.5 that half of the box looks better to it. Only checkpoints before the study's
 first z_max trial within ``--radius`` of x* are counted (the optimum not yet found there).
+With each refit, the multi-fidelity GP's z-weighted component: its longest length scale l1 and
+its variance s1^2 (standardised units), and per checkpoint how many fits had l1 at the bound 20,
+a component constant in x (an offset at z_max that the first z_max trials pin down).
 
 A multi-fidelity GP that has learned from misleading low fidelities is expected to be sure, and
 wrong, at an x* that no z_max trial has seen; the z_max-only GP only knows it has not looked.
@@ -30,10 +33,13 @@ from refit_study import both_models
 from scipy.stats import qmc
 
 from optuna_cmfbo.core.acquisition import LogEI
-from optuna_cmfbo.core.gp import FidelityGP
+from optuna_cmfbo.core.gp import FidelityGP, GPHyperparameters
 from optuna_cmfbo.test_functions import get_function
 
 _SOBOL_POINTS = 1024
+# A component length scale this long is at the fit's upper bound, 20 (without a variant's
+# ``component_lengthscale_max``).
+_AT_BOUND = 19.9
 
 
 def _cube(fn_bounds: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -51,8 +57,9 @@ def _share_above(
 
 def belief(
     study: optuna.Study, variant: str, n_trials: int, points: np.ndarray
-) -> list[tuple[float, float, float, float, float, float]] | None:
-    """Per point: (MF mean, MF std, MF share above, alone mean, alone std, alone share)."""
+) -> tuple[list[tuple[float, float, float, float, float, float]], GPHyperparameters] | None:
+    """Per point: (MF mean, MF std, MF share above, alone mean, alone std, alone share), and
+    the multi-fidelity GP's hyperparameters."""
     models = both_models(study, variant, n_trials, 2)
     if models is None:
         return None
@@ -74,7 +81,15 @@ def belief(
                 _share_above(alone, None, best_alone, x, sobol),
             )
         )
-    return rows
+    return rows, gp.hyperparameters
+
+
+def _component(hp: GPHyperparameters) -> tuple[float, float]:
+    """The z-weighted component's longest length scale l1 and its variance s1^2 (nan, 0:
+    none)."""
+    if hp.component_lengthscales is None:
+        return float("nan"), 0.0
+    return float(np.max(hp.component_lengthscales)), float(hp.component_variance)
 
 
 def _first_found(study: optuna.Study, x_star: np.ndarray, radius: float, dim: int) -> int:
@@ -115,9 +130,11 @@ def main() -> None:
         + f" before a z_max trial within {args.radius:g} of the optimum"
     )
     print(
-        "| study | trials | point | MF mean / std / share above | alone mean / std / share above |"
+        "| study | trials | point | MF mean / std / share above | alone mean / std / share above "
+        "| MF component: longest l1 / s1^2 |"
     )
-    print("|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|")
+    components: dict[int, list[tuple[float, float]]] = {}
     pooled: dict[tuple[int, str], list[tuple[float, ...]]] = {}
     for storage in args.storages:
         for summary in optuna.get_all_study_summaries(storage):
@@ -126,15 +143,18 @@ def main() -> None:
             for k in checkpoints:
                 if k > found:
                     continue
-                rows = belief(study, args.variant, k, points)
-                if rows is None:
+                fitted = belief(study, args.variant, k, points)
+                if fitted is None:
                     continue
+                rows, hp = fitted
+                l1, s1 = _component(hp)
+                components.setdefault(k, []).append((l1, s1))
                 for name, row in zip(names, rows, strict=True):
                     pooled.setdefault((k, name), []).append(row)
                     print(
                         f"| {summary.study_name} | {k} | {name} | "
                         f"{row[0]:.2f} / {row[1]:.3f} / {row[2]:.2f} | "
-                        f"{row[3]:.2f} / {row[4]:.3f} / {row[5]:.2f} |"
+                        f"{row[3]:.2f} / {row[4]:.3f} / {row[5]:.2f} | {l1:.2f} / {s1:.3g} |"
                     )
     print()
     print("| trials | point | studies | MF: median mean / std / share above | alone: the same |")
@@ -144,6 +164,18 @@ def main() -> None:
         print(
             f"| {k} | {name} | {len(pooled_rows)} | {med[0]:.2f} / {med[1]:.3f} / {med[2]:.2f} | "
             f"{med[3]:.2f} / {med[4]:.3f} / {med[5]:.2f} |"
+        )
+    print()
+    print(
+        f"| trials | fits | the component's longest l1 at its bound (>= {_AT_BOUND:g}) | median "
+        "longest l1 | median s1^2 |"
+    )
+    print("|---|---|---|---|---|")
+    for k, fits in sorted(components.items()):
+        longest = [f[0] for f in fits]
+        print(
+            f"| {k} | {len(fits)} | {sum(v >= _AT_BOUND for v in longest)} | "
+            f"{statistics.median(longest):.2f} | {statistics.median(f[1] for f in fits):.3g} |"
         )
 
 
