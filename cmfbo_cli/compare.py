@@ -23,7 +23,9 @@ N(z) = a + b z at full difficulty, as in the paper's comparison), and three sing
 samplers that only ever run the original task, z = 1: ``gp-ucb``
 (:class:`~optuna_cmfbo.GPUCBSampler`), ``gp`` (Optuna's ``GPSampler``) and ``tpe`` (Optuna's
 ``TPESampler``), the latter two wrapped in :class:`~optuna_cmfbo.single_fidelity.
-FixedFidelitySampler`. The objective is the same for all.
+FixedFidelitySampler`; and, only when named, ``cmfbo-observed``: CMFBO with
+``ei_threshold="observed"`` (what ``cmfbo optimize`` uses for new RL studies). The objective is
+the same for all.
 
 Resuming: rerun the same command. Finished studies (budget spent, and for the multi-fidelity
 samplers a trial at z = 1, see the confirmation trial of ``cmfbo optimize``) get no new trial;
@@ -69,7 +71,11 @@ __all__ = ["SAMPLERS", "register", "run_compare", "study_name"]
 
 _logger = logging.getLogger(__name__)
 
-SAMPLERS = ("cmfbo", "gp", "tpe", "boca", "gp-ucb")
+SAMPLERS = ("cmfbo", "gp", "tpe", "boca", "gp-ucb", "cmfbo-observed")
+#: What ``--samplers`` runs when not given: every sampler but CMFBO's variants.
+DEFAULT_SAMPLERS = ("cmfbo", "gp", "tpe", "boca", "gp-ucb")
+#: CMFBO and its variants: the samplers whose answer is confirmed with policy transfer.
+CMFBO_SAMPLERS = frozenset({"cmfbo", "cmfbo-observed"})
 #: Samplers that run the original task only (z = 1).
 SINGLE_FIDELITY = frozenset({"gp", "tpe", "gp-ucb"})
 #: Line colours of the figures, one per sampler (the same in every figure).
@@ -79,6 +85,7 @@ COLOURS = {
     "tpe": "tab:green",
     "boca": "tab:purple",
     "gp-ucb": "tab:orange",
+    "cmfbo-observed": "tab:brown",
 }
 
 
@@ -99,8 +106,9 @@ def register(subparsers: Any) -> None:
     cmp.add_argument(
         "--samplers",
         type=arguments.comma_choices(SAMPLERS, "sampler"),
-        default=SAMPLERS,
-        help="comma-separated samplers to compare",
+        default=DEFAULT_SAMPLERS,
+        help="comma-separated samplers to compare (default: all but cmfbo-observed, CMFBO with "
+        "ei_threshold='observed', the choice of cmfbo optimize for new RL studies)",
     )
     cmp.add_argument(
         "--seeds",
@@ -290,6 +298,10 @@ def make_sampler(name: str, seed: int, n_startup: int) -> optuna.samplers.BaseSa
 
     if name == "cmfbo":
         return CMFBOSampler(seed=seed, n_startup_trials=n_startup, transfer=True)
+    if name == "cmfbo-observed":
+        return CMFBOSampler(
+            seed=seed, n_startup_trials=n_startup, transfer=True, ei_threshold="observed"
+        )
     if name == "boca":
         return BOCASampler(seed=seed, n_startup_trials=n_startup)
     if name == "gp-ucb":
@@ -444,7 +456,7 @@ def _run_study(comparison: Comparison, sampler: str, seed: int, name: str, bar: 
         # The answer must be a value at z = 1 (paper Algorithm 2): one trial there, beyond the
         # budget, if the budget ran out before any (never pruned).
         confirm = comparison.task.objective(mode, folder, seed, False)
-        _confirm_at_full_difficulty(study, confirm, transfer=sampler == "cmfbo")
+        _confirm_at_full_difficulty(study, confirm, transfer=sampler in CMFBO_SAMPLERS)
 
 
 def _candidate(studies: Sequence[optuna.Study]) -> tuple[optuna.Study, Any, str] | None:

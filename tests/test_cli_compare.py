@@ -161,10 +161,25 @@ def test_parser_and_study_names() -> None:
     assert compare.parse_samplers("cmfbo, gp") == ["cmfbo", "gp"]
     with pytest.raises(ValueError, match="twice"):
         compare.parse_samplers("gp,gp")
-    assert args.samplers == compare.SAMPLERS and args.preset == "smoke" and args.seeds == 3
+    assert args.samplers == compare.DEFAULT_SAMPLERS and args.preset == "smoke" and args.seeds == 3
     assert compare.fidelity_mode("boca") == "iterations"
     assert compare.fidelity_mode("cmfbo") == "curriculum"
     assert "--pruner fidelity" in compare.command_line(args)
+
+
+def test_cmfbo_observed_is_cmfbo_with_the_observed_threshold_and_only_when_named() -> None:
+    from optuna_cmfbo import CMFBOSampler
+
+    assert "cmfbo-observed" in compare.SAMPLERS
+    assert "cmfbo-observed" not in compare.DEFAULT_SAMPLERS
+    assert compare.parse_samplers("cmfbo,cmfbo-observed") == ["cmfbo", "cmfbo-observed"]
+    observed = compare.make_sampler("cmfbo-observed", 3, 5)
+    plain = compare.make_sampler("cmfbo", 3, 5)
+    assert isinstance(observed, CMFBOSampler) and isinstance(plain, CMFBOSampler)
+    assert observed._ei_threshold == "observed" and plain._ei_threshold == "mean"
+    assert observed._transfer and plain._transfer
+    assert compare.fidelity_mode("cmfbo-observed") == "curriculum"
+    assert "cmfbo-observed" in compare.COLOURS
 
 
 def test_first_seed_picks_the_seeds_of_this_process(tmp_path: Path) -> None:
