@@ -22,6 +22,7 @@ import os
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -29,11 +30,19 @@ import optuna
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from objectives.tasks.presets import DEEPMIMIC_SKILLS, PRESET_NAMES  # noqa: E402
+from objectives.tasks.presets import (  # noqa: E402
+    DEEPMIMIC_SKILLS,
+    PRESET_NAMES,
+    DeepMimicPreset,
+    MorphologyPreset,
+)
 from optuna_cmfbo import FixedFidelitySampler  # noqa: E402
 
 
-def _objective(args: argparse.Namespace) -> tuple[object, object]:
+def objective_of(
+    args: argparse.Namespace,
+) -> tuple[MorphologyPreset | DeepMimicPreset, Callable[[optuna.Trial], float]]:
+    """(the preset, the objective) of ``args.objective`` as ``cmfbo optimize`` builds them."""
     from objectives.tasks.presets import deepmimic_preset, morphology_preset
 
     if args.objective == "morphology":
@@ -61,7 +70,7 @@ def main() -> int:
     args = parser.parse_args()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     load_start = os.getloadavg()
-    preset, objective = _objective(args)
+    preset, objective = objective_of(args)
     name = f"spread-{args.objective}" + (f"-{args.skill}" if args.objective == "deepmimic" else "")
     name += f"-{args.preset}-s{args.seed}"
     study = optuna.create_study(
@@ -73,7 +82,7 @@ def main() -> int:
     )
     done = len(study.get_trials(states=(optuna.trial.TrialState.COMPLETE,)))
     if done < args.trials:
-        study.optimize(objective, n_trials=args.trials - done, catch=(RuntimeError,))  # type: ignore[arg-type]
+        study.optimize(objective, n_trials=args.trials - done, catch=(RuntimeError,))
     trials = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
     values = np.array([t.value for t in trials], dtype=float)
     costs = np.array([t.user_attrs.get("cost", np.nan) for t in trials], dtype=float)
@@ -84,7 +93,7 @@ def main() -> int:
         f"Random search at z = 1, {args.objective}"
         + (f" {args.skill}" if args.objective == "deepmimic" else "")
         + f", preset {args.preset}: {len(values)} trials (per-trial cap "
-        f"{preset.max_samples} samples)",  # type: ignore[attr-defined]
+        f"{preset.max_samples} samples)",
         "",
         "| f min | f 25 % | f median | f 75 % | f max | f std | max / median | distinct f "
         "| samples / trial (median) | s / trial (median) |",
@@ -97,18 +106,29 @@ def main() -> int:
         "",
         f"Values: {', '.join(f'{v:.4f}' for v in sorted(values))}",
         "",
-        f"Command: `{command}`; 2-core machine, load "
+        footer(command, load_start),
+    ]
+    report("\n".join(lines) + "\n", args.out)
+    return 0
+
+
+def footer(command: str, load_start: tuple[float, float, float]) -> str:
+    """The command, the machine's cores and its load at the start and end, and the time."""
+    return (
+        f"Command: `{command}`; {os.cpu_count()}-core machine, load "
         + ", ".join(f"{v:.1f}" for v in load_start)
         + " at the start of this run, "
         + ", ".join(f"{v:.1f}" for v in os.getloadavg())
-        + f" at its end; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
-    ]
-    text = "\n".join(lines) + "\n"
+        + f" at its end; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}."
+    )
+
+
+def report(text: str, out: str | None) -> None:
+    """Print ``text`` and write it to ``out`` (a markdown file), if given."""
     print(text)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text)
-    return 0
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(text)
 
 
 if __name__ == "__main__":

@@ -23,8 +23,6 @@ import argparse
 import os
 import shlex
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -32,20 +30,12 @@ import optuna
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from preset_spread import footer, objective_of, report  # noqa: E402
+
 from objectives.tasks.presets import DEEPMIMIC_SKILLS, PRESET_NAMES  # noqa: E402
 from optuna_cmfbo import FixedFidelitySampler  # noqa: E402
 
 _FIDELITY = "z"
-
-
-def _objective(args: argparse.Namespace) -> Callable[[optuna.Trial], float]:
-    if args.objective == "morphology":
-        from objectives.tasks.morphology import make_morphology_objective
-
-        return make_morphology_objective(args.preset, "curriculum", None, args.seed)
-    from objectives.tasks.deepmimic import make_deepmimic_objective
-
-    return make_deepmimic_objective(args.skill, args.preset, "curriculum", None, args.seed)
 
 
 def _key(trial: optuna.trial.FrozenTrial) -> tuple[float, ...]:
@@ -90,7 +80,7 @@ def main() -> int:
     _check(args)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     load_start = os.getloadavg()
-    objective = _objective(args)
+    _, objective = objective_of(args)
     name = f"noise-{args.objective}" + (f"-{args.skill}" if args.objective == "deepmimic" else "")
     name += f"-{args.preset}-s{args.seed}"
     study = optuna.create_study(
@@ -142,17 +132,9 @@ def main() -> int:
         f"{noise / spread if spread else float('inf'):.2f} | "
         f"{np.mean(within) / np.var(all_values, ddof=1):.2f} |",
         "",
-        f"Command: `{command}`; {os.cpu_count()}-core machine, load "
-        + ", ".join(f"{v:.1f}" for v in load_start)
-        + " at the start of this run, "
-        + ", ".join(f"{v:.1f}" for v in os.getloadavg())
-        + f" at its end; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
+        footer(command, load_start),
     ]
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text)
+    report("\n".join(lines) + "\n", args.out)
     return 0
 
 
