@@ -58,21 +58,33 @@ def objective_of(
     )
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def task_parser(description: str, preset: str, storage: str) -> argparse.ArgumentParser:
+    """The arguments of a script that studies one RL task at z = 1: the objective, its skill,
+    preset, seed, storage and the markdown file to write (``--out``)."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("objective", choices=("morphology", "deepmimic"))
     parser.add_argument("--skill", choices=DEEPMIMIC_SKILLS, default="walk")
-    parser.add_argument("--preset", choices=PRESET_NAMES, default="bench")
-    parser.add_argument("--trials", type=int, default=12)
+    parser.add_argument("--preset", choices=PRESET_NAMES, default=preset)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--storage", default="sqlite:///preset_spread.db")
-    parser.add_argument("--out", default=None, help="markdown file for the table")
+    parser.add_argument("--storage", default=storage)
+    parser.add_argument("--out", default=None, help="markdown file for the tables")
+    return parser
+
+
+def task_study_name(prefix: str, args: argparse.Namespace) -> str:
+    """``<prefix>-<objective>[-<skill>]-<preset>-s<seed>``."""
+    skill = f"-{args.skill}" if args.objective == "deepmimic" else ""
+    return f"{prefix}-{args.objective}{skill}-{args.preset}-s{args.seed}"
+
+
+def main() -> int:
+    parser = task_parser(__doc__.split("\n\n")[0], "bench", "sqlite:///preset_spread.db")
+    parser.add_argument("--trials", type=int, default=12)
     args = parser.parse_args()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     load_start = os.getloadavg()
     preset, objective = objective_of(args)
-    name = f"spread-{args.objective}" + (f"-{args.skill}" if args.objective == "deepmimic" else "")
-    name += f"-{args.preset}-s{args.seed}"
+    name = task_study_name("spread", args)
     study = optuna.create_study(
         study_name=name,
         storage=args.storage,

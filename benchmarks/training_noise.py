@@ -30,33 +30,24 @@ import optuna
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from preset_spread import footer, objective_of, report  # noqa: E402
+from preset_spread import footer, objective_of, report, task_parser, task_study_name  # noqa: E402
 
-from objectives.tasks.presets import DEEPMIMIC_SKILLS, PRESET_NAMES  # noqa: E402
 from optuna_cmfbo import FixedFidelitySampler  # noqa: E402
 
 _FIDELITY = "z"
 
 
-def _key(trial: optuna.trial.FrozenTrial) -> tuple[float, ...]:
-    return tuple(float(v) for k, v in sorted(trial.params.items()) if k != _FIDELITY)
-
-
-def _settings(trials: list[optuna.trial.FrozenTrial]) -> dict[tuple[float, ...], list[float]]:
-    """The complete trials' values grouped by their parameters other than z, in first-seen
-    order."""
-    groups: dict[tuple[float, ...], list[float]] = {}
+def _settings(
+    trials: list[optuna.trial.FrozenTrial],
+) -> dict[tuple[float, ...], tuple[dict[str, float], list[float]]]:
+    """The complete trials grouped by their parameters other than z, in first-seen order:
+    per setting, its parameters and the values of its trainings."""
+    groups: dict[tuple[float, ...], tuple[dict[str, float], list[float]]] = {}
     for t in trials:
         if t.state == optuna.trial.TrialState.COMPLETE and t.value is not None:
-            groups.setdefault(_key(t), []).append(float(t.value))
+            params = {k: float(v) for k, v in sorted(t.params.items()) if k != _FIDELITY}
+            groups.setdefault(tuple(params.values()), (params, []))[1].append(float(t.value))
     return groups
-
-
-def _params_of(study: optuna.Study, key: tuple[float, ...]) -> dict[str, float]:
-    for t in study.trials:
-        if t.state == optuna.trial.TrialState.COMPLETE and _key(t) == key:
-            return {k: float(v) for k, v in t.params.items() if k != _FIDELITY}
-    raise KeyError(key)
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -67,22 +58,15 @@ def _check(args: argparse.Namespace) -> None:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("objective", choices=("morphology", "deepmimic"))
-    parser.add_argument("--skill", choices=DEEPMIMIC_SKILLS, default="walk")
-    parser.add_argument("--preset", choices=PRESET_NAMES, default="study")
+    parser = task_parser(__doc__.split("\n\n")[0], "study", "sqlite:///training_noise.db")
     parser.add_argument("--configs", type=int, default=4, help="random settings")
     parser.add_argument("--repeats", type=int, default=3, help="trainings of each setting")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--storage", default="sqlite:///training_noise.db")
-    parser.add_argument("--out", default=None, help="markdown file for the tables")
     args = parser.parse_args()
     _check(args)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     load_start = os.getloadavg()
     _, objective = objective_of(args)
-    name = f"noise-{args.objective}" + (f"-{args.skill}" if args.objective == "deepmimic" else "")
-    name += f"-{args.preset}-s{args.seed}"
+    name = task_study_name("noise", args)
     study = optuna.create_study(
         study_name=name,
         storage=args.storage,
@@ -92,31 +76,31 @@ def main() -> int:
     )
     while True:
         groups = _settings(study.trials)
-        short = [key for key, values in groups.items() if len(values) < args.repeats]
+        short = [params for params, values in groups.values() if len(values) < args.repeats]
         if short:
-            study.enqueue_trial(_params_of(study, short[0]))
+            study.enqueue_trial(short[0])
         elif len(groups) >= args.configs:
             break
         study.optimize(objective, n_trials=1)
         print(f"trial {study.trials[-1].number}: f = {study.trials[-1].value}", flush=True)
-    first = list(_settings(study.trials).items())[: args.configs]
-    groups = {k: v[: args.repeats] for k, v in first}
-    means = np.array([np.mean(v) for v in groups.values()])
-    within = np.array([np.var(v, ddof=1) for v in groups.values()])
+    settings = list(_settings(study.trials).values())[: args.configs]
+    trainings = [values[: args.repeats] for _, values in settings]
+    means = np.array([np.mean(v) for v in trainings])
+    within = np.array([np.var(v, ddof=1) for v in trainings])
     noise = float(np.sqrt(np.mean(within)))
     spread = float(np.std(means, ddof=1))
     value_range = float(np.max(means) - np.min(means))
-    all_values = np.concatenate([np.asarray(v) for v in groups.values()])
+    all_values = np.concatenate([np.asarray(v) for v in trainings])
     command = "python benchmarks/training_noise.py " + shlex.join(sys.argv[1:])
     lines = [
         f"The same settings trained with other seeds at z = 1, {args.objective}"
         + (f" {args.skill}" if args.objective == "deepmimic" else "")
-        + f", preset {args.preset}: {len(groups)} random settings x {args.repeats} trainings",
+        + f", preset {args.preset}: {len(trainings)} random settings x {args.repeats} trainings",
         "",
         "| setting | f of each training | mean | std |",
         "|---|---|---|---|",
     ]
-    for i, values in enumerate(groups.values()):
+    for i, values in enumerate(trainings):
         lines.append(
             f"| {i} | {', '.join(f'{v:.4g}' for v in values)} | {np.mean(values):.4g} | "
             f"{np.std(values, ddof=1):.3g} |"

@@ -71,9 +71,9 @@ __all__ = ["SAMPLERS", "register", "run_compare", "study_name"]
 
 _logger = logging.getLogger(__name__)
 
-SAMPLERS = ("cmfbo", "gp", "tpe", "boca", "gp-ucb", "cmfbo-observed")
 #: What ``--samplers`` runs when not given: every sampler but CMFBO's variants.
 DEFAULT_SAMPLERS = ("cmfbo", "gp", "tpe", "boca", "gp-ucb")
+SAMPLERS = (*DEFAULT_SAMPLERS, "cmfbo-observed")
 #: CMFBO and its variants: the samplers whose answer is confirmed with policy transfer.
 CMFBO_SAMPLERS = frozenset({"cmfbo", "cmfbo-observed"})
 #: Samplers that run the original task only (z = 1).
@@ -296,11 +296,10 @@ def make_sampler(name: str, seed: int, n_startup: int) -> optuna.samplers.BaseSa
     from optuna_cmfbo import BOCASampler, CMFBOSampler, GPUCBSampler
     from optuna_cmfbo.single_fidelity import FixedFidelitySampler
 
-    if name == "cmfbo":
-        return CMFBOSampler(seed=seed, n_startup_trials=n_startup, transfer=True)
-    if name == "cmfbo-observed":
+    if name in CMFBO_SAMPLERS:
+        threshold = "observed" if name == "cmfbo-observed" else "mean"
         return CMFBOSampler(
-            seed=seed, n_startup_trials=n_startup, transfer=True, ei_threshold="observed"
+            seed=seed, n_startup_trials=n_startup, transfer=True, ei_threshold=threshold
         )
     if name == "boca":
         return BOCASampler(seed=seed, n_startup_trials=n_startup)
