@@ -6,14 +6,14 @@ the target splits in two: until its first z_max trial whose noise-free value f(x
 every decoy's (the optimum's bump "sighted"), and from there to the target (regret <= 5 % of
 the range by default, scored as ``benchmarks/pooled_seeds.py`` scores it). For every finished
 study of ``--function`` at ``--noise`` in the storages, grouped by sampler, this prints the
-median of both parts, the z_max trials before the sighting (and how many of them were within
-``--radius`` of a decoy), and the trials within ``--radius`` of the optimum below z_max
-before the target, at z_min and between z_min and z_max: a model that would read the optimum's
-rise with z at a fixed x (``misleading``'s z^3 B(x)) needs such evaluations to read it from.
-A seed that never sights the optimum counts as never in the first part and is left out of
-the second, whose median is over the seeds that sighted it (those that then never reached the
-target count as never). Nothing is run:
-the studies are read back.
+median of both parts, the z_max trials before the sighting (how many of them were within
+``--radius`` of a decoy, and how close the closest came to the optimum), and the trials within
+``--radius`` of the optimum below z_max before the target, at z_min and between z_min and
+z_max: a model that would read the optimum's rise with z at a fixed x (``misleading``'s
+z^3 B(x)) needs such evaluations to read it from. A seed that never sights the optimum counts
+as never in the first part and is left out of the second, whose median is over the seeds that
+sighted it (those that then never reached the target count as never). Nothing is run: the
+studies are read back.
 
 Usage::
 
@@ -39,13 +39,15 @@ from optuna_cmfbo.test_functions import get_function
 @dataclass(frozen=True)
 class Sighting:
     """One seed: cost until the first z_max trial better than the decoys (inf: never), cost
-    to the target (inf: never), z_max trials before the sighting (all, at a decoy), and trials
+    to the target (inf: never), z_max trials before the sighting (all, at a decoy, the smallest
+    distance of one to the optimum: inf where there were none), and trials
     near the optimum below z_max before the target (at z_min, in between)."""
 
     sighted: float
     target: float
     z_max_before: int
     decoy_before: int
+    closest_before: float
     near_z_min: int
     near_between: int
 
@@ -72,6 +74,7 @@ def main() -> None:
         trials = sorted(study.get_trials(deepcopy=False, states=finished), key=lambda t: t.number)
         sighted = math.inf
         top = at_decoy = near_low = near_mid = 0
+        closest = math.inf
         for trial, spent in zip(trials, run.cum_cost, strict=True):
             if float(spent) > target + 1e-9:
                 break  # past the trial that reached the target
@@ -85,6 +88,9 @@ def main() -> None:
                         sighted = float(spent)
                     else:
                         top += 1
+                        closest = min(
+                            closest, float(np.min(np.linalg.norm(fn.optimizers - x, axis=1)))
+                        )
                         at_decoy += int(
                             np.min(np.linalg.norm(fn.decoys - x, axis=1)) <= args.radius
                         )
@@ -93,7 +99,7 @@ def main() -> None:
                     near_low += 1
                 else:
                     near_mid += 1
-        found[sampler][seed] = Sighting(sighted, target, top, at_decoy, near_low, near_mid)
+        found[sampler][seed] = Sighting(sighted, target, top, at_decoy, closest, near_low, near_mid)
     print(
         f"{args.function}, noise {args.noise:g}: the first z_max trial with f(x, z_max) > "
         f"{decoy_value:.3g} (the decoys' best), and regret <= {args.fraction:g} x range; "
@@ -102,10 +108,10 @@ def main() -> None:
     print(
         "| sampler | seeds | sighted (seeds) | cost to the sighting, median | from it to the "
         "target, median over the sighted seeds (seeds reached) | z_max trials before it "
-        "(at a decoy), median | optimum's neighbourhood "
+        "(at a decoy), median | their closest to the optimum, median | optimum's neighbourhood "
         "below z_max before the target: z_min, between (seeds with any between) |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
 
     def med(values: list[float]) -> str:
         value = statistics.median(values) if values else math.nan
@@ -120,6 +126,7 @@ def main() -> None:
             f"{med([r.sighted for r in rows])} | {med(after)} "
             f"({sum(math.isfinite(r.target) for r in seen)}) | "
             f"{med([r.z_max_before for r in rows])} ({med([r.decoy_before for r in rows])}) | "
+            f"{statistics.median([r.closest_before for r in rows]):.2f} | "
             f"{med([r.near_z_min for r in rows])}, {med([r.near_between for r in rows])} "
             f"({sum(r.near_between > 0 for r in rows)}) |"
         )
