@@ -19,6 +19,7 @@ Usage::
 
 from __future__ import annotations
 
+import argparse
 import math
 import statistics
 from collections import defaultdict
@@ -27,20 +28,34 @@ import numpy as np
 from pooled_seeds import checked_arguments, race_runs, seed_arguments, trial_x, unfinished
 
 from optuna_cmfbo import attributes, fidelity, race
-from optuna_cmfbo.test_functions import get_function
+from optuna_cmfbo.test_functions import MultiFidelityFunction, get_function
 
 
-def main() -> None:
-    parser = seed_arguments(__doc__.split("\n")[0])
+def decoy_parser(description: str) -> argparse.ArgumentParser:
+    """``pooled_seeds.seed_arguments`` and ``--radius`` (a decoy's neighbourhood)."""
+    parser = seed_arguments(description)
     parser.add_argument("--radius", type=float, default=0.15)
-    parser.add_argument("--flag", help="a cmfbo_trace key: count the z_max trials it marks")
+    return parser
+
+
+def decoy_problem(
+    parser: argparse.ArgumentParser,
+) -> tuple[argparse.Namespace, MultiFidelityFunction, float]:
+    """(arguments, the function, the target value at z_max) of a parser from ``decoy_parser``;
+    ``--radius`` <= 0 is a usage error, a function without decoys an exit."""
     args = checked_arguments(parser)
     if not args.radius > 0:
         parser.error(f"--radius must be > 0, got {args.radius}")
     fn = get_function(args.function)
     if fn.decoys.shape[0] == 0:
         raise SystemExit(f"{args.function} has no decoy (MultiFidelityFunction.decoys is empty)")
-    threshold = float(fn.optimal_value) - race.regret_target(args.function, args.fraction)
+    return args, fn, float(fn.optimal_value) - race.regret_target(args.function, args.fraction)
+
+
+def main() -> None:
+    parser = decoy_parser(__doc__.split("\n")[0])
+    parser.add_argument("--flag", help="a cmfbo_trace key: count the z_max trials it marks")
+    args, fn, threshold = decoy_problem(parser)
     names = [f"x_{i}" for i in range(fn.dim)]
     visits: dict[str, dict[int, tuple[int, int, int, int]]] = defaultdict(dict)
     for sampler, seed, study, run in race_runs(args.storages, args.function, args.noise):

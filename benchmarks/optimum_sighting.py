@@ -29,11 +29,11 @@ from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
+from decoy_visits import decoy_parser, decoy_problem
 from optuna.trial import TrialState
-from pooled_seeds import checked_arguments, race_runs, seed_arguments, trial_x, unfinished
+from pooled_seeds import race_runs, trial_x, unfinished
 
-from optuna_cmfbo import fidelity, race
-from optuna_cmfbo.test_functions import get_function
+from optuna_cmfbo import fidelity
 
 
 @dataclass(frozen=True)
@@ -53,15 +53,7 @@ class Sighting:
 
 
 def main() -> None:
-    parser = seed_arguments(__doc__.split("\n")[0])
-    parser.add_argument("--radius", type=float, default=0.15)
-    args = checked_arguments(parser)
-    if not args.radius > 0:
-        parser.error(f"--radius must be > 0, got {args.radius}")
-    fn = get_function(args.function)
-    if fn.decoys.shape[0] == 0:
-        raise SystemExit(f"{args.function} has no decoy (MultiFidelityFunction.decoys is empty)")
-    threshold = float(fn.optimal_value) - race.regret_target(args.function, args.fraction)
+    args, fn, threshold = decoy_problem(decoy_parser(__doc__.split("\n")[0]))
     decoy_value = float(np.max(fn.value(fn.decoys, 1.0)))
     names = [f"x_{i}" for i in range(fn.dim)]
     finished = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
