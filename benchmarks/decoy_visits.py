@@ -24,8 +24,14 @@ import math
 import statistics
 from collections import defaultdict
 
-import numpy as np
-from pooled_seeds import checked_arguments, race_runs, seed_arguments, trial_x, unfinished
+from pooled_seeds import (
+    checked_arguments,
+    distance_to,
+    race_runs,
+    seed_arguments,
+    trial_x,
+    unfinished,
+)
 
 from optuna_cmfbo import attributes, fidelity, race
 from optuna_cmfbo.test_functions import MultiFidelityFunction, get_function
@@ -71,7 +77,7 @@ def main() -> None:
             if reached and float(fn.value(x[None, :], 1.0)[0]) >= threshold:
                 break  # the trial that reached the target
             top += 1
-            is_near = int(np.min(np.linalg.norm(fn.decoys - x, axis=1)) <= args.radius)
+            is_near = int(distance_to(fn.decoys, x) <= args.radius)
             near += is_near
             trace = trial.user_attrs.get(attributes.TRACE)
             if args.flag and isinstance(trace, dict) and trace.get(args.flag):

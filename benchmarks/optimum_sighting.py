@@ -30,8 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from decoy_visits import decoy_parser, decoy_problem
-from optuna.trial import TrialState
-from pooled_seeds import race_runs, trial_x, unfinished
+from pooled_seeds import distance_to, finished_trials, race_runs, trial_x, unfinished
 
 from optuna_cmfbo import fidelity
 
@@ -56,14 +55,13 @@ def main() -> None:
     args, fn, threshold = decoy_problem(decoy_parser(__doc__.split("\n")[0]))
     decoy_value = float(np.max(fn.value(fn.decoys, 1.0)))
     names = [f"x_{i}" for i in range(fn.dim)]
-    finished = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
     found: dict[str, dict[int, Sighting]] = defaultdict(dict)
     for sampler, seed, study, run in race_runs(args.storages, args.function, args.noise):
         target = run.cost_to_reach(threshold)
         if unfinished(run, target, args.budget):
             print(f"left out: {study.study_name} (unfinished, {run.n_trials} trials)")
             continue
-        trials = sorted(study.get_trials(deepcopy=False, states=finished), key=lambda t: t.number)
+        trials = finished_trials(study)
         sighted = math.inf
         top = at_decoy = near_low = near_mid = 0
         closest = math.inf
@@ -80,13 +78,9 @@ def main() -> None:
                         sighted = float(spent)
                     else:
                         top += 1
-                        closest = min(
-                            closest, float(np.min(np.linalg.norm(fn.optimizers - x, axis=1)))
-                        )
-                        at_decoy += int(
-                            np.min(np.linalg.norm(fn.decoys - x, axis=1)) <= args.radius
-                        )
-            elif np.min(np.linalg.norm(fn.optimizers - x, axis=1)) <= args.radius:
+                        closest = min(closest, distance_to(fn.optimizers, x))
+                        at_decoy += int(distance_to(fn.decoys, x) <= args.radius)
+            elif distance_to(fn.optimizers, x) <= args.radius:
                 if z <= 0.0:
                     near_low += 1
                 else:

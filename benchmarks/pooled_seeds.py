@@ -98,6 +98,18 @@ def trial_x(trial: optuna.trial.FrozenTrial, names: list[str]) -> np.ndarray | N
     return np.array([float(trial.params[n]) for n in names])
 
 
+def finished_trials(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
+    """The study's COMPLETE, PRUNED and FAIL trials by number: the rows of
+    ``race.result_of_study``'s per-trial arrays (``cost``, ``cum_cost``), one to one."""
+    finished = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+    return sorted(study.get_trials(deepcopy=False, states=finished), key=lambda t: t.number)
+
+
+def distance_to(points: np.ndarray, x: np.ndarray) -> float:
+    """The Euclidean distance from x (d,) to the nearest of ``points`` (k, d)."""
+    return float(np.min(np.linalg.norm(points - x, axis=1)))
+
+
 def _cost_bands(
     study: optuna.Study, function: str, cost: np.ndarray, upto: int
 ) -> dict[tuple[str, str], float]:
@@ -107,8 +119,7 @@ def _cost_bands(
     fn = get_function(function)
     names = [f"x_{i}" for i in range(fn.dim)]
     low = float(fn.optimal_value) - fn.value_range()
-    finished = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
-    trials = sorted(study.get_trials(deepcopy=False, states=finished), key=lambda t: t.number)
+    trials = finished_trials(study)
     bands: defaultdict[tuple[str, str], float] = defaultdict(float)
     for trial, spent in zip(trials[:upto], cost[:upto], strict=True):
         x = trial_x(trial, names)
