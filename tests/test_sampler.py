@@ -1194,7 +1194,7 @@ def test_ei_threshold_and_global_z_max_step_reach_algorithm_1_and_are_checked(
     )
     sampler = _sampler(ei_threshold="observed", global_z_max_step=True)
     study = optuna.create_study(direction="maximize", sampler=sampler)
-    study.optimize(get_function("misleading", noise_std=0.05).make_objective(), n_trials=6)
+    study.optimize(get_function("misleading", noise_std=0.05).make_objective(seed=0), n_trials=6)
     assert seen and set(seen) == {("observed", True)}
     with pytest.raises(ValueError, match="ei_threshold"):
         CMFBOSampler(ei_threshold="max")
@@ -1218,7 +1218,7 @@ def test_known_start_and_augmented_ei_reach_algorithm_1_and_are_checked(
     )
     sampler = _sampler(known_start=2.0, known_start_step="climb", augmented_ei=True)
     study = optuna.create_study(direction="maximize", sampler=sampler)
-    study.optimize(get_function("misleading", noise_std=0.05).make_objective(), n_trials=8)
+    study.optimize(get_function("misleading", noise_std=0.05).make_objective(seed=0), n_trials=8)
     assert seen
     for threshold, noise_std, step, augmented in seen:
         assert threshold == pytest.approx(2.0 * noise_std) and step == "climb" and augmented
@@ -1259,7 +1259,7 @@ def test_z_max_every_takes_every_k_th_query_at_z_max_from_the_z_max_trials_alone
 
     k = 3
     study = optuna.create_study(direction="maximize", sampler=_sampler(z_max_every=k))
-    study.optimize(get_function("misleading", noise_std=0.05).make_objective(), n_trials=24)
+    study.optimize(get_function("misleading", noise_std=0.05).make_objective(seed=0), n_trials=24)
     flagged = [t for t in study.trials if t.user_attrs.get(attrs.TRACE, {}).get("z_max_every")]
     assert flagged, "no z_max_every query in 24 trials"
     for trial in flagged:
