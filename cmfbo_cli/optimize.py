@@ -466,6 +466,10 @@ def _optimize(
                 progress.close()
                 print("interrupted: rerun the same command to resume", file=sys.stderr)
                 return 130
+        if not args.worker_only:
+            run_leftover_retries(
+                study, objective, [progress.trial_finished, callback, *figures], say=progress.write
+            )
         if args.worker_only:
             return 0
         if not args.no_confirm:
@@ -543,6 +547,41 @@ def optimize_past_stale_fails(
                 f"(no heartbeat stored for more than {grace_period:.0f} s: was the database out "
                 "of reach from here?); its result is lost and its retry runs it again"
             )
+
+
+def run_leftover_retries(
+    study: optuna.Study,
+    objective: Callable[[optuna.trial.Trial], float],
+    callbacks: list[Callable[[optuna.Study, Any], None]],
+    *,
+    say: Callable[[str], None],
+) -> list[int]:
+    """Run the WAITING retries of failed trials that no worker took before the budget was
+    spent; returns their numbers.
+
+    A killed or stale trial's retry is enqueued when its failure is seen; if the other workers
+    spend the budget first (the budget counts finished trials), nobody pops it. The failed trial
+    had been admitted by the budget, so its retry runs here, past the budget, once, in the
+    process that started the run (``--worker-only`` processes leave it to that one, so that two
+    processes do not both find it WAITING and one of them start a new trial instead).
+    Only the lowest-numbered WAITING trial is ever popped (Optuna's order), so this stops at the
+    first WAITING trial that is not a retry (a confirmation, a trial the user enqueued).
+    """
+    from optuna.trial import TrialState
+
+    ran: list[int] = []
+    for _ in range(len(study.trials)):  # bounded: every pass pops one WAITING trial
+        waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+        if not waiting or "failed_trial" not in waiting[0].system_attrs:
+            return ran
+        retry = waiting[0]
+        say(
+            f"trial #{retry.number} retries failed trial #{retry.system_attrs['failed_trial']}, "
+            "which the budget had admitted: running it past the budget"
+        )
+        study.optimize(objective, n_trials=1, callbacks=callbacks, catch=(RuntimeError,))
+        ran.append(retry.number)
+    return ran
 
 
 def _render_options(args: argparse.Namespace, name: str) -> str:

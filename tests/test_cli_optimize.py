@@ -466,6 +466,52 @@ def test_workers_share_one_sqlite_study_budget_and_one_confirmation(
     assert len(again) == len(trials)
 
 
+def test_a_killed_trials_retry_left_waiting_at_a_spent_budget_runs_once_and_nothing_more(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import subprocess
+    import sys
+
+    from cmfbo_cli import resume
+
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    argv = ["optimize", "synthetic", "--storage", url, "--no-progress", "--no-confirm"]
+    assert main([*argv, "--budget", "1500"]) == 0
+    study = optuna.load_study(study_name="synthetic-curriculum", storage=url)
+    spent = sum(t.user_attrs[attributes.COST] for t in study.trials)
+    # A worker killed mid-trial after the others spent the budget: its trial is failed and
+    # retried (WAITING), and nobody is left to pop the retry.
+    template = study.trials[-1]
+    orphan = study.ask(fixed_distributions=template.distributions)
+    stopped = subprocess.Popen([sys.executable, "-c", "pass"])
+    stopped.wait()
+    orphan.set_user_attr(resume.WORKER, resume.this_worker() | {"pid": stopped.pid})
+    storage = study._storage
+    assert resume.fail_and_retry_trials_of(study, storage, stopped.pid, "killed") == [orphan.number]
+    n_before = len(study.trials)
+    capsys.readouterr()
+    assert main([*argv, "--budget", str(spent)]) == 0  # the budget is spent
+    out = capsys.readouterr().out
+    trials = optuna.load_study(study_name="synthetic-curriculum", storage=url).trials
+    assert len(trials) == n_before  # the retry ran; no new trial
+    retry = trials[-1]
+    assert retry.system_attrs["failed_trial"] == orphan.number
+    assert retry.state == TrialState.COMPLETE
+    assert retry.params == trials[orphan.number].params
+    assert f"trial #{retry.number} retries failed trial #{orphan.number}" in out
+    assert main([*argv, "--budget", str(spent)]) == 0  # nothing left to run
+    assert len(optuna.load_study(study_name="synthetic-curriculum", storage=url).trials) == n_before
+
+
+def test_leftover_retries_stop_at_a_waiting_trial_that_is_not_a_retry() -> None:
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    study.enqueue_trial({"x": 0.5})
+    ran = commands.run_leftover_retries(
+        study, lambda t: t.suggest_float("x", 0, 1), [], say=lambda _: None
+    )
+    assert ran == [] and study.trials[0].state == TrialState.WAITING
+
+
 def test_only_the_first_worker_of_a_command_redraws_the_figures_after_each_trial() -> None:
     pytest.importorskip("optuna_dashboard")
     (first,) = commands._dashboard_figures(0)
