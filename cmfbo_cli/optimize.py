@@ -822,6 +822,11 @@ def _dashboard_figures(worker_index: int = 0) -> list[Any]:
         return []
 
 
+#: How far (a share of the range of the study's values) the GP's prediction at z = 1 for an x
+#: tried only below z = 1 must beat the best value observed at z = 1 for the x to be confirmed.
+CONFIRM_MARGIN = 0.1
+
+
 def _confirm_at_full_difficulty(
     study: optuna.Study,
     objective: Callable[[optuna.trial.Trial], float],
@@ -830,28 +835,34 @@ def _confirm_at_full_difficulty(
     progress: StudyProgress | None = None,
     study_storage: Any = None,
 ) -> None:
-    """If no trial ran at z = 1, evaluate the most promising point there (one more trial).
+    """Evaluate at z = 1 the point the GP predicts best there, if no trial at z = 1 answers it
+    (one more trial, at most one per study).
 
     A small budget can end while the progressive search is still at low fidelities, and the
     answer must be a full-difficulty value (paper Algorithm 2). The candidate is the evaluated
     x with the highest GP posterior mean at z = 1 (:func:`optuna_cmfbo.analysis.
     predicted_best_trial`: the model's prediction at the target task, since values observed at
-    different z are not comparable); with a single COMPLETE trial, that trial. It is enqueued
-    at z = 1, warm-started from its own checkpoint unless transfer is off, and marked with the
-    ``cmfbo_confirmation_of`` user attribute. This spends one evaluation beyond the budget; the
-    report says so.
+    different z are not comparable); with a single COMPLETE trial, that trial. It is evaluated
+    when no trial ran at z = 1, or when it is a trial below z = 1 whose x has no z = 1 trial and
+    whose prediction beats the best value observed at z = 1 by more than ``CONFIRM_MARGIN`` of
+    the range of the study's values (the GP's smoothing alone puts an untried neighbour of the
+    best z = 1 point a little above it; the study's best body or policy
+    found at an easier level and never tried at the target task: on the morphology task, 3 of 6
+    CMFBO seeds ended so, docs/compare_results.md). It is enqueued at z = 1, warm-started from
+    its own checkpoint unless transfer is off, and marked with the ``cmfbo_confirmation_of``
+    user attribute. This spends one evaluation beyond the budget; the report says so.
     """
     import uuid
 
+    from optuna.study import StudyDirection
     from optuna.trial import TrialState
 
     from optuna_cmfbo.analysis import full_fidelity_trials
+    from optuna_cmfbo.fidelity import at_full_fidelity
 
-    if full_fidelity_trials(study):
-        return
     confirmations = [t for t in study.get_trials(deepcopy=False) if CONFIRMATION in t.user_attrs]
     if any(t.state in (TrialState.RUNNING, TrialState.COMPLETE) for t in confirmations):
-        return  # run (or being run) by another process
+        return  # run (or being run) by another process, or this one earlier
     token = None
     if not any(t.state == TrialState.WAITING for t in confirmations):
         complete = [
@@ -861,7 +872,25 @@ def _confirm_at_full_difficulty(
         ]
         if not complete:
             return
+        full = full_fidelity_trials(study)
+        if full and all(at_full_fidelity(t, FIDELITY) for t in complete):
+            return  # a single-fidelity study: nothing below z = 1 to predict from
         candidate, predicted = confirmation_candidate(study, complete)
+        why = "no trial at full difficulty yet"
+        if full:
+            maximize = study.direction == StudyDirection.MAXIMIZE
+            best = (max if maximize else min)(t.value for t in full if t.value is not None)
+            x = {k: v for k, v in candidate.params.items() if k != FIDELITY}
+            tried = any({k: v for k, v in t.params.items() if k != FIDELITY} == x for t in full)
+            values = [float(t.value) for t in complete if t.value is not None]
+            margin = CONFIRM_MARGIN * (max(values) - min(values))
+            beats = predicted > best + margin if maximize else predicted < best - margin
+            if at_full_fidelity(candidate, FIDELITY) or tried or not beats:
+                return
+            why = (
+                f"the GP predicts trial #{candidate.number} better at full difficulty than the "
+                f"best trial there ({best:.4g})"
+            )
         token = uuid.uuid4().hex
         attrs: dict[str, Any] = {CONFIRMATION: candidate.number, _CONFIRMATION_TOKEN: token}
         checkpoint = candidate.user_attrs.get(attributes.CHECKPOINT)
@@ -872,7 +901,7 @@ def _confirm_at_full_difficulty(
             }
         study.enqueue_trial(candidate.params | {FIDELITY: 1.0}, user_attrs=attrs)
         (print if progress is None else progress.write)(
-            f"no trial at full difficulty yet: evaluating trial #{candidate.number} "
+            f"{why}: evaluating trial #{candidate.number} "
             f"(z = {float(candidate.params[FIDELITY]):.3f}; predicted f(x, 1) = {predicted:.4g}) "
             "at z = 1, beyond the budget"
         )

@@ -245,6 +245,49 @@ def test_confirmation_reruns_the_gps_best_candidate_at_z_1() -> None:
     assert len(seen) == 1  # a trial at z = 1 exists now: nothing more to confirm
 
 
+@pytest.mark.parametrize(("x_at_z1", "confirmed"), [(0.1, True), (0.7, False)])
+def test_a_better_predicted_x_never_tried_at_z_1_is_confirmed_once(
+    x_at_z1: float, confirmed: bool, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A z = 1 trial exists, but the GP predicts an x tried only below z = 1 better there (the
+    morphology comparison's seeds that found their best body at z = 0): that x is confirmed;
+    when the z = 1 trial is the predicted best (its x), nothing is."""
+    from optuna.distributions import BaseDistribution, FloatDistribution
+    from optuna.trial import create_trial
+
+    study = optuna.create_study(direction="maximize")
+    dists: dict[str, BaseDistribution] = {
+        "z": FloatDistribution(0.0, 1.0),
+        "x": FloatDistribution(0.0, 1.0),
+    }
+
+    def f(x: float, z: float) -> float:
+        return 1.0 - 4.0 * (x - 0.7) ** 2 - 0.5 * z
+
+    points = [(x, 0.0) for x in (0.0, 0.2, 0.4, 0.6, 0.7, 0.8, 1.0)] + [(0.3, 0.5), (x_at_z1, 1.0)]
+    for x, z in points:
+        study.add_trial(create_trial(params={"z": z, "x": x}, distributions=dists, value=f(x, z)))
+    seen: list[dict[str, float]] = []
+
+    def objective(trial: optuna.Trial) -> float:
+        z = trial.suggest_float("z", 0.0, 1.0)
+        x = trial.suggest_float("x", 0.0, 1.0)
+        seen.append({"z": z, "x": x})
+        return f(x, z)
+
+    commands._confirm_at_full_difficulty(study, objective, transfer=False)
+    out = capsys.readouterr().out
+    if not confirmed:
+        assert seen == [] and len(study.trials) == len(points)
+        return
+    assert len(seen) == 1 and seen[0]["z"] == 1.0 and 0.6 <= seen[0]["x"] <= 0.8
+    source = study.trials[study.trials[-1].user_attrs[commands.CONFIRMATION]]
+    assert source.params["z"] == 0.0 and source.params["x"] == seen[0]["x"]
+    assert f"better at full difficulty than the best trial there ({f(0.1, 1.0):.4g})" in out
+    commands._confirm_at_full_difficulty(study, objective, transfer=False)
+    assert len(seen) == 1  # one confirmation per study
+
+
 def test_a_second_process_withdraws_its_confirmation_when_a_lower_one_already_runs() -> None:
     """The race CI once hit: process A enqueued confirmation #n and popped it (RUNNING) while
     process B enqueued #n+1. B must withdraw its own and run nothing, not run a second one."""
