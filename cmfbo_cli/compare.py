@@ -404,10 +404,10 @@ def _capped_cost(study: optuna.Study | None, budget: float) -> float:
 
 def _run_study(comparison: Comparison, sampler: str, seed: int, name: str, bar: Progress) -> None:
     import optuna
+    from optuna.trial import TrialState
 
-    from cmfbo_cli.optimize import _confirm_at_full_difficulty
+    from cmfbo_cli.optimize import CONFIRMATION, _confirm_at_full_difficulty, confirmation_pick
     from optuna_cmfbo import CostBudget
-    from optuna_cmfbo.analysis import full_fidelity_trials
     from optuna_cmfbo.callbacks import total_cost
 
     settings = comparison.settings(sampler, seed)
@@ -423,9 +423,16 @@ def _run_study(comparison: Comparison, sampler: str, seed: int, name: str, bar: 
     if (
         existing is not None
         and budget.exhausted(existing)
-        and (sampler in SINGLE_FIDELITY or full_fidelity_trials(existing))
+        and (
+            sampler in SINGLE_FIDELITY
+            or any(
+                CONFIRMATION in t.user_attrs and t.state == TrialState.COMPLETE
+                for t in existing.trials
+            )
+            or confirmation_pick(existing) is None
+        )
     ):
-        return  # finished: nothing to redo
+        return  # finished: nothing to redo (a confirmation, or nothing to confirm)
     n_existing = 0 if existing is None else len(existing.trials)
     preset = comparison.task.preset
     study = optuna.create_study(

@@ -854,43 +854,17 @@ def _confirm_at_full_difficulty(
     """
     import uuid
 
-    from optuna.study import StudyDirection
     from optuna.trial import TrialState
-
-    from optuna_cmfbo.analysis import full_fidelity_trials
-    from optuna_cmfbo.fidelity import at_full_fidelity
 
     confirmations = [t for t in study.get_trials(deepcopy=False) if CONFIRMATION in t.user_attrs]
     if any(t.state in (TrialState.RUNNING, TrialState.COMPLETE) for t in confirmations):
         return  # run (or being run) by another process, or this one earlier
     token = None
     if not any(t.state == TrialState.WAITING for t in confirmations):
-        complete = [
-            t
-            for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-            if t.value is not None and math.isfinite(t.value) and FIDELITY in t.params
-        ]
-        if not complete:
+        pick = confirmation_pick(study)
+        if pick is None:
             return
-        full = full_fidelity_trials(study)
-        if full and all(at_full_fidelity(t, FIDELITY) for t in complete):
-            return  # a single-fidelity study: nothing below z = 1 to predict from
-        candidate, predicted = confirmation_candidate(study, complete)
-        why = "no trial at full difficulty yet"
-        if full:
-            maximize = study.direction == StudyDirection.MAXIMIZE
-            best = (max if maximize else min)(t.value for t in full if t.value is not None)
-            x = {k: v for k, v in candidate.params.items() if k != FIDELITY}
-            tried = any({k: v for k, v in t.params.items() if k != FIDELITY} == x for t in full)
-            values = [float(t.value) for t in complete if t.value is not None]
-            margin = CONFIRM_MARGIN * (max(values) - min(values))
-            beats = predicted > best + margin if maximize else predicted < best - margin
-            if at_full_fidelity(candidate, FIDELITY) or tried or not beats:
-                return
-            why = (
-                f"the GP predicts trial #{candidate.number} better at full difficulty than the "
-                f"best trial there ({best:.4g})"
-            )
+        candidate, predicted, why = pick
         token = uuid.uuid4().hex
         attrs: dict[str, Any] = {CONFIRMATION: candidate.number, _CONFIRMATION_TOKEN: token}
         checkpoint = candidate.user_attrs.get(attributes.CHECKPOINT)
@@ -954,6 +928,47 @@ def _confirm_at_full_difficulty(
 
 _WITHDRAWN = "cmfbo_withdrawn"
 _CONFIRMATION_TOKEN = "cmfbo_confirmation_token"
+
+
+def confirmation_pick(
+    study: optuna.Study,
+) -> tuple[optuna.trial.FrozenTrial, float, str] | None:
+    """The trial to confirm at z = 1, its predicted f(x, 1) and why; None when nothing is to be
+    confirmed (no COMPLETE trial, a single-fidelity study, or the GP's pick is answered by a
+    trial at z = 1: see ``_confirm_at_full_difficulty``). Ignores confirmations already made."""
+    from optuna.study import StudyDirection
+    from optuna.trial import TrialState
+
+    from optuna_cmfbo.analysis import full_fidelity_trials
+    from optuna_cmfbo.fidelity import at_full_fidelity
+
+    complete = [
+        t
+        for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+        if t.value is not None and math.isfinite(t.value) and FIDELITY in t.params
+    ]
+    if not complete:
+        return None
+    full = full_fidelity_trials(study)
+    if full and all(at_full_fidelity(t, FIDELITY) for t in complete):
+        return None  # a single-fidelity study: nothing below z = 1 to predict from
+    candidate, predicted = confirmation_candidate(study, complete)
+    if not full:
+        return candidate, predicted, "no trial at full difficulty yet"
+    maximize = study.direction == StudyDirection.MAXIMIZE
+    best = (max if maximize else min)(t.value for t in full if t.value is not None)
+    x = {k: v for k, v in candidate.params.items() if k != FIDELITY}
+    tried = any({k: v for k, v in t.params.items() if k != FIDELITY} == x for t in full)
+    values = [float(t.value) for t in complete if t.value is not None]
+    margin = CONFIRM_MARGIN * (max(values) - min(values))
+    beats = predicted > best + margin if maximize else predicted < best - margin  # NaN: False
+    if at_full_fidelity(candidate, FIDELITY) or tried or not beats:
+        return None
+    why = (
+        f"the GP predicts trial #{candidate.number} better at full difficulty than the best "
+        f"trial there ({best:.4g})"
+    )
+    return candidate, predicted, why
 
 
 def confirmation_candidate(

@@ -97,6 +97,59 @@ def test_compare_smoke_end_to_end_and_a_rerun_adds_nothing(tmp_path: Path) -> No
     assert checks[0].stat().st_mtime == mtime
 
 
+def test_a_rerun_confirms_a_better_predicted_x_that_was_never_run_at_z_1(tmp_path: Path) -> None:
+    """A finished CMFBO study with a z = 1 trial whose GP pick was tried only below z = 1 and
+    is predicted far better there: a rerun runs that confirmation, once."""
+    from optuna.trial import create_trial
+
+    from cmfbo_cli.optimize import CONFIRMATION
+
+    assert main(_args(tmp_path, "--samplers", "cmfbo", "--final-check-seeds", "0")) == 0
+    name = "compare-morphology-smoke-cmfbo-s0"
+    first = optuna.load_study(study_name=name, storage=f"sqlite:///{tmp_path / 'compare.db'}")
+    # The same study in a second storage, its z = 1 trial an ordinary one (no confirmation yet),
+    # plus a body found at z = 0 far above every other trial and never run at z = 1.
+    storage = f"sqlite:///{tmp_path / 'second.db'}"
+    study = optuna.create_study(storage=storage, study_name=name, direction="maximize")
+    for key, value in first.user_attrs.items():
+        study.set_user_attr(key, value)
+    for trial in first.get_trials(states=(TrialState.COMPLETE,)):
+        attrs = {k: v for k, v in trial.user_attrs.items() if k != CONFIRMATION}
+        study.add_trial(
+            create_trial(
+                params=trial.params,
+                distributions=trial.distributions,
+                value=trial.value,
+                user_attrs=attrs,
+            )
+        )
+    top = next(t for t in study.trials if t.params["z"] == 1.0)
+    values = [float(t.value) for t in study.trials if t.value is not None]
+    params = dict(top.params)
+    key = next(k for k in params if k != "z")
+    dist = top.distributions[key]
+    params[key] = dist.low + 0.5 * (dist.high - dist.low)  # type: ignore[attr-defined]
+    study.add_trial(
+        create_trial(
+            params=params | {"z": 0.0},
+            distributions=top.distributions,
+            value=max(values) + 5.0 * (max(values) - min(values)),
+            user_attrs={"cost": 1.0},
+        )
+    )
+    added = study.trials[-1].number
+    args = _args(tmp_path, "--samplers", "cmfbo", "--final-check-seeds", "0")
+    args[args.index("--storage") + 1] = storage
+    assert main(args) == 0
+    trials = optuna.load_study(study_name=name, storage=storage).trials
+    confirmations = [t for t in trials if CONFIRMATION in t.user_attrs]
+    assert [t.user_attrs[CONFIRMATION] for t in confirmations] == [added]
+    assert confirmations[0].state == TrialState.COMPLETE and confirmations[0].params["z"] == 1.0
+    assert len(trials) == added + 2  # the confirmation and nothing else
+    assert main(args) == 0  # one confirmation per study
+    assert len(optuna.load_study(study_name=name, storage=storage).trials) == len(trials)
+
+
 def test_killed_compare_loses_no_finished_trial(tmp_path: Path) -> None:
     storage = f"sqlite:///{tmp_path / 'compare.db'}"
     argv = [sys.executable, "-m", "cmfbo_cli", *_args(tmp_path, "--final-check-seeds", "0")]
