@@ -912,6 +912,36 @@ def _fmt(value: float, spec: str = ".4g") -> str:
     return "-" if not math.isfinite(value) else format(value, spec)
 
 
+def _per_seed(
+    comparison: Comparison, studies: dict[str, list[optuna.Study]], curves: dict[str, list[Any]]
+) -> list[str]:
+    """The table above, seed by seed: a median hides a lost seed (losses as plainly as wins)."""
+    import numpy as np
+
+    seeds = sorted(
+        {int(s.user_attrs.get("compare_seed", -1)) for ss in studies.values() for s in ss}
+    )
+    if not seeds:
+        return []
+    lines = [
+        "",
+        'Per seed: best f(x, 1) within the budget / with the trials beyond it ("-": no trial '
+        "at z = 1 there).",
+        "",
+        "| sampler | " + " | ".join(f"seed {k}" for k in seeds) + " |",
+        "|---|" + "---:|" * len(seeds),
+    ]
+    for sampler in comparison.samplers:
+        cells = {
+            int(study.user_attrs.get("compare_seed", -1)): (
+                f"{_fmt(float(curve.at(np.array([comparison.budget]))[0]))} / {_fmt(curve.final)}"
+            )
+            for study, curve in zip(studies[sampler], curves[sampler], strict=True)
+        }
+        lines.append(f"| {sampler} | " + " | ".join(cells.get(k, "") for k in seeds) + " |")
+    return lines
+
+
 def _write_summary(
     comparison: Comparison,
     studies: dict[str, list[optuna.Study]],
@@ -970,6 +1000,7 @@ def _write_summary(
             f"| {sampler} | {done}/{len(comparison.seeds)} | {n_trials} | {n_pruned} | "
             f"{spent:.4g} | {_quartiles(at_budget)} | {_quartiles([c.final for c in cs])} |"
         )
+    lines += _per_seed(comparison, studies, curves)
     lines += ["", "## Targets (docs/compare.md)", ""]
     lines += _targets(comparison, studies, curves, grid, finals)
     lines += _random_spread(comparison, studies)

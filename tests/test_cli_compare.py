@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import optuna
 import pytest
 from optuna.trial import TrialState
@@ -85,6 +86,15 @@ def test_compare_smoke_end_to_end_and_a_rerun_adds_nothing(tmp_path: Path) -> No
     assert "| cmfbo |" in (out / "fidelity_spread.md").read_text()
     summary = (out / "summary.md").read_text()
     assert "cmfbo compare morphology --preset smoke" in summary and "load" in summary
+    # the per-seed row: within the budget / with the trial that crossed it
+    from optuna_cmfbo.comparison import best_curve
+
+    tpe_curve = best_curve(tpe)
+    within = float(tpe_curve.at(np.array([float(BUDGET)]))[0])
+    row = next(
+        line for line in summary.splitlines() if line.startswith("| tpe | ") and " / " in line
+    )
+    assert row == f"| tpe | {within:.4g} / {best_tpe:.4g} |"
     checks = sorted((out / "final_check").glob("*.json"))
     assert [p.name for p in checks] == ["cmfbo-s0.json", "tpe-s0.json"]
     record = json.loads(checks[1].read_text())
