@@ -4,12 +4,13 @@
         --budget 1e6
 
 For every (sampler, seed): the best f(x, 1) among the z = 1 trials finished within the budget
-(cumulative cost <= budget, confirmation trials excluded: the summary's "at budget"), the best
-z = 1 value beyond the budget (the confirmation trial, or the trial that crossed the budget:
-the summary's "incl. confirmation"), the best value at any level with its z and trial, and the
-number of z = 1 trials within the budget. Then per sampler the median over seeds of the best
-within the budget, counting a seed without a z = 1 trial within it as missing ("-"), and of
-the answer with the trials beyond it (the better of the two).
+(cumulative cost <= budget, a confirmation trial that fits in it included, as with
+`cmfbo-reserve`: the summary's "at budget"), the best z = 1 value beyond the budget (the
+confirmation trial, or the trial that crossed the budget: the summary's "incl.
+confirmation"), the best value at any level with its z and trial, and the number of z = 1
+trials within the budget. Then per sampler the median over seeds of the best within the
+budget, counting a seed without a z = 1 trial within it as missing ("-"), and of the answer
+with the trials beyond it (the better of the two).
 """
 
 from __future__ import annotations
@@ -55,18 +56,11 @@ def main(argv: list[str] | None = None) -> None:
     answer_by: dict[str, list[float]] = defaultdict(list)
     for (sampler, seed), rows in sorted(by_study.items()):
         top = [
-            r
-            for r in rows
-            if r["at_z1"] == "True"
-            and not r["confirmation_of"]
-            and float(r["cumulative_cost"]) <= args.budget
+            r for r in rows if r["at_z1"] == "True" and float(r["cumulative_cost"]) <= args.budget
         ]
         within = _max([_value(r) for r in top])
         beyond = [
-            r
-            for r in rows
-            if r["at_z1"] == "True"
-            and (r["confirmation_of"] or float(r["cumulative_cost"]) > args.budget)
+            r for r in rows if r["at_z1"] == "True" and float(r["cumulative_cost"]) > args.budget
         ]
         past = _max([_value(r) for r in beyond])
         if beyond and not math.isnan(past):

@@ -24,8 +24,10 @@ samplers that only ever run the original task, z = 1: ``gp-ucb``
 (:class:`~optuna_cmfbo.GPUCBSampler`), ``gp`` (Optuna's ``GPSampler``) and ``tpe`` (Optuna's
 ``TPESampler``), the latter two wrapped in :class:`~optuna_cmfbo.single_fidelity.
 FixedFidelitySampler`; and, only when named, ``cmfbo-observed``: CMFBO with
-``ei_threshold="observed"`` (what ``cmfbo optimize`` uses for new RL studies). The objective is
-the same for all.
+``ei_threshold="observed"`` (what ``cmfbo optimize`` uses for new RL studies), and
+``cmfbo-reserve``: CMFBO that keeps one trial's worth of the budget for its confirmation trial
+(:class:`ConfirmationReserve`), so that its answer at z = 1 lands within the budget. The
+objective is the same for all.
 
 Resuming: rerun the same command. Finished studies (budget spent, and for the multi-fidelity
 samplers a trial at z = 1, see the confirmation trial of ``cmfbo optimize``) get no new trial;
@@ -73,9 +75,9 @@ _logger = logging.getLogger(__name__)
 
 #: What ``--samplers`` runs when not given: every sampler but CMFBO's variants.
 DEFAULT_SAMPLERS = ("cmfbo", "gp", "tpe", "boca", "gp-ucb")
-SAMPLERS = (*DEFAULT_SAMPLERS, "cmfbo-observed")
+SAMPLERS = (*DEFAULT_SAMPLERS, "cmfbo-observed", "cmfbo-reserve")
 #: CMFBO and its variants: the samplers whose answer is confirmed with policy transfer.
-CMFBO_SAMPLERS = frozenset({"cmfbo", "cmfbo-observed"})
+CMFBO_SAMPLERS = frozenset({"cmfbo", "cmfbo-observed", "cmfbo-reserve"})
 #: Samplers that run the original task only (z = 1).
 SINGLE_FIDELITY = frozenset({"gp", "tpe", "gp-ucb"})
 #: Line colours of the figures, one per sampler (the same in every figure).
@@ -86,7 +88,11 @@ COLOURS = {
     "boca": "tab:purple",
     "gp-ucb": "tab:orange",
     "cmfbo-observed": "tab:brown",
+    "cmfbo-reserve": "tab:pink",
 }
+#: Study attribute set when :class:`ConfirmationReserve` ended the search (a rerun does not
+#: resume it).
+RESERVE_STOP = "compare_reserve_stop"
 
 
 def register(subparsers: Any) -> None:
@@ -108,7 +114,8 @@ def register(subparsers: Any) -> None:
         type=arguments.comma_choices(SAMPLERS, "sampler"),
         default=DEFAULT_SAMPLERS,
         help="comma-separated samplers to compare (default: all but cmfbo-observed, CMFBO with "
-        "ei_threshold='observed', the choice of cmfbo optimize for new RL studies)",
+        "ei_threshold='observed', the choice of cmfbo optimize for new RL studies, and "
+        "cmfbo-reserve, CMFBO keeping one trial of the budget for its confirmation)",
     )
     cmp.add_argument(
         "--seeds",
@@ -422,7 +429,7 @@ def _run_study(comparison: Comparison, sampler: str, seed: int, name: str, bar: 
     budget = CostBudget(comparison.budget)
     if (
         existing is not None
-        and budget.exhausted(existing)
+        and (budget.exhausted(existing) or existing.user_attrs.get(RESERVE_STOP))
         and (
             sampler in SINGLE_FIDELITY
             or any(
@@ -456,13 +463,57 @@ def _run_study(comparison: Comparison, sampler: str, seed: int, name: str, bar: 
         bar.set(name, min(total_cost(study), comparison.budget))
 
     bar.describe(f"{sampler} s{seed}")
-    if not budget.exhausted(study):
-        study.optimize(objective, callbacks=[budget, progress], catch=(RuntimeError,))
+    callbacks: list[Any] = [budget, progress]
+    if sampler == "cmfbo-reserve":
+        callbacks.append(ConfirmationReserve(comparison.budget, float(preset.max_samples)))
+    if not budget.exhausted(study) and not study.user_attrs.get(RESERVE_STOP):
+        study.optimize(objective, callbacks=callbacks, catch=(RuntimeError,))
     if sampler not in SINGLE_FIDELITY:
         # The answer must be a value at z = 1 (paper Algorithm 2): one trial there, beyond the
         # budget, if the budget ran out before any (never pruned).
         confirm = comparison.task.objective(mode, folder, seed, False)
         _confirm_at_full_difficulty(study, confirm, transfer=sampler in CMFBO_SAMPLERS)
+
+
+class ConfirmationReserve:
+    """Optuna callback: end the search early enough for the confirmation trial to fit in the
+    budget.
+
+    After each trial, once the budget left is less than two trials' cost (``trial_cost``, the
+    preset's sample cap, or the dearest trial so far if more) and
+    :func:`cmfbo_cli.optimize.confirmation_pick` has a pick, it stops the study and sets the
+    study attribute :data:`RESERVE_STOP`; the confirmation (at most one trial's cost) then ends
+    within the budget. While a trial at z = 1 answers (no pick), the search goes on to the
+    budget as usual.
+    """
+
+    def __init__(self, budget: float, trial_cost: float) -> None:
+        if not (math.isfinite(budget) and budget > 0):
+            raise ValueError(f"budget must be a finite number > 0, got budget={budget!r}")
+        if not (math.isfinite(trial_cost) and trial_cost > 0):
+            raise ValueError(
+                f"trial_cost must be a finite number > 0, got trial_cost={trial_cost!r}"
+            )
+        self.budget = budget
+        self.trial_cost = trial_cost
+
+    def __call__(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+        from cmfbo_cli.optimize import confirmation_pick
+        from optuna_cmfbo.attributes import COST
+        from optuna_cmfbo.callbacks import total_cost
+
+        costs = [float(t.user_attrs.get(COST, 0.0)) for t in study.get_trials(deepcopy=False)]
+        cost = max([self.trial_cost, *costs])
+        if self.budget - total_cost(study) >= 2 * cost or confirmation_pick(study) is None:
+            return
+        study.set_user_attr(RESERVE_STOP, True)
+        _logger.info(
+            "%s: %.4g of the budget left, less than two trials: the search stops and the "
+            "confirmation trial runs within the budget",
+            study.study_name,
+            self.budget - total_cost(study),
+        )
+        study.stop()
 
 
 def _candidate(studies: Sequence[optuna.Study]) -> tuple[optuna.Study, Any, str] | None:

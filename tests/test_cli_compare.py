@@ -160,6 +160,32 @@ def test_a_rerun_confirms_a_better_predicted_x_that_was_never_run_at_z_1(tmp_pat
     assert len(optuna.load_study(study_name=name, storage=storage).trials) == len(trials)
 
 
+def test_cmfbo_reserve_ends_its_search_so_that_the_confirmation_fits_in_the_budget(
+    tmp_path: Path,
+) -> None:
+    from cmfbo_cli.optimize import CONFIRMATION
+    from optuna_cmfbo.comparison import best_curve
+
+    budget = 600.0  # four smoke trials of about 150 samples; the first ones below z = 1
+    args = _args(tmp_path, "--samplers", "cmfbo-reserve", "--final-check-seeds", "0")
+    args[args.index("--budget") + 1] = str(budget)
+    assert main(args) == 0
+    storage = f"sqlite:///{tmp_path / 'compare.db'}"
+    name = "compare-morphology-smoke-cmfbo-reserve-s0"
+    study = optuna.load_study(study_name=name, storage=storage)
+    assert study.user_attrs[compare.RESERVE_STOP] is True
+    confirmations = [t for t in study.trials if CONFIRMATION in t.user_attrs]
+    assert len(confirmations) == 1 and confirmations[0].state == TrialState.COMPLETE
+    assert total_cost(study) <= budget  # the answer at z = 1 is within the budget
+    curve = best_curve(study)
+    assert float(curve.at(np.array([budget]))[0]) == curve.final
+    n = len(study.trials)
+    assert main(args) == 0  # a rerun neither resumes the search nor confirms again
+    assert len(optuna.load_study(study_name=name, storage=storage).trials) == n
+    with pytest.raises(ValueError, match="trial_cost"):
+        compare.ConfirmationReserve(1000.0, 0.0)
+
+
 def test_killed_compare_loses_no_finished_trial(tmp_path: Path) -> None:
     storage = f"sqlite:///{tmp_path / 'compare.db'}"
     argv = [sys.executable, "-m", "cmfbo_cli", *_args(tmp_path, "--final-check-seeds", "0")]
