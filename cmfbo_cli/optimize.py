@@ -466,12 +466,11 @@ def _optimize(
                 progress.close()
                 print("interrupted: rerun the same command to resume", file=sys.stderr)
                 return 130
-        if not args.worker_only:
-            run_leftover_retries(
-                study, objective, [progress.trial_finished, callback, *figures], say=progress.write
-            )
         if args.worker_only:
             return 0
+        run_leftover_retries(
+            study, objective, [progress.trial_finished, callback, *figures], say=progress.write
+        )
         if not args.no_confirm:
             try:
                 heartbeat = args.heartbeat_interval or HEARTBEAT_INTERVAL

@@ -209,9 +209,16 @@ def test_optimize_fails_trials_left_running_by_a_dead_worker(
     assert states[orphan.number] == TrialState.FAIL
 
 
-def test_confirmation_reruns_the_gps_best_candidate_at_z_1() -> None:
-    """Budget over before any z = 1 trial: the confirmation is the x the GP predicts best at
-    z = 1, not the best value at the highest z reached (a lone, poor x there)."""
+def _study_of_points(
+    points: list[tuple[float, float]],
+) -> tuple[
+    optuna.Study,
+    Callable[[optuna.Trial], float],
+    list[dict[str, float]],
+    Callable[[float, float], float],
+]:
+    """A study of ``(x, z)`` trials of f(x, z) = 1 - 4 (x - 0.7)^2 - 0.5 z, the objective that
+    evaluates f and records each (z, x) it is asked, that record, and f."""
     from optuna.distributions import BaseDistribution, FloatDistribution
     from optuna.trial import create_trial
 
@@ -224,7 +231,6 @@ def test_confirmation_reruns_the_gps_best_candidate_at_z_1() -> None:
     def f(x: float, z: float) -> float:
         return 1.0 - 4.0 * (x - 0.7) ** 2 - 0.5 * z
 
-    points = [(x, 0.0) for x in (0.0, 0.2, 0.4, 0.6, 0.7, 0.8, 1.0)] + [(0.3, 0.25), (0.1, 0.5)]
     for x, z in points:
         study.add_trial(create_trial(params={"z": z, "x": x}, distributions=dists, value=f(x, z)))
     seen: list[dict[str, float]] = []
@@ -234,6 +240,15 @@ def test_confirmation_reruns_the_gps_best_candidate_at_z_1() -> None:
         x = trial.suggest_float("x", 0.0, 1.0)
         seen.append({"z": z, "x": x})
         return f(x, z)
+
+    return study, objective, seen, f
+
+
+def test_confirmation_reruns_the_gps_best_candidate_at_z_1() -> None:
+    """Budget over before any z = 1 trial: the confirmation is the x the GP predicts best at
+    z = 1, not the best value at the highest z reached (a lone, poor x there)."""
+    points = [(x, 0.0) for x in (0.0, 0.2, 0.4, 0.6, 0.7, 0.8, 1.0)] + [(0.3, 0.25), (0.1, 0.5)]
+    study, objective, seen, _ = _study_of_points(points)
 
     commands._confirm_at_full_difficulty(study, objective, transfer=False)
     assert len(seen) == 1 and seen[0]["z"] == 1.0
@@ -252,28 +267,8 @@ def test_a_better_predicted_x_never_tried_at_z_1_is_confirmed_once(
     """A z = 1 trial exists, but the GP predicts an x tried only below z = 1 better there (the
     morphology comparison's seeds that found their best body at z = 0): that x is confirmed;
     when the z = 1 trial is the predicted best (its x), nothing is."""
-    from optuna.distributions import BaseDistribution, FloatDistribution
-    from optuna.trial import create_trial
-
-    study = optuna.create_study(direction="maximize")
-    dists: dict[str, BaseDistribution] = {
-        "z": FloatDistribution(0.0, 1.0),
-        "x": FloatDistribution(0.0, 1.0),
-    }
-
-    def f(x: float, z: float) -> float:
-        return 1.0 - 4.0 * (x - 0.7) ** 2 - 0.5 * z
-
     points = [(x, 0.0) for x in (0.0, 0.2, 0.4, 0.6, 0.7, 0.8, 1.0)] + [(0.3, 0.5), (x_at_z1, 1.0)]
-    for x, z in points:
-        study.add_trial(create_trial(params={"z": z, "x": x}, distributions=dists, value=f(x, z)))
-    seen: list[dict[str, float]] = []
-
-    def objective(trial: optuna.Trial) -> float:
-        z = trial.suggest_float("z", 0.0, 1.0)
-        x = trial.suggest_float("x", 0.0, 1.0)
-        seen.append({"z": z, "x": x})
-        return f(x, z)
+    study, objective, seen, f = _study_of_points(points)
 
     commands._confirm_at_full_difficulty(study, objective, transfer=False)
     out = capsys.readouterr().out
