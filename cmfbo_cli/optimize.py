@@ -833,6 +833,7 @@ def _confirm_at_full_difficulty(
     transfer: bool,
     progress: StudyProgress | None = None,
     study_storage: Any = None,
+    where: str = "beyond the budget",
 ) -> None:
     """Evaluate at z = 1 the point the GP predicts best there, if no trial at z = 1 answers it
     (one more trial, at most one per study).
@@ -849,7 +850,9 @@ def _confirm_at_full_difficulty(
     found at an easier level and never tried at the target task: on the morphology task, 3 of 6
     CMFBO seeds ended so, docs/compare_results.md). It is enqueued at z = 1, warm-started from
     its own checkpoint unless transfer is off, and marked with the ``cmfbo_confirmation_of``
-    user attribute. This spends one evaluation beyond the budget; the report says so.
+    user attribute. This spends one evaluation beyond the budget (``where``, the last words of
+    the line that announces it, says so; ``cmfbo compare``'s ``cmfbo-reserve`` kept room for it
+    and says "within the budget"); the report says so.
     """
     import uuid
 
@@ -876,7 +879,7 @@ def _confirm_at_full_difficulty(
         (print if progress is None else progress.write)(
             f"{why}: evaluating trial #{candidate.number} "
             f"(z = {float(candidate.params[FIDELITY]):.3f}; predicted f(x, 1) = {predicted:.4g}) "
-            "at z = 1, beyond the budget"
+            f"at z = 1, {where}"
         )
 
     # Several processes may have enqueued one at the same moment. The lowest-numbered live

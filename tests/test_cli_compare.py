@@ -161,7 +161,7 @@ def test_a_rerun_confirms_a_better_predicted_x_that_was_never_run_at_z_1(tmp_pat
 
 
 def test_cmfbo_reserve_ends_its_search_so_that_the_confirmation_fits_in_the_budget(
-    tmp_path: Path,
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from cmfbo_cli.optimize import CONFIRMATION
     from optuna_cmfbo.comparison import best_curve
@@ -177,6 +177,7 @@ def test_cmfbo_reserve_ends_its_search_so_that_the_confirmation_fits_in_the_budg
     confirmations = [t for t in study.trials if CONFIRMATION in t.user_attrs]
     assert len(confirmations) == 1 and confirmations[0].state == TrialState.COMPLETE
     assert total_cost(study) <= budget  # the answer at z = 1 is within the budget
+    assert "at z = 1, within the budget" in capsys.readouterr().out  # and it is announced so
     curve = best_curve(study)
     assert float(curve.at(np.array([budget]))[0]) == curve.final
     n = len(study.trials)
