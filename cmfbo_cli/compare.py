@@ -64,6 +64,7 @@ from cmfbo_cli._common import (
     reporting_errors,
     resolve_skill,
 )
+from cmfbo_cli.optimize import ConfirmationReserve
 
 if TYPE_CHECKING:
     import numpy as np
@@ -465,7 +466,8 @@ def _run_study(comparison: Comparison, sampler: str, seed: int, name: str, bar: 
     bar.describe(f"{sampler} s{seed}")
     callbacks: list[Any] = [budget, progress]
     if sampler == "cmfbo-reserve":
-        callbacks.append(ConfirmationReserve(comparison.budget, float(preset.max_samples)))
+        reserve = ConfirmationReserve(comparison.budget, float(preset.max_samples), RESERVE_STOP)
+        callbacks.append(reserve)
     if not budget.exhausted(study) and not study.user_attrs.get(RESERVE_STOP):
         study.optimize(objective, callbacks=callbacks, catch=(RuntimeError,))
     if sampler not in SINGLE_FIDELITY:
@@ -474,47 +476,6 @@ def _run_study(comparison: Comparison, sampler: str, seed: int, name: str, bar: 
         confirm = comparison.task.objective(mode, folder, seed, False)
         where = "within the budget" if study.user_attrs.get(RESERVE_STOP) else "beyond the budget"
         _confirm_at_full_difficulty(study, confirm, transfer=sampler in CMFBO_SAMPLERS, where=where)
-
-
-class ConfirmationReserve:
-    """Optuna callback: end the search early enough for the confirmation trial to fit in the
-    budget.
-
-    After each trial, once the budget left is less than two trials' cost (``trial_cost``, the
-    preset's sample cap, or the dearest trial so far if more) and
-    :func:`cmfbo_cli.optimize.confirmation_pick` has a pick, it stops the study and sets the
-    study attribute :data:`RESERVE_STOP`; the confirmation (at most one trial's cost) then ends
-    within the budget. While a trial at z = 1 answers (no pick), the search goes on to the
-    budget as usual.
-    """
-
-    def __init__(self, budget: float, trial_cost: float) -> None:
-        if not (math.isfinite(budget) and budget > 0):
-            raise ValueError(f"budget must be a finite number > 0, got budget={budget!r}")
-        if not (math.isfinite(trial_cost) and trial_cost > 0):
-            raise ValueError(
-                f"trial_cost must be a finite number > 0, got trial_cost={trial_cost!r}"
-            )
-        self.budget = budget
-        self.trial_cost = trial_cost
-
-    def __call__(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
-        from cmfbo_cli.optimize import confirmation_pick
-        from optuna_cmfbo.attributes import COST
-        from optuna_cmfbo.callbacks import total_cost
-
-        costs = [float(t.user_attrs.get(COST, 0.0)) for t in study.get_trials(deepcopy=False)]
-        cost = max([self.trial_cost, *costs])
-        if self.budget - total_cost(study) >= 2 * cost or confirmation_pick(study) is None:
-            return
-        study.set_user_attr(RESERVE_STOP, True)
-        _logger.info(
-            "%s: %.4g of the budget left, less than two trials: the search stops and the "
-            "confirmation trial runs within the budget",
-            study.study_name,
-            self.budget - total_cost(study),
-        )
-        study.stop()
 
 
 def _candidate(studies: Sequence[optuna.Study]) -> tuple[optuna.Study, Any, str] | None:

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
 import math
 import os
 import shlex
@@ -67,6 +68,8 @@ if TYPE_CHECKING:
 OPTIMIZE_OBJECTIVES = (*OBJECTIVES, "synthetic")
 
 __all__ = ["confirmation_candidate", "default_study_name", "register", "run_optimize"]
+
+_logger = logging.getLogger(__name__)
 
 SAMPLERS = ("cmfbo", "gp-ucb", "boca")
 #: The fidelity parameter the RL objectives ask for (``trial.suggest_float("z", 0.0, 1.0)``).
@@ -193,6 +196,12 @@ def register(subparsers: Any) -> None:
         "--no-confirm",
         action="store_true",
         help="do not run the final full-difficulty trial when the budget ran out before any",
+    )
+    opt.add_argument(
+        "--confirm-within-budget",
+        action="store_true",
+        help="end the search while the budget still holds the confirmation trial, so that the "
+        "answer at z = 1 is within the budget (the confirmation otherwise runs beyond it)",
     )
     opt.set_defaults(func=reporting_errors(run_optimize, "optimize"))
 
@@ -446,19 +455,22 @@ def _optimize(
     progress.status("starting: loading PyTorch, PyBullet and the objective")
     objective = _objective(args, preset, store, progress, prune=args.pruner != "none")
     figures = _dashboard_figures(getattr(args, "worker_index", 0))
+    reserve: list[ConfirmationReserve] = []
+    if getattr(args, "confirm_within_budget", False) and not args.no_confirm:
+        reserve.append(ConfirmationReserve(budget, _trial_cost(args, preset)))
     with progress.redirect_logging():
         if args.workers > 1:
             progress.close()
             code = _run_workers(args, study, storage)
             if code != 0:
                 return code
-        elif not callback.exhausted(study):
+        elif not callback.exhausted(study) and not study.user_attrs.get(RESERVE_STOP):
             progress.choosing(len(study.trials))
             try:
                 optimize_past_stale_fails(
                     study,
                     objective,
-                    [progress.trial_finished, callback, *figures],
+                    [progress.trial_finished, callback, *reserve, *figures],
                     grace_period=args.grace_period or GRACE_PERIOD,
                     say=progress.write,
                 )
@@ -482,6 +494,11 @@ def _optimize(
                     transfer=settings["transfer"],
                     progress=progress,
                     study_storage=storage,
+                    where=(
+                        "within the budget"
+                        if study.user_attrs.get(RESERVE_STOP)
+                        else "beyond the budget"
+                    ),
                 )
             except KeyboardInterrupt:
                 progress.close()
@@ -661,6 +678,15 @@ def _record_failure(trial: optuna.trial.Trial, reason: str) -> None:
     """Write ``fail_reason`` (one line, at most 300 characters) if the storage still answers."""
     with contextlib.suppress(Exception):  # an interrupted storage call: the trial fails anyway
         trial.set_user_attr(resume.FAIL_REASON, " ".join(reason.split())[:300])
+
+
+def _trial_cost(args: argparse.Namespace, preset: Any) -> float:
+    """The most one trial spends at z = 1 (what ``--confirm-within-budget`` keeps room for)."""
+    if preset is None:
+        from objectives.tasks.synthetic import SAMPLES_PER_EVALUATION
+
+        return float(SAMPLES_PER_EVALUATION)
+    return float(sample_cap_of(preset, args.fidelity_mode)(1.0))
 
 
 def _worker_main(options: dict[str, Any], index: int) -> None:
@@ -932,6 +958,58 @@ _WITHDRAWN = "cmfbo_withdrawn"
 _CONFIRMATION_TOKEN = "cmfbo_confirmation_token"
 
 
+#: Study attribute set when ``--confirm-within-budget`` ended the search to keep room for the
+#: confirmation trial (a rerun does not resume the search).
+RESERVE_STOP = "cmfbo_reserve_stop"
+
+
+class ConfirmationReserve:
+    """Optuna callback: end the search early enough for the confirmation trial to fit in the
+    budget (``cmfbo optimize --confirm-within-budget``, ``cmfbo compare``'s ``cmfbo-reserve``).
+
+    After each trial, once the budget left is less than ``n_running + 2`` trials' cost
+    (``trial_cost``, the per-trial sample cap, or the dearest trial so far if more; ``n_running``
+    the trials other workers are still running, which will spend theirs) and
+    :func:`confirmation_pick` has a pick, it stops this worker's ``optimize`` and sets the
+    study attribute ``attr``; the confirmation (at most one trial's cost) then ends within the
+    budget. Every worker's callback sees the same study, so each stops after its trial. While
+    a trial at z = 1 answers (no pick), the search goes on to the budget as usual.
+    """
+
+    def __init__(self, budget: float, trial_cost: float, attr: str = RESERVE_STOP) -> None:
+        if not (math.isfinite(budget) and budget > 0):
+            raise ValueError(f"budget must be a finite number > 0, got budget={budget!r}")
+        if not (math.isfinite(trial_cost) and trial_cost > 0):
+            raise ValueError(
+                f"trial_cost must be a finite number > 0, got trial_cost={trial_cost!r}"
+            )
+        self.budget = budget
+        self.trial_cost = trial_cost
+        self.attr = attr
+
+    def __call__(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+        from optuna.trial import TrialState
+
+        from optuna_cmfbo.attributes import COST
+        from optuna_cmfbo.callbacks import total_cost
+
+        trials = study.get_trials(deepcopy=False)
+        cost = max([self.trial_cost, *(float(t.user_attrs.get(COST, 0.0)) for t in trials)])
+        running = sum(t.state == TrialState.RUNNING for t in trials)
+        left = self.budget - total_cost(study)
+        if left >= (running + 2) * cost or confirmation_pick(study) is None:
+            return
+        study.set_user_attr(self.attr, True)
+        _logger.info(
+            "%s: %.4g of the budget left, less than %d trials: the search stops and the "
+            "confirmation trial runs within the budget",
+            study.study_name,
+            left,
+            running + 2,
+        )
+        study.stop()
+
+
 def confirmation_pick(
     study: optuna.Study,
 ) -> tuple[optuna.trial.FrozenTrial, float, str] | None:
@@ -1017,7 +1095,8 @@ def _print_report(study: optuna.Study, *, render_options: str = "") -> None:
     print(f"trials: {states}; cost spent: {total_cost(study):.4g} samples")
     confirmations = [t.number for t in study.trials if CONFIRMATION in t.user_attrs]
     if confirmations:
-        print(f"confirmation trials at z = 1 run after the budget: {confirmations}")
+        when = "within the budget" if study.user_attrs.get(RESERVE_STOP) else "after the budget"
+        print(f"confirmation trials at z = 1 run {when}: {confirmations}")
     print(f"complete trials at full difficulty (z = 1): {len(at_full)} of {len(complete)}")
     try:
         best = best_trial(study)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -502,6 +503,69 @@ def test_workers_share_one_sqlite_study_budget_and_one_confirmation(
     assert main([*argv, "--workers", "2"]) == 0
     again = optuna.load_study(study_name="synthetic-curriculum", storage=url).trials
     assert len(again) == len(trials)
+
+
+def test_confirm_within_budget_puts_the_answer_at_z_1_inside_the_budget(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    budget = 3000.0  # three evaluations at z = 1; CMFBO's first trials are at z_min (cost 100)
+    argv = ["optimize", "synthetic", "--storage", url, "--no-progress", "--budget", str(budget)]
+    assert main([*argv, "--confirm-within-budget"]) == 0
+    out = capsys.readouterr().out
+    study = optuna.load_study(study_name="synthetic-curriculum", storage=url)
+    assert study.user_attrs[commands.RESERVE_STOP] is True
+    confirmations = [t for t in study.trials if commands.CONFIRMATION in t.user_attrs]
+    assert len(confirmations) == 1 and confirmations[0].state == TrialState.COMPLETE
+    assert confirmations[0].params["z"] == 1.0
+    spent = sum(t.user_attrs[attributes.COST] for t in study.trials)  # the confirmation's too
+    assert spent <= budget
+    assert "at z = 1, within the budget" in out
+    assert "confirmation trials at z = 1 run within the budget" in out
+    # A rerun (with or without the flag) neither resumes the search nor confirms again.
+    n = len(study.trials)
+    assert main(argv) == 0
+    assert len(optuna.load_study(study_name="synthetic-curriculum", storage=url).trials) == n
+
+
+@pytest.mark.parametrize(("running", "searched"), [(0, 4), (1, 3)])
+def test_the_confirmation_reserve_keeps_room_for_trials_running_elsewhere(
+    running: int, searched: int
+) -> None:
+    """Budget 800, trials of cost 100, a trial's cost reserved for the confirmation and one
+    for each trial still running in another worker: 300 spent, the search stops once the
+    budget left is below (running + 2) x 100."""
+    from optuna.distributions import FloatDistribution
+
+    space = {"x": FloatDistribution(0.0, 1.0), "z": FloatDistribution(0.0, 1.0)}
+    study = optuna.create_study(direction="maximize")
+    for x in (0.1, 0.5, 0.9):
+        study.add_trial(
+            optuna.trial.create_trial(
+                params={"x": x, "z": 0.0},
+                distributions=space,
+                value=x,
+                user_attrs={attributes.COST: 100.0},
+            )
+        )
+    for _ in range(running):
+        study.ask()  # RUNNING: another worker's trial
+
+    def objective(trial: optuna.trial.Trial) -> float:
+        trial.suggest_float("x", 0.0, 1.0)
+        trial.suggest_float("z", 0.0, 1.0)
+        trial.set_user_attr(attributes.COST, 100.0)
+        return 0.5
+
+    for _ in range(10):
+        study.enqueue_trial({"x": 0.3, "z": 0.0})
+    reserve = commands.ConfirmationReserve(800.0, 100.0)
+    study.optimize(objective, n_trials=10, callbacks=[reserve])
+    ran = [t for t in study.trials if t.number >= 3 + running and t.state == TrialState.COMPLETE]
+    assert len(ran) == searched
+    assert study.user_attrs[commands.RESERVE_STOP] is True
+    with pytest.raises(ValueError, match="budget"):
+        commands.ConfirmationReserve(math.inf, 100.0)
 
 
 def test_a_killed_trials_retry_left_waiting_at_a_spent_budget_runs_once_and_nothing_more(
