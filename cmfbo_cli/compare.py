@@ -1003,7 +1003,9 @@ def _write_summary(
     for sampler in comparison.samplers:
         cs: list[BestCurve] = curves[sampler]
         ss = studies[sampler]
-        done = sum(1 for s in ss if total_cost(s) >= comparison.budget)
+        done = sum(
+            1 for s in ss if total_cost(s) >= comparison.budget or s.user_attrs.get(RESERVE_STOP)
+        )
         n_trials = sum(len(s.trials) for s in ss)
         n_pruned = sum(len(s.get_trials(deepcopy=False, states=(TrialState.PRUNED,))) for s in ss)
         spent = sum(total_cost(s) for s in ss)
@@ -1125,47 +1127,52 @@ def _targets(
 
     from optuna_cmfbo.comparison import curve_band, fidelity_spread
 
-    if "cmfbo" not in finals:
+    variants = [s for s in finals if s in CMFBO_SAMPLERS]
+    if not variants:
         return ["Not evaluated: the comparison has no cmfbo studies."]
     lines = []
-    cmfbo = finals["cmfbo"]
-    others = {s: v for s, v in finals.items() if s != "cmfbo"}
-    beaten = [s for s, v in others.items() if math.isfinite(v) and not v <= cmfbo]
-    met = math.isfinite(cmfbo) and not beaten
-    if others:
+    # Each CMFBO variant is judged against the samplers that are not CMFBO (a variant is not
+    # the competition of another).
+    others = {s: v for s, v in finals.items() if s not in CMFBO_SAMPLERS}
+    for variant in variants:
+        label = "CMFBO" if variant == "cmfbo" else f"CMFBO ({variant})"
+        cmfbo = finals[variant]
+        beaten = [s for s, v in others.items() if math.isfinite(v) and not v <= cmfbo]
+        met = math.isfinite(cmfbo) and not beaten
+        if others:
+            lines.append(
+                f"- {label}'s median best f(x, 1) at the budget >= every other sampler's: "
+                f"{'met' if met else 'NOT met'} ({variant} {_fmt(cmfbo)}; "
+                + ", ".join(f"{s} {_fmt(v)}" for s, v in others.items())
+                + ")"
+            )
+        else:
+            lines.append(
+                f"- {label}'s median best f(x, 1) at the budget >= every other sampler's: not "
+                f"evaluated, no other sampler in this comparison ({variant} {_fmt(cmfbo)})"
+            )
+        if "gp" in finals and curves[variant]:
+            target = finals["gp"]
+            median, _, _ = curve_band(curves[variant], grid)
+            reached = math.inf
+            if math.isfinite(target):
+                ok = np.isfinite(median) & (median >= target)
+                if ok.any():
+                    reached = float(grid[int(np.argmax(ok))])
+            ratio = reached / comparison.budget
+            lines.append(
+                f"- samples {label}'s median curve needs to reach GPSampler's final median "
+                f"({_fmt(target)}) <= 0.5 x budget: "
+                f"{'met' if ratio <= 0.5 else 'NOT met'} ({_fmt(reached, '.4g')} samples, "
+                f"{_fmt(ratio, '.2f')} x budget)"
+            )
+        spreads = [fidelity_spread(s) for s in studies[variant]]
+        total = sum(sp.total_cost for sp in spreads)
+        low = sum(sp.total_cost - sp.cost[-1] for sp in spreads)
+        fraction = low / total if total else math.nan
         lines.append(
-            f"- CMFBO's median best f(x, 1) at the budget >= every other sampler's: "
-            f"{'met' if met else 'NOT met'} (cmfbo {_fmt(cmfbo)}; "
-            + ", ".join(f"{s} {_fmt(v)}" for s, v in others.items())
-            + ")"
+            f"- >= 60 % of {label}'s samples at z < 1: "
+            f"{'met' if math.isfinite(fraction) and fraction >= 0.6 else 'NOT met'} "
+            f"({_fmt(100 * fraction, '.0f')} %)"
         )
-    else:
-        lines.append(
-            f"- CMFBO's median best f(x, 1) at the budget >= every other sampler's: not "
-            f"evaluated, no other sampler in this comparison (cmfbo {_fmt(cmfbo)})"
-        )
-    if "gp" in finals and curves["cmfbo"]:
-        target = finals["gp"]
-        median, _, _ = curve_band(curves["cmfbo"], grid)
-        reached = math.inf
-        if math.isfinite(target):
-            ok = np.isfinite(median) & (median >= target)
-            if ok.any():
-                reached = float(grid[int(np.argmax(ok))])
-        ratio = reached / comparison.budget
-        lines.append(
-            f"- samples CMFBO's median curve needs to reach GPSampler's final median "
-            f"({_fmt(target)}) <= 0.5 x budget: "
-            f"{'met' if ratio <= 0.5 else 'NOT met'} ({_fmt(reached, '.4g')} samples, "
-            f"{_fmt(ratio, '.2f')} x budget)"
-        )
-    spreads = [fidelity_spread(s) for s in studies["cmfbo"]]
-    total = sum(sp.total_cost for sp in spreads)
-    low = sum(sp.total_cost - sp.cost[-1] for sp in spreads)
-    fraction = low / total if total else math.nan
-    lines.append(
-        f"- >= 60 % of CMFBO's samples at z < 1: "
-        f"{'met' if math.isfinite(fraction) and fraction >= 0.6 else 'NOT met'} "
-        f"({_fmt(100 * fraction, '.0f')} %)"
-    )
     return lines

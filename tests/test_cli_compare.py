@@ -178,6 +178,8 @@ def test_cmfbo_reserve_ends_its_search_so_that_the_confirmation_fits_in_the_budg
     assert len(confirmations) == 1 and confirmations[0].state == TrialState.COMPLETE
     assert total_cost(study) <= budget  # the answer at z = 1 is within the budget
     assert "at z = 1, within the budget" in capsys.readouterr().out  # and it is announced so
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "| cmfbo-reserve | 1/1 |" in summary  # stopped by the reserve: done, not 0/1
     curve = best_curve(study)
     assert float(curve.at(np.array([budget]))[0]) == curve.final
     n = len(study.trials)
@@ -387,6 +389,27 @@ def test_a_cmfbo_only_summary_says_what_it_cannot_evaluate() -> None:
         {"cmfbo": 0.2},
     )
     assert "not evaluated, no other sampler" in lines[0] and "met" not in lines[0]
+    # A CMFBO variant is judged against the samplers that are not CMFBO, not against cmfbo.
+    lines = compare._targets(
+        comparison,  # type: ignore[arg-type]
+        {"cmfbo": [study], "cmfbo-reserve": [study], "tpe": [study]},
+        {"cmfbo": [], "cmfbo-reserve": [], "tpe": []},
+        np.linspace(0.0, 20.0, 5),
+        {"cmfbo": 0.1, "cmfbo-reserve": 0.3, "tpe": 0.2},
+    )
+    first = [line for line in lines if "every other sampler" in line]
+    assert first[0].startswith("- CMFBO's") and "NOT met (cmfbo 0.1; tpe 0.2)" in first[0]
+    assert (
+        first[1].startswith("- CMFBO (cmfbo-reserve)'s")
+        and ": met (cmfbo-reserve 0.3; tpe 0.2)" in first[1]
+    )
+    lines = compare._targets(
+        comparison,  # type: ignore[arg-type]
+        {"cmfbo": [study]},
+        {"cmfbo": []},
+        np.linspace(0.0, 20.0, 5),
+        {"cmfbo": 0.2},
+    )
     assert "met (50 %)" in lines[-1]
     spread = compare._random_spread(comparison, {"cmfbo": [study]})  # type: ignore[arg-type]
     assert spread[-1] == "Not evaluated: no single-fidelity sampler in this comparison."
