@@ -535,9 +535,12 @@ def test_the_confirmation_reserve_keeps_room_for_trials_running_elsewhere(
     """Budget 800, trials of cost 100, a trial's cost reserved for the confirmation and one
     for each trial still running in another worker: 300 spent, the search stops once the
     budget left is below (running + 2) x 100."""
-    from optuna.distributions import FloatDistribution
+    from optuna.distributions import BaseDistribution, FloatDistribution
 
-    space = {"x": FloatDistribution(0.0, 1.0), "z": FloatDistribution(0.0, 1.0)}
+    space: dict[str, BaseDistribution] = {
+        "x": FloatDistribution(0.0, 1.0),
+        "z": FloatDistribution(0.0, 1.0),
+    }
     study = optuna.create_study(direction="maximize")
     for x in (0.1, 0.5, 0.9):
         study.add_trial(
