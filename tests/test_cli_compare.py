@@ -381,35 +381,26 @@ def test_a_cmfbo_only_summary_says_what_it_cannot_evaluate() -> None:
     comparison = SimpleNamespace(
         budget=20.0, task=SimpleNamespace(preset=SimpleNamespace(n_startup_trials=3))
     )
-    lines = compare._targets(
-        comparison,  # type: ignore[arg-type]
-        {"cmfbo": [study]},
-        {"cmfbo": []},
-        np.linspace(0.0, 20.0, 5),
-        {"cmfbo": 0.2},
-    )
+
+    def targets(finals: dict[str, float]) -> list[str]:
+        return compare._targets(
+            comparison,  # type: ignore[arg-type]
+            {sampler: [study] for sampler in finals},
+            {sampler: [] for sampler in finals},
+            np.linspace(0.0, 20.0, 5),
+            finals,
+        )
+
+    lines = targets({"cmfbo": 0.2})
     assert "not evaluated, no other sampler" in lines[0] and "met" not in lines[0]
+    assert "met (50 %)" in lines[-1]
     # A CMFBO variant is judged against the samplers that are not CMFBO, not against cmfbo.
-    lines = compare._targets(
-        comparison,  # type: ignore[arg-type]
-        {"cmfbo": [study], "cmfbo-reserve": [study], "tpe": [study]},
-        {"cmfbo": [], "cmfbo-reserve": [], "tpe": []},
-        np.linspace(0.0, 20.0, 5),
-        {"cmfbo": 0.1, "cmfbo-reserve": 0.3, "tpe": 0.2},
-    )
+    lines = targets({"cmfbo": 0.1, "cmfbo-reserve": 0.3, "tpe": 0.2})
     first = [line for line in lines if "every other sampler" in line]
     assert first[0].startswith("- CMFBO's") and "NOT met (cmfbo 0.1; tpe 0.2)" in first[0]
     assert (
         first[1].startswith("- CMFBO (cmfbo-reserve)'s")
         and ": met (cmfbo-reserve 0.3; tpe 0.2)" in first[1]
     )
-    lines = compare._targets(
-        comparison,  # type: ignore[arg-type]
-        {"cmfbo": [study]},
-        {"cmfbo": []},
-        np.linspace(0.0, 20.0, 5),
-        {"cmfbo": 0.2},
-    )
-    assert "met (50 %)" in lines[-1]
     spread = compare._random_spread(comparison, {"cmfbo": [study]})  # type: ignore[arg-type]
     assert spread[-1] == "Not evaluated: no single-fidelity sampler in this comparison."
