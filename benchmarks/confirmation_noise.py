@@ -7,17 +7,17 @@
 
 A CMFBO study's answer at z = 1 is often its confirmation trial: the GP's pick, trained at
 z = 1 warm-started from the pick's own checkpoint (`cmfbo_cli.optimize`,
-`_confirm_at_full_difficulty`). This runs that trial ``--repeats`` times, each in a study of
-its own storage (``--noise-storage``; the source storage is only read), as trials 0, 1, ...
-of `confirmation-noise-<study>-t<trial>`: the same parameters at z = 1, the same warm-start
-checkpoint (its absolute path, from the source trial's `checkpoint` attribute), and the
-objective `cmfbo compare` builds for `--objective` at `--preset` with the source study's seed
-(``--seed`` to change it); trial
-n trains with seed ``seed * 1_000_000 + 1000 n`` (the objectives' rule), so the repeats
-differ by their training seed alone. It prints each value, their mean and std, and the
-values the source study's trials at z = 1 of the same x already had (a confirmation ran at
-another trial number, so with another seed). Resumable: a rerun adds only the missing
-repeats.
+`_confirm_at_full_difficulty`). Given such a pick (a trial below z = 1), this runs that
+confirmation ``--repeats`` times; given a trial at z = 1 (any sampler's answer), it reruns
+that trial as it ran: warm-started from the checkpoint it was warm-started from (its
+`warm_start_checkpoint`, an absolute path), or from scratch if it was trained so. The runs
+are trials 0, 1, ... of the study `confirmation-noise-<study>-t<trial>` in a storage of
+their own (``--noise-storage``; the source storage is only read), with the objective
+`cmfbo compare` builds for `--objective` at `--preset` and the source study's seed (``--seed``
+to change it); trial n trains with seed ``seed * 1_000_000 + 1000 n`` (the objectives' rule),
+so the repeats differ by their training seed alone. It prints each value, their mean and
+std, and the values the source study's trials at z = 1 of the same x already had (run at
+other trial numbers, so with other seeds). Resumable: a rerun adds only the missing repeats.
 """
 
 from __future__ import annotations
@@ -56,18 +56,26 @@ def main(argv: list[str] | None = None) -> None:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     source = optuna.load_study(study_name=args.study, storage=args.storage)
     trial = source.trials[args.trial]
-    checkpoint = trial.user_attrs.get(attributes.CHECKPOINT)
-    if trial.state != TrialState.COMPLETE or not checkpoint:
-        parser.error(f"trial {args.trial} of {args.study} is not COMPLETE with a checkpoint")
+    if trial.state != TrialState.COMPLETE:
+        parser.error(f"trial {args.trial} of {args.study} is not COMPLETE")
+    attrs: dict[str, object] = {}
+    if trial.params.get(FIDELITY) == 1.0:  # an answer at z = 1: rerun as it ran
+        for key in (attributes.WARM_START_TRIAL, attributes.WARM_START_CHECKPOINT):
+            if key in trial.user_attrs:
+                attrs[key] = trial.user_attrs[key]
+    else:  # a pick below z = 1: its confirmation, from its own checkpoint
+        checkpoint = trial.user_attrs.get(attributes.CHECKPOINT)
+        if not checkpoint:
+            parser.error(f"trial {args.trial} of {args.study} has no checkpoint")
+        attrs = {
+            attributes.WARM_START_TRIAL: trial.number,
+            attributes.WARM_START_CHECKPOINT: checkpoint,
+        }
     params = trial.params | {FIDELITY: 1.0}
     name = f"confirmation-noise-{args.study}-t{args.trial}"
     study = optuna.create_study(
         study_name=name, storage=args.noise_storage, direction="maximize", load_if_exists=True
     )
-    attrs = {
-        attributes.WARM_START_TRIAL: trial.number,
-        attributes.WARM_START_CHECKPOINT: checkpoint,
-    }
     missing = args.repeats - len([t for t in study.trials if t.state == TrialState.COMPLETE])
     task = make_task(
         argparse.Namespace(
@@ -96,7 +104,12 @@ def main(argv: list[str] | None = None) -> None:
     std = statistics.stdev(values) if len(values) > 1 else float("nan")
     print(
         f"{args.study} trial #{args.trial} (z = {trial.params[FIDELITY]:.3g}) at z = 1, "
-        f"warm-started from its checkpoint, {len(values)} training seeds: "
+        + (
+            f"warm-started from trial #{attrs[attributes.WARM_START_TRIAL]}'s checkpoint"
+            if attrs
+            else "from scratch"
+        )
+        + f", {len(values)} training seeds: "
         f"{', '.join(f'{v:.4g}' for v in values)}; mean {statistics.fmean(values):.4g}, "
         f"std {std:.3g}; the source study's z = 1 trials of this x: {', '.join(earlier) or '-'}"
     )
