@@ -45,36 +45,28 @@ import optuna
 from optuna.trial import TrialState
 
 from cmfbo_cli.compare import RESERVE_STOP
-from cmfbo_cli.optimize import CONFIRMATION, confirmation_pick
-from optuna_cmfbo.attributes import COST
+from cmfbo_cli.optimize import CONFIRMATION, ConfirmationReserve
+from optuna_cmfbo.callbacks import total_cost
 from optuna_cmfbo.fidelity import at_full_fidelity
 
 FIDELITY = "z"
 #: Study attribute of a replayed study: the name of the `cmfbo` study its trials were copied from.
 REPLAY_OF = "reserve_replay_of"
-_FINISHED = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
-
-
-def _cost(trial: optuna.trial.FrozenTrial) -> float:
-    return float(trial.user_attrs.get(COST, 0.0) or 0.0)
 
 
 def reserve_stop(
     trials: list[optuna.trial.FrozenTrial], budget: float, trial_cost: float
 ) -> tuple[int, float, optuna.trial.FrozenTrial, float] | None:
-    """(n, spent, pick, predicted) at the first n after which the reserve rule fires; ``trials``:
-    finished trials in the order they ran. None if it never fires."""
+    """(n, spent, pick, predicted) at the first n after which the reserve rule
+    (:meth:`ConfirmationReserve.firing_pick`) fires; ``trials``: finished trials in the order
+    they ran. None if it never fires."""
+    rule = ConfirmationReserve(budget, trial_cost)
     for n in range(1, len(trials) + 1):
-        prefix = trials[:n]
-        spent = sum(_cost(t) for t in prefix)
-        dearest = max([trial_cost, *(_cost(t) for t in prefix)])
-        if budget - spent >= 2 * dearest:
-            continue
         study = optuna.create_study(direction="maximize")
-        study.add_trials(prefix)
-        pick = confirmation_pick(study)
+        study.add_trials(trials[:n])
+        pick = rule.firing_pick(study)
         if pick is not None:
-            return n, spent, pick[0], pick[1]
+            return n, total_cost(study), pick[0], pick[1]
     return None
 
 
@@ -134,7 +126,7 @@ def main(argv: list[str] | None = None) -> None:
             print(f"| {k} | no study {name} | | | | | | |")
             continue
         trials = [
-            t for t in study.trials if CONFIRMATION not in t.user_attrs and t.state in _FINISHED
+            t for t in study.trials if CONFIRMATION not in t.user_attrs and t.state.is_finished()
         ]
         ran = "-"
         confirmed = [t for t in study.trials if CONFIRMATION in t.user_attrs]

@@ -474,8 +474,9 @@ def _run_study(comparison: Comparison, sampler: str, seed: int, name: str, bar: 
         # The answer must be a value at z = 1 (paper Algorithm 2): one trial there, beyond the
         # budget, if the budget ran out before any (never pruned).
         confirm = comparison.task.objective(mode, folder, seed, False)
-        where = "within the budget" if study.user_attrs.get(RESERVE_STOP) else "beyond the budget"
-        _confirm_at_full_difficulty(study, confirm, transfer=sampler in CMFBO_SAMPLERS, where=where)
+        _confirm_at_full_difficulty(
+            study, confirm, transfer=sampler in CMFBO_SAMPLERS, reserve_attr=RESERVE_STOP
+        )
 
 
 def _candidate(studies: Sequence[optuna.Study]) -> tuple[optuna.Study, Any, str] | None:

@@ -494,11 +494,6 @@ def _optimize(
                     transfer=settings["transfer"],
                     progress=progress,
                     study_storage=storage,
-                    where=(
-                        "within the budget"
-                        if study.user_attrs.get(RESERVE_STOP)
-                        else "beyond the budget"
-                    ),
                 )
             except KeyboardInterrupt:
                 progress.close()
@@ -791,6 +786,9 @@ def _wait_for_running_trials(study: optuna.Study, storage: Any, *, poll: float) 
 
 
 CONFIRMATION = "cmfbo_confirmation_of"
+#: Study attribute set when ``--confirm-within-budget`` ended the search to keep room for the
+#: confirmation trial (a rerun does not resume the search).
+RESERVE_STOP = "cmfbo_reserve_stop"
 
 
 def _artifact_dir(args: argparse.Namespace) -> Path | None:
@@ -859,7 +857,7 @@ def _confirm_at_full_difficulty(
     transfer: bool,
     progress: StudyProgress | None = None,
     study_storage: Any = None,
-    where: str = "beyond the budget",
+    reserve_attr: str = RESERVE_STOP,
 ) -> None:
     """Evaluate at z = 1 the point the GP predicts best there, if no trial at z = 1 answers it
     (one more trial, at most one per study).
@@ -876,9 +874,9 @@ def _confirm_at_full_difficulty(
     found at an easier level and never tried at the target task: on the morphology task, 3 of 6
     CMFBO seeds ended so, docs/compare_results.md). It is enqueued at z = 1, warm-started from
     its own checkpoint unless transfer is off, and marked with the ``cmfbo_confirmation_of``
-    user attribute. This spends one evaluation beyond the budget (``where``, the last words of
-    the line that announces it, says so; ``cmfbo compare``'s ``cmfbo-reserve`` kept room for it
-    and says "within the budget"); the report says so.
+    user attribute. This spends one evaluation beyond the budget, and the line that announces it
+    says so, unless :class:`ConfirmationReserve` kept room for it (the study attribute
+    ``reserve_attr`` is set: "within the budget"); the report says so.
     """
     import uuid
 
@@ -905,7 +903,8 @@ def _confirm_at_full_difficulty(
         (print if progress is None else progress.write)(
             f"{why}: evaluating trial #{candidate.number} "
             f"(z = {float(candidate.params[FIDELITY]):.3f}; predicted f(x, 1) = {predicted:.4g}) "
-            f"at z = 1, {where}"
+            "at z = 1, "
+            + ("within the budget" if study.user_attrs.get(reserve_attr) else "beyond the budget")
         )
 
     # Several processes may have enqueued one at the same moment. The lowest-numbered live
@@ -958,11 +957,6 @@ _WITHDRAWN = "cmfbo_withdrawn"
 _CONFIRMATION_TOKEN = "cmfbo_confirmation_token"
 
 
-#: Study attribute set when ``--confirm-within-budget`` ended the search to keep room for the
-#: confirmation trial (a rerun does not resume the search).
-RESERVE_STOP = "cmfbo_reserve_stop"
-
-
 class ConfirmationReserve:
     """Optuna callback: end the search early enough for the confirmation trial to fit in the
     budget (``cmfbo optimize --confirm-within-budget``, ``cmfbo compare``'s ``cmfbo-reserve``).
@@ -987,7 +981,12 @@ class ConfirmationReserve:
         self.trial_cost = trial_cost
         self.attr = attr
 
-    def __call__(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+    def firing_pick(
+        self, study: optuna.Study
+    ) -> tuple[optuna.trial.FrozenTrial, float, str] | None:
+        """The confirmation pick (:func:`confirmation_pick`) if the rule fires on ``study`` as it
+        stands, else None. Reads only (``benchmarks/reserve_replay.py`` asks it of studies
+        that ran without the rule)."""
         from optuna.trial import TrialState
 
         from optuna_cmfbo.attributes import COST
@@ -997,15 +996,21 @@ class ConfirmationReserve:
         cost = max([self.trial_cost, *(float(t.user_attrs.get(COST, 0.0)) for t in trials)])
         running = sum(t.state == TrialState.RUNNING for t in trials)
         left = self.budget - total_cost(study)
-        if left >= (running + 2) * cost or confirmation_pick(study) is None:
+        if left >= (running + 2) * cost:
+            return None
+        return confirmation_pick(study)
+
+    def __call__(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+        from optuna_cmfbo.callbacks import total_cost
+
+        if self.firing_pick(study) is None:
             return
         study.set_user_attr(self.attr, True)
         _logger.info(
-            "%s: %.4g of the budget left, less than %d trials: the search stops and the "
-            "confirmation trial runs within the budget",
+            "%s: %.4g of the budget left: the search stops and the confirmation trial runs "
+            "within the budget",
             study.study_name,
-            left,
-            running + 2,
+            self.budget - total_cost(study),
         )
         study.stop()
 
