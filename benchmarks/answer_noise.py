@@ -6,7 +6,7 @@ sampler's score is the draw of one training?
         --noise-storage sqlite:////work/runs/s26/noise.db --checkpoint-dir /work/runs/s26/ckpt_noise
 
 For every seed k of ``--sampler``, the answer is the best trial at z = 1 finished within the
-budget (cumulative cost, in trial order, at most the study's `compare_budget`); this reruns
+budget (`optuna_cmfbo.comparison.answer_trial` at the study's `compare_budget`); this reruns
 it ``--repeats`` times with `benchmarks/confirmation_noise.py` (as it ran: warm-started from
 the checkpoint it was, or from scratch), one seed after another, and prints one line per
 seed (the answer's value in the study, the reruns' values and mean) and then the median over
@@ -29,27 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import confirmation_noise  # noqa: E402
 
-FIDELITY = "z"
-
-
-def answer_trial(study: optuna.Study) -> optuna.trial.FrozenTrial | None:
-    """The best COMPLETE trial at z = 1 among those finished within the study's budget."""
-    budget = float(study.user_attrs.get("compare_budget", float("inf")))
-    spent, best, best_value = 0.0, None, -float("inf")
-    for trial in study.trials:
-        if not trial.state.is_finished():
-            continue
-        spent += float(trial.user_attrs.get("cost", 0.0) or 0.0)
-        if spent > budget:
-            break
-        if (
-            trial.state == TrialState.COMPLETE
-            and trial.value is not None
-            and trial.params.get(FIDELITY) == 1.0
-            and trial.value > best_value
-        ):
-            best, best_value = trial, float(trial.value)
-    return best
+from optuna_cmfbo.comparison import answer_trial  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -72,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
             continue
         name = f"compare-{args.objective}-{args.preset}-{args.sampler}-s{k}"
         study = optuna.load_study(study_name=name, storage=args.storage)
-        trial = answer_trial(study)
+        trial = answer_trial(study, float(study.user_attrs.get("compare_budget", "inf")))
         if trial is None or trial.value is None:
             print(f"seed {k}: no trial at z = 1 within the budget")
             continue

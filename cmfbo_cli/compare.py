@@ -14,6 +14,11 @@ comparison (Yang & Yin 2021, Fig. 8/9 and Table 4) in ``--out`` (docs/compare.md
   (best f(x, 1) over its seeds; the GP's pick at z = 1 if it never ran there) re-trained at
   z = 1 from scratch for the preset's per-trial sample cap, the same for every sampler, with
   its learning curve (paper Fig. 8, right);
+* ``answer_retrain.csv`` and ``answer_retrain/*.json`` (with ``--retrain-answers K``): each
+  study's answer, its best f(x, 1) within the budget, trained K more times as it ran (same x,
+  same warm-start checkpoint, other training seeds). A study's answer is the best of its noisy
+  trainings at z = 1, so it flatters a sampler that trains many configurations there (the
+  winner's curse); the re-trained mean does not;
 * ``summary.md``: the command, machine, load, wall time, the final medians and the targets of
   docs/compare.md.
 
@@ -32,9 +37,10 @@ objective is the same for all.
 Resuming: rerun the same command. Finished studies (budget spent, and for the multi-fidelity
 samplers a trial at z = 1, see the confirmation trial of ``cmfbo optimize``) get no new trial;
 an unfinished one continues (a trial left RUNNING by a kill is failed by Optuna's heartbeat as
-in ``cmfbo optimize``); finished final-check runs are kept. Studies run seed by seed, each seed
-through every sampler, so a comparison stopped early has whole seeds. One progress bar counts
-the samples spent of the whole comparison (studies and final check).
+in ``cmfbo optimize``); finished final-check and answer re-training runs are kept. Studies run
+seed by seed, each seed through every sampler, so a comparison stopped early has whole seeds.
+One progress bar counts the samples spent of the whole comparison (studies, final check,
+answers re-trained).
 """
 
 from __future__ import annotations
@@ -49,6 +55,7 @@ import platform
 import shlex
 import sys
 import time
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -159,6 +166,14 @@ def register(subparsers: Any) -> None:
         help="re-training runs of each sampler's best configuration (0: no final check)",
     )
     cmp.add_argument(
+        "--retrain-answers",
+        type=arguments.nonnegative_int,
+        default=0,
+        metavar="K",
+        help="train each study's answer (its best f(x, 1) within the budget) K more times, as "
+        "it ran but with other training seeds, and report the mean beside it (default 0: not)",
+    )
+    cmp.add_argument(
         "--report-only",
         action="store_true",
         help="write the outputs from what the storage holds; run nothing",
@@ -240,6 +255,10 @@ class Task:
     """``objective(fidelity_mode, checkpoint_dir, seed, prune)``."""
     retrain: Callable[[dict[str, Any], int], tuple[float, Curve, int]]
     """``retrain(params, seed)`` at z = 1 from scratch -> (f(x, 1), curve, samples spent)."""
+    rerun: Callable[[dict[str, Any], int, str | None], tuple[float, int]]
+    """``rerun(params, seed, warm_start)``: one trial's training at z = 1 as the objective runs
+    it (early stop; warm-started from the checkpoint ``warm_start`` unless ``None``) ->
+    (f(x, 1), samples spent)."""
 
 
 def _curve(history: Sequence[Any], value: Callable[[Any], float]) -> Curve:
@@ -272,7 +291,16 @@ def make_task(args: argparse.Namespace) -> Task:
             curve = _curve(result.history, lambda s: s.mean_return / mp.episode_steps)
             return result.value, curve, result.cost
 
-        return Task("morphology", mp, morphology_objective, morphology_retrain)
+        def morphology_rerun(
+            params: dict[str, Any], seed: int, warm_start: str | None
+        ) -> tuple[float, int]:
+            x = [float(params[name]) for name in MORPHOLOGY_NAMES]
+            result = train_morphology(
+                x, z=1.0, preset=mp, seed=seed, warm_start=warm_start, num_workers=workers
+            )
+            return result.value, result.cost
+
+        return Task("morphology", mp, morphology_objective, morphology_retrain, morphology_rerun)
 
     from objectives.tasks.configs import HYPERPARAMETERS
     from objectives.tasks.deepmimic import make_deepmimic_objective, train_deepmimic
@@ -294,7 +322,22 @@ def make_task(args: argparse.Namespace) -> Task:
         )
         return result.value, _curve(result.history, lambda s: s.mean_step_reward), result.cost
 
-    return Task(f"deepmimic {skill}", dp, deepmimic_objective, deepmimic_retrain)
+    def deepmimic_rerun(
+        params: dict[str, Any], seed: int, warm_start: str | None
+    ) -> tuple[float, int]:
+        config = {k: v for k, v in params.items() if k in HYPERPARAMETERS}
+        result = train_deepmimic(
+            config,
+            skill=skill,
+            z=1.0,
+            preset=dp,
+            seed=seed,
+            warm_start=warm_start,
+            num_workers=workers,
+        )
+        return result.value, result.cost
+
+    return Task(f"deepmimic {skill}", dp, deepmimic_objective, deepmimic_retrain, deepmimic_rerun)
 
 
 def make_sampler(name: str, seed: int, n_startup: int) -> optuna.samplers.BaseSampler:
@@ -538,11 +581,86 @@ def _run_final_check(
                 "seconds": time.perf_counter() - start,
                 "curve": {"samples": curve.samples, "values": curve.values},
             }
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
-            tmp.write_text(json.dumps(record, indent=1) + "\n")
-            tmp.replace(path)  # a killed run leaves no half-written result
+            _write_json(path, record)
             bar.set(key, cap)
+
+
+def _retrain_answers(args: argparse.Namespace) -> int:
+    """``--retrain-answers`` (0 for a Namespace built by hand without it)."""
+    return int(getattr(args, "retrain_answers", 0))
+
+
+def _answer_retrain_path(out: Path, sampler: str, seed: int, r: int) -> Path:
+    return out / "answer_retrain" / f"{sampler}-s{seed}-r{r}.json"
+
+
+def answer_retrain_seed(seed: int, trial_number: int, r: int) -> int:
+    """The training seed of the ``r``-th re-training of trial ``trial_number`` of the study of
+    ``seed``: the trial's own seed (``seed * 1_000_000 + 1000 * n``, the objectives' rule) plus
+    ``1 + r``, so never the seed of any trial (those are multiples of 1000) for r < 999."""
+    return seed * 1_000_000 + 1000 * trial_number + 1 + r
+
+
+def _run_answer_retrain(
+    comparison: Comparison, studies: dict[str, list[optuna.Study]], bar: Progress
+) -> None:
+    """``--retrain-answers K``: each study's answer trained K more times, as it ran."""
+    from optuna_cmfbo import attributes
+    from optuna_cmfbo.comparison import answer_trial
+
+    repeats = _retrain_answers(comparison.args)
+    cap = float(comparison.task.preset.max_samples)
+    for sampler in comparison.samplers:
+        for study in studies.get(sampler, []):
+            seed = int(study.user_attrs.get("compare_seed", 0))
+            trial = answer_trial(study, comparison.budget)
+            warm_start = None
+            if trial is not None:
+                warm_start = trial.user_attrs.get(attributes.WARM_START_CHECKPOINT)
+                if warm_start is not None and not Path(str(warm_start)).is_file():
+                    warnings.warn(
+                        f"{study.study_name} trial {trial.number} was warm-started from "
+                        f"{warm_start}, which is gone: its answer is not re-trained",
+                        stacklevel=2,
+                    )
+                    trial = None
+            for r in range(repeats):
+                path = _answer_retrain_path(comparison.out, sampler, seed, r)
+                key = f"answer-retrain-{sampler}-{seed}-{r}"
+                if path.is_file() or trial is None:
+                    bar.set(key, cap)
+                    continue
+                params = {p: v for p, v in trial.params.items() if p != "z"}
+                training_seed = answer_retrain_seed(seed, trial.number, r)
+                bar.describe(f"answer {sampler} s{seed} #{trial.number} r{r}")
+                start = time.perf_counter()
+                value, cost = comparison.task.rerun(
+                    params, training_seed, None if warm_start is None else str(warm_start)
+                )
+                record = {
+                    "sampler": sampler,
+                    "seed": seed,
+                    "repeat": r,
+                    "study": study.study_name,
+                    "trial": trial.number,
+                    "study_value": trial.value,
+                    "params": params,
+                    "warm_start": warm_start,
+                    "training_seed": training_seed,
+                    "value": value,
+                    "samples": cost,
+                    "seconds": time.perf_counter() - start,
+                }
+                _write_json(path, record)
+                bar.set(key, cap)
+
+
+def _write_json(path: Path, record: dict[str, Any]) -> None:
+    """``record`` to ``path`` so that a killed run leaves no half-written file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(record, indent=1) + "\n")
+    tmp.replace(path)
 
 
 def _make_comparison(args: argparse.Namespace, samplers: list[str]) -> Comparison:
@@ -577,6 +695,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts += ["--checkpoint-dir", str(args.checkpoint_dir)]
     if args.final_check_seeds != 1:
         parts += ["--final-check-seeds", str(args.final_check_seeds)]
+    if _retrain_answers(args):
+        parts += ["--retrain-answers", str(_retrain_answers(args))]
     if getattr(args, "rollout_workers", None) is not None:
         parts += ["--rollout-workers", str(args.rollout_workers)]
     return shlex.join(parts)
@@ -590,7 +710,9 @@ def run_compare(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     n_studies = len(samplers) * len(comparison.seeds)
     total = n_studies * comparison.budget
-    total += len(samplers) * args.final_check_seeds * float(comparison.task.preset.max_samples)
+    cap = float(comparison.task.preset.max_samples)
+    total += len(samplers) * args.final_check_seeds * cap
+    total += n_studies * _retrain_answers(args) * cap
     print(
         f"compare {comparison.task.label}, preset {args.preset}: {len(samplers)} samplers x "
         f"{len(comparison.seeds)} seeds, budget {comparison.budget:.3g} samples each, "
@@ -605,6 +727,7 @@ def run_compare(args: argparse.Namespace) -> int:
             for sampler, seed, name in comparison.studies():
                 _run_study(comparison, sampler, seed, name, bar)
             _run_final_check(comparison, _studies_by_sampler(comparison), bar)
+            _run_answer_retrain(comparison, _studies_by_sampler(comparison), bar)
     except KeyboardInterrupt:
         bar.close()
         print("interrupted: rerun the same command to resume", file=sys.stderr)
@@ -650,6 +773,7 @@ def write_outputs(
         *_write_best_curve(comparison, curves, grid, out),
         *_write_fidelity_spread(comparison, studies, out),
         *_write_final_check(comparison, out),
+        *_write_answer_retrain(comparison, out),
     ]
     written.append(_write_summary(comparison, studies, curves, grid, out, load_start, wall_seconds))
     return written
@@ -910,6 +1034,105 @@ def _write_final_check(comparison: Comparison, out: Path) -> list[Path]:
     return [png_path, csv_path]
 
 
+def _read_answer_retrains(comparison: Comparison) -> dict[tuple[str, int], list[dict[str, Any]]]:
+    """The ``answer_retrain/*.json`` records of this comparison, by (sampler, seed)."""
+    records: dict[tuple[str, int], list[dict[str, Any]]] = {}
+    for sampler in comparison.samplers:
+        for seed in comparison.seeds:
+            for r in range(_retrain_answers(comparison.args)):
+                path = _answer_retrain_path(comparison.out, sampler, seed, r)
+                if path.is_file():
+                    records.setdefault((sampler, seed), []).append(json.loads(path.read_text()))
+    return records
+
+
+def _write_answer_retrain(comparison: Comparison, out: Path) -> list[Path]:
+    records = _read_answer_retrains(comparison)
+    if not records:
+        return []
+    path = out / "answer_retrain.csv"
+    columns = ["sampler", "seed", "repeat", "study", "trial", "study_value", "warm_start"]
+    columns += ["training_seed", "value", "samples", "seconds"]
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(columns)
+        for rs in records.values():
+            for r in rs:
+                writer.writerow([r[c] for c in columns])
+    return [path]
+
+
+def _answer_retrain_section(comparison: Comparison) -> list[str]:
+    """The summary's section on the answers re-trained (``--retrain-answers``)."""
+    import statistics
+
+    repeats = _retrain_answers(comparison.args)
+    if not repeats:
+        return []
+    records = _read_answer_retrains(comparison)
+    lines = [
+        "",
+        f"## Each study's answer re-trained {repeats} times",
+        "",
+        "A study's answer (its best f(x, 1) within the budget) is the best of its noisy "
+        "trainings at z = 1, so it flatters a sampler that trains many configurations there. "
+        f"Here each answer was trained {repeats} more times as it ran (same x, same warm-start "
+        "checkpoint, other training seeds; answer_retrain.csv). Median over seeds of the "
+        "answers and of their re-trained means; the last column is the median of (answer - "
+        "re-trained mean) / answer.",
+        "",
+        "| sampler | seeds | answer | re-trained mean, median [IQR] | answer's excess |",
+        "|---|---:|---|---|---:|",
+    ]
+    means: dict[str, float] = {}
+    cells: dict[str, dict[int, str]] = {}
+    for sampler in comparison.samplers:
+        answers, reruns, excess = [], [], []
+        cells[sampler] = {}
+        for seed in comparison.seeds:
+            rs = records.get((sampler, seed), [])
+            if len(rs) < repeats:
+                continue
+            answer = float(rs[0]["study_value"])
+            mean = statistics.fmean(float(r["value"]) for r in rs)
+            answers.append(answer)
+            reruns.append(mean)
+            if answer:
+                excess.append((answer - mean) / abs(answer))
+            cells[sampler][seed] = f"{_fmt(answer)} / {_fmt(mean)}"
+        means[sampler] = _nanmedian(reruns)
+        lines.append(
+            f"| {sampler} | {len(reruns)}/{len(comparison.seeds)} | {_fmt(_nanmedian(answers))} "
+            f"| {_quartiles(reruns)} | {_fmt(100 * _nanmedian(excess), '+.0f')} % |"
+        )
+    lines += [
+        "",
+        "Per seed: answer / re-trained mean (empty: no answer within the budget, or not all "
+        "its re-trainings done).",
+        "",
+        "| sampler | " + " | ".join(f"seed {k}" for k in comparison.seeds) + " |",
+        "|---|" + "---:|" * len(comparison.seeds),
+    ]
+    for sampler in comparison.samplers:
+        row = " | ".join(cells[sampler].get(k, "") for k in comparison.seeds)
+        lines.append(f"| {sampler} | {row} |")
+    others = {s: v for s, v in means.items() if s not in CMFBO_SAMPLERS}
+    for variant in (s for s in means if s in CMFBO_SAMPLERS):
+        label = "CMFBO" if variant == "cmfbo" else f"CMFBO ({variant})"
+        value = means[variant]
+        beaten = [s for s, v in others.items() if math.isfinite(v) and not v <= value]
+        met = math.isfinite(value) and not beaten and bool(others)
+        verdict = ("met" if met else "NOT met") if others else "not evaluated"
+        lines += [
+            "",
+            f"- {label}'s median re-trained answer >= every other sampler's: {verdict} "
+            f"({variant} {_fmt(value)}"
+            + "".join(f", {s} {_fmt(v)}" for s, v in others.items())
+            + ")",
+        ]
+    return lines
+
+
 def _machine() -> str:
     cpu = platform.processor() or platform.machine()
     try:
@@ -1020,6 +1243,7 @@ def _write_summary(
     lines += ["", "## Targets (docs/compare.md)", ""]
     lines += _targets(comparison, studies, curves, grid, finals)
     lines += _random_spread(comparison, studies)
+    lines += _answer_retrain_section(comparison)
     checks = _read_final_checks(comparison)
     if checks:
         lines += [

@@ -12,6 +12,8 @@ Table 4), computed from Optuna studies and nothing else (no knowledge of the obj
 * :func:`fidelity_spread`: how a study's cost spread over bins of normalised fidelity (paper
   Table 4: training samples on the original task and on low fidelities).
 * :func:`cost_to_reach`: the cost at which a curve first reaches a value.
+* :func:`answer_trial`: the trial behind a curve's value at a budget: what a user of the study
+  would take as its answer.
 
 Notations:
     n: finished trials of a study; s: studies (seeds); g: points of the cost grid.
@@ -36,6 +38,7 @@ __all__ = [
     "DEFAULT_BINS",
     "BestCurve",
     "FidelitySpread",
+    "answer_trial",
     "best_curve",
     "cost_to_reach",
     "curve_band",
@@ -111,6 +114,38 @@ def best_curve(
         bests.append(best)
         numbers.append(trial.number)
     return BestCurve(np.asarray(costs, dtype=float), np.asarray(bests, dtype=float), numbers)
+
+
+def answer_trial(
+    study: optuna.Study,
+    budget: float = math.inf,
+    *,
+    fidelity_param: str = "z",
+    tolerance: float = 1e-9,
+) -> FrozenTrial | None:
+    """The study's answer within ``budget``: its best trial at z_max among the trials finished
+    before the cumulative cost passed ``budget`` (in the order of :func:`best_curve`, whose
+    value at ``budget`` is this trial's), or ``None`` if there is none.
+    """
+    if not budget >= 0.0:
+        raise ValueError(f"budget must be >= 0, got budget={budget!r}")
+    full = {
+        t.number
+        for t in full_fidelity_trials(study, fidelity_param=fidelity_param, tolerance=tolerance)
+    }
+    maximize = study.direction == StudyDirection.MAXIMIZE
+    spent, best, best_value = 0.0, None, math.nan
+    for trial in finished_trials(study):
+        cost = trial_cost(trial)
+        spent += 0.0 if cost is None else cost
+        if spent > budget:
+            break
+        if trial.number not in full or trial.value is None:
+            continue
+        value = float(trial.value)
+        if best is None or (value > best_value if maximize else value < best_value):
+            best, best_value = trial, value
+    return best
 
 
 def curve_band(

@@ -189,6 +189,57 @@ def test_cmfbo_reserve_ends_its_search_so_that_the_confirmation_fits_in_the_budg
         compare.ConfirmationReserve(1000.0, 0.0)
 
 
+def test_retrain_answers_trains_each_answer_again_as_it_ran_with_other_seeds(
+    tmp_path: Path,
+) -> None:
+    from optuna_cmfbo import attributes
+    from optuna_cmfbo.comparison import answer_trial
+
+    budget = 600.0  # cmfbo-reserve's answer is then a warm-started confirmation within it
+    args = _args(tmp_path, "--samplers", "cmfbo-reserve,tpe", "--final-check-seeds", "0")
+    args[args.index("--budget") + 1] = str(budget)
+    args += ["--retrain-answers", "2"]
+    assert main(args) == 0
+    storage = f"sqlite:///{tmp_path / 'compare.db'}"
+    out = tmp_path / "out"
+    files = sorted(p.name for p in (out / "answer_retrain").glob("*.json"))
+    assert files == [f"{s}-s0-r{r}.json" for s in ("cmfbo-reserve", "tpe") for r in (0, 1)]
+    summary = (out / "summary.md").read_text()
+    assert "## Each study's answer re-trained 2 times" in summary
+    assert "--retrain-answers 2" in summary  # the command that resumes it
+    for sampler in ("cmfbo-reserve", "tpe"):
+        study = optuna.load_study(
+            study_name=f"compare-morphology-smoke-{sampler}-s0", storage=storage
+        )
+        answer = answer_trial(study, budget)
+        assert answer is not None and answer.params["z"] == 1.0
+        records = [
+            json.loads((out / "answer_retrain" / f"{sampler}-s0-r{r}.json").read_text())
+            for r in (0, 1)
+        ]
+        trial_seeds = {1000 * t.number for t in study.trials}  # seed 0: 1000 n
+        assert {r["trial"] for r in records} == {answer.number}
+        assert records[0]["training_seed"] != records[1]["training_seed"]
+        assert not {r["training_seed"] for r in records} & trial_seeds
+        warm = answer.user_attrs.get(attributes.WARM_START_CHECKPOINT)
+        assert [r["warm_start"] for r in records] == [warm, warm]
+        assert (warm is not None) == (sampler == "cmfbo-reserve")  # the confirmation's source
+        mean = sum(r["value"] for r in records) / 2
+        assert f"| {sampler} | {answer.value:.4g} / {mean:.4g} |" in summary
+        # "as it ran": with the trial's own training seed, the rerun reproduces its value
+        task = compare.make_task(
+            build_parser().parse_args(["compare", "morphology", "--preset", "smoke"])
+        )
+        params = {k: v for k, v in answer.params.items() if k != "z"}
+        value, _ = task.rerun(params, 1000 * answer.number, warm)
+        assert value == pytest.approx(answer.value, rel=1e-6)
+    rows = _rows(out / "answer_retrain.csv")
+    assert len(rows) == 4 and {r["sampler"] for r in rows} == {"cmfbo-reserve", "tpe"}
+    mtime = (out / "answer_retrain" / "tpe-s0-r0.json").stat().st_mtime
+    assert main(args) == 0  # a rerun trains nothing again
+    assert (out / "answer_retrain" / "tpe-s0-r0.json").stat().st_mtime == mtime
+
+
 def test_killed_compare_loses_no_finished_trial(tmp_path: Path) -> None:
     storage = f"sqlite:///{tmp_path / 'compare.db'}"
     argv = [sys.executable, "-m", "cmfbo_cli", *_args(tmp_path, "--final-check-seeds", "0")]

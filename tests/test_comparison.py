@@ -13,6 +13,7 @@ from optuna.trial import FrozenTrial, TrialState
 
 from optuna_cmfbo.comparison import (
     BestCurve,
+    answer_trial,
     best_curve,
     cost_to_reach,
     curve_band,
@@ -79,6 +80,22 @@ def test_best_curve_follows_the_finishing_order() -> None:
     curve = best_curve(study)
     assert curve.trials == [1, 0]
     np.testing.assert_allclose(curve.best, [1.0, 1.0])  # minimize: the lowest so far
+
+
+def test_answer_trial_is_the_trial_behind_the_curve_at_the_budget() -> None:
+    study = _study()  # z = 1 values 0.3 (cum. cost 500), 0.2 (950), 0.6 (1350)
+    assert answer_trial(study, 99.0) is None  # nothing finished within it
+    assert answer_trial(study, 499.0) is None  # only the low-fidelity trial: not an answer
+    for budget, number in ((500.0, 1), (1349.0, 1), (1350.0, 4), (math.inf, 4)):
+        trial = answer_trial(study, budget)
+        assert trial is not None and trial.number == number
+        assert trial.value == best_curve(study).at(np.array([min(budget, 1e9)]))[0]
+    minimize = optuna.create_study(direction="minimize")
+    _add(minimize, 1.0, 3.0, 10.0, 5)  # finished last
+    _add(minimize, 1.0, 1.0, 10.0, 1)
+    assert answer_trial(minimize, 10.0).number == 1  # type: ignore[union-attr]
+    with pytest.raises(ValueError, match="budget"):
+        answer_trial(study, -1.0)
 
 
 def test_curve_band_median_and_quartiles_where_enough_seeds_have_values() -> None:
