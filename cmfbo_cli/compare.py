@@ -1068,7 +1068,13 @@ def _answer_retrain_section(comparison: Comparison) -> list[str]:
 
     repeats = _retrain_answers(comparison.args)
     if not repeats:
-        return []
+        return [
+            "",
+            "The answers above are not re-trained: each is the best of its study's noisy "
+            "trainings at z = 1, which flatters the samplers that train many configurations "
+            "there; `--retrain-answers 3` trains each answer three more times and reports "
+            "their mean beside it.",
+        ]
     records = _read_answer_retrains(comparison)
     lines = [
         "",

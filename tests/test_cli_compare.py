@@ -95,6 +95,7 @@ def test_compare_smoke_end_to_end_and_a_rerun_adds_nothing(tmp_path: Path) -> No
         line for line in summary.splitlines() if line.startswith("| tpe | ") and " / " in line
     )
     assert row == f"| tpe | {within:.4g} / {best_tpe:.4g} |"
+    assert "are not re-trained" in summary and "--retrain-answers 3" in summary
     checks = sorted((out / "final_check").glob("*.json"))
     assert [p.name for p in checks] == ["cmfbo-s0.json", "tpe-s0.json"]
     record = json.loads(checks[1].read_text())
