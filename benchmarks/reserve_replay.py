@@ -23,7 +23,10 @@ With ``--write STORAGE`` it also writes, per seed, the study `cmfbo compare` wou
 at the stop: `compare-<objective>-<preset>-cmfbo-reserve-s<k>` in STORAGE (another storage
 than the source: the source keeps the runs as they ran), holding copies of those first n
 trials, `cmfbo compare`'s settings for `cmfbo-reserve`, the study attribute
-`compare_reserve_stop` and `reserve_replay_of` (the source study's name). Then
+`compare_reserve_stop` and `reserve_replay_of` (the source study's name); where the rule
+never fires (a trial at z = 1 answered until the budget's end, so no confirmation was pending),
+the `cmfbo-reserve` study is the `cmfbo` study: all its finished trials are copied, without
+`compare_reserve_stop`. Then
 
     python -m cmfbo_cli compare morphology --preset bench --samplers cmfbo-reserve --seeds 9 \
         --storage STORAGE --checkpoint-dir DIR --final-check-seeds 0 --out OUT
@@ -71,7 +74,12 @@ def reserve_stop(
 
 
 def _write(
-    target: str, name: str, source: optuna.Study, prefix: list[optuna.trial.FrozenTrial]
+    target: str,
+    name: str,
+    source: optuna.Study,
+    prefix: list[optuna.trial.FrozenTrial],
+    *,
+    stopped: bool = True,
 ) -> str:
     try:
         optuna.load_study(study_name=name, storage=target)
@@ -82,7 +90,8 @@ def _write(
     for key, value in source.user_attrs.items():
         study.set_user_attr(key, value)
     study.set_user_attr("compare_sampler", "cmfbo-reserve")
-    study.set_user_attr(RESERVE_STOP, True)
+    if stopped:
+        study.set_user_attr(RESERVE_STOP, True)
     study.set_user_attr(REPLAY_OF, source.study_name)
     study.add_trials(prefix)
     return "written"
@@ -136,7 +145,13 @@ def main(argv: list[str] | None = None) -> None:
             ran = f"#{c.user_attrs[CONFIRMATION]}, {value}"
         stop = reserve_stop(trials, budget, trial_cost)
         if stop is None:
-            print(f"| {k} | {len(trials)} | never | | | | | {ran} |")
+            line = f"| {k} | {len(trials)} | never | | | | | {ran} |"
+            if args.write is not None:  # the reserve study is the cmfbo study, whole
+                target = f"{prefix_name}-cmfbo-reserve-s{k}"
+                whole = [t for t in study.trials if t.state.is_finished()]
+                written = _write(args.write, target, study, whole, stopped=False)
+                line += f" {target} (whole): {written}"
+            print(line)
             continue
         n, spent, pick, predicted = stop
         full = [
