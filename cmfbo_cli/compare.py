@@ -627,7 +627,7 @@ def _run_answer_retrain(
             for r in range(repeats):
                 path = _answer_retrain_path(comparison.out, sampler, seed, r)
                 key = f"answer-retrain-{sampler}-{seed}-{r}"
-                if path.is_file() or trial is None:
+                if trial is None or _answer_retrained(path, study.study_name, trial.number):
                     bar.set(key, cap)
                     continue
                 params = {p: v for p, v in trial.params.items() if p != "z"}
@@ -653,6 +653,15 @@ def _run_answer_retrain(
                 }
                 _write_json(path, record)
                 bar.set(key, cap)
+
+
+def _answer_retrained(path: Path, study: str, trial: int) -> bool:
+    """Whether ``path`` holds a re-training of trial ``trial`` of ``study`` (a record of an
+    earlier answer, before the study was resumed and found a better one, does not count)."""
+    if not path.is_file():
+        return False
+    record = json.loads(path.read_text())
+    return bool(record.get("study") == study and record.get("trial") == trial)
 
 
 def _write_json(path: Path, record: dict[str, Any]) -> None:

@@ -237,8 +237,11 @@ def test_retrain_answers_trains_each_answer_again_as_it_ran_with_other_seeds(
     rows = _rows(out / "answer_retrain.csv")
     assert len(rows) == 4 and {r["sampler"] for r in rows} == {"cmfbo-reserve", "tpe"}
     mtime = (out / "answer_retrain" / "tpe-s0-r0.json").stat().st_mtime
-    assert main(args) == 0  # a rerun trains nothing again
+    stale = out / "answer_retrain" / "tpe-s0-r1.json"
+    stale.write_text(json.dumps(json.loads(stale.read_text()) | {"trial": -1}))
+    assert main(args) == 0  # a rerun trains nothing again, but a stale answer's record
     assert (out / "answer_retrain" / "tpe-s0-r0.json").stat().st_mtime == mtime
+    assert json.loads(stale.read_text())["trial"] == records[0]["trial"]  # (the last loop's)
 
 
 def test_killed_compare_loses_no_finished_trial(tmp_path: Path) -> None:
