@@ -1085,6 +1085,13 @@ def _answer_retrain_section(comparison: Comparison) -> list[str]:
             "their mean beside it.",
         ]
     records = _read_answer_retrains(comparison)
+    if not records:
+        return [
+            "",
+            f"## Each study's answer re-trained {repeats} times",
+            "",
+            "No answer is re-trained yet (rerun the command without `--report-only`).",
+        ]
     lines = [
         "",
         f"## Each study's answer re-trained {repeats} times",
@@ -1136,8 +1143,9 @@ def _answer_retrain_section(comparison: Comparison) -> list[str]:
         label = "CMFBO" if variant == "cmfbo" else f"CMFBO ({variant})"
         value = means[variant]
         beaten = [s for s, v in others.items() if math.isfinite(v) and not v <= value]
-        met = math.isfinite(value) and not beaten and bool(others)
-        verdict = ("met" if met else "NOT met") if others else "not evaluated"
+        met = math.isfinite(value) and not beaten
+        measured = math.isfinite(value) and any(math.isfinite(v) for v in others.values())
+        verdict = ("met" if met else "NOT met") if measured else "not evaluated"
         lines += [
             "",
             f"- {label}'s median re-trained answer >= every other sampler's: {verdict} "

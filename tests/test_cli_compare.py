@@ -459,3 +459,26 @@ def test_a_cmfbo_only_summary_says_what_it_cannot_evaluate() -> None:
     )
     spread = compare._random_spread(comparison, {"cmfbo": [study]})  # type: ignore[arg-type]
     assert spread[-1] == "Not evaluated: no single-fidelity sampler in this comparison."
+
+
+def test_the_answer_retrain_section_without_records_or_without_a_rival(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    def section(samplers: list[str], values: dict[str, float]) -> list[str]:
+        for sampler, value in values.items():
+            for r in range(2):
+                path = tmp_path / "answer_retrain" / f"{sampler}-s0-r{r}.json"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text(json.dumps({"study_value": 0.5, "value": value}))
+        comparison = SimpleNamespace(
+            args=SimpleNamespace(retrain_answers=2), samplers=samplers, seeds=[0], out=tmp_path
+        )
+        return compare._answer_retrain_section(comparison)  # type: ignore[arg-type]
+
+    lines = section(["cmfbo", "gp"], {})
+    assert lines[-1].startswith("No answer is re-trained yet") and "met" not in "".join(lines)
+    lines = section(["cmfbo", "gp"], {"cmfbo": 0.4})  # gp's not re-trained: nothing to judge
+    assert lines[-1].endswith("not evaluated (cmfbo 0.4, gp -)")
+    lines = section(["cmfbo", "gp"], {"cmfbo": 0.4, "gp": 0.3})
+    assert lines[-1].endswith(": met (cmfbo 0.4, gp 0.3)")
+    assert "| cmfbo | 1/1 | 0.5 | 0.4000 [0.4000, 0.4000] | +20 % |" in lines
