@@ -283,21 +283,29 @@ def make_task(args: argparse.Namespace) -> Task:
                 mp, mode, folder, seed, prune=prune, num_workers=workers
             )
 
-        def morphology_retrain(params: dict[str, Any], seed: int) -> tuple[float, Curve, int]:
+        def morphology_train(
+            params: dict[str, Any], seed: int, warm_start: str | None, early_stop: bool
+        ) -> Any:
             x = [float(params[name]) for name in MORPHOLOGY_NAMES]
-            result = train_morphology(
-                x, z=1.0, preset=mp, seed=seed, early_stop=False, num_workers=workers
+            return train_morphology(
+                x,
+                z=1.0,
+                preset=mp,
+                seed=seed,
+                warm_start=warm_start,
+                early_stop=early_stop,
+                num_workers=workers,
             )
+
+        def morphology_retrain(params: dict[str, Any], seed: int) -> tuple[float, Curve, int]:
+            result = morphology_train(params, seed, None, False)
             curve = _curve(result.history, lambda s: s.mean_return / mp.episode_steps)
             return result.value, curve, result.cost
 
         def morphology_rerun(
             params: dict[str, Any], seed: int, warm_start: str | None
         ) -> tuple[float, int]:
-            x = [float(params[name]) for name in MORPHOLOGY_NAMES]
-            result = train_morphology(
-                x, z=1.0, preset=mp, seed=seed, warm_start=warm_start, num_workers=workers
-            )
+            result = morphology_train(params, seed, warm_start, True)
             return result.value, result.cost
 
         return Task("morphology", mp, morphology_objective, morphology_retrain, morphology_rerun)
@@ -315,26 +323,29 @@ def make_task(args: argparse.Namespace) -> Task:
             skill, dp, mode, folder, seed, prune=prune, num_workers=workers
         )
 
-    def deepmimic_retrain(params: dict[str, Any], seed: int) -> tuple[float, Curve, int]:
+    def deepmimic_train(
+        params: dict[str, Any], seed: int, warm_start: str | None, early_stop: bool
+    ) -> Any:
         config = {k: v for k, v in params.items() if k in HYPERPARAMETERS}
-        result = train_deepmimic(
-            config, skill=skill, z=1.0, preset=dp, seed=seed, early_stop=False, num_workers=workers
-        )
-        return result.value, _curve(result.history, lambda s: s.mean_step_reward), result.cost
-
-    def deepmimic_rerun(
-        params: dict[str, Any], seed: int, warm_start: str | None
-    ) -> tuple[float, int]:
-        config = {k: v for k, v in params.items() if k in HYPERPARAMETERS}
-        result = train_deepmimic(
+        return train_deepmimic(
             config,
             skill=skill,
             z=1.0,
             preset=dp,
             seed=seed,
             warm_start=warm_start,
+            early_stop=early_stop,
             num_workers=workers,
         )
+
+    def deepmimic_retrain(params: dict[str, Any], seed: int) -> tuple[float, Curve, int]:
+        result = deepmimic_train(params, seed, None, False)
+        return result.value, _curve(result.history, lambda s: s.mean_step_reward), result.cost
+
+    def deepmimic_rerun(
+        params: dict[str, Any], seed: int, warm_start: str | None
+    ) -> tuple[float, int]:
+        result = deepmimic_train(params, seed, warm_start, True)
         return result.value, result.cost
 
     return Task(f"deepmimic {skill}", dp, deepmimic_objective, deepmimic_retrain, deepmimic_rerun)
@@ -614,10 +625,10 @@ def _run_answer_retrain(
         for study in studies.get(sampler, []):
             seed = int(study.user_attrs.get("compare_seed", 0))
             trial = answer_trial(study, comparison.budget)
-            warm_start = None
-            if trial is not None:
-                warm_start = trial.user_attrs.get(attributes.WARM_START_CHECKPOINT)
-                if warm_start is not None and not Path(str(warm_start)).is_file():
+            warm_start: str | None = None
+            if trial is not None and attributes.WARM_START_CHECKPOINT in trial.user_attrs:
+                warm_start = str(trial.user_attrs[attributes.WARM_START_CHECKPOINT])
+                if not Path(warm_start).is_file():
                     warnings.warn(
                         f"{study.study_name} trial {trial.number} was warm-started from "
                         f"{warm_start}, which is gone: its answer is not re-trained",
@@ -634,9 +645,7 @@ def _run_answer_retrain(
                 training_seed = answer_retrain_seed(seed, trial.number, r)
                 bar.describe(f"answer {sampler} s{seed} #{trial.number} r{r}")
                 start = time.perf_counter()
-                value, cost = comparison.task.rerun(
-                    params, training_seed, None if warm_start is None else str(warm_start)
-                )
+                value, cost = comparison.task.rerun(params, training_seed, warm_start)
                 record = {
                     "sampler": sampler,
                     "seed": seed,
@@ -735,8 +744,9 @@ def run_compare(args: argparse.Namespace) -> int:
         if not args.report_only:
             for sampler, seed, name in comparison.studies():
                 _run_study(comparison, sampler, seed, name, bar)
-            _run_final_check(comparison, _studies_by_sampler(comparison), bar)
-            _run_answer_retrain(comparison, _studies_by_sampler(comparison), bar)
+            studies = _studies_by_sampler(comparison)  # once: neither adds a trial
+            _run_final_check(comparison, studies, bar)
+            _run_answer_retrain(comparison, studies, bar)
     except KeyboardInterrupt:
         bar.close()
         print("interrupted: rerun the same command to resume", file=sys.stderr)
