@@ -19,9 +19,11 @@
 #
 # With PER_SEED=1 in the environment each (sampler, seed) is its own lane (`--seeds 1
 # --first-seed K`, log lane_<objective>_<sampler>_s<K>[...].log), so a sampler's seeds run side by
-# side instead of one after the other:
+# side instead of one after the other; FIRST_SEED=K (with PER_SEED=1) starts at seed K, so SEEDS
+# is then one past the last seed (more seeds for a finished comparison):
 #
 #   PER_SEED=1 benchmarks/compare_lanes.sh /work/runs morphology cmfbo 3 --pruner fidelity
+#   PER_SEED=1 FIRST_SEED=12 benchmarks/compare_lanes.sh /work/runs morphology gp 15   # seeds 12-14
 #
 # With more lanes than cores the lanes share the cores; the comparison's figures are in samples,
 # not seconds, so sharing changes only the wall time. One rollout worker per trial (in the
@@ -44,7 +46,7 @@ IFS=, read -r -a names <<< "$samplers"
 lanes=()
 for s in "${names[@]}"; do
     if [ "${PER_SEED:-0}" = 1 ]; then
-        for ((k = 0; k < seeds; k++)); do lanes+=("$s:$k"); done
+        for ((k = ${FIRST_SEED:-0}; k < seeds; k++)); do lanes+=("$s:$k"); done
     else
         lanes+=("$s")
     fi
