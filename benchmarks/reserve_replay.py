@@ -79,7 +79,7 @@ def _write(
     source: optuna.Study,
     prefix: list[optuna.trial.FrozenTrial],
     *,
-    stopped: bool = True,
+    stopped_at: float | None,
 ) -> str:
     try:
         optuna.load_study(study_name=name, storage=target)
@@ -90,8 +90,8 @@ def _write(
     for key, value in source.user_attrs.items():
         study.set_user_attr(key, value)
     study.set_user_attr("compare_sampler", "cmfbo-reserve")
-    if stopped:
-        study.set_user_attr(RESERVE_STOP, True)
+    if stopped_at is not None:  # the budget the rule kept room in, as ConfirmationReserve writes
+        study.set_user_attr(RESERVE_STOP, stopped_at)
     study.set_user_attr(REPLAY_OF, source.study_name)
     study.add_trials(prefix)
     return "written"
@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> None:
             if args.write is not None:  # the reserve study is the cmfbo study, whole
                 target = f"{prefix_name}-cmfbo-reserve-s{k}"
                 whole = [t for t in study.trials if t.state.is_finished()]
-                written = _write(args.write, target, study, whole, stopped=False)
+                written = _write(args.write, target, study, whole, stopped_at=None)
                 line += f" {target} (whole): {written}"
             print(line)
             continue
@@ -167,7 +167,8 @@ def main(argv: list[str] | None = None) -> None:
         )
         if args.write is not None:
             target = f"{prefix_name}-cmfbo-reserve-s{k}"
-            line += f" {target}: {_write(args.write, target, study, trials[:n])}"
+            written = _write(args.write, target, study, trials[:n], stopped_at=budget)
+            line += f" {target}: {written}"
         print(line)
 
 

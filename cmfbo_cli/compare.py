@@ -71,7 +71,7 @@ from cmfbo_cli._common import (
     reporting_errors,
     resolve_skill,
 )
-from cmfbo_cli.optimize import ConfirmationReserve
+from cmfbo_cli.optimize import ConfirmationReserve, reserve_stopped
 
 if TYPE_CHECKING:
     import numpy as np
@@ -98,8 +98,8 @@ COLOURS = {
     "cmfbo-observed": "tab:brown",
     "cmfbo-reserve": "tab:pink",
 }
-#: Study attribute set when :class:`ConfirmationReserve` ended the search (a rerun does not
-#: resume it).
+#: Study attribute set when :class:`ConfirmationReserve` ended the search: the budget it kept
+#: room in (a rerun with that budget does not resume it; see ``reserve_stopped``).
 RESERVE_STOP = "compare_reserve_stop"
 
 
@@ -484,7 +484,9 @@ def _run_study(comparison: Comparison, sampler: str, seed: int, name: str, bar: 
     budget = CostBudget(comparison.budget)
     if (
         existing is not None
-        and (budget.exhausted(existing) or existing.user_attrs.get(RESERVE_STOP))
+        and (
+            budget.exhausted(existing) or reserve_stopped(existing, comparison.budget, RESERVE_STOP)
+        )
         and (
             sampler in SINGLE_FIDELITY
             or any(
@@ -522,7 +524,7 @@ def _run_study(comparison: Comparison, sampler: str, seed: int, name: str, bar: 
     if sampler == "cmfbo-reserve":
         reserve = ConfirmationReserve(comparison.budget, float(preset.max_samples), RESERVE_STOP)
         callbacks.append(reserve)
-    if not budget.exhausted(study) and not study.user_attrs.get(RESERVE_STOP):
+    if not budget.exhausted(study) and not reserve_stopped(study, comparison.budget, RESERVE_STOP):
         study.optimize(objective, callbacks=callbacks, catch=(RuntimeError,))
     if sampler not in SINGLE_FIDELITY:
         # The answer must be a value at z = 1 (paper Algorithm 2): one trial there, beyond the
@@ -1261,7 +1263,10 @@ def _write_summary(
         cs: list[BestCurve] = curves[sampler]
         ss = studies[sampler]
         done = sum(
-            1 for s in ss if total_cost(s) >= comparison.budget or s.user_attrs.get(RESERVE_STOP)
+            1
+            for s in ss
+            if total_cost(s) >= comparison.budget
+            or reserve_stopped(s, comparison.budget, RESERVE_STOP)
         )
         n_trials = sum(len(s.trials) for s in ss)
         n_pruned = sum(len(s.get_trials(deepcopy=False, states=(TrialState.PRUNED,))) for s in ss)

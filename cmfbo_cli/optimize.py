@@ -199,9 +199,11 @@ def register(subparsers: Any) -> None:
     )
     opt.add_argument(
         "--confirm-within-budget",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=True,
         help="end the search while the budget still holds the confirmation trial, so that the "
-        "answer at z = 1 is within the budget (the confirmation otherwise runs beyond it)",
+        "answer at z = 1 is within the budget; with --no-confirm-within-budget "
+        "the search runs to the budget and the confirmation beyond it",
     )
     opt.set_defaults(func=reporting_errors(run_optimize, "optimize"))
 
@@ -450,13 +452,14 @@ def _optimize(
     progress.show_spent()
     callback = CostBudget(budget)
     if not args.worker_only:
-        look = "look at it while it runs" if not callback.exhausted(study) else "look at it"
+        over = callback.exhausted(study) or reserve_stopped(study, budget)
+        look = "look at it" if over else "look at it while it runs"
         progress.write(f"{look}: {dashboard_command(args.storage, artifact_dir)}")
     progress.status("starting: loading PyTorch, PyBullet and the objective")
     objective = _objective(args, preset, store, progress, prune=args.pruner != "none")
     figures = _dashboard_figures(getattr(args, "worker_index", 0))
     reserve: list[ConfirmationReserve] = []
-    if getattr(args, "confirm_within_budget", False) and not args.no_confirm:
+    if getattr(args, "confirm_within_budget", True) and not args.no_confirm:
         reserve.append(ConfirmationReserve(budget, _trial_cost(args, preset)))
     with progress.redirect_logging():
         if args.workers > 1:
@@ -464,7 +467,7 @@ def _optimize(
             code = _run_workers(args, study, storage)
             if code != 0:
                 return code
-        elif not callback.exhausted(study) and not study.user_attrs.get(RESERVE_STOP):
+        elif not callback.exhausted(study) and not reserve_stopped(study, budget):
             progress.choosing(len(study.trials))
             try:
                 optimize_past_stale_fails(
@@ -787,8 +790,21 @@ def _wait_for_running_trials(study: optuna.Study, storage: Any, *, poll: float) 
 
 CONFIRMATION = "cmfbo_confirmation_of"
 #: Study attribute set when ``--confirm-within-budget`` ended the search to keep room for the
-#: confirmation trial (a rerun does not resume the search).
+#: confirmation trial: the budget it kept room in. A rerun with that budget does not resume the
+#: search, one with a larger budget does (:func:`reserve_stopped`).
 RESERVE_STOP = "cmfbo_reserve_stop"
+
+
+def reserve_stopped(study: optuna.Study, budget: float, attr: str = RESERVE_STOP) -> bool:
+    """Whether :class:`ConfirmationReserve` ended ``study``'s search for a budget of at least
+    ``budget`` (attribute ``attr``; ``True``, as written before it held the budget, counts for
+    any budget), so that a run with ``budget`` does not resume the search."""
+    stop = study.user_attrs.get(attr)
+    if stop is None or stop is False:
+        return False
+    if stop is True or not isinstance(stop, (int, float)):
+        return True
+    return budget <= float(stop)
 
 
 def _artifact_dir(args: argparse.Namespace) -> Path | None:
@@ -965,9 +981,10 @@ class ConfirmationReserve:
     (``trial_cost``, the per-trial sample cap, or the dearest trial so far if more; ``n_running``
     the trials other workers are still running, which will spend theirs) and
     :func:`confirmation_pick` has a pick, it stops this worker's ``optimize`` and sets the
-    study attribute ``attr``; the confirmation (at most one trial's cost) then ends within the
-    budget. Every worker's callback sees the same study, so each stops after its trial. While
-    a trial at z = 1 answers (no pick), the search goes on to the budget as usual.
+    study attribute ``attr`` to the budget; the confirmation (at most one trial's cost) then ends
+    within the budget. Every worker's callback sees the same study, so each stops after its
+    trial. While a trial at z = 1 answers (no pick), or once the study's one confirmation has
+    run or is running (a study resumed with a larger budget), the search goes on to the budget.
     """
 
     def __init__(self, budget: float, trial_cost: float, attr: str = RESERVE_STOP) -> None:
@@ -993,6 +1010,13 @@ class ConfirmationReserve:
         from optuna_cmfbo.callbacks import total_cost
 
         trials = study.get_trials(deepcopy=False)
+        if any(
+            CONFIRMATION in t.user_attrs
+            and not t.user_attrs.get(_WITHDRAWN)
+            and t.state in (TrialState.RUNNING, TrialState.COMPLETE)
+            for t in trials
+        ):
+            return None  # at most one confirmation per study: nothing to keep room for
         cost = max([self.trial_cost, *(float(t.user_attrs.get(COST, 0.0)) for t in trials)])
         running = sum(t.state == TrialState.RUNNING for t in trials)
         left = self.budget - total_cost(study)
@@ -1005,7 +1029,7 @@ class ConfirmationReserve:
 
         if self.firing_pick(study) is None:
             return
-        study.set_user_attr(self.attr, True)
+        study.set_user_attr(self.attr, self.budget)
         _logger.info(
             "%s: %.4g of the budget left: the search stops and the confirmation trial runs "
             "within the budget",

@@ -174,7 +174,7 @@ def test_cmfbo_reserve_ends_its_search_so_that_the_confirmation_fits_in_the_budg
     storage = f"sqlite:///{tmp_path / 'compare.db'}"
     name = "compare-morphology-smoke-cmfbo-reserve-s0"
     study = optuna.load_study(study_name=name, storage=storage)
-    assert study.user_attrs[compare.RESERVE_STOP] is True
+    assert study.user_attrs[compare.RESERVE_STOP] == budget
     confirmations = [t for t in study.trials if CONFIRMATION in t.user_attrs]
     assert len(confirmations) == 1 and confirmations[0].state == TrialState.COMPLETE
     assert total_cost(study) <= budget  # the answer at z = 1 is within the budget

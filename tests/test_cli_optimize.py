@@ -129,7 +129,9 @@ def test_optimize_runs_a_cmfbo_study_and_resumes_it(
     first = study.get_trials(states=(TrialState.COMPLETE,))
     assert len(first) >= 2  # a smoke trial costs about 150 samples
     spent = sum(t.user_attrs[attributes.COST] for t in first)
-    assert spent >= 300
+    # By default the search ends while the budget still holds the confirmation trial at z = 1.
+    assert spent <= 300
+    assert study.user_attrs[commands.RESERVE_STOP] == 300.0
     for trial in first:
         assert Path(trial.user_attrs[attributes.CHECKPOINT]).parent == (
             tmp_path / "cmfbo_checkpoints" / "morphology-smoke"
@@ -143,11 +145,15 @@ def test_optimize_runs_a_cmfbo_study_and_resumes_it(
     # The study always ends with an answer at full difficulty.
     assert best_trial(study).params["z"] == 1.0
     assert "best trial at full difficulty: #" in out
-    # The same command with a larger budget continues the same study.
-    assert _optimize(tmp_path, "--no-progress", "--budget", str(spent + 100)) == 0
+    # The same command with a larger budget continues the same study (the reserve stop was for
+    # the budget of 300), to that budget: its one confirmation has run, so nothing is kept back.
+    larger = spent + 300
+    assert _optimize(tmp_path, "--no-progress", "--budget", str(larger)) == 0
     again = optuna.load_study(study_name="morphology-smoke", storage=storage).trials
     assert len(again) > len(first)
     assert [t.params for t in again[: len(first)]] == [t.params for t in first]
+    assert sum(t.user_attrs[attributes.COST] for t in again) >= larger
+    assert sum(commands.CONFIRMATION in t.user_attrs for t in again) <= 1
     # Settings that differ from the stored study are refused.
     assert (
         _optimize(
@@ -439,6 +445,7 @@ def test_ei_threshold_reaches_the_sampler_is_kept_with_the_study_and_is_checked(
     monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
     url = f"sqlite:///{tmp_path / 's.db'}"
     argv = ["optimize", "synthetic", "--storage", url, "--no-progress", "--budget", "2000"]
+    argv.append("--no-confirm-within-budget")  # else the search ends after a startup trial
     assert main([*argv, "--ei-threshold", "observed"]) == 0
     assert seen and set(seen) == {"observed"}  # every model-based proposal
     study = optuna.load_study(study_name="synthetic-curriculum", storage=url)
@@ -477,12 +484,19 @@ def test_the_default_ei_threshold_is_the_studys_own_or_the_objectives(
     assert default_ei_threshold(args, study) == expected
 
 
+@pytest.mark.parametrize(
+    ("option", "budget"),
+    [
+        ("--no-confirm-within-budget", 1500.0),  # 1.5 evaluations at z = 1 (each costs 100-1000)
+        ("--confirm-within-budget", 6000.0),  # the default; room kept for the confirmation
+    ],
+)
 def test_workers_share_one_sqlite_study_budget_and_one_confirmation(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], option: str, budget: float
 ) -> None:
     url = f"sqlite:///{tmp_path / 's.db'}"
-    budget = 1500.0  # 1.5 evaluations at z = 1 (a synthetic evaluation costs 100-1000)
     argv = ["optimize", "synthetic", "--storage", url, "--no-progress", "--budget", str(budget)]
+    argv.append(option)
     assert main([*argv, "--workers", "2", "--sleep-per-cost", "0.5"]) == 0
     out = capsys.readouterr().out
     assert out.count(": pid ") == 2
@@ -492,9 +506,15 @@ def test_workers_share_one_sqlite_study_budget_and_one_confirmation(
     confirmations = [t for t in trials if commands.CONFIRMATION in t.user_attrs]
     in_budget = [t for t in trials if commands.CONFIRMATION not in t.user_attrs]
     spent = sum(t.user_attrs[attributes.COST] for t in in_budget)
-    # The budget holds across workers: over by at most one running trial per worker.
-    assert budget <= spent <= budget + 2 * 1000
     assert len(confirmations) <= 1
+    if commands.reserve_stopped(study, budget):
+        # The search stopped with room for the confirmation and for the trial still running
+        # in the other worker; two workers finishing at once may each start one more.
+        assert option == "--confirm-within-budget" and len(confirmations) == 1
+        assert spent + confirmations[0].user_attrs[attributes.COST] <= budget + 1000
+    else:
+        # The budget holds across workers: over by at most one running trial per worker.
+        assert budget <= spent <= budget + 2 * 1000
     assert len({t.user_attrs["worker"]["pid"] for t in in_budget}) == 2
     store = tmp_path / "s_artifacts"
     for t in trials:
@@ -505,16 +525,16 @@ def test_workers_share_one_sqlite_study_budget_and_one_confirmation(
     assert len(again) == len(trials)
 
 
-def test_confirm_within_budget_puts_the_answer_at_z_1_inside_the_budget(
+def test_by_default_the_answer_at_z_1_is_inside_the_budget_and_the_old_way_is_an_option(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     url = f"sqlite:///{tmp_path / 's.db'}"
     budget = 3000.0  # three evaluations at z = 1; CMFBO's first trials are at z_min (cost 100)
     argv = ["optimize", "synthetic", "--storage", url, "--no-progress", "--budget", str(budget)]
-    assert main([*argv, "--confirm-within-budget"]) == 0
+    assert main(argv) == 0  # --confirm-within-budget is the default
     out = capsys.readouterr().out
     study = optuna.load_study(study_name="synthetic-curriculum", storage=url)
-    assert study.user_attrs[commands.RESERVE_STOP] is True
+    assert study.user_attrs[commands.RESERVE_STOP] == budget
     confirmations = [t for t in study.trials if commands.CONFIRMATION in t.user_attrs]
     assert len(confirmations) == 1 and confirmations[0].state == TrialState.COMPLETE
     assert confirmations[0].params["z"] == 1.0
@@ -522,10 +542,33 @@ def test_confirm_within_budget_puts_the_answer_at_z_1_inside_the_budget(
     assert spent <= budget
     assert "at z = 1, within the budget" in out
     assert "confirmation trials at z = 1 run within the budget" in out
-    # A rerun (with or without the flag) neither resumes the search nor confirms again.
+    # A rerun (with or without the option) neither resumes the search nor confirms again.
     n = len(study.trials)
-    assert main(argv) == 0
-    assert len(optuna.load_study(study_name="synthetic-curriculum", storage=url).trials) == n
+    for again in ([], ["--no-confirm-within-budget"]):
+        assert main([*argv, *again]) == 0
+        assert len(optuna.load_study(study_name="synthetic-curriculum", storage=url).trials) == n
+    # --no-confirm-within-budget: the search spends the budget, the confirmation comes after it.
+    other = [*argv, "--study-name", "old-way", "--no-confirm-within-budget"]
+    assert main(other) == 0
+    out = capsys.readouterr().out
+    study = optuna.load_study(study_name="old-way", storage=url)
+    assert commands.RESERVE_STOP not in study.user_attrs
+    confirmations = [t for t in study.trials if commands.CONFIRMATION in t.user_attrs]
+    searched = sum(t.user_attrs[attributes.COST] for t in study.trials if t not in confirmations)
+    assert searched >= budget
+    if confirmations:  # the budget ended with no trial at z = 1 answering the GP's pick
+        assert "at z = 1, beyond the budget" in out
+        assert "confirmation trials at z = 1 run after the budget" in out
+
+
+def test_a_reserve_stop_holds_for_its_budget_and_smaller_ones_only() -> None:
+    study = optuna.create_study()
+    assert not commands.reserve_stopped(study, 300.0)
+    study.set_user_attr(commands.RESERVE_STOP, 300.0)
+    assert commands.reserve_stopped(study, 300.0) and commands.reserve_stopped(study, 200.0)
+    assert not commands.reserve_stopped(study, 300.5)
+    study.set_user_attr(commands.RESERVE_STOP, True)  # as written before it held the budget
+    assert commands.reserve_stopped(study, 1e9)
 
 
 @pytest.mark.parametrize(("running", "searched"), [(0, 4), (1, 3)])
@@ -566,7 +609,19 @@ def test_the_confirmation_reserve_keeps_room_for_trials_running_elsewhere(
     study.optimize(objective, n_trials=10, callbacks=[reserve])
     ran = [t for t in study.trials if t.number >= 3 + running and t.state == TrialState.COMPLETE]
     assert len(ran) == searched
-    assert study.user_attrs[commands.RESERVE_STOP] is True
+    assert study.user_attrs[commands.RESERVE_STOP] == 800.0
+    assert reserve.firing_pick(study) is not None
+    # Once the study's one confirmation has run (a study resumed with a larger budget), there is
+    # nothing to keep room for: the rule no longer fires.
+    study.add_trial(
+        optuna.trial.create_trial(
+            params={"x": 0.9, "z": 1.0},
+            distributions=space,
+            value=0.9,
+            user_attrs={attributes.COST: 100.0, commands.CONFIRMATION: 2},
+        )
+    )
+    assert reserve.firing_pick(study) is None
     with pytest.raises(ValueError, match="budget"):
         commands.ConfirmationReserve(math.inf, 100.0)
 
