@@ -102,6 +102,7 @@ def test_four_workers_share_the_budget_without_duplicates_and_warm_start_across_
     store = tmp_path / "store"
     argv = ["optimize", "synthetic", "--storage", postgres_url, "--no-progress"]
     extra = ["--budget", str(budget), "--artifact-store", str(store), "--sleep-per-cost", "1"]
+    extra.append("--no-confirm-within-budget")  # the search to the budget: what is checked here
     assert main([*argv, *extra, "--workers", "4"]) == 0
     assert capsys.readouterr().out.count(": pid ") == 4
     trials = optuna.load_study(study_name=STUDY, storage=postgres_url).trials
