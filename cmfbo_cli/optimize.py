@@ -200,10 +200,11 @@ def register(subparsers: Any) -> None:
     opt.add_argument(
         "--confirm-within-budget",
         action=argparse.BooleanOptionalAction,
-        default=True,
+        default=None,
         help="end the search while the budget still holds the confirmation trial, so that the "
-        "answer at z = 1 is within the budget; with --no-confirm-within-budget "
-        "the search runs to the budget and the confirmation beyond it",
+        "answer at z = 1 is within the budget; with --no-confirm-within-budget the search runs "
+        f"to the budget and the confirmation beyond it (default: on when the budget holds at "
+        f"least {RESERVE_MIN_TRIALS} trials at z = 1)",
     )
     opt.set_defaults(func=reporting_errors(run_optimize, "optimize"))
 
@@ -459,8 +460,17 @@ def _optimize(
     objective = _objective(args, preset, store, progress, prune=args.pruner != "none")
     figures = _dashboard_figures(getattr(args, "worker_index", 0))
     reserve: list[ConfirmationReserve] = []
-    if getattr(args, "confirm_within_budget", True) and not args.no_confirm:
-        reserve.append(ConfirmationReserve(budget, _trial_cost(args, preset)))
+    trial_cost = _trial_cost(args, preset)
+    choice = getattr(args, "confirm_within_budget", None)
+    if not args.no_confirm and confirm_within_budget(choice, budget, trial_cost):
+        reserve.append(ConfirmationReserve(budget, trial_cost))
+    elif not args.no_confirm and choice is None and not args.worker_only:
+        progress.write(
+            f"the budget holds fewer than {RESERVE_MIN_TRIALS} trials at z = 1 "
+            f"({format_samples(trial_cost)} samples each): the search runs to the budget and a "
+            "confirmation trial, if one is needed, beyond it (--confirm-within-budget keeps "
+            "room for it)"
+        )
     with progress.redirect_logging():
         if args.workers > 1:
             progress.close()
@@ -789,6 +799,22 @@ def _wait_for_running_trials(study: optuna.Study, storage: Any, *, poll: float) 
 
 
 CONFIRMATION = "cmfbo_confirmation_of"
+#: ``--confirm-within-budget``'s default is on when the budget holds at least this many trials at
+#: z = 1: the room it keeps (two trials' cost) is then at most a quarter of the budget. Below,
+#: it would end the search after its first trials (the DeepMimic ``paper`` preset's budget holds
+#: 1.7, the morphology ``smoke`` preset's 4.7).
+RESERVE_MIN_TRIALS = 8
+
+
+def confirm_within_budget(choice: bool | None, budget: float, trial_cost: float) -> bool:
+    """Whether ``cmfbo optimize`` keeps room for the confirmation trial: ``choice`` when given
+    (``--[no-]confirm-within-budget``), else whether ``budget`` holds at least
+    ``RESERVE_MIN_TRIALS`` trials of ``trial_cost`` (the per-trial sample cap at z = 1)."""
+    if choice is not None:
+        return choice
+    return budget >= RESERVE_MIN_TRIALS * trial_cost
+
+
 #: Study attribute set when ``--confirm-within-budget`` ended the search to keep room for the
 #: confirmation trial: the budget it kept room in. A rerun with that budget does not resume the
 #: search, one with a larger budget does (:func:`reserve_stopped`).

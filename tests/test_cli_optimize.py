@@ -129,9 +129,11 @@ def test_optimize_runs_a_cmfbo_study_and_resumes_it(
     first = study.get_trials(states=(TrialState.COMPLETE,))
     assert len(first) >= 2  # a smoke trial costs about 150 samples
     spent = sum(t.user_attrs[attributes.COST] for t in first)
-    # By default the search ends while the budget still holds the confirmation trial at z = 1.
-    assert spent <= 300
-    assert study.user_attrs[commands.RESERVE_STOP] == 300.0
+    # 300 samples hold fewer than 8 trials at z = 1 (128 samples each): by default the search
+    # runs to the budget, and a confirmation, if needed, beyond it.
+    assert "the budget holds fewer than 8 trials at z = 1" in out
+    assert spent >= 300
+    assert commands.RESERVE_STOP not in study.user_attrs
     for trial in first:
         assert Path(trial.user_attrs[attributes.CHECKPOINT]).parent == (
             tmp_path / "cmfbo_checkpoints" / "morphology-smoke"
@@ -145,8 +147,7 @@ def test_optimize_runs_a_cmfbo_study_and_resumes_it(
     # The study always ends with an answer at full difficulty.
     assert best_trial(study).params["z"] == 1.0
     assert "best trial at full difficulty: #" in out
-    # The same command with a larger budget continues the same study (the reserve stop was for
-    # the budget of 300), to that budget: its one confirmation has run, so nothing is kept back.
+    # The same command with a larger budget continues the same study, to that budget.
     larger = spent + 300
     assert _optimize(tmp_path, "--no-progress", "--budget", str(larger)) == 0
     again = optuna.load_study(study_name="morphology-smoke", storage=storage).trials
@@ -445,7 +446,6 @@ def test_ei_threshold_reaches_the_sampler_is_kept_with_the_study_and_is_checked(
     monkeypatch.setattr(sampler_module, "progressive_acquisition", spy)
     url = f"sqlite:///{tmp_path / 's.db'}"
     argv = ["optimize", "synthetic", "--storage", url, "--no-progress", "--budget", "2000"]
-    argv.append("--no-confirm-within-budget")  # else the search ends after a startup trial
     assert main([*argv, "--ei-threshold", "observed"]) == 0
     assert seen and set(seen) == {"observed"}  # every model-based proposal
     study = optuna.load_study(study_name="synthetic-curriculum", storage=url)
@@ -529,9 +529,9 @@ def test_by_default_the_answer_at_z_1_is_inside_the_budget_and_the_old_way_is_an
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     url = f"sqlite:///{tmp_path / 's.db'}"
-    budget = 3000.0  # three evaluations at z = 1; CMFBO's first trials are at z_min (cost 100)
+    budget = 8000.0  # 8 evaluations at z = 1, the least that turns the reserve on by default
     argv = ["optimize", "synthetic", "--storage", url, "--no-progress", "--budget", str(budget)]
-    assert main(argv) == 0  # --confirm-within-budget is the default
+    assert main(argv) == 0  # --confirm-within-budget is the default at this budget
     out = capsys.readouterr().out
     study = optuna.load_study(study_name="synthetic-curriculum", storage=url)
     assert study.user_attrs[commands.RESERVE_STOP] == budget
@@ -547,6 +547,14 @@ def test_by_default_the_answer_at_z_1_is_inside_the_budget_and_the_old_way_is_an
     for again in ([], ["--no-confirm-within-budget"]):
         assert main([*argv, *again]) == 0
         assert len(optuna.load_study(study_name="synthetic-curriculum", storage=url).trials) == n
+    # A larger budget resumes the search, to that budget: the study's one confirmation has run,
+    # so no room is kept for another.
+    larger = ["--budget", str(budget + 4000)]
+    assert main([*argv, *larger]) == 0
+    again = optuna.load_study(study_name="synthetic-curriculum", storage=url).trials
+    assert len(again) > n
+    assert sum(t.user_attrs[attributes.COST] for t in again) >= budget + 4000
+    assert sum(commands.CONFIRMATION in t.user_attrs for t in again) == 1
     # --no-confirm-within-budget: the search spends the budget, the confirmation comes after it.
     other = [*argv, "--study-name", "old-way", "--no-confirm-within-budget"]
     assert main(other) == 0
@@ -559,6 +567,15 @@ def test_by_default_the_answer_at_z_1_is_inside_the_budget_and_the_old_way_is_an
     if confirmations:  # the budget ended with no trial at z = 1 answering the GP's pick
         assert "at z = 1, beyond the budget" in out
         assert "confirmation trials at z = 1 run after the budget" in out
+
+
+def test_the_reserve_is_on_by_default_where_the_budget_holds_8_trials_at_z_1() -> None:
+    assert commands.confirm_within_budget(None, 8000.0, 1000.0)
+    assert not commands.confirm_within_budget(None, 7999.0, 1000.0)
+    assert commands.confirm_within_budget(True, 1500.0, 1000.0)  # asked for: kept
+    assert not commands.confirm_within_budget(False, 1e9, 1000.0)
+    args = build_parser().parse_args(["optimize", "synthetic"])
+    assert args.confirm_within_budget is None
 
 
 def test_a_reserve_stop_holds_for_its_budget_and_smaller_ones_only() -> None:
