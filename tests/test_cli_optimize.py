@@ -544,8 +544,8 @@ def test_by_default_the_answer_at_z_1_is_inside_the_budget_and_the_old_way_is_an
     assert "confirmation trials at z = 1 run within the budget" in out
     # A rerun (with or without the option) neither resumes the search nor confirms again.
     n = len(study.trials)
-    for again in ([], ["--no-confirm-within-budget"]):
-        assert main([*argv, *again]) == 0
+    for option in ([], ["--no-confirm-within-budget"]):
+        assert main([*argv, *option]) == 0
         assert len(optuna.load_study(study_name="synthetic-curriculum", storage=url).trials) == n
     # A larger budget resumes the search, to that budget: the study's one confirmation has run,
     # so no room is kept for another.
