@@ -283,11 +283,14 @@ def test_two_machines_run_one_confirmation_trial(postgres_url: str) -> None:
     assert [p.returncode for p in processes] == [0, 0], outs
     trials = optuna.load_study(study_name=STUDY, storage=postgres_url).trials
     assert not any(t.state == TrialState.RUNNING for t in trials)
-    if any(t.params.get("z") == 1.0 for t in trials if commands.CONFIRMATION not in t.user_attrs):
-        pytest.skip("a trial reached z = 1 within the budget: no confirmation was needed")
     confirmations = [t for t in trials if commands.CONFIRMATION in t.user_attrs]
     ran = [t for t in confirmations if t.state == TrialState.COMPLETE]
-    assert len(ran) == 1, [(t.number, t.state) for t in confirmations]
+    if any(t.params.get("z") == 1.0 for t in trials if commands.CONFIRMATION not in t.user_attrs):
+        # A trial reached z = 1 within the budget: a confirmation runs only if the GP's pick
+        # was tried below z = 1 alone, and then still only one of the two commands runs it.
+        assert len(ran) <= 1, [(t.number, t.state) for t in confirmations]
+    else:
+        assert len(ran) == 1, [(t.number, t.state) for t in confirmations]
     for t in confirmations:
         if t.state != TrialState.COMPLETE:
             assert t.state == TrialState.FAIL and t.user_attrs.get("cmfbo_withdrawn") is True
