@@ -326,6 +326,11 @@ def run_optimize(args: argparse.Namespace) -> int:
             f"argument --ei-threshold: applies to --sampler cmfbo only, got --ei-threshold "
             f"{args.ei_threshold} with --sampler {args.sampler}"
         )
+    if args.no_confirm and getattr(args, "confirm_within_budget", None):
+        raise ValueError(
+            "argument --confirm-within-budget: keeps room for the confirmation trial, which "
+            "--no-confirm turns off; pass one of them"
+        )
     preset: Any
     if args.objective == "synthetic":
         preset = None

@@ -578,6 +578,18 @@ def test_the_reserve_is_on_by_default_where_the_budget_holds_8_trials_at_z_1() -
     assert args.confirm_within_budget is None
 
 
+def test_no_confirm_with_confirm_within_budget_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    argv = ["optimize", "synthetic", "--storage", url, "--no-progress", "--no-confirm"]
+    assert main([*argv, "--confirm-within-budget"]) == 2
+    err = capsys.readouterr().err
+    assert "--confirm-within-budget" in err and "--no-confirm" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "s.db").exists() or not optuna.get_all_study_summaries(url)
+
+
 def test_a_reserve_stop_holds_for_its_budget_and_smaller_ones_only() -> None:
     study = optuna.create_study()
     assert not commands.reserve_stopped(study, 300.0)
