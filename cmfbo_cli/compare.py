@@ -558,6 +558,13 @@ def _candidate(studies: Sequence[optuna.Study]) -> tuple[optuna.Study, Any, str]
     return None
 
 
+def _stale(record: dict[str, Any], found: tuple[optuna.Study, Any, str]) -> bool:
+    """Whether a final check ``record`` trained another configuration than ``found`` (the
+    sampler's best now: more seeds, or a study resumed with a larger budget)."""
+    study, trial, _ = found
+    return (record.get("study"), record.get("trial")) != (study.study_name, trial.number)
+
+
 def _final_check_path(out: Path, sampler: str, k: int) -> Path:
     return out / "final_check" / f"{sampler}-s{k}.json"
 
@@ -571,12 +578,22 @@ def _run_final_check(
         for k in range(comparison.args.final_check_seeds):
             path = _final_check_path(comparison.out, sampler, k)
             key = f"final-check-{sampler}-{k}"
-            if path.is_file():
+            if path.is_file() and (
+                found is None or not _stale(json.loads(path.read_text()), found)
+            ):
                 bar.set(key, cap)
                 continue
             if found is None:
                 continue
             study, trial, why = found
+            if path.is_file():
+                _logger.info(
+                    "final check %s s%d: the best configuration is now %s #%d; re-training it",
+                    sampler,
+                    k,
+                    study.study_name,
+                    trial.number,
+                )
             params = {p: v for p, v in trial.params.items() if p != "z"}
             bar.describe(f"final check {sampler} s{k}")
             start = time.perf_counter()
@@ -1292,8 +1309,15 @@ def _write_summary(
             "|---|---|---|---|---|---:|",
         ]
         for r in checks:
+            found = _candidate(studies.get(r["sampler"], []))
+            source = f"{r['study']} #{r['trial']}"
+            if found is not None and _stale(r, found):
+                source += (
+                    f" (the best is now {found[0].study_name} #{found[1].number}: rerun "
+                    "without --report-only to re-train it)"
+                )
             lines.append(
-                f"| {r['sampler']} | {r['study']} #{r['trial']} | {r['chosen_by']} | "
+                f"| {r['sampler']} | {source} | {r['chosen_by']} | "
                 f"{_fmt(float(r['study_value']) if r['study_value'] is not None else math.nan)}"
                 f" | {r['value']:.4g} | {r['samples']} |"
             )

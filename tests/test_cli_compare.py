@@ -107,6 +107,23 @@ def test_compare_smoke_end_to_end_and_a_rerun_adds_nothing(tmp_path: Path) -> No
     assert _trial_counts(storage) == counts
     assert checks[0].stat().st_mtime == mtime
 
+    # A check of a configuration that is no longer the best (as after more seeds): flagged by
+    # --report-only, re-trained by a rerun; the other sampler's check is left alone.
+    stale = json.loads(checks[1].read_text())
+    checks[1].write_text(json.dumps({**stale, "trial": stale["trial"] + 1000}))
+    assert main(_args(tmp_path, "--report-only")) == 0
+    flagged = [line for line in (out / "summary.md").read_text().splitlines() if "#" in line]
+    assert any(
+        line.startswith("| tpe | ") and "rerun without --report-only to re-train it" in line
+        for line in flagged
+    )
+    assert not any(line.startswith("| cmfbo | ") and "re-train it" in line for line in flagged)
+    assert main(_args(tmp_path)) == 0
+    assert json.loads(checks[1].read_text())["trial"] == stale["trial"]
+    assert checks[0].stat().st_mtime == mtime
+    assert _trial_counts(storage) == counts
+    assert "re-train it" not in (out / "summary.md").read_text()
+
 
 def test_a_rerun_confirms_a_better_predicted_x_that_was_never_run_at_z_1(tmp_path: Path) -> None:
     """A finished CMFBO study with a z = 1 trial whose GP pick was tried only below z = 1 and
