@@ -558,13 +558,6 @@ def _candidate(studies: Sequence[optuna.Study]) -> tuple[optuna.Study, Any, str]
     return None
 
 
-def _stale(record: dict[str, Any], found: tuple[optuna.Study, Any, str]) -> bool:
-    """Whether a final check ``record`` trained another configuration than ``found`` (the
-    sampler's best now: more seeds, or a study resumed with a larger budget)."""
-    study, trial, _ = found
-    return (record.get("study"), record.get("trial")) != (study.study_name, trial.number)
-
-
 def _final_check_path(out: Path, sampler: str, k: int) -> Path:
     return out / "final_check" / f"{sampler}-s{k}.json"
 
@@ -578,8 +571,10 @@ def _run_final_check(
         for k in range(comparison.args.final_check_seeds):
             path = _final_check_path(comparison.out, sampler, k)
             key = f"final-check-{sampler}-{k}"
+            # A check of another configuration than today's best (more seeds, a study resumed
+            # with a larger budget) is run again for the best.
             if path.is_file() and (
-                found is None or not _stale(json.loads(path.read_text()), found)
+                found is None or _holds_record_of(path, found[0].study_name, found[1].number)
             ):
                 bar.set(key, cap)
                 continue
@@ -657,7 +652,7 @@ def _run_answer_retrain(
             for r in range(repeats):
                 path = _answer_retrain_path(comparison.out, sampler, seed, r)
                 key = f"answer-retrain-{sampler}-{seed}-{r}"
-                if trial is None or _answer_retrained(path, study.study_name, trial.number):
+                if trial is None or _holds_record_of(path, study.study_name, trial.number):
                     bar.set(key, cap)
                     continue
                 params = {p: v for p, v in trial.params.items() if p != "z"}
@@ -683,13 +678,16 @@ def _run_answer_retrain(
                 bar.set(key, cap)
 
 
-def _answer_retrained(path: Path, study: str, trial: int) -> bool:
-    """Whether ``path`` holds a re-training of trial ``trial`` of ``study`` (a record of an
-    earlier answer, before the study was resumed and found a better one, does not count)."""
-    if not path.is_file():
-        return False
-    record = json.loads(path.read_text())
+def _is_record_of(record: dict[str, Any], study: str, trial: int) -> bool:
+    """Whether a final check's or re-training's ``record`` trained trial ``trial`` of ``study``
+    (one of an earlier answer or best, before more seeds or a resumed study found a better
+    one, does not count)."""
     return bool(record.get("study") == study and record.get("trial") == trial)
+
+
+def _holds_record_of(path: Path, study: str, trial: int) -> bool:
+    """Whether ``path`` holds a record (:func:`_is_record_of`) of trial ``trial`` of ``study``."""
+    return path.is_file() and _is_record_of(json.loads(path.read_text()), study, trial)
 
 
 def _write_json(path: Path, record: dict[str, Any]) -> None:
@@ -1311,7 +1309,7 @@ def _write_summary(
         for r in checks:
             found = _candidate(studies.get(r["sampler"], []))
             source = f"{r['study']} #{r['trial']}"
-            if found is not None and _stale(r, found):
+            if found is not None and not _is_record_of(r, found[0].study_name, found[1].number):
                 source += (
                     f" (the best is now {found[0].study_name} #{found[1].number}: rerun "
                     "without --report-only to re-train it)"

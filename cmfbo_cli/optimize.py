@@ -963,8 +963,7 @@ def _confirm_at_full_difficulty(
             (
                 t
                 for t in study.get_trials(deepcopy=False)
-                if CONFIRMATION in t.user_attrs
-                and not t.user_attrs.get(_WITHDRAWN)
+                if _live_confirmation(t)
                 and t.state in (TrialState.WAITING, TrialState.RUNNING, TrialState.COMPLETE)
             ),
             key=lambda t: t.number,
@@ -1001,6 +1000,13 @@ def _confirm_at_full_difficulty(
 
 
 _WITHDRAWN = "cmfbo_withdrawn"
+
+
+def _live_confirmation(trial: optuna.trial.FrozenTrial) -> bool:
+    """Whether ``trial`` is a confirmation trial that no process withdrew."""
+    return CONFIRMATION in trial.user_attrs and not trial.user_attrs.get(_WITHDRAWN)
+
+
 _CONFIRMATION_TOKEN = "cmfbo_confirmation_token"
 
 
@@ -1042,9 +1048,7 @@ class ConfirmationReserve:
 
         trials = study.get_trials(deepcopy=False)
         if any(
-            CONFIRMATION in t.user_attrs
-            and not t.user_attrs.get(_WITHDRAWN)
-            and t.state in (TrialState.RUNNING, TrialState.COMPLETE)
+            _live_confirmation(t) and t.state in (TrialState.RUNNING, TrialState.COMPLETE)
             for t in trials
         ):
             return None  # at most one confirmation per study: nothing to keep room for
