@@ -12,7 +12,9 @@ ways that measure the same thing: `benchmarks/answer_noise.py` after the run (it
 answer's x again at z = 1, as it ran (same warm-start checkpoint, early stop), with training
 seeds no trial used. This prints, per sampler, one row per seed (the answer, the re-trained
 values, their mean, the source), then the median over seeds of the answers and of the
-re-trained means, and each sampler's median re-trained mean as a multiple of ``--against``'s.
+re-trained means (and how far the answers lie above their re-trained means), and each
+sampler's median re-trained mean as a multiple of ``--against``'s, with the number of seeds
+where its re-trained mean is above ``--against``'s.
 A seed found in both sources is an error.
 """
 
@@ -89,14 +91,24 @@ def main(argv: list[str] | None = None) -> None:
             print(f"| {k} | {answer:.4g} | {shown} | {mean:.4g} | {source} |")
         medians[sampler] = statistics.median(means)
         answer = statistics.median(answers)
+        excess = [100.0 * (a - m) / a for a, m in zip(answers, means, strict=True)]
         print(
             f"{sampler}: {len(seeds)} seeds; median of the answers {answer:.4g}, "
-            f"of the re-trained means {medians[sampler]:.4g}\n"
+            f"of the re-trained means {medians[sampler]:.4g}; the answers above their "
+            f"re-trained means by {statistics.median(excess):.1f} % at the median "
+            f"({min(excess):.1f} % to {max(excess):.1f} %)\n"
         )
     if args.against in medians:
+        against = {k: statistics.fmean(v[1]) for (s, k), v in pooled.items() if s == args.against}
         for sampler in samplers:
             ratio = medians[sampler] / medians[args.against]
-            print(f"{sampler} / {args.against}, median re-trained means: {ratio:.3f}")
+            mine = {k: statistics.fmean(v[1]) for (s, k), v in pooled.items() if s == sampler}
+            paired = sorted(set(mine) & set(against))
+            above = sum(mine[k] > against[k] for k in paired)
+            print(
+                f"{sampler} / {args.against}, median re-trained means: {ratio:.3f}; "
+                f"re-trained mean above {args.against}'s on {above} of {len(paired)} seeds"
+            )
 
 
 if __name__ == "__main__":
